@@ -1,0 +1,3 @@
+"""fbl: dynamic modelling and control studies of flexible-link planar mechanisms."""
+
+__version__ = "0.1.0"
