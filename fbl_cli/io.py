@@ -1,0 +1,172 @@
+"""File I/O: loading and validating study files, motion tables, atomic writes, study hashing."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import yaml
+from pydantic import ValidationError
+
+from fbl_cli.schema import Study
+
+PathLike = str | os.PathLike[str]
+
+
+class StudyError(Exception):
+    """A study or data file cannot be used; the message is one line naming file, field and reason."""
+
+
+def _format_loc(loc: tuple[int | str, ...]) -> str:
+    """Join a pydantic error location into a dotted path, e.g. 'links.a.length'."""
+    return ".".join(str(part) for part in loc) or "(top level)"
+
+
+def _format_msg(msg: str) -> str:
+    """Drop pydantic's 'Value error, ' prefix so custom messages read as written."""
+    return msg.removeprefix("Value error, ").replace("\n", " ")
+
+
+def format_validation_error(source: PathLike, error: ValidationError) -> str:
+    """One-line message 'file: path: msg; path: msg' for a pydantic ValidationError."""
+    parts = [f"{_format_loc(e['loc'])}: {_format_msg(e['msg'])}" for e in error.errors()]
+    return f"{source}: " + "; ".join(parts)
+
+
+def _read_yaml(path: Path) -> object:
+    """Parse a YAML file with the safe loader, turning any failure into StudyError."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise StudyError(f"{path}: cannot read file: {exc}") from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}: " if mark is not None else ""
+        reason = " ".join(str(p) for p in (exc.context, exc.problem) if p)
+        raise StudyError(f"{path}: {where}{reason or 'invalid YAML'}") from exc
+    except yaml.YAMLError as exc:
+        raise StudyError(f"{path}: invalid YAML: {' '.join(str(exc).split())}") from exc
+
+
+def _resolve_table(study: Study, folder: Path, source: Path) -> Study:
+    """Return the study with reference.table made absolute (relative to `folder`) and checked to exist."""
+    table = study.reference.table
+    if table is None:
+        return study
+    resolved = Path(table).expanduser()
+    if not resolved.is_absolute():
+        resolved = folder / resolved
+    resolved = resolved.resolve()
+    if not resolved.is_file():
+        raise StudyError(f"{source}: reference.table: file not found: {resolved}")
+    reference = study.reference.model_copy(update={"table": str(resolved)})
+    return study.model_copy(update={"reference": reference})
+
+
+def load_study(path: PathLike) -> Study:
+    """Read, validate and return a study; raise StudyError with a one-line reason otherwise."""
+    source = Path(path)
+    data = _read_yaml(source)
+    if not isinstance(data, dict):
+        kind = "empty" if data is None else type(data).__name__
+        raise StudyError(f"{source}: top level must be a mapping of study fields; got {kind}")
+    try:
+        study = Study.model_validate(data)
+    except ValidationError as exc:
+        raise StudyError(format_validation_error(source, exc)) from exc
+    return _resolve_table(study, source.parent, source)
+
+
+def _table_rows(path: Path) -> list[dict[str, str]]:
+    """Read the CSV rows of a motion table, checking the time and angle columns exist."""
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            reader = csv.DictReader(handle)
+            columns = [c.strip() for c in (reader.fieldnames or [])]
+            reader.fieldnames = columns
+            rows = list(reader)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise StudyError(f"{path}: cannot read motion table: {exc}") from exc
+    missing = [c for c in ("time", "angle") if c not in columns]
+    if missing:
+        raise StudyError(f"{path}: motion table needs a header with columns time,angle; missing {missing}")
+    return rows
+
+
+def _parse_number(path: Path, row: int, column: str, text: str | None) -> float:
+    """Parse one finite float cell of the motion table (row counted from 2, after the header)."""
+    try:
+        value = float((text or "").strip())
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise StudyError(f"{path}: line {row}: {column} must be a finite number; got {text!r}")
+    return value
+
+
+def load_motion_table(path: PathLike) -> tuple[np.ndarray, np.ndarray]:
+    """Load (time [s], angle [rad]) arrays from a CSV with header time,angle; times strictly increasing."""
+    source = Path(path)
+    rows = _table_rows(source)
+    if len(rows) < 2:
+        raise StudyError(f"{source}: motion table needs at least 2 rows; got {len(rows)}")
+    t = np.array([_parse_number(source, i + 2, "time", r["time"]) for i, r in enumerate(rows)])
+    angle = np.array([_parse_number(source, i + 2, "angle", r["angle"]) for i, r in enumerate(rows)])
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        bad = int(np.argmax(steps <= 0)) + 3
+        raise StudyError(f"{source}: line {bad}: time must be strictly increasing")
+    return t, angle
+
+
+@contextlib.contextmanager
+def atomic_path(path: PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside `path`; rename it over `path` on success, delete it on failure.
+
+    The temporary name keeps the target's suffix so writers that infer the format from it work.
+    """
+    target = Path(path)
+    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix)
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        os.chmod(tmp, 0o644)
+        yield tmp
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_bytes(path: PathLike, data: bytes) -> None:
+    """Write bytes to `path` atomically (temporary file, fsync, rename)."""
+    with atomic_path(path) as tmp:
+        with tmp.open("wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+
+
+def atomic_write_text(path: PathLike, text: str, encoding: str = "utf-8") -> None:
+    """Write text to `path` atomically (temporary file, fsync, rename)."""
+    atomic_write_bytes(path, text.encode(encoding))
+
+
+def canonical_json(study: Study) -> str:
+    """Canonical JSON of a study: JSON-mode dump, sorted keys, no whitespace."""
+    return json.dumps(study.model_dump(mode="json"), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+
+
+def study_hash(study: Study) -> str:
+    """SHA-256 hex digest of the study's canonical JSON, for result provenance and caching."""
+    return hashlib.sha256(canonical_json(study).encode("utf-8")).hexdigest()

@@ -1,0 +1,28 @@
+# Generic-mechanism example: a compound pendulum released from horizontal.
+# One body on a revolute joint to ground, no driver, one (zero) constant torque.
+# Units are SI: m, kg, s, rad.
+name: pendulum
+description: Free compound pendulum released from the horizontal under gravity.
+
+mechanism:
+  bodies:
+    - name: bob          # centre of mass 0.2 m right of the pivot
+      mass: 0.1
+      inertia: 1.0e-4
+      position: [0.2, 0.0]
+      angle: 0.0
+  joints:
+    - {name: pivot, type: revolute, body_i: ground, body_j: bob, at: [0.0, 0.0]}
+  torques:
+    - {name: zero, body: bob, value: 0.0}
+
+gravity: [0.0, -9.81]
+
+# No driver: the reference only sets the simulated time span (a 2 s hold at 0).
+reference:
+  start: 0.0
+  segments:
+    - {target: 0.0, duration: 0.0, hold: 2.0, profile: step}
+
+integrator:
+  step: 1.0e-3
