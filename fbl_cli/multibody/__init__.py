@@ -1,0 +1,27 @@
+"""Generic planar multibody core: bodies, joints, springs, drivers, sensors; simulate, trim, linearize.
+
+It knows nothing of six-bars. Typical use::
+
+    m = Model(gravity=(0, -9.81))
+    m.add(Body("arm", mass=1.0, inertia=0.01, position=(0.5, 0.0)))
+    m.add(Revolute("pivot", GROUND, "arm", at=(0.0, 0.0)))
+    m.compile()
+    result = simulate(m, t_end=1.0, step=1e-3)
+"""
+
+from .integrator import GeneralizedAlpha, SimulationError, State, consistent_state
+from .linear import LinearModel, Modes, linearize, modes
+from .model import (GROUND, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring, Torque,
+                    TranslationalSpring)
+from .sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, PointCoordinate, Sensor,
+                      SpringLoad)
+from .simulation import Controller, SimulationResult, simulate
+from .statics import AssemblyError, Equilibrium, assemble, constraint_labels, equilibrium, static_tangent
+
+__all__ = [
+    "GROUND", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
+    "TranslationalSpring", "ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "PointCoordinate",
+    "Sensor", "SpringLoad", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
+    "LinearModel", "Modes", "linearize", "modes", "Controller", "SimulationResult", "simulate",
+    "AssemblyError", "Equilibrium", "assemble", "constraint_labels", "equilibrium", "static_tangent",
+]

@@ -1,0 +1,187 @@
+"""Index-3 generalized-alpha integrator (Arnold & Bruls 2007) for the constrained equations.
+
+One object, one ``step``: the constraints are scaled (the Lagrange multiplier
+unknown is lam / beta'), the sparse iteration matrix is factorised once and
+reused over many steps (modified Newton), and refactorised only when the
+iteration stops contracting or the step size changes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from . import equations as eq
+from .model import Model
+
+
+class SimulationError(RuntimeError):
+    """The integration could not continue (Newton failed at the smallest step)."""
+
+
+@dataclass
+class State:
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    qdd: np.ndarray
+    lam: np.ndarray
+
+
+def consistent_state(model: Model, t: float, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> State:
+    """Project v onto the velocity constraints and solve for consistent accelerations and multipliers."""
+    jac = eq.JacobianAssembler(model)
+    drive = eq.driver_values(model, t)
+    G = jac.matrix(jac.values(model, q)).tocsc()
+    n, m = model.n_coordinates, model.n_constraints
+    Minv = sp.diags(1.0 / model.mass_diagonal)
+    if m:
+        # v <- v - M^-1 G^T (G M^-1 G^T)^-1 (G v - rhs): the mass-weighted closest admissible velocity
+        S = (G @ Minv @ G.T).tocsc()
+        lu = splu(S)
+        v = v - Minv @ (G.T @ lu.solve(G @ v - eq.velocity_rhs(model, drive)))
+    Q = eq.applied_forces(model, q, v, t, u)
+    A = sp.bmat([[sp.diags(model.mass_diagonal), G.T], [G, None]], format="csc")
+    rhs = np.concatenate([Q, eq.acceleration_rhs(model, q, v, drive)])
+    sol = splu(A).solve(rhs) if m else rhs / model.mass_diagonal
+    return State(t, q.copy(), v, sol[:n], sol[n:])
+
+
+@dataclass
+class StepStats:
+    steps: int = 0
+    rejected: int = 0
+    iterations: int = 0
+    factorizations: int = 0
+    max_constraint_residual: float = 0.0
+
+
+class GeneralizedAlpha:
+    """Fixed-step or error-controlled generalized-alpha integration of a compiled Model.
+
+    ``rho_inf`` is the spectral radius at infinite frequency (1: no numerical damping,
+    0: asymptotic annihilation); the scheme is second-order accurate for every value.
+    """
+
+    def __init__(self, model: Model, state: State, step: float, rho_inf: float = 0.6,
+                 newton_tol: float = 1e-10, max_iterations: int = 12, adaptive: bool = False,
+                 rtol: float = 1e-4, atol: float = 1e-7, min_step: float = 1e-8, max_step: float | None = None):
+        self.model = model
+        self.jac = eq.JacobianAssembler(model)
+        self.state = state
+        self.a = state.qdd.copy()  # acceleration-like variable
+        self.h = step
+        self.newton_tol, self.max_iterations = newton_tol, max_iterations
+        self.adaptive, self.rtol, self.atol = adaptive, rtol, atol
+        self.min_step, self.max_step = min_step, (max_step or 50 * step)
+        r = rho_inf
+        self.am = (2 * r - 1) / (r + 1)
+        self.af = r / (r + 1)
+        self.gamma = 0.5 + self.af - self.am
+        self.beta = 0.25 * (self.gamma + 0.5) ** 2
+        self.stats = StepStats()
+        self._lu = None
+        self._lu_h = None
+        self._mass = sp.diags(model.mass_diagonal)
+
+    @property
+    def t(self) -> float:
+        return self.state.t
+
+    def _coefficients(self, h):
+        beta_p = (1 - self.am) / (h * h * self.beta * (1 - self.af))
+        gamma_p = self.gamma / (h * self.beta)
+        return beta_p, gamma_p
+
+    def _factorize(self, q, v, lam, h):
+        """LU of the scaled iteration matrix [M + (gamma' C + K)/beta', Phi_q^T; Phi_q, 0]."""
+        beta_p, gamma_p = self._coefficients(h)
+        K, C = eq.force_tangents(self.model, q, v)
+        K = K + eq.constraint_stiffness(self.model, q, lam)
+        G = self.jac.matrix(self.jac.values(self.model, q))
+        top = self._mass + (gamma_p * C + K) / beta_p
+        A = sp.bmat([[top, G.T], [G, None]], format="csc")
+        self._lu = splu(A)
+        self._lu_h = h
+        self.stats.factorizations += 1
+
+    def _solve_step(self, h: float, u: np.ndarray) -> tuple[State, np.ndarray] | None:
+        """Newton iterations for one step of size h; None when they do not converge."""
+        model, s, n = self.model, self.state, self.model.n_coordinates
+        beta_p, gamma_p = self._coefficients(h)
+        t1 = s.t + h
+        drive = eq.driver_values(model, t1)
+        qdd = s.qdd.copy()
+        lam = s.lam.copy()
+        a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)
+        v = s.v + h * (1 - self.gamma) * self.a + h * self.gamma * a1
+        q = s.q + h * s.v + h * h * (0.5 - self.beta) * self.a + h * h * self.beta * a1
+        refactored = False
+        if self._lu is None or self._lu_h != h:
+            self._factorize(q, v, lam, h)
+            refactored = True
+        prev = np.inf
+        for it in range(2 * self.max_iterations):
+            res, phi = eq.dynamic_residual(model, self.jac, q, v, qdd, lam, t1, u, drive)
+            dx = self._lu.solve(-np.concatenate([res / beta_p, phi]))
+            dq = dx[:n]
+            q += dq
+            v += gamma_p * dq
+            qdd += beta_p * dq
+            lam += beta_p * dx[n:]
+            self.stats.iterations += 1
+            size = np.max(np.abs(dq)) if n else 0.0
+            if size < self.newton_tol and np.max(np.abs(phi), initial=0.0) < 10 * self.newton_tol:
+                self._residual = np.max(np.abs(eq.constraints(model, q, drive)), initial=0.0)
+                a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)
+                return State(t1, q, v, qdd, lam), a1
+            slow = size > 0.5 * prev or it + 1 >= self.max_iterations
+            if not np.isfinite(size):
+                return None
+            if slow:
+                if refactored and (size > prev or it + 1 >= self.max_iterations):
+                    return None
+                if not refactored or it + 1 >= self.max_iterations:
+                    self._factorize(q, v, lam, h)
+                    refactored = True
+            prev = size
+        return None
+
+    def step(self, u: np.ndarray | None = None) -> State:
+        """Advance one (accepted) step with inputs u held over it; returns the new state."""
+        u = np.zeros(len(self.model.inputs)) if u is None else np.asarray(u, float)
+        h = self.h
+        while True:
+            out = self._solve_step(h, u)
+            if out is not None and self.adaptive:
+                new, a1 = out
+                # local error of the positions, Geradin & Cardona: h^2 (beta - 1/6)(a_{n+1} - a_n)
+                err = h * h * abs(self.beta - 1 / 6) * (a1 - self.a)
+                scale = self.atol + self.rtol * np.abs(new.q)
+                ratio = np.max(np.abs(err) / scale)
+                if ratio > 1.0 and h > self.min_step:
+                    self.stats.rejected += 1
+                    h = max(self.min_step, h * max(0.2, 0.9 * ratio ** (-1 / 3)))
+                    continue
+                self.h = min(self.max_step, h * min(2.0, 0.9 * max(ratio, 1e-6) ** (-1 / 3)))
+            if out is None:
+                self.stats.rejected += 1
+                if not self.adaptive or h <= self.min_step:
+                    raise SimulationError(f"Newton iteration diverged at t = {self.state.t:.6g} s "
+                                          f"with step {h:.3g} s (constraints cannot be met, or the step is too large)")
+                h = max(self.min_step, h / 4)
+                continue
+            new, a1 = out
+            self.a = a1
+            self.state = new
+            self.stats.steps += 1
+            self.stats.max_constraint_residual = max(self.stats.max_constraint_residual, self._residual)
+            return new
+
+    def retarget(self, h: float):
+        """Set the next step size (e.g. to land on an output time)."""
+        self.h = h

@@ -1,0 +1,302 @@
+"""Planar multibody model in absolute coordinates.
+
+Each body has the coordinates (x, y, theta) of its centre of mass, so the
+mass matrix is constant and diagonal. Joints are algebraic constraints
+Phi(q, t) = 0 with Lagrange multipliers; springs, gravity and applied loads
+are generalized forces Q(q, v, t, u). Ground is a body with index
+``GROUND`` whose coordinates are fixed at zero.
+
+All element data are compiled into index arrays (``Model.compile``) so the
+residual, the constraint Jacobian and the force tangents are a handful of
+vectorised numpy operations, whatever the number of bodies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import scipy.sparse as sp
+
+GROUND = "ground"
+
+Motion = Callable[[float], tuple[float, float, float]]
+"""Prescribed coordinate f(t) -> (value, first derivative, second derivative)."""
+
+
+def rot(theta: np.ndarray) -> np.ndarray:
+    """Rotation matrices R(theta), shape (..., 2, 2)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def rotate(theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """R(theta) @ s for arrays of angles (n,) and local vectors (n, 2)."""
+    c, sn = np.cos(theta), np.sin(theta)
+    return np.stack([c * s[..., 0] - sn * s[..., 1], sn * s[..., 0] + c * s[..., 1]], -1)
+
+
+def perp(v: np.ndarray) -> np.ndarray:
+    """Rotate vectors (..., 2) by +90 degrees: d/dtheta of R(theta) s is perp(R s)."""
+    return np.stack([-v[..., 1], v[..., 0]], -1)
+
+
+@dataclass
+class Body:
+    name: str
+    mass: float
+    inertia: float
+    position: tuple[float, float]
+    angle: float = 0.0
+    points: dict[str, tuple[float, float]] = field(default_factory=dict)
+
+
+@dataclass
+class Revolute:
+    """Pin joint at global point ``at`` (initial pose); ``at_j`` if body j's pin sits elsewhere there."""
+
+    name: str
+    body_i: str
+    body_j: str
+    at: tuple[float, float]
+    at_j: tuple[float, float] | None = None
+
+
+@dataclass
+class Prismatic:
+    """Relative translation of body j along ``axis`` (global, initial pose) of body i."""
+
+    name: str
+    body_i: str
+    body_j: str
+    at: tuple[float, float]
+    axis: tuple[float, float]
+
+
+@dataclass
+class RotationalSpring:
+    """Torque -k*(phi - rest) - c*phi_dot on the relative angle phi = theta_j - theta_i."""
+
+    name: str
+    body_i: str
+    body_j: str
+    stiffness: float
+    damping: float
+    rest: float | None = None  # default: relative angle in the initial pose
+
+
+@dataclass
+class TranslationalSpring:
+    """Point-to-point spring-damper between a point of body i and one of body j."""
+
+    name: str
+    body_i: str
+    point_i: tuple[float, float]
+    body_j: str
+    point_j: tuple[float, float]
+    stiffness: float
+    damping: float
+    rest: float | None = None  # default: distance in the initial pose
+
+
+@dataclass
+class Torque:
+    """Applied torque on a body: constant, a function of time, or a model input."""
+
+    name: str
+    body: str
+    value: float | Callable[[float], float] | None = None  # None: a model input
+    direction: float = 1.0  # +1: counter-clockwise; -1 makes a positive value act clockwise
+
+
+@dataclass
+class Force:
+    """Applied force at a point of a body (global direction), constant or a function of time."""
+
+    name: str
+    body: str
+    at: tuple[float, float]
+    value: tuple[float, float] | Callable[[float], tuple[float, float]]
+
+
+@dataclass
+class Driver:
+    """Prescribe a revolute joint's coordinate theta_j - theta_i - offset = f(t)."""
+
+    name: str
+    joint: str
+    motion: Motion
+    offset: float | None = None  # default: relative angle in the initial pose
+
+
+class Model:
+    """A planar multibody system: add elements, then ``compile()``.
+
+    Coordinates are ordered body by body, (x, y, theta) each. Constraint rows
+    are ordered revolute (2 each), prismatic (2 each), driver (1 each).
+    """
+
+    def __init__(self, gravity: tuple[float, float] = (0.0, -9.81)):
+        self.gravity = np.asarray(gravity, float)
+        self.bodies: list[Body] = []
+        self.revolutes: list[Revolute] = []
+        self.prismatics: list[Prismatic] = []
+        self.rotational_springs: list[RotationalSpring] = []
+        self.translational_springs: list[TranslationalSpring] = []
+        self.torques: list[Torque] = []
+        self.forces: list[Force] = []
+        self.drivers: list[Driver] = []
+        self._compiled = False
+
+    # ---- building -------------------------------------------------------
+    def add(self, element):
+        """Add a Body, joint, spring, load or driver; returns it."""
+        kind = {
+            Body: self.bodies, Revolute: self.revolutes, Prismatic: self.prismatics,
+            RotationalSpring: self.rotational_springs,
+            TranslationalSpring: self.translational_springs,
+            Torque: self.torques, Force: self.forces, Driver: self.drivers,
+        }[type(element)]
+        names = {e.name for e in kind}
+        if element.name in names or element.name == GROUND:
+            raise ValueError(f"duplicate name {element.name!r}")
+        kind.append(element)
+        self._compiled = False
+        return element
+
+    def body_index(self, name: str) -> int:
+        """Index of a body; ground is ``n_bodies``."""
+        if name == GROUND:
+            return len(self.bodies)
+        for k, b in enumerate(self.bodies):
+            if b.name == name:
+                return k
+        raise KeyError(f"unknown body {name!r}")
+
+    def joint(self, name: str) -> Revolute:
+        for j in self.revolutes:
+            if j.name == name:
+                return j
+        raise KeyError(f"unknown revolute joint {name!r}")
+
+    @property
+    def n_bodies(self) -> int:
+        return len(self.bodies)
+
+    @property
+    def n_coordinates(self) -> int:
+        return 3 * len(self.bodies)
+
+    @property
+    def n_constraints(self) -> int:
+        return 2 * len(self.revolutes) + 2 * len(self.prismatics) + len(self.drivers)
+
+    @property
+    def inputs(self) -> list[Torque]:
+        """Torques whose value is supplied each step (controller inputs), in order."""
+        return [t for t in self.torques if t.value is None]
+
+    def initial_coordinates(self) -> np.ndarray:
+        """Coordinates of the (approximate) pose the bodies were added in."""
+        return np.array([[*b.position, b.angle] for b in self.bodies], float).ravel()
+
+    def local_point(self, body: str, at, q0: np.ndarray | None = None) -> np.ndarray:
+        """Body-fixed coordinates of a global point given in the pose q0 (initial by default)."""
+        if body == GROUND:
+            return np.asarray(at, float)
+        q0 = self.initial_coordinates() if q0 is None else q0
+        k = self.body_index(body)
+        x, y, th = q0[3 * k:3 * k + 3]
+        return rotate(np.array([-th]), (np.asarray(at, float) - [x, y])[None])[0]
+
+    # ---- compilation ----------------------------------------------------
+    def compile(self) -> "Model":
+        """Turn the element lists into index arrays used by the evaluators."""
+        q0 = self.initial_coordinates()
+        nb = self.n_bodies
+        self.mass_diagonal = np.array([[b.mass, b.mass, b.inertia] for b in self.bodies], float).ravel()
+        if np.any(self.mass_diagonal <= 0):
+            bad = next(b.name for b in self.bodies if b.mass <= 0 or b.inertia <= 0)
+            raise ValueError(f"body {bad!r}: mass and inertia must be > 0")
+        idx = self.body_index
+        angle0 = np.append(q0[2::3], 0.0)
+
+        # one table of every body-fixed point the elements use
+        pt_body, pt_local = [], []
+
+        def point(body, at):
+            pt_body.append(idx(body))
+            pt_local.append(self.local_point(body, at, q0))
+            return len(pt_body) - 1
+
+        rv, pr, ts = self.revolutes, self.prismatics, self.translational_springs
+        self.rv_i = np.array([idx(j.body_i) for j in rv], int)
+        self.rv_j = np.array([idx(j.body_j) for j in rv], int)
+        self.rv_pa = np.array([point(j.body_i, j.at) for j in rv], int)
+        self.rv_pb = np.array([point(j.body_j, j.at if j.at_j is None else j.at_j) for j in rv], int)
+        self.pr_i = np.array([idx(p.body_i) for p in pr], int)
+        self.pr_j = np.array([idx(p.body_j) for p in pr], int)
+        self.pr_pa = np.array([point(p.body_i, p.at) for p in pr], int)
+        self.pr_pb = np.array([point(p.body_j, p.at) for p in pr], int)
+        normals = []
+        for p in pr:
+            u = np.asarray(p.axis, float) / np.linalg.norm(p.axis)
+            normals.append(rotate(np.array([-angle0[idx(p.body_i)]]), perp(u)[None])[0])
+        # local unit normal to the sliding axis on body i, and the relative angle held fixed
+        self.pr_normal = np.array(normals, float).reshape(-1, 2)
+        self.pr_angle = np.array([angle0[idx(p.body_j)] - angle0[idx(p.body_i)] for p in pr], float)
+
+        self.dr_i, self.dr_j, self.dr_offset = [], [], []
+        for d in self.drivers:
+            jnt = self.joint(d.joint)
+            i, j = idx(jnt.body_i), idx(jnt.body_j)
+            self.dr_i.append(i)
+            self.dr_j.append(j)
+            self.dr_offset.append(angle0[j] - angle0[i] if d.offset is None else d.offset)
+        self.dr_i = np.array(self.dr_i, int)
+        self.dr_j = np.array(self.dr_j, int)
+        self.dr_offset = np.array(self.dr_offset, float)
+
+        rs = self.rotational_springs
+        self.rs_i = np.array([idx(s.body_i) for s in rs], int)
+        self.rs_j = np.array([idx(s.body_j) for s in rs], int)
+        self.rs_k = np.array([s.stiffness for s in rs], float)
+        self.rs_c = np.array([s.damping for s in rs], float)
+        self.rs_rest = np.array([angle0[idx(s.body_j)] - angle0[idx(s.body_i)] if s.rest is None else s.rest
+                                 for s in rs], float)
+
+        self.ts_i = np.array([idx(s.body_i) for s in ts], int)
+        self.ts_j = np.array([idx(s.body_j) for s in ts], int)
+        self.ts_pa = np.array([point(s.body_i, s.point_i) for s in ts], int)
+        self.ts_pb = np.array([point(s.body_j, s.point_j) for s in ts], int)
+        self.ts_k = np.array([s.stiffness for s in ts], float)
+        self.ts_c = np.array([s.damping for s in ts], float)
+        self.ts_rest = np.array([np.linalg.norm(np.subtract(s.point_j, s.point_i)) if s.rest is None else s.rest
+                                 for s in ts], float)
+        if np.any(self.ts_rest <= 0):
+            raise ValueError("translational springs need distinct end points (rest length > 0)")
+
+        # loads: constant part, and the coordinate index of every state-dependent term
+        self.constant_force = np.zeros(self.n_coordinates)
+        self.constant_force[0::3] = self.mass_diagonal[0::3] * self.gravity[0]
+        self.constant_force[1::3] = self.mass_diagonal[1::3] * self.gravity[1]
+        for tq in self.torques:
+            if tq.value is not None and not callable(tq.value) and tq.body != GROUND:
+                self.constant_force[3 * idx(tq.body) + 2] += tq.direction * tq.value
+        self.input_direction = np.array([t.direction for t in self.inputs], float)
+        self.timed_torques = [t for t in self.torques if callable(t.value)]
+        self.timed_forces = list(self.forces)
+        for fc in self.timed_forces:
+            fc._point = point(fc.body, fc.at)
+        ti, tj = 3 * self.ts_i, 3 * self.ts_j
+        self.force_index = np.concatenate([
+            3 * self.rs_j + 2, 3 * self.rs_i + 2, ti, ti + 1, ti + 2, tj, tj + 1, tj + 2,
+            np.array([3 * idx(t.body) + 2 for t in self.inputs], int),
+            np.array([3 * idx(t.body) + 2 for t in self.timed_torques], int),
+            np.array([3 * idx(f.body) + c for f in self.timed_forces for c in range(3)], int),
+        ]).astype(int)
+        self.pt_body = np.array(pt_body, int)
+        self.pt_local = np.array(pt_local, float).reshape(-1, 2)
+        self._compiled = True
+        return self

@@ -1,0 +1,146 @@
+"""Sensors: named outputs computed from a trajectory (vectorised over time).
+
+Each sensor maps coordinates Q (T, n), velocities V (T, n) and multipliers
+L (T, m) to one signal (T,). Points are given as (body, global point in the
+model's initial pose), as for joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import GROUND, Model, perp, rotate
+
+
+def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity (T, 2) of a body-fixed point."""
+    s = model.local_point(body, at)
+    if body == GROUND:
+        T = Q.shape[0]
+        return np.tile(s, (T, 1)), np.zeros((T, 2))
+    k = model.body_index(body)
+    th = Q[:, 3 * k + 2]
+    arm = rotate(th, np.tile(s, (len(th), 1)))
+    return Q[:, 3 * k:3 * k + 2] + arm, V[:, 3 * k:3 * k + 2] + perp(arm) * V[:, 3 * k + 2:3 * k + 3]
+
+
+def _angle(model: Model, X: np.ndarray, body: str) -> np.ndarray:
+    return np.zeros(X.shape[0]) if body == GROUND else X[:, 3 * model.body_index(body) + 2]
+
+
+@dataclass
+class Sensor:
+    name: str
+    unit: str = ""
+
+    def evaluate(self, model: Model, Q: np.ndarray, V: np.ndarray, L: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def value(self, model: Model, q: np.ndarray, v: np.ndarray, lam: np.ndarray) -> float:
+        """The sensor at one state."""
+        return float(self.evaluate(model, q[None], v[None], np.atleast_1d(lam)[None])[0])
+
+
+@dataclass
+class JointAngle(Sensor):
+    """Relative angle theta_j - theta_i of a revolute joint minus ``offset`` (rad) or its rate (rad/s)."""
+
+    joint: str = ""
+    offset: float = 0.0
+    rate: bool = False
+
+    def evaluate(self, model, Q, V, L):
+        j = model.joint(self.joint)
+        X = V if self.rate else Q
+        return _angle(model, X, j.body_j) - _angle(model, X, j.body_i) - (0.0 if self.rate else self.offset)
+
+
+@dataclass
+class PointCoordinate(Sensor):
+    """x or y of a body point (m), or of its velocity (m/s)."""
+
+    body: str = ""
+    at: tuple[float, float] = (0.0, 0.0)
+    axis: int = 0
+    rate: bool = False
+
+    def evaluate(self, model, Q, V, L):
+        p, pv = _point(model, Q, V, self.body, self.at)
+        return (pv if self.rate else p)[:, self.axis]
+
+
+@dataclass
+class ChordAngle(Sensor):
+    """Angle from +x of the line from one body point to another (rad), unwrapped in time."""
+
+    start: tuple = ("", (0.0, 0.0))
+    end: tuple = ("", (0.0, 0.0))
+    offset: float = 0.0
+
+    def evaluate(self, model, Q, V, L):
+        p0, _ = _point(model, Q, V, *self.start)
+        p1, _ = _point(model, Q, V, *self.end)
+        d = p1 - p0
+        return np.unwrap(np.arctan2(d[:, 1], d[:, 0])) - self.offset
+
+
+@dataclass
+class ChordDeflection(Sensor):
+    """Displacement of a node from the chord between two points, minus its value in the initial pose (m).
+
+    ``component`` is 'transverse' (signed, along the chord's left normal), 'x' or 'y'
+    (components of the transverse displacement vector).
+    """
+
+    start: tuple = ("", (0.0, 0.0))
+    end: tuple = ("", (0.0, 0.0))
+    node: tuple = ("", (0.0, 0.0))
+    component: str = "transverse"
+
+    def _offset(self, model, Q, V):
+        p0, _ = _point(model, Q, V, *self.start)
+        p1, _ = _point(model, Q, V, *self.end)
+        pn, _ = _point(model, Q, V, *self.node)
+        e = p1 - p0
+        e /= np.linalg.norm(e, axis=1, keepdims=True)
+        return np.einsum("ij,ij->i", pn - p0, perp(e)), perp(e)
+
+    def evaluate(self, model, Q, V, L):
+        q0 = model.initial_coordinates()[None]
+        d0, _ = self._offset(model, q0, np.zeros_like(q0))
+        d, normal = self._offset(model, Q, V)
+        d = d - d0
+        if self.component == "transverse":
+            return d
+        return d * normal[:, 0 if self.component == "x" else 1]
+
+
+@dataclass
+class DriverLoad(Sensor):
+    """Torque (N m) or force the driver applies, positive along its coordinate."""
+
+    driver: str = ""
+
+    def evaluate(self, model, Q, V, L):
+        k = [d.name for d in model.drivers].index(self.driver)
+        return -L[:, model.n_constraints - len(model.drivers) + k]
+
+
+@dataclass
+class SpringLoad(Sensor):
+    """Torque of a rotational spring-damper (N m) or tension of a translational one (N)."""
+
+    spring: str = ""
+
+    def evaluate(self, model, Q, V, L):
+        from .equations import spring_forces
+
+        names_r = [s.name for s in model.rotational_springs]
+        out = []
+        for q, v in zip(Q, V):
+            torque, tension, _ = spring_forces(model, q, v)
+            out.append(torque[names_r.index(self.spring)] if self.spring in names_r else
+                       tension[[s.name for s in model.translational_springs].index(self.spring)])
+        return np.array(out)

@@ -1,0 +1,144 @@
+"""Assembly (closing the loops) and static equilibrium (trim) of a compiled Model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from . import equations as eq
+from .model import Model
+
+
+class AssemblyError(ValueError):
+    """The constraints cannot be closed from the given pose."""
+
+
+def constraint_labels(model: Model) -> list[str]:
+    """A readable name for every constraint row."""
+    out = []
+    for j in model.revolutes:
+        out += [f"revolute {j.name} (x)", f"revolute {j.name} (y)"]
+    out += [f"prismatic {p.name} (normal offset)" for p in model.prismatics]
+    out += [f"prismatic {p.name} (angle)" for p in model.prismatics]
+    out += [f"driver {d.name}" for d in model.drivers]
+    return out
+
+
+def assemble(model: Model, q: np.ndarray | None = None, t: float = 0.0, tol: float = 1e-12,
+             max_iterations: int = 50) -> np.ndarray:
+    """Close the constraints from an approximate pose (Gauss-Newton, minimum-norm steps, line search)."""
+    q = model.initial_coordinates() if q is None else np.array(q, float)
+    if model.n_constraints == 0:
+        return q
+    jac = eq.JacobianAssembler(model)
+    drive = eq.driver_values(model, t)
+    phi = eq.constraints(model, q, drive)
+    norm = np.linalg.norm(phi)
+    for _ in range(max_iterations):
+        if np.max(np.abs(phi)) < tol:
+            return q
+        G = jac.matrix(jac.values(model, q))
+        # minimum-norm Newton step dq = -G^T (G G^T + eps I)^-1 phi (eps keeps toggles solvable)
+        S = (G @ G.T + 1e-12 * sp.identity(G.shape[0])).tocsc()
+        dq = -(G.T @ splu(S).solve(phi))
+        step = 1.0
+        while step > 1e-6:
+            trial = q + step * dq
+            tphi = eq.constraints(model, trial, drive)
+            tnorm = np.linalg.norm(tphi)
+            if tnorm < (1 - 1e-4 * step) * norm:
+                break
+            step /= 2
+        else:
+            break
+        q, phi, norm = trial, tphi, tnorm
+    if np.max(np.abs(phi)) < max(tol, 1e-10):
+        return q
+    worst = int(np.argmax(np.abs(phi)))
+    raise AssemblyError(f"the mechanism cannot be assembled: {constraint_labels(model)[worst]} "
+                        f"is off by {abs(phi[worst]):.3g} (m or rad) after {max_iterations} iterations")
+
+
+def _force_residual(model: Model, q, lam, t, u, jac):
+    """F(q, lam) = Phi_q^T lam - Q(q, 0, t, u): zero at static equilibrium."""
+    return jac.transpose_times(jac.values(model, q), lam) - eq.applied_forces(model, q, np.zeros_like(q), t, u)
+
+
+def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
+                   u: np.ndarray | None = None, step: float = 1e-7) -> np.ndarray:
+    """Exact tangent stiffness dF/dq = K + d(Phi_q^T lam)/dq by central differences (dense)."""
+    u = np.zeros(len(model.inputs)) if u is None else u
+    jac = eq.JacobianAssembler(model)
+    n = len(q)
+    K = np.empty((n, n))
+    for k in range(n):
+        dq = np.zeros(n)
+        dq[k] = step
+        K[:, k] = (_force_residual(model, q + dq, lam, t, u, jac) -
+                   _force_residual(model, q - dq, lam, t, u, jac)) / (2 * step)
+    return K
+
+
+@dataclass
+class Equilibrium:
+    """A static equilibrium: pose, multipliers, and the force each driver needs to hold it."""
+
+    success: bool
+    message: str
+    q: np.ndarray
+    lam: np.ndarray
+    t: float
+    iterations: int
+
+    def driver_loads(self, model: Model) -> np.ndarray:
+        """Holding torque of each driver (positive in the direction of its coordinate)."""
+        nd = len(model.drivers)
+        return -self.lam[model.n_constraints - nd:] if nd else np.zeros(0)
+
+
+def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np.ndarray | None = None,
+                tol: float = 1e-9, max_iterations: int = 100) -> Equilibrium:
+    """Static equilibrium with the drivers held at their values at time t.
+
+    Newton on [F(q, lam); Phi(q)] = 0 with the exact tangent, regularised by mu*M
+    (pseudo-transient continuation) so that it also converges from far away and
+    near singular poses such as a toggle, where the plain Newton matrix is singular.
+    """
+    u = np.zeros(len(model.inputs)) if u is None else np.asarray(u, float)
+    q = assemble(model, q, t)
+    jac = eq.JacobianAssembler(model)
+    drive = eq.driver_values(model, t)
+    n, m = model.n_coordinates, model.n_constraints
+    lam = np.zeros(m)
+    M = np.diag(model.mass_diagonal)
+
+    def residual(q, lam):
+        return np.concatenate([_force_residual(model, q, lam, t, u, jac), eq.constraints(model, q, drive)])
+
+    force_scale = np.max(np.abs(model.constant_force), initial=0.0) + 1e-3
+    r = residual(q, lam)
+    K0 = static_tangent(model, q, lam, t, u)
+    mu = 1e-3 * np.max(np.abs(np.diag(K0))) / np.max(model.mass_diagonal) + 1e-12
+    for it in range(1, max_iterations + 1):
+        K = static_tangent(model, q, lam, t, u)
+        G = jac.matrix(jac.values(model, q)).toarray()
+        A = np.block([[K + mu * M, G.T], [G, np.zeros((m, m))]])
+        try:
+            dx = np.linalg.solve(A, -r)
+        except np.linalg.LinAlgError:
+            mu *= 10
+            continue
+        tq, tl = q + dx[:n], lam + dx[n:]
+        tr = residual(tq, tl)
+        if np.linalg.norm(tr) < np.linalg.norm(r) or np.max(np.abs(dx[:n])) < 1e-12:
+            q, lam, r = tq, tl, tr
+            mu /= 10
+        else:
+            mu *= 10
+        if np.max(np.abs(r[:n])) < tol * force_scale and np.max(np.abs(r[n:]), initial=0.0) < 1e-11:
+            return Equilibrium(True, f"converged in {it} iterations", q, lam, t, it)
+    return Equilibrium(False, f"no static equilibrium found in {max_iterations} iterations "
+                              f"(force residual {np.max(np.abs(r[:n])):.3g})", q, lam, t, max_iterations)
