@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
@@ -120,24 +121,32 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
 
     force_scale = np.max(np.abs(model.constant_force), initial=0.0) + 1e-3
     r = residual(q, lam)
-    K0 = static_tangent(model, q, lam, t, u)
-    mu = 1e-3 * np.max(np.abs(np.diag(K0))) / np.max(model.mass_diagonal) + 1e-12
+    mu = 0.0
     for it in range(1, max_iterations + 1):
         K = static_tangent(model, q, lam, t, u)
         G = jac.matrix(jac.values(model, q)).toarray()
+        # keep K + mu*M positive definite on the constraint tangent space, so each step
+        # goes down the potential like damped motion would: trim finds stable equilibria
+        N = la.null_space(G, rcond=1e-10) if m else np.eye(n)
+        if N.shape[1]:
+            Ks = N.T @ (0.5 * (K + K.T)) @ N
+            lowest = la.eigh(Ks, N.T @ M @ N, eigvals_only=True)[0]
+            mu = max(mu, -2.0 * lowest if lowest < 0 else 0.0)
         A = np.block([[K + mu * M, G.T], [G, np.zeros((m, m))]])
         try:
             dx = np.linalg.solve(A, -r)
         except np.linalg.LinAlgError:
-            mu *= 10
+            mu = 10 * mu + 1e-9
             continue
+        # trust region: at most 0.2 rad of body rotation per iteration
+        dx *= min(1.0, 0.2 / max(np.max(np.abs(dx[2:n:3]), initial=0.0), 1e-300))
         tq, tl = q + dx[:n], lam + dx[n:]
         tr = residual(tq, tl)
-        if np.linalg.norm(tr) < np.linalg.norm(r) or np.max(np.abs(dx[:n])) < 1e-12:
+        if np.linalg.norm(tr) < np.linalg.norm(r):
             q, lam, r = tq, tl, tr
-            mu /= 10
+            mu = mu / 10
         else:
-            mu *= 10
+            mu = 10 * mu + 1e-3 * np.max(np.abs(np.diag(K)), initial=1.0) / np.max(model.mass_diagonal)
         if np.max(np.abs(r[:n])) < tol * force_scale and np.max(np.abs(r[n:]), initial=0.0) < 1e-11:
             return Equilibrium(True, f"converged in {it} iterations", q, lam, t, it)
     return Equilibrium(False, f"no static equilibrium found in {max_iterations} iterations "

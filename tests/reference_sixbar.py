@@ -1,0 +1,179 @@
+"""Independent reference: driving torque of the all-rigid six-bar by 1-DOF virtual work (numpy/scipy only)."""
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+# Exact synthesis value a = c = sqrt(0.0675^2 + 0.2025^2) = 0.0675*sqrt(10) = 0.2134537 (rounds to 0.213454).
+# The rounded 0.213454 leaves a 2.7e-7 m closure gap at the toggle: the rigid branch then turns back at
+# q ~ 2.6e-3 rad (J infinite there), so the consistency check below rejects it.
+A_EXACT = 0.0675 * np.sqrt(10.0)
+THESIS_MASSES = {"a": 0.061852, "b": 0.0370443, "c": 0.061852, "r": 0.0214228, "r1": 0.0386}
+THESIS_PINS = {"A": 0.0015664, "C": 0.0015664, "M": 0.0109648, "R": 0.0015664}
+LINKS = ("a", "b", "c", "r", "r1")
+PINS = ("A", "C", "M", "R")
+
+
+@dataclass(frozen=True)
+class RigidSixBar:
+    """All-rigid six-bar; q = angle of r from +y, positive toward +x; tau is the generalized force on q."""
+
+    base: float = 0.27
+    a: float = A_EXACT
+    b: float = 0.135
+    c: float = A_EXACT
+    r: float = 0.0675
+    r1: float = 0.135
+    masses: dict = field(default_factory=lambda: dict(THESIS_MASSES))
+    width: float = 0.02
+    pins: dict = field(default_factory=lambda: dict(THESIS_PINS))
+    gravity: float = 9.81
+
+    def __post_init__(self):
+        """Check that the home pose (coupler horizontal at r + r1, r-r1 in toggle) closes exactly."""
+        H = self.r + self.r1
+        ea = np.hypot((self.base - self.b) / 2, H) - self.a
+        ec = np.hypot((self.base - self.b) / 2, H) - self.c
+        if max(abs(ea), abs(ec)) > 1e-9:
+            raise ValueError(f"home pose does not close (a err {ea:.3g}, c err {ec:.3g} m); "
+                             "use a = c = hypot((base-b)/2, r+r1)")
+
+    @property
+    def phi0(self):
+        """Crank angle (from +x, CCW) in the home pose."""
+        return np.arctan2(self.r + self.r1, (self.base - self.b) / 2)
+
+    def _fourbar(self, phi):
+        """A and C for crank angle phi on the uncrossed branch with the coupler above the base."""
+        Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
+        A = Oa + self.a * np.array([np.cos(phi), np.sin(phi)])
+        d = Oc - A
+        L = np.hypot(d[0], d[1])
+        x = (self.b ** 2 - self.c ** 2 + L ** 2) / (2 * L)
+        h2 = self.b ** 2 - x ** 2
+        if h2 < 0:
+            raise ValueError(f"four-bar cannot assemble at phi={phi}")
+        u = d / L
+        return A, A + x * u + np.sqrt(h2) * np.array([-u[1], u[0]])
+
+    def _closure(self, phi, q):
+        """|M - R|^2 - r1^2 for crank angle phi and motor angle q."""
+        A, C = self._fourbar(phi)
+        M = 0.5 * (A + C)
+        R = self.r * np.array([np.sin(q), np.cos(q)])
+        return (M[0] - R[0]) ** 2 + (M[1] - R[1]) ** 2 - self.r1 ** 2
+
+    def crank_angle(self, q):
+        """Crank angle phi(q) on the branch through the toggle whose coupler angle rises to 90 deg at q=pi/2."""
+        q = float(q)
+        if q == 0.0:
+            return self.phi0
+        # blow-up phi = phi0 + q*u: the two branches crossing at the toggle become simple roots in u
+        # (slow branch u ~ -0.6, the other u ~ -3); g(0) > 0, the first sign change below 0 is the slow one.
+        g = lambda u: self._closure(self.phi0 + q * u, q) / q ** 2
+        u_hi, g_hi = 0.0, g(0.0)
+        for _ in range(40):
+            u_lo = u_hi - 0.05
+            g_lo = g(u_lo)
+            if np.sign(g_lo) != np.sign(g_hi):
+                u = brentq(g, u_lo, u_hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+                return self.phi0 + q * u
+            u_hi, g_hi = u_lo, g_lo
+        raise ValueError(f"no closure root found for q={q}")
+
+    def pose(self, q):
+        """Positions A, C, M, R and link angles a, b, c, r, r1 (rad, from +x, CCW) at motor angle q."""
+        A, C = self._fourbar(self.crank_angle(q))
+        M = 0.5 * (A + C)
+        R = self.r * np.array([np.sin(q), np.cos(q)])
+        Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
+        ang = lambda p, s: np.arctan2(s[1] - p[1], s[0] - p[0])
+        return {"A": A, "C": C, "M": M, "R": R, "a": ang(Oa, A), "b": ang(A, C), "c": ang(Oc, C),
+                "r": ang(np.zeros(2), R), "r1": ang(R, M)}
+
+    def coupler_angle(self, q):
+        """Angle of the chord A->C from horizontal (rad)."""
+        return self.pose(q)["b"]
+
+    def _coords(self, q):
+        """Flat vector: link centroids (x, y, theta) for a, b, c, r, r1, then pin positions (x, y)."""
+        p = self.pose(q)
+        Oa, Oc, Or = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0]), np.zeros(2)
+        ends = {"a": (Oa, p["A"]), "b": (p["A"], p["C"]), "c": (Oc, p["C"]), "r": (Or, p["R"]),
+                "r1": (p["R"], p["M"])}
+        out = []
+        for k in LINKS:
+            cen = 0.5 * (ends[k][0] + ends[k][1])
+            out += [cen[0], cen[1], p[k]]
+        for k in PINS:
+            out += [p[k][0], p[k][1]]
+        return np.array(out)
+
+    def _velocity_coeffs(self, q, h=1e-3):
+        """d(coords)/dq by central differences with one Richardson step (error ~h^4)."""
+        d = lambda s: (self._coords(q + s) - self._coords(q - s)) / (2 * s)
+        return (4 * d(h / 2) - d(h)) / 3
+
+    def _lengths(self):
+        """Pin-to-pin length of every link."""
+        return {"a": self.a, "b": self.b, "c": self.c, "r": self.r, "r1": self.r1}
+
+    def generalized_inertia(self, q):
+        """J(q) = sum m|dv_c/dq|^2 + I (dtheta/dq)^2 over links, plus point-mass pins."""
+        v = self._velocity_coeffs(q)
+        L, J = self._lengths(), 0.0
+        for i, k in enumerate(LINKS):
+            m = self.masses[k]
+            J += m * (v[3 * i] ** 2 + v[3 * i + 1] ** 2) + m * (L[k] ** 2 + self.width ** 2) / 12 * v[3 * i + 2] ** 2
+        for j, k in enumerate(PINS):
+            J += self.pins[k] * (v[15 + 2 * j] ** 2 + v[16 + 2 * j] ** 2)
+        return J
+
+    def potential(self, q):
+        """V(q) = g * sum m y over link centroids and pins (zero at y = 0)."""
+        x = self._coords(q)
+        V = sum(self.masses[k] * x[3 * i + 1] for i, k in enumerate(LINKS))
+        V += sum(self.pins[k] * x[16 + 2 * j] for j, k in enumerate(PINS))
+        return self.gravity * V
+
+    def _ddq(self, fun, q, h=1e-4):
+        """Central difference of a scalar function of q, one Richardson step."""
+        d = lambda s: (fun(q + s) - fun(q - s)) / (2 * s)
+        return (4 * d(h / 2) - d(h)) / 3
+
+    def dJ(self, q):
+        """J'(q)."""
+        return self._ddq(self.generalized_inertia, q)
+
+    def dV(self, q):
+        """V'(q), the static (gravity) torque."""
+        return self._ddq(self.potential, q)
+
+    def driving_torque(self, q, qd, qdd):
+        """tau = J qdd + J' qd^2 / 2 + V' (generalized force on q; motor torque about +z is -tau)."""
+        q, qd, qdd = np.broadcast_arrays(*(np.asarray(x, float) for x in (q, qd, qdd)))
+        out = np.empty(q.shape)
+        for i in np.ndindex(q.shape):
+            out[i] = (self.generalized_inertia(q[i]) * qdd[i] + 0.5 * self.dJ(q[i]) * qd[i] ** 2
+                      + self.dV(q[i]))
+        return out if out.ndim else float(out)
+
+
+def quintic(t, q1=np.pi / 2, T=0.5):
+    """Quintic rest-to-rest q(t), qd(t), qdd(t) from 0 to q1 in time T."""
+    s = np.clip(np.asarray(t, float) / T, 0.0, 1.0)
+    return (q1 * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5), q1 / T * (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4),
+            q1 / T ** 2 * (60 * s - 180 * s ** 2 + 120 * s ** 3))
+
+
+if __name__ == "__main__":
+    sb = RigidSixBar()
+    for deg in (45.0, 89.9):
+        print(f"q = {deg:5.1f} deg -> coupler angle {np.degrees(sb.coupler_angle(np.radians(deg))):.4f} deg")
+    t = np.linspace(0.0, 0.5, 10)
+    q, qd, qdd = quintic(t)
+    tau = sb.driving_torque(q, qd, qdd)
+    print("   t (s)    q (rad)   qd (rad/s)  qdd (rad/s2)   J (kg m2)     V' (N m)    tau (N m)")
+    for k in range(t.size):
+        print(f"{t[k]:8.4f} {q[k]:10.6f} {qd[k]:11.6f} {qdd[k]:13.6f} {sb.generalized_inertia(q[k]):12.6e} "
+              f"{sb.dV(q[k]):12.6e} {tau[k]:12.6e}")
