@@ -48,12 +48,19 @@ class LinearModel:
 
 @dataclass
 class Modes:
-    """Natural frequencies (Hz), damping ratios, and mode shapes in the full coordinates."""
+    """Undamped modes (frequencies in Hz, shapes in the full coordinates) and the damped poles.
 
+    ``frequency`` and ``damping_ratio`` come from the complex eigenvalues of the state
+    matrix, matched to the undamped modes by their modal participation, so they hold for
+    non-proportional damping too; a mode whose pole pair went real (overdamped) has
+    damped frequency 0 and damping ratio >= 1.
+    """
+
+    undamped_frequency: np.ndarray
     frequency: np.ndarray
     damping_ratio: np.ndarray
-    undamped_frequency: np.ndarray
-    shapes: np.ndarray  # (n_coordinates, n_modes), undamped mode shapes, unit max-norm
+    shapes: np.ndarray  # (n_coordinates, n_modes), unit max-norm
+    poles: np.ndarray  # all eigenvalues of the state matrix (1/s)
 
 
 def _null_space(model: Model, q: np.ndarray, keep_drivers: bool) -> np.ndarray:
@@ -103,17 +110,27 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
 def modes(lin: LinearModel, count: int | None = None) -> Modes:
     """Modes of the linear model, lowest undamped frequency first."""
     w2, Z = la.eigh(lin.stiffness, lin.mass)
-    order = np.argsort(w2)
-    w2, Z = w2[order], Z[:, order]
     count = len(w2) if count is None else min(count, len(w2))
-    w2, Z = w2[:count], Z[:, :count]
-    # damped frequency and ratio of each undamped mode from its modal damping (proportional approx.)
-    c = np.einsum("ik,ij,jk->k", Z, lin.damping, Z)
-    m = np.einsum("ik,ij,jk->k", Z, lin.mass, Z)
     wn = np.sqrt(np.clip(w2, 0, None))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zeta = np.where(wn > 0, c / (2 * m * wn), np.inf)
-    wd = wn * np.sqrt(np.clip(1 - zeta ** 2, 0, None))
-    shapes = lin.basis @ Z
+    nd = len(w2)
+    Minv = np.linalg.inv(lin.mass)
+    A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-Minv @ lin.stiffness, -Minv @ lin.damping]])
+    poles, V = la.eig(A)
+    # modal coordinates of each pole's eigenvector: which undamped mode it mostly is
+    weight = np.abs(Z.T @ lin.mass @ V[:nd])
+    owner = np.argmax(weight, axis=0)
+    freq, zeta = np.zeros(count), np.full(count, np.nan)
+    for k in range(count):
+        mine = poles[owner == k]
+        if len(mine) == 0:
+            continue
+        if np.any(np.abs(mine.imag) > 1e-9 * max(1.0, np.max(np.abs(mine)))):
+            p = mine[np.argmax(mine.imag)]
+            freq[k] = p.imag / (2 * np.pi)
+            zeta[k] = -p.real / abs(p) if abs(p) > 0 else np.nan
+        else:  # overdamped pair: zeta from the two real roots, s1*s2 = wn^2 and s1+s2 = -2 zeta wn
+            s1, s2 = (np.sort(mine.real)[[0, -1]] if len(mine) > 1 else (mine.real[0], mine.real[0]))
+            zeta[k] = -(s1 + s2) / (2 * np.sqrt(max(s1 * s2, 1e-300)))
+    shapes = lin.basis @ Z[:, :count]
     shapes = shapes / np.max(np.abs(shapes), axis=0, keepdims=True)
-    return Modes(wd / (2 * np.pi), zeta, wn / (2 * np.pi), shapes)
+    return Modes(wn[:count] / (2 * np.pi), freq, zeta, shapes, poles)

@@ -83,6 +83,10 @@ def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
     return K
 
 
+def _converged(r, n, force_tol):
+    return np.max(np.abs(r[:n]), initial=0.0) < force_tol and np.max(np.abs(r[n:]), initial=0.0) < 1e-11
+
+
 @dataclass
 class Equilibrium:
     """A static equilibrium: pose, multipliers, and the force each driver needs to hold it."""
@@ -101,7 +105,7 @@ class Equilibrium:
 
 
 def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np.ndarray | None = None,
-                tol: float = 1e-9, max_iterations: int = 100) -> Equilibrium:
+                tol: float = 1e-8, max_iterations: int = 100) -> Equilibrium:
     """Static equilibrium with the drivers held at their values at time t.
 
     Newton on [F(q, lam); Phi(q)] = 0 with the exact tangent, regularised by mu*M
@@ -119,27 +123,44 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     def residual(q, lam):
         return np.concatenate([_force_residual(model, q, lam, t, u, jac), eq.constraints(model, q, drive)])
 
-    force_scale = np.max(np.abs(model.constant_force), initial=0.0) + 1e-3
     r = residual(q, lam)
+    # forces are judged against the largest load in play (gravity, springs, constraint forces)
+    force_scale = lambda: np.max(np.abs(eq.applied_forces(model, q, np.zeros(n), t, u)), initial=0.0) + \
+        np.max(np.abs(jac.transpose_times(jac.values(model, q), lam)), initial=0.0) + 1e-12
     mu = 0.0
+    lowest = np.nan
+    Z = np.zeros((m, m))
+
+    def newton_step(K, G, shift):
+        try:
+            dx = np.linalg.solve(np.block([[K + shift * M, G.T], [G, Z]]), -r)
+        except np.linalg.LinAlgError:
+            return None
+        # trust region: at most 0.2 rad of body rotation per iteration
+        return dx * min(1.0, 0.2 / max(np.max(np.abs(dx[2:n:3]), initial=0.0), 1e-300))
+
     for it in range(1, max_iterations + 1):
         K = static_tangent(model, q, lam, t, u)
         G = jac.matrix(jac.values(model, q)).toarray()
-        # keep K + mu*M positive definite on the constraint tangent space, so each step
-        # goes down the potential like damped motion would: trim finds stable equilibria
+        # plain Newton when it contracts well: converges to the nearest equilibrium, stable or not
+        dx = newton_step(K, G, 0.0)
+        if dx is not None:
+            tr = residual(q + dx[:n], lam + dx[n:])
+            if np.linalg.norm(tr) < 0.5 * np.linalg.norm(r):
+                q, lam, r = q + dx[:n], lam + dx[n:], tr
+                if _converged(r, n, tol * force_scale()):
+                    return Equilibrium(True, f"converged in {it} iterations", q, lam, t, it)
+                continue
+        # otherwise pseudo-transient continuation: K + mu*M kept positive definite on the constraint
+        # tangent space, so the step goes down the potential as damped motion would
         N = la.null_space(G, rcond=1e-10) if m else np.eye(n)
         if N.shape[1]:
-            Ks = N.T @ (0.5 * (K + K.T)) @ N
-            lowest = la.eigh(Ks, N.T @ M @ N, eigvals_only=True)[0]
+            lowest = la.eigh(N.T @ (0.5 * (K + K.T)) @ N, N.T @ M @ N, eigvals_only=True)[0]
             mu = max(mu, -2.0 * lowest if lowest < 0 else 0.0)
-        A = np.block([[K + mu * M, G.T], [G, np.zeros((m, m))]])
-        try:
-            dx = np.linalg.solve(A, -r)
-        except np.linalg.LinAlgError:
+        dx = newton_step(K, G, mu)
+        if dx is None:
             mu = 10 * mu + 1e-9
             continue
-        # trust region: at most 0.2 rad of body rotation per iteration
-        dx *= min(1.0, 0.2 / max(np.max(np.abs(dx[2:n:3]), initial=0.0), 1e-300))
         tq, tl = q + dx[:n], lam + dx[n:]
         tr = residual(tq, tl)
         if np.linalg.norm(tr) < np.linalg.norm(r):
@@ -147,7 +168,7 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
             mu = mu / 10
         else:
             mu = 10 * mu + 1e-3 * np.max(np.abs(np.diag(K)), initial=1.0) / np.max(model.mass_diagonal)
-        if np.max(np.abs(r[:n])) < tol * force_scale and np.max(np.abs(r[n:]), initial=0.0) < 1e-11:
+        if _converged(r, n, tol * force_scale()):
             return Equilibrium(True, f"converged in {it} iterations", q, lam, t, it)
     return Equilibrium(False, f"no static equilibrium found in {max_iterations} iterations "
                               f"(force residual {np.max(np.abs(r[:n])):.3g})", q, lam, t, max_iterations)

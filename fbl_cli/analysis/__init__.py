@@ -1,0 +1,8 @@
+"""Studies on a built model: inverse dynamics, modes, metrics (and later sweeps and control)."""
+
+from .inverse import InverseDynamicsResult, run_inverse_dynamics
+from .metrics import peak, residual_amplitude, rms, settling_time
+from .modal import ModalResult, run_modes
+
+__all__ = ["InverseDynamicsResult", "run_inverse_dynamics", "peak", "residual_amplitude", "rms",
+           "settling_time", "ModalResult", "run_modes"]

@@ -1,0 +1,84 @@
+"""Inverse dynamics of one configuration: the motor angle follows the reference, the torque is recorded."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from .. import multibody as mb
+from ..mechanism import BuiltModel, build
+from ..motion import Reference
+from ..schema import Study
+from .metrics import peak, residual_amplitude, rms
+
+
+@dataclass
+class InverseDynamicsResult:
+    """Time series and headline metrics of one inverse-dynamics run."""
+
+    success: bool
+    message: str
+    pattern: str
+    frame: pd.DataFrame
+    metrics: dict[str, float] = field(default_factory=dict)
+    stats: dict[str, float] = field(default_factory=dict)
+
+    def to_frame(self) -> pd.DataFrame:
+        return self.frame
+
+
+def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
+    return frame[next(c for c in frame.columns if c.split(" [")[0] == name)].to_numpy()
+
+
+def inverse_metrics(frame: pd.DataFrame, built: BuiltModel, reference: Reference) -> dict[str, float]:
+    """Peak and RMS driving torque, peak deflection per flexible link, residual vibration after each move."""
+    t = _column(frame, "time")
+    tau = _column(frame, "driving_torque")
+    out = {"moving_mass [kg]": built.moving_mass, "peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau)}
+    ends = list(reference.move_end_times) + [reference.end_time]
+    overall, residual = 0.0, 0.0
+    for link, names in built.deflection_sensors.items():
+        defl = np.column_stack([_column(frame, n) for n in names])
+        out[f"peak_deflection_{link} [m]"] = peak(defl)
+        overall = max(overall, peak(defl))
+        amp = 0.0
+        for k, start in enumerate(reference.move_end_times):
+            stop = min([e for e in ends if e > start], default=reference.end_time)
+            amp = max(amp, max(residual_amplitude(t, d, start, stop) for d in defl.T))
+        out[f"residual_vibration_{link} [m]"] = amp
+        residual = max(residual, amp)
+    out["peak_deflection [m]"] = overall
+    out["residual_vibration [m]"] = residual
+    return out
+
+
+def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Reference | None = None,
+                         progress: Callable[[float], None] | None = None) -> InverseDynamicsResult:
+    """Start from static equilibrium at the reference's start, then follow the reference to its end."""
+    ref = reference or Reference.from_schema(study.reference)
+    built = build(study, pattern, reference=ref)
+    model, opts = built.model, study.integrator
+    pattern = built.pattern
+    empty = pd.DataFrame()
+    try:
+        start = mb.equilibrium(model, t=0.0)
+    except mb.AssemblyError as exc:
+        return InverseDynamicsResult(False, str(exc), pattern, empty)
+    if not start.success:
+        return InverseDynamicsResult(False, f"initial static equilibrium: {start.message}", pattern, empty)
+    res = mb.simulate(model, ref.end_time, step=opts.step, q0=start.q, rho_inf=opts.rho_inf,
+                      newton_tol=opts.newton_tol, max_iterations=opts.max_newton_iterations,
+                      adaptive=opts.adaptive, rtol=opts.rtol, atol=opts.atol, output_step=opts.output_step,
+                      progress=progress)
+    frame = res.to_frame(model, built.sensors)
+    frame.insert(1, "motor_angle_reference [rad]", ref.evaluate(res.t)[0])
+    stats = {"bodies": model.n_bodies, "coordinates": model.n_coordinates, "constraints": model.n_constraints,
+             "steps": res.stats.steps, "newton_iterations": res.stats.iterations,
+             "factorizations": res.stats.factorizations,
+             "max_constraint_residual [m]": res.stats.max_constraint_residual}
+    metrics = inverse_metrics(frame, built, ref) if res.success else {}
+    return InverseDynamicsResult(res.success, res.message, pattern, frame, metrics, stats)
