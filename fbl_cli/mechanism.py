@@ -83,8 +83,11 @@ def _piece_properties(p, s0, s1, line_density, width, point_masses):
         w = np.append(w, m)
     mass = w.sum()
     com = (w[:, None] * pts).sum(0) / mass
-    strip = line_density * (s1 - s0) * width ** 2 / 12  # the strip's own width contributes w^2/12
-    inertia = float((w * ((pts - com) ** 2).sum(1)).sum() + strip)
+    # each sample is a short straight element of length ds with its own ds^2/12 (exact for a straight
+    # piece), and the strip's width adds w^2/12: I = m (L^2 + w^2)/12 for a uniform bar
+    ds = (s1 - s0) / _SAMPLES
+    own = line_density * (s1 - s0) * (width ** 2 + ds ** 2) / 12
+    inertia = float((w * ((pts - com) ** 2).sum(1)).sum() + own)
     d = p(s1) - p(s0)
     return mass, com, inertia, float(np.arctan2(d[1], d[0]))
 

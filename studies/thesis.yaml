@@ -12,6 +12,8 @@ pattern: FFR-RR
 
 links:
   # Lengths are pin-to-pin from the appendix kinematic synthesis.
+  # a = c are given to 11 digits on purpose: MECHANISM.md's rounded 0.213454 leaves a 2.6e-7 m
+  # closure gap at the home (toggle) pose, which the stiff r1 spring turns into a ~2.7 N preload.
   # Ambiguity: Table 5.1 gives a = c = 0.231 (close to the arc length of the curved
   # crank variant) and swaps r/r1 (0.135/0.068). This file takes the appendix synthesis:
   # straight links, a = c = 0.270/(sin t + cos t) with t = atan(0.135/0.405), r = 0.0675, r1 = 0.135.
@@ -24,7 +26,7 @@ links:
   # Ambiguity: the appendix code uses more (40 crank, 32 coupler and r1, 16 r); the text says
   # beyond a certain number the result no longer changes. This file takes Table 5.1.
   a:
-    length: 0.213454
+    length: 0.21345374206   # = 0.0675*sqrt(10), exact synthesis value (see below)
     mass: 0.061852
     density: 2700.0
     youngs_modulus: 70.0e9   # appendix comment says "modified"; 70 GPa taken as given
@@ -36,7 +38,7 @@ links:
     youngs_modulus: 70.0e9
     lpm_units: 16
   c:
-    length: 0.213454
+    length: 0.21345374206   # = 0.0675*sqrt(10), exact synthesis value (see below)
     mass: 0.061852
     density: 2700.0
     youngs_modulus: 70.0e9

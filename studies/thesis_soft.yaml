@@ -27,7 +27,7 @@ links:
   # Ambiguity: the appendix code uses more (40 crank, 32 coupler and r1, 16 r); the text says
   # beyond a certain number the result no longer changes. This file takes Table 5.1.
   a:
-    length: 0.213454
+    length: 0.21345374206   # = 0.0675*sqrt(10), exact synthesis value (see below)
     mass: 0.061852
     second_moment: 2.2234792e-9   # 0.213454 * 0.005**3 / 12
     density: 2700.0
@@ -41,7 +41,7 @@ links:
     youngs_modulus: 70.0e9
     lpm_units: 16
   c:
-    length: 0.213454
+    length: 0.21345374206   # = 0.0675*sqrt(10), exact synthesis value (see below)
     mass: 0.061852
     second_moment: 2.2234792e-9   # 0.213454 * 0.005**3 / 12
     density: 2700.0

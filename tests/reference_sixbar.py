@@ -136,7 +136,7 @@ class RigidSixBar:
         V += sum(self.pins[k] * x[16 + 2 * j] for j, k in enumerate(PINS))
         return self.gravity * V
 
-    def _ddq(self, fun, q, h=1e-4):
+    def _ddq(self, fun, q, h=2e-3):
         """Central difference of a scalar function of q, one Richardson step."""
         d = lambda s: (fun(q + s) - fun(q - s)) / (2 * s)
         return (4 * d(h / 2) - d(h)) / 3

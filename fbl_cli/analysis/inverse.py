@@ -13,6 +13,7 @@ from ..mechanism import BuiltModel, build
 from ..motion import Reference
 from ..schema import Study
 from .metrics import peak, residual_amplitude, rms
+from .trim import trim_at
 
 
 @dataclass
@@ -65,7 +66,12 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
     pattern = built.pattern
     empty = pd.DataFrame()
     try:
-        start = mb.equilibrium(model, t=0.0)
+        if study.links is not None and ref.start != 0.0:
+            # start pose away from home: reach it quasi-statically, then polish in this model
+            _, near = trim_at(study, pattern, ref.start)
+            start = mb.equilibrium(model, near.q, t=0.0) if near.success else near
+        else:
+            start = mb.equilibrium(model, t=0.0)
     except mb.AssemblyError as exc:
         return InverseDynamicsResult(False, str(exc), pattern, empty)
     if not start.success:

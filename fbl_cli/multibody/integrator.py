@@ -19,6 +19,9 @@ from . import equations as eq
 from .model import Model
 
 
+TRACE: list = []  # debugging aid: append a sentinel to record Newton iterations
+
+
 class SimulationError(RuntimeError):
     """The integration could not continue (Newton failed at the smallest step)."""
 
@@ -120,10 +123,11 @@ class GeneralizedAlpha:
         a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)
         v = s.v + h * (1 - self.gamma) * self.a + h * self.gamma * a1
         q = s.q + h * s.v + h * h * (0.5 - self.beta) * self.a + h * h * self.beta * a1
-        refactored = False
         if self._lu is None or self._lu_h != h:
             self._factorize(q, v, lam, h)
-            refactored = True
+            fresh = True
+        else:
+            fresh = False
         prev = np.inf
         for it in range(2 * self.max_iterations):
             res, phi = eq.dynamic_residual(model, self.jac, q, v, qdd, lam, t1, u, drive)
@@ -135,52 +139,76 @@ class GeneralizedAlpha:
             lam += beta_p * dx[n:]
             self.stats.iterations += 1
             size = np.max(np.abs(dq)) if n else 0.0
+            if TRACE:
+                TRACE.append((s.t, it, size, np.max(np.abs(phi), initial=0.0), fresh))
+            if not np.isfinite(size):
+                return None
             if size < self.newton_tol and np.max(np.abs(phi), initial=0.0) < 10 * self.newton_tol:
                 self._residual = np.max(np.abs(eq.constraints(model, q, drive)), initial=0.0)
                 a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)
                 return State(t1, q, v, qdd, lam), a1
-            slow = size > 0.5 * prev or it + 1 >= self.max_iterations
-            if not np.isfinite(size):
-                return None
-            if slow:
-                if refactored and (size > prev or it + 1 >= self.max_iterations):
-                    return None
-                if not refactored or it + 1 >= self.max_iterations:
+            # a reused matrix that contracts poorly is refreshed once, at the current iterate
+            if it > 0 and size > 0.25 * prev or it + 1 == self.max_iterations:
+                if fresh:
+                    if size > prev or it + 1 >= self.max_iterations:
+                        return None
+                else:
                     self._factorize(q, v, lam, h)
-                    refactored = True
+                    fresh = True
+                    prev = np.inf
+                    continue
             prev = size
         return None
 
     def step(self, u: np.ndarray | None = None) -> State:
-        """Advance one (accepted) step with inputs u held over it; returns the new state."""
+        """Advance one (accepted) step with inputs u held over it; returns the new state.
+
+        Fixed-step mode covers a step whose Newton iteration fails with 2, 4, ... substeps,
+        so the output grid is kept; adaptive mode shrinks the step by its error estimate.
+        """
         u = np.zeros(len(self.model.inputs)) if u is None else np.asarray(u, float)
+        if not self.adaptive:
+            self._advance(self.h, u, depth=0)
+            return self.state
         h = self.h
         while True:
             out = self._solve_step(h, u)
-            if out is not None and self.adaptive:
-                new, a1 = out
-                # local error of the positions, Geradin & Cardona: h^2 (beta - 1/6)(a_{n+1} - a_n)
-                err = h * h * abs(self.beta - 1 / 6) * (a1 - self.a)
-                scale = self.atol + self.rtol * np.abs(new.q)
-                ratio = np.max(np.abs(err) / scale)
-                if ratio > 1.0 and h > self.min_step:
-                    self.stats.rejected += 1
-                    h = max(self.min_step, h * max(0.2, 0.9 * ratio ** (-1 / 3)))
-                    continue
-                self.h = min(self.max_step, h * min(2.0, 0.9 * max(ratio, 1e-6) ** (-1 / 3)))
             if out is None:
                 self.stats.rejected += 1
-                if not self.adaptive or h <= self.min_step:
+                if h <= self.min_step:
                     raise SimulationError(f"Newton iteration diverged at t = {self.state.t:.6g} s "
-                                          f"with step {h:.3g} s (constraints cannot be met, or the step is too large)")
+                                          f"with the smallest step {h:.3g} s")
                 h = max(self.min_step, h / 4)
                 continue
             new, a1 = out
-            self.a = a1
-            self.state = new
-            self.stats.steps += 1
-            self.stats.max_constraint_residual = max(self.stats.max_constraint_residual, self._residual)
+            # local error of the positions, Geradin & Cardona: h^2 (beta - 1/6)(a_{n+1} - a_n)
+            err = h * h * abs(self.beta - 1 / 6) * (a1 - self.a)
+            ratio = np.max(np.abs(err) / (self.atol + self.rtol * np.abs(new.q)))
+            if ratio > 1.0 and h > self.min_step:
+                self.stats.rejected += 1
+                h = max(self.min_step, h * max(0.2, 0.9 * ratio ** (-1 / 3)))
+                continue
+            self.h = min(self.max_step, h * min(2.0, 0.9 * max(ratio, 1e-6) ** (-1 / 3)))
+            self._accept(new, a1)
             return new
+
+    def _accept(self, new: State, a1: np.ndarray):
+        self.a = a1
+        self.state = new
+        self.stats.steps += 1
+        self.stats.max_constraint_residual = max(self.stats.max_constraint_residual, self._residual)
+
+    def _advance(self, h: float, u: np.ndarray, depth: int):
+        out = self._solve_step(h, u)
+        if out is not None:
+            self._accept(*out)
+            return
+        self.stats.rejected += 1
+        if depth >= 6:
+            raise SimulationError(f"Newton iteration diverged at t = {self.state.t:.6g} s even with "
+                                  f"step {h:.3g} s (constraints cannot be met, or the motion is too violent)")
+        self._advance(h / 2, u, depth + 1)
+        self._advance(h / 2, u, depth + 1)
 
     def retarget(self, h: float):
         """Set the next step size (e.g. to land on an output time)."""

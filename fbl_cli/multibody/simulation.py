@@ -68,10 +68,12 @@ def simulate(model: Model, t_end: float, step: float, q0: np.ndarray | None = No
     rec_t, rec_q, rec_v, rec_l, rec_u = [t0], [state.q], [state.v], [state.lam], [u]
     next_out = t0 + (output_step or 0.0)
     success, message = True, "the integration reached the end time"
-    eps = 1e-9 * step
+    eps = 1e-3 * step  # a remainder below this is clock round-off, not a step to take
     while solver.t < t_end - eps:
         if solver.t + solver.h > t_end - eps:
             solver.retarget(t_end - solver.t)
+        elif not adaptive and solver.h != step:
+            solver.retarget(step)
         try:
             s = solver.step(u)
         except SimulationError as exc:

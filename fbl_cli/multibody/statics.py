@@ -105,12 +105,14 @@ class Equilibrium:
 
 
 def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np.ndarray | None = None,
-                tol: float = 1e-8, max_iterations: int = 100) -> Equilibrium:
+                tol: float = 1e-6, max_iterations: int = 100) -> Equilibrium:
     """Static equilibrium with the drivers held at their values at time t.
 
     Newton on [F(q, lam); Phi(q)] = 0 with the exact tangent, regularised by mu*M
     (pseudo-transient continuation) so that it also converges from far away and
     near singular poses such as a toggle, where the plain Newton matrix is singular.
+    Converged when every force residual is below ``tol`` times the largest load in play
+    (near a toggle the residual cannot go much below 1e-7 of it: the matrix is singular there).
     """
     u = np.zeros(len(model.inputs)) if u is None else np.asarray(u, float)
     q = assemble(model, q, t)

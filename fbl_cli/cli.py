@@ -1,0 +1,186 @@
+"""The ``fbl`` command line: a thin click layer over analysis and report."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from . import __version__
+from .analysis import run_inverse_dynamics, run_modes
+from .io import StudyError, load_motion_table, load_study
+from .mechanism import build
+from .motion import Reference
+from .schema import parse_pattern
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+
+
+def _study(path: str):
+    try:
+        return load_study(path)
+    except StudyError as exc:
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def _pattern(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        return parse_pattern(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc)) from None
+
+
+def _reference(study, path: str):
+    table = None
+    if study.reference.table is not None:
+        try:
+            table = load_motion_table(study.reference.table)
+        except StudyError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+    return Reference.from_schema(study.reference, table)
+
+
+def _sixbar_only(study, path):
+    if study.links is None:
+        click.echo(f"error: {path}: this command needs a six-bar study (`links:`); "
+                   "the study gives a generic `mechanism:`", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+pattern_option = click.option("--pattern", "-p", callback=_pattern, default=None,
+                              help="Rigid/flexible pattern: links a, b, c, then r, r1, e.g. FFR-RR "
+                                   "(F = flexible). Default: the study's.")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="fbl")
+def main():
+    """fbl: dynamics and control studies of flexible-link planar mechanisms.
+
+    A study file (YAML) describes the mechanism, which links are flexible, the motor,
+    the reference motion and the solver. Start with `fbl validate studies/thesis.yaml`,
+    then `fbl simulate studies/thesis.yaml`. Units are SI throughout.
+    """
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@pattern_option
+def validate(study, pattern):
+    """Check a study file and print the resolved model, or the errors.
+
+    Prints the bodies, coordinates and masses the file resolves to and the first natural
+    frequencies with the motor held at the reference's start angle.
+    """
+    st = _study(study)
+    ref = _reference(st, study)
+    built = build(st, pattern, reference=ref)
+    m = built.model
+    click.echo(f"study {st.name!r} ({study}): valid")
+    if st.links is not None:
+        click.echo(f"pattern {built.pattern}")
+        for name in ("a", "b", "c", "r", "r1"):
+            link = getattr(st.links, name)
+            chains = [built.links[k] for k in ((name,) if name != "r1" else ("r1a", "r1b"))]
+            pieces = sum(len(c.bodies) for c in chains)
+            ei = link.flexural_rigidity()
+            click.echo(f"  link {name:<2}: length {link.length:.6g} m, mass {link.link_mass():.6g} kg, "
+                       f"EI {ei:.4g} N m^2, {pieces} bod{'y' if pieces == 1 else 'ies'}")
+    click.echo(f"bodies {m.n_bodies}, coordinates {m.n_coordinates}, constraints {m.n_constraints}, "
+               f"degrees of freedom with the motor held {m.n_coordinates - m.n_constraints}")
+    click.echo(f"moving mass {built.moving_mass:.6g} kg (links and pin hardware)")
+    if st.links is not None:
+        res = run_modes(st, pattern, ref.start, count=3)
+        if res.success:
+            f = ", ".join(f"{x:.1f}" for x in res.modes.undamped_frequency)
+            click.echo(f"first natural frequencies at q = {ref.start:.4g} rad (motor held): {f} Hz")
+            if res.modes.undamped_frequency[0] < 1.0:
+                click.echo("  (a zero frequency at q = 0 is the toggle: r and r1 in line, the mechanism "
+                           "mode has no first-order stiffness there)")
+        else:
+            click.echo(f"natural frequencies: trim failed: {res.message}")
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@pattern_option
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output folder. Default: results/<study name>/<pattern>/simulate")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+def simulate(study, pattern, out, quiet):
+    """Inverse dynamics: the motor follows the reference motion, the driving torque is recorded.
+
+    Starts from static equilibrium at the reference's start. Writes timeseries.csv (time, reference
+    and every sensor, units in the header), metrics.json, and torque and deflection plots
+    (PNG and SVG); prints peak and RMS torque, peak deflection per link and the residual
+    vibration after each move.
+    """
+    from . import report
+
+    st = _study(study)
+    _sixbar_only(st, study)
+    ref = _reference(st, study)
+    pat = pattern or st.pattern
+    out = Path(out) if out else Path("results") / st.name / pat / "simulate"
+    bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
+
+    def progress(t):
+        if bar is not None:
+            bar.update(int(1000 * t / ref.end_time) - bar.pos)
+
+    if bar is not None:
+        bar.__enter__()
+    result = run_inverse_dynamics(st, pat, reference=ref, progress=progress)
+    if bar is not None:
+        bar.__exit__(None, None, None)
+    if not result.success:
+        click.echo(f"error: simulation failed: {result.message}", err=True)
+        sys.exit(EXIT_FAILED)
+    out.mkdir(parents=True, exist_ok=True)
+    report.write_csv(result.to_frame(), out / "timeseries.csv")
+    report.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats},
+                      out / "metrics.json")
+    built = build(st, pat, reference=ref)
+    report.save_figure(report.plot_torque(result, st.motor.torque_limit), out / "torque")
+    report.save_figure(report.plot_deflections(result, built.deflection_sensors), out / "deflection")
+    click.echo(report.inverse_summary(result))
+    click.echo(f"wrote {out}/timeseries.csv, metrics.json, torque.png/svg, deflection.png/svg")
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@pattern_option
+@click.option("--angle", "-a", type=float, default=0.0, show_default=True,
+              help="Motor angle q to hold the mechanism at [rad].")
+@click.option("--count", "-n", type=click.IntRange(1, 50), default=6, show_default=True,
+              help="Number of modes.")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output folder. Default: results/<study name>/<pattern>/modes")
+def modes(study, pattern, angle, count, out):
+    """Trim at motor angle --angle, linearize, and print and plot the lowest natural modes.
+
+    Writes modes.csv (frequency, damped frequency, damping ratio) and mode-shape plots.
+    """
+    from . import report
+
+    st = _study(study)
+    _sixbar_only(st, study)
+    result = run_modes(st, pattern, angle, count)
+    click.echo(report.modes_summary(result))
+    if not result.success:
+        sys.exit(EXIT_FAILED)
+    out = Path(out) if out else Path("results") / st.name / result.pattern / "modes"
+    out.mkdir(parents=True, exist_ok=True)
+    report.write_csv(result.to_frame(), out / "modes.csv")
+    report.save_figure(report.plot_modes(result), out / "mode_shapes")
+    click.echo(f"wrote {out}/modes.csv, mode_shapes.png/svg")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,156 @@
+"""Reports: CSV time series, PNG+SVG plots and text summaries. Every file is written atomically."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from .analysis import InverseDynamicsResult, ModalResult  # noqa: E402
+from .io import atomic_path, atomic_write_text  # noqa: E402
+from .multibody import Model  # noqa: E402
+
+
+def write_csv(frame: pd.DataFrame, path: Path) -> Path:
+    """Tidy CSV, full float precision, written to a temporary file and renamed."""
+    with atomic_path(path) as tmp:
+        frame.to_csv(tmp, index=False, float_format="%.10g")
+    return path
+
+
+def write_json(data: dict, path: Path) -> Path:
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True, default=float) + "\n")
+    return path
+
+
+def save_figure(fig, path_stem: Path) -> list[Path]:
+    """Save a figure as PNG and SVG next to each other."""
+    out = []
+    for ext in ("png", "svg"):
+        path = path_stem.with_suffix(f".{ext}")
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=ext, dpi=130, bbox_inches="tight")
+        out.append(path)
+    plt.close(fig)
+    return out
+
+
+def _col(frame: pd.DataFrame, name: str) -> str:
+    return next(c for c in frame.columns if c.split(" [")[0] == name)
+
+
+def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None):
+    """Driving torque with the reference motor angle on a second axis."""
+    f = result.frame
+    t = f[_col(f, "time")]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(t, f[_col(f, "driving_torque")], color="C0", label="driving torque")
+    if motor_limit:
+        for sign in (1, -1):
+            ax.axhline(sign * motor_limit, color="C3", ls="--", lw=0.8)
+        ax.text(t.iloc[-1], motor_limit, " motor limit", color="C3", va="bottom", ha="right", fontsize=8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("driving torque [N m]")
+    ax.grid(alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.plot(t, np.degrees(f[_col(f, "motor_angle_reference")]), color="0.5", ls=":", label="reference angle")
+    ax2.set_ylabel("reference motor angle [deg]")
+    ax.set_title(f"Inverse dynamics, pattern {result.pattern}")
+    fig.legend(loc="upper right", bbox_to_anchor=(0.88, 0.88), fontsize=8)
+    return fig
+
+
+def plot_deflections(result: InverseDynamicsResult, deflection_sensors: dict[str, list[str]]):
+    """Per flexible link: the largest transverse node deflection and the mid-node horizontal deflection."""
+    f = result.frame
+    t = f[_col(f, "time")]
+    links = list(deflection_sensors)
+    fig, axes = plt.subplots(max(1, len(links)), 1, figsize=(8, 2.4 * max(1, len(links))), sharex=True,
+                             squeeze=False)
+    for ax, link in zip(axes[:, 0], links):
+        nodes = np.column_stack([f[_col(f, n)] for n in deflection_sensors[link]])
+        worst = np.argmax(np.max(np.abs(nodes), axis=0))
+        ax.plot(t, 1e6 * nodes[:, worst], label=f"transverse, node {worst + 1} (largest)")
+        ax.plot(t, 1e6 * f[_col(f, f"{link}_horizontal_deflection")], label="horizontal, mid node", alpha=0.8)
+        ax.set_ylabel(f"link {link} [um]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8, loc="upper right")
+    if not links:
+        axes[0, 0].text(0.5, 0.5, "all links rigid: no deflection", ha="center", transform=axes[0, 0].transAxes)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"Link deflection from the pin-to-pin chord, pattern {result.pattern}")
+    return fig
+
+
+def inverse_summary(result: InverseDynamicsResult) -> str:
+    """Peak/RMS torque, peak deflection per link, residual vibration: one line each."""
+    if not result.success:
+        return f"pattern {result.pattern}: FAILED: {result.message}"
+    m = result.metrics
+    lines = [f"pattern {result.pattern}: {result.stats['bodies']} bodies, {result.stats['coordinates']} "
+             f"coordinates, {result.stats['steps']} steps",
+             f"  peak driving torque   {m['peak_torque [N m]']:.4f} N m",
+             f"  RMS driving torque    {m['rms_torque [N m]']:.4f} N m"]
+    for key, value in m.items():
+        if key.startswith("peak_deflection_"):
+            link = key.split("_")[2].split(" ")[0]
+            lines.append(f"  link {link:<3} peak deflection {value * 1e6:9.3f} um, residual vibration "
+                         f"{m[f'residual_vibration_{link} [m]'] * 1e6:9.3f} um")
+    lines.append(f"  max constraint residual {result.stats['max_constraint_residual [m]']:.2e} m")
+    return "\n".join(lines)
+
+
+def _stick_segments(model: Model, q: np.ndarray) -> list[np.ndarray]:
+    """Line segments from each body's centre of mass to each of its joint points, for drawing."""
+    qe = np.append(q, np.zeros(3)).reshape(-1, 3)
+    segs = []
+    for p, b in enumerate(model.pt_body):
+        if b == model.n_bodies:
+            continue
+        x, y, th = qe[b]
+        s = model.pt_local[p]
+        tip = np.array([x + np.cos(th) * s[0] - np.sin(th) * s[1], y + np.sin(th) * s[0] + np.cos(th) * s[1]])
+        segs.append(np.array([[x, y], tip]))
+    return segs
+
+
+def plot_modes(result: ModalResult, count: int = 4):
+    """Mode shapes drawn over the trimmed pose (amplitude scaled to 15 % of the mechanism size)."""
+    model, q0, md = result.built.model, result.q, result.modes
+    count = min(count, md.shapes.shape[1])
+    fig, axes = plt.subplots(1, count, figsize=(3.2 * count, 3.4), squeeze=False)
+    xy = q0.reshape(-1, 3)[:, :2]
+    size = np.ptp(xy, axis=0).max()
+    for k, ax in enumerate(axes[0]):
+        shape = md.shapes[:, k]
+        disp = np.max(np.abs(shape.reshape(-1, 3)[:, :2])) or 1.0
+        scale = 0.15 * size / disp
+        for seg in _stick_segments(model, q0):
+            ax.plot(seg[:, 0], seg[:, 1], color="0.75", lw=2)
+        for seg in _stick_segments(model, q0 + scale * shape):
+            ax.plot(seg[:, 0], seg[:, 1], color="C0", lw=1.5)
+        zeta = md.damping_ratio[k]
+        ax.set_title(f"mode {k + 1}: {md.undamped_frequency[k]:.1f} Hz\n(damping ratio {zeta:.3g})", fontsize=9)
+        ax.set_aspect("equal")
+        ax.axis("off")
+    fig.suptitle(f"Pattern {result.pattern}, motor held at q = {result.angle:.4g} rad")
+    return fig
+
+
+def modes_summary(result: ModalResult) -> str:
+    if not result.success:
+        return f"pattern {result.pattern} at q = {result.angle:.4g} rad: FAILED: {result.message}"
+    lines = [f"pattern {result.pattern}, motor held at q = {result.angle:.4g} rad: holding torque "
+             f"{result.holding_torque:.5f} N m",
+             "  mode  undamped [Hz]  damped [Hz]  damping ratio"]
+    md = result.modes
+    for k in range(len(md.undamped_frequency)):
+        lines.append(f"  {k + 1:4d}  {md.undamped_frequency[k]:13.2f}  {md.frequency[k]:11.2f}  "
+                     f"{md.damping_ratio[k]:13.4g}")
+    return "\n".join(lines)

@@ -1,0 +1,114 @@
+"""The six-bar builder and its LPM links against beam theory and an independent rigid-body computation."""
+
+import numpy as np
+import pytest
+
+from fbl_cli import multibody as mb
+from fbl_cli.analysis import run_inverse_dynamics, run_modes
+from fbl_cli.io import load_study
+from fbl_cli.mechanism import add_link, build_sixbar
+from fbl_cli.schema import Link
+
+from reference_sixbar import RigidSixBar
+
+STRIP = Link(length=0.5, width=0.02, thickness=0.005, hole_diameter=0.0, density=2700.0, youngs_modulus=70e9)
+EI = 70e9 * 0.005 * 0.02 ** 3 / 12
+RHO_A = 2700.0 * 0.02 * 0.005
+
+
+def cantilever(units, tip_load=None, alpha=0.0):
+    """A strip clamped at x = 0 (root piece pinned and held by a driver), along +x, no gravity."""
+    m = mb.Model(gravity=(0.0, 0.0))
+    chain = add_link(m, "beam", STRIP, (0.0, 0.0), (1.0, 0.0), True, alpha, units=units)
+    m.add(mb.Revolute("root", mb.GROUND, chain.bodies[0], (0.0, 0.0)))
+    m.add(mb.Driver("clamp", "root", motion=lambda t: (0.0, 0.0, 0.0)))
+    if tip_load is not None:
+        m.add(mb.Force("load", chain.bodies[-1], (STRIP.length, 0.0), (0.0, -tip_load)))
+    return m.compile(), chain
+
+
+def first_frequency(units, alpha=0.0):
+    m, _ = cantilever(units, alpha=alpha)
+    eqm = mb.equilibrium(m)
+    return mb.modes(mb.linearize(m, eqm), 2)
+
+
+EULER_BERNOULLI = 1.8751 ** 2 * np.sqrt(EI / (RHO_A * 0.5 ** 4)) / (2 * np.pi)
+
+
+def test_lpm_cantilever_frequency_converges_to_beam_theory():
+    errors = [abs(first_frequency(n).undamped_frequency[0] / EULER_BERNOULLI - 1) for n in (10, 20, 40)]
+    assert errors[1] < 0.02
+    assert errors[0] > errors[1] > errors[2]
+
+
+def test_lpm_damping_is_stiffness_proportional():
+    """b_R = alpha k_R makes C = alpha K, so every mode has zeta = alpha*omega/2 (Rayleigh damping)."""
+    alpha = 2.5781e-5
+    md = first_frequency(20, alpha)
+    omega = 2 * np.pi * md.undamped_frequency
+    assert md.damping_ratio == pytest.approx(alpha * omega / 2, rel=1e-4)
+
+
+def test_lpm_cantilever_tip_deflection():
+    P = 0.5
+    m, chain = cantilever(20, tip_load=P)
+    eqm = mb.equilibrium(m)
+    assert eqm.success
+    tip = mb.PointCoordinate("tip", body=chain.bodies[-1], at=(STRIP.length, 0.0), axis=1)
+    deflection = -tip.value(m, eqm.q, np.zeros_like(eqm.q), eqm.lam)
+    assert deflection == pytest.approx(P * 0.5 ** 3 / (3 * EI), rel=0.02)
+    # the midpoint-rule LPM is P L^3/(3 EI) (1 - 1/(4 N^2)): check the formulation, not just the tolerance
+    assert deflection == pytest.approx(P * 0.5 ** 3 / (3 * EI) * (1 - 1 / (4 * 20 ** 2)), rel=1e-3)
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    return load_study("studies/thesis.yaml")
+
+
+def test_builder_body_counts_and_mass(thesis):
+    rigid = build_sixbar(thesis, "RRR-RR")
+    assert rigid.model.n_bodies == 6  # a, b, c, r and the two halves of r1
+    flex = build_sixbar(thesis, "FFR-RR")
+    assert flex.model.n_bodies == 6 + thesis.links.a.lpm_units + thesis.links.b.lpm_units
+    links = sum(getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1"))
+    pins = thesis.pins.A + thesis.pins.C + thesis.pins.R + thesis.pins.M
+    assert flex.moving_mass == pytest.approx(links + pins, rel=1e-12)
+    assert rigid.moving_mass == pytest.approx(links + pins, rel=1e-12)
+
+
+def test_rigid_sixbar_torque_matches_virtual_work(thesis):
+    """RRR-RR with a stiff r1 spring against tau = J qdd + J'/2 qd^2 + V' from the kinematics alone.
+
+    The move starts at q = 0.3 rad: leaving the toggle at q = 0 excites the mechanism mode
+    (four-bar against the r1 spring, zero frequency at the toggle), which a rigid 1-DOF model lacks.
+    """
+    from fbl_cli.motion import Reference
+    from fbl_cli.schema import ReferenceMotion, Segment
+
+    motion = ReferenceMotion(start=0.3, segments=(Segment(target=1.5, duration=0.5, hold=0.1),))
+    stiff = thesis.model_copy(update={
+        "r1_spring": thesis.r1_spring.model_copy(update={"stiffness": 1e9, "damping": 1e4}),
+        "integrator": thesis.integrator.model_copy(update={"step": 5e-4}),
+        "reference": motion,
+    })
+    res = run_inverse_dynamics(stiff, "RRR-RR")
+    assert res.success and res.stats["max_constraint_residual [m]"] < 1e-8
+    f = res.frame
+    t = f["time [s]"].to_numpy()
+    ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
+                      pins={"A": thesis.pins.A, "C": thesis.pins.C, "M": thesis.pins.M, "R": thesis.pins.R})
+    q, qd, qdd = Reference.from_schema(motion).evaluate(t)
+    expected = np.array([ref.driving_torque(*x) for x in zip(q, qd, qdd)])
+    got = f["driving_torque [N m]"].to_numpy()
+    assert np.max(np.abs(got - expected)) < 0.005 * np.max(np.abs(expected))
+
+
+def test_static_holding_torque_matches_virtual_work(thesis):
+    """Trim of the rigid six-bar at q = 0.8 rad: holding torque equals V'(q)."""
+    res = run_modes(thesis, "RRR-RR", 0.8)
+    assert res.success
+    ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
+                      pins={"A": thesis.pins.A, "C": thesis.pins.C, "M": thesis.pins.M, "R": thesis.pins.R})
+    assert res.holding_torque == pytest.approx(ref.dV(0.8), rel=1e-3)
