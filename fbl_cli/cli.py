@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from . import __version__
+from . import multibody as mb
 from .analysis import run_inverse_dynamics, run_modes
 from .io import StudyError, load_motion_table, load_study
 from .mechanism import build
@@ -46,6 +47,16 @@ def _reference(study, path: str):
     return Reference.from_schema(study.reference, table)
 
 
+def _closed(built, path):
+    """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint."""
+    try:
+        mb.assemble(built.model)
+    except mb.AssemblyError as exc:
+        click.echo(f"error: {path}: geometry: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    return built
+
+
 def _sixbar_only(study, path):
     if study.links is None:
         click.echo(f"error: {path}: this command needs a six-bar study (`links:`); "
@@ -80,7 +91,7 @@ def validate(study, pattern):
     """
     st = _study(study)
     ref = _reference(st, study)
-    built = build(st, pattern, reference=ref)
+    built = _closed(build(st, pattern, reference=ref), study)
     m = built.model
     click.echo(f"study {st.name!r} ({study}): valid")
     if st.links is not None:
@@ -128,6 +139,7 @@ def simulate(study, pattern, out, quiet):
     ref = _reference(st, study)
     pat = pattern or st.pattern
     out = Path(out) if out else Path("results") / st.name / pat / "simulate"
+    built = _closed(build(st, pat, reference=ref), study)
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
 
     def progress(t):
@@ -146,7 +158,6 @@ def simulate(study, pattern, out, quiet):
     report.write_csv(result.to_frame(), out / "timeseries.csv")
     report.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats},
                       out / "metrics.json")
-    built = build(st, pat, reference=ref)
     report.save_figure(report.plot_torque(result, st.motor.torque_limit), out / "torque")
     report.save_figure(report.plot_deflections(result, built.deflection_sensors), out / "deflection")
     click.echo(report.inverse_summary(result))
@@ -171,6 +182,7 @@ def modes(study, pattern, angle, count, out):
 
     st = _study(study)
     _sixbar_only(st, study)
+    _closed(build(st, pattern), study)
     result = run_modes(st, pattern, angle, count)
     click.echo(report.modes_summary(result))
     if not result.success:
