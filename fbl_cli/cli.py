@@ -11,7 +11,7 @@ from . import __version__
 from . import multibody as mb
 from .analysis import run_inverse_dynamics, run_modes
 from .io import StudyError, load_motion_table, load_study
-from .mechanism import build
+from .mechanism import build, closure_error
 from .motion import Reference
 from .schema import parse_pattern
 
@@ -50,9 +50,13 @@ def _reference(study, path: str):
 def _closed(built, path):
     """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint."""
     try:
-        mb.assemble(built.model)
+        q = mb.assemble(built.model)
     except mb.AssemblyError as exc:
         click.echo(f"error: {path}: geometry: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    problem = closure_error(built, q) if built.links else None
+    if problem:
+        click.echo(f"error: {path}: geometry: {problem}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     return built
 

@@ -204,6 +204,34 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
     return BuiltModel(model, sensors, "motor" if with_driver else None, ref, chains, pattern, moving, deflections)
 
 
+def r1_extension(built: BuiltModel, q: np.ndarray) -> float:
+    """Stretch of the r1 axial spring from its rest length at pose q [m]."""
+    from .multibody.equations import Kinematics
+
+    m = built.model
+    k = [s.name for s in m.translational_springs].index("r1.spring")
+    kin = Kinematics(m, q)
+    a, b = m.ts_pa[k], m.ts_pb[k]
+    return float(np.hypot(kin.px[b] - kin.px[a], kin.py[b] - kin.py[a]) - m.ts_rest[k])
+
+
+def closure_error(built: BuiltModel, q: np.ndarray, tolerance: float = 1e-4) -> str | None:
+    """Why the six-bar's lengths do not close at the home pose, or None.
+
+    The r1 slide lets any geometry assemble by stretching the r1 spring, so a stretch of more
+    than ``tolerance`` times r1's length means the link lengths themselves are inconsistent.
+    """
+    if "r1.spring" not in [s.name for s in built.model.translational_springs]:
+        return None
+    stretch = r1_extension(built, q)
+    rest = built.links["r1a"].length
+    if abs(stretch) > tolerance * rest:
+        return (f"links a, b, c, r, r1 and base.length do not close: at the home pose the r1 spring "
+                f"would be {'stretched' if stretch > 0 else 'compressed'} by {abs(stretch):.4g} m "
+                f"({abs(stretch) / rest:.2%} of r1); check the lengths")
+    return None
+
+
 def build_generic(study: Study, reference: Reference | None = None) -> BuiltModel:
     """A model given directly as bodies, joints, springs, torques and drivers in the study."""
     spec = study.mechanism
