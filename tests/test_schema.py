@@ -38,7 +38,7 @@ def test_thesis_study_loads():
     study = load_study(STUDIES / "thesis.yaml")
     assert study.pattern == "FFR-RR"
     assert study.links is not None and study.mechanism is None
-    assert study.links.a.length == pytest.approx(0.213454)
+    assert study.links.a.length == pytest.approx(0.0675 * 10 ** 0.5, abs=1e-11)
     assert study.links.a.lpm_units == 20
     assert study.links.b.mass == pytest.approx(0.0370443)
     assert study.r1_spring.stiffness == 1e7

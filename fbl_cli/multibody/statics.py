@@ -83,6 +83,15 @@ def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
     return K
 
 
+def _least_squares_multipliers(model: Model, q, t, u, jac) -> np.ndarray:
+    """Multipliers that best balance the applied forces at q: Phi_q^T lam ~ Q (a good Newton start)."""
+    if model.n_constraints == 0:
+        return np.zeros(0)
+    G = jac.matrix(jac.values(model, q)).toarray()
+    Q = eq.applied_forces(model, q, np.zeros_like(q), t, u)
+    return np.linalg.lstsq(G.T, Q, rcond=None)[0]
+
+
 def _converged(r, n, force_tol):
     return np.max(np.abs(r[:n]), initial=0.0) < force_tol and np.max(np.abs(r[n:]), initial=0.0) < 1e-11
 
@@ -141,6 +150,10 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
         # trust region: at most 0.2 rad of body rotation per iteration
         return dx * min(1.0, 0.2 / max(np.max(np.abs(dx[2:n:3]), initial=0.0), 1e-300))
 
+    lam = _least_squares_multipliers(model, q, t, u, jac)
+    r = residual(q, lam)
+    if _converged(r, n, tol * force_scale()):
+        return Equilibrium(True, "already in equilibrium", q, lam, t, 0)
     for it in range(1, max_iterations + 1):
         K = static_tangent(model, q, lam, t, u)
         G = jac.matrix(jac.values(model, q)).toarray()
