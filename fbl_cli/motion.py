@@ -161,6 +161,8 @@ class Reference:
 
     def evaluate(self, t: float | np.ndarray) -> tuple:
         """(angle [rad], rate [rad/s], acceleration [rad/s^2]) at t; floats for scalar t, arrays otherwise."""
+        if isinstance(t, float) and self.spline is None:
+            return self._evaluate_scalar(t)
         tt = np.asarray(t, dtype=float)
         flat = np.atleast_1d(tt).ravel()
         if self.spline is not None:
@@ -170,3 +172,21 @@ class Reference:
         if tt.ndim == 0:
             return tuple(float(x[0]) for x in out)
         return tuple(x.reshape(tt.shape) for x in out)
+
+    def _evaluate_scalar(self, t: float) -> tuple[float, float, float]:
+        """The same as ``evaluate`` for one time, in plain floats: the integrator calls it every step."""
+        current = None
+        for move in self.moves:
+            if t >= move.t0:
+                current = move
+        if current is None:
+            return self.start, 0.0, 0.0
+        m = current
+        if m.profile == "step":
+            return m.q1, 0.0, 0.0
+        if t > m.t0 + m.duration:
+            return m.q1, 0.0, 0.0
+        s = (t - m.t0) / m.duration
+        p, dp, ddp = profile_function(m.profile, m.accel_fraction)(s)
+        h, T = m.q1 - m.q0, m.duration
+        return float(m.q0 + h * p), float(h * dp / T), float(h * ddp / T ** 2)

@@ -111,7 +111,9 @@ reference:
 
 # The thesis used ode23t; this tool uses generalized-alpha with a fixed 1 ms step.
 integrator:
-  step: 1.0e-3
-  rho_inf: 0.6
+  # 0.7 ms with rho_inf 0.8 puts the peak driving torque within 1 % of its converged value
+  # (0.72 % for FFF-RR at N = 20 against a 4x smaller step; benchmarks/simulate.py)
+  step: 7.0e-4
+  rho_inf: 0.8
 
 residual_band: 0.05

@@ -210,3 +210,33 @@ def test_driver_torque_of_a_rotating_arm():
     theta = 0.5 * alpha * res.t ** 2
     expected = (0.02 + 1.0 * 0.2 ** 2) * alpha + 1.0 * G * 0.2 * np.cos(theta)
     assert torque[5:] == pytest.approx(expected[5:], rel=1e-4)
+
+
+def test_compiled_residual_equals_numpy_formulation():
+    """The integrator's compiled kernel against the vectorised numpy equations, on a random state."""
+    from fbl_cli.multibody import equations as eq, kernel
+
+    if kernel.residual is None:
+        pytest.skip("numba not installed: the numpy formulation is the one in use")
+    m = mb.Model(gravity=(0.3, -G))
+    m.add(mb.Body("a", 1.0, 0.1, (0.0, 0.5), 0.2))
+    m.add(mb.Body("b", 0.5, 0.05, (0.4, 0.6), -0.1))
+    m.add(mb.Body("c", 0.7, 0.02, (0.8, 0.5), 0.4))
+    m.add(mb.Revolute("O", mb.GROUND, "a", (0.0, 0.0)))
+    m.add(mb.Revolute("ab", "a", "b", (0.1, 0.9), at_j=(0.12, 0.88)))
+    m.add(mb.Prismatic("bc", "b", "c", (0.6, 0.6), (1.0, 0.2)))
+    m.add(mb.RotationalSpring("k", "a", "b", 30.0, 0.2))
+    m.add(mb.TranslationalSpring("s", "b", (0.5, 0.7), "c", (0.9, 0.4), 500.0, 3.0))
+    m.add(mb.Torque("u", "c", None, direction=-1.0))
+    m.add(mb.Driver("d", "O", motion=lambda t: (0.3 * t, 0.3, 0.0)))
+    m.compile()
+    rng = np.random.default_rng(1)
+    n, k = m.n_coordinates, m.n_constraints
+    q = m.initial_coordinates() + 0.01 * rng.standard_normal(n)
+    v, qdd, lam = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(k)
+    u = np.array([0.7])
+    drive = eq.driver_values(m, 0.4)
+    ref_res, ref_phi = eq.dynamic_residual(m, eq.JacobianAssembler(m), q, v, qdd, lam, 0.4, u, drive)
+    res, phi = kernel.residual(q, v, qdd, lam, drive[:, 0].copy(), u, np.zeros(n), *eq.kernel_arrays(m))
+    assert res == pytest.approx(ref_res, abs=1e-12)
+    assert phi == pytest.approx(ref_phi, abs=1e-14)

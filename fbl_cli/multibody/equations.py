@@ -223,6 +223,29 @@ def applied_forces(model: Model, q: np.ndarray, v: np.ndarray, t: float, u: np.n
     return model.constant_force + np.bincount(model.force_index, vals, minlength=model.n_coordinates + 3)[:-3]
 
 
+def timed_loads(model: Model, q: np.ndarray, t: float) -> np.ndarray:
+    """Generalized force of the time-dependent torques and of the point forces alone."""
+    out = np.zeros(model.n_coordinates + 3)
+    k = Kinematics(model, q)
+    for tq in model.timed_torques:
+        out[3 * model.body_index(tq.body) + 2] += tq.direction * tq.value(t)
+    for fc in model.timed_forces:
+        f = np.asarray(fc.value(t) if callable(fc.value) else fc.value, float)
+        b, p = 3 * model.body_index(fc.body), fc._point
+        out[b:b + 3] += [f[0], f[1], -k.ay[p] * f[0] + k.ax[p] * f[1]]
+    return out[:-3]
+
+
+def kernel_arrays(model: Model) -> tuple:
+    """The compiled model's arrays in the order ``kernel.residual`` takes them after (q .. extra)."""
+    inputs = np.array([model.body_index(t.body) for t in model.inputs], np.int64)
+    return (model.mass_diagonal, model.constant_force, model.pt_body, model.pt_local,
+            model.rv_pa, model.rv_pb, model.pr_i, model.pr_j, model.pr_pa, model.pr_pb, model.pr_normal,
+            model.pr_angle, model.dr_i, model.dr_j, model.dr_offset, model.rs_i, model.rs_j, model.rs_k,
+            model.rs_c, model.rs_rest, model.ts_pa, model.ts_pb, model.ts_k, model.ts_c, model.ts_rest,
+            inputs, model.input_direction)
+
+
 def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u, drive):
     """(M q'' + Phi_q^T lam - Q, Phi): the integrator's hot path, one kinematics pass."""
     k = Kinematics(model, q)

@@ -16,6 +16,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from . import equations as eq
+from . import kernel
 from .model import Model
 
 
@@ -90,6 +91,16 @@ class GeneralizedAlpha:
         self._lu = None
         self._lu_h = None
         self._mass = sp.diags(model.mass_diagonal)
+        self._kernel_args = eq.kernel_arrays(model) if kernel.residual is not None else None
+        self._timed = bool(model.timed_torques or model.timed_forces)
+        self._no_load = np.zeros(model.n_coordinates)
+
+    def residual(self, q, v, qdd, lam, t, u, drive):
+        """(M q'' + Phi_q^T lam - Q, Phi): compiled when numba is there, numpy otherwise."""
+        if self._kernel_args is None:
+            return eq.dynamic_residual(self.model, self.jac, q, v, qdd, lam, t, u, drive)
+        extra = eq.timed_loads(self.model, q, t) if self._timed else self._no_load
+        return kernel.residual(q, v, qdd, lam, drive[:, 0].copy(), u, extra, *self._kernel_args)
 
     @property
     def t(self) -> float:
@@ -130,21 +141,17 @@ class GeneralizedAlpha:
             fresh = False
         prev = np.inf
         for it in range(2 * self.max_iterations):
-            res, phi = eq.dynamic_residual(model, self.jac, q, v, qdd, lam, t1, u, drive)
-            dx = self._lu.solve(-np.concatenate([res / beta_p, phi]))
-            dq = dx[:n]
-            q += dq
-            v += gamma_p * dq
-            qdd += beta_p * dq
-            lam += beta_p * dx[n:]
+            res, phi = self.residual(q, v, qdd, lam, t1, u, drive)
+            rhs, phi_max = kernel.newton_rhs(res, phi, beta_p)
+            size = kernel.newton_update(q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p)
             self.stats.iterations += 1
-            size = np.max(np.abs(dq)) if n else 0.0
             if TRACE:
-                TRACE.append((s.t, it, size, np.max(np.abs(phi), initial=0.0), fresh))
+                TRACE.append((s.t, it, size, phi_max, fresh))
             if not np.isfinite(size):
                 return None
-            if size < self.newton_tol and np.max(np.abs(phi), initial=0.0) < 10 * self.newton_tol:
-                self._residual = np.max(np.abs(eq.constraints(model, q, drive)), initial=0.0)
+            if size < self.newton_tol and phi_max < 10 * self.newton_tol:
+                # phi_max is the residual before this last correction: a bound on the final one
+                self._residual = phi_max
                 a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)
                 return State(t1, q, v, qdd, lam), a1
             # a reused matrix that contracts poorly is refreshed once, at the current iterate

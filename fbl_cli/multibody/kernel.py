@@ -1,0 +1,141 @@
+"""Compiled residual of the equations of motion: the integrator's hot path.
+
+The same equations as ``equations.dynamic_residual`` (the reference formulation, which the
+tests compare this against to round-off), written as loops over the elements and compiled
+with numba: one call per Newton iteration instead of some fifty numpy calls, which is what
+a Python step costs. Without numba the numpy version is used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover - numba is a dependency; this keeps the core usable without it
+    njit = None
+
+
+def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
+              rv_pa, rv_pb, pr_i, pr_j, pr_pa, pr_pb, pr_normal, pr_angle, dr_i, dr_j, dr_offset,
+              rs_i, rs_j, rs_k, rs_c, rs_rest, ts_pa, ts_pb, ts_k, ts_c, ts_rest, in_body, in_dir):
+    """(M q'' + Phi_q^T lam - Q, Phi) for the compiled model's arrays; ground is body n/3."""
+    n = q.shape[0]
+    nb = n // 3
+    x = np.zeros(nb + 1)
+    y = np.zeros(nb + 1)
+    th = np.zeros(nb + 1)
+    vx = np.zeros(nb + 1)
+    vy = np.zeros(nb + 1)
+    w = np.zeros(nb + 1)
+    for b in range(nb):
+        x[b], y[b], th[b] = q[3 * b], q[3 * b + 1], q[3 * b + 2]
+        vx[b], vy[b], w[b] = v[3 * b], v[3 * b + 1], v[3 * b + 2]
+    c = np.cos(th)
+    s = np.sin(th)
+    npt = pt_body.shape[0]
+    ax = np.empty(npt)
+    ay = np.empty(npt)
+    for p in range(npt):
+        b = pt_body[p]
+        ax[p] = c[b] * pt_local[p, 0] - s[b] * pt_local[p, 1]
+        ay[p] = s[b] * pt_local[p, 0] + c[b] * pt_local[p, 1]
+    res = np.zeros(n + 3)  # the last three rows collect (and drop) ground terms
+    for k in range(n):
+        res[k] = mass[k] * qdd[k] - cforce[k] - extra[k]
+    nr, npr, nd = rv_pa.shape[0], pr_i.shape[0], dr_i.shape[0]
+    phi = np.empty(2 * nr + 2 * npr + nd)
+    for k in range(nr):
+        a, b = rv_pa[k], rv_pb[k]
+        i, j = pt_body[a], pt_body[b]
+        phi[k] = x[i] + ax[a] - x[j] - ax[b]
+        phi[nr + k] = y[i] + ay[a] - y[j] - ay[b]
+        lx, ly = lam[k], lam[nr + k]
+        res[3 * i] += lx
+        res[3 * i + 1] += ly
+        res[3 * i + 2] += -lx * ay[a] + ly * ax[a]
+        res[3 * j] -= lx
+        res[3 * j + 1] -= ly
+        res[3 * j + 2] -= -lx * ay[b] + ly * ax[b]
+    for k in range(npr):
+        i, j, a, b = pr_i[k], pr_j[k], pr_pa[k], pr_pb[k]
+        nx = c[i] * pr_normal[k, 0] - s[i] * pr_normal[k, 1]
+        ny = s[i] * pr_normal[k, 0] + c[i] * pr_normal[k, 1]
+        pbx, pby = x[j] + ax[b], y[j] + ay[b]
+        phi[2 * nr + k] = nx * (pbx - x[i] - ax[a]) + ny * (pby - y[i] - ay[a])
+        phi[2 * nr + npr + k] = th[j] - th[i] - pr_angle[k]
+        l1, l2 = lam[2 * nr + k], lam[2 * nr + npr + k]
+        res[3 * i] -= l1 * nx
+        res[3 * i + 1] -= l1 * ny
+        res[3 * i + 2] += l1 * (-ny * (pbx - x[i]) + nx * (pby - y[i])) - l2
+        res[3 * j] += l1 * nx
+        res[3 * j + 1] += l1 * ny
+        res[3 * j + 2] += l1 * (ny * ax[b] - nx * ay[b]) + l2
+    for k in range(nd):
+        i, j = dr_i[k], dr_j[k]
+        phi[2 * nr + 2 * npr + k] = th[j] - th[i] - dr_offset[k] - drive[k]
+        ld = lam[2 * nr + 2 * npr + k]
+        res[3 * j + 2] += ld
+        res[3 * i + 2] -= ld
+    for k in range(rs_i.shape[0]):
+        i, j = rs_i[k], rs_j[k]
+        torque = -rs_k[k] * (th[j] - th[i] - rs_rest[k]) - rs_c[k] * (w[j] - w[i])
+        res[3 * j + 2] -= torque
+        res[3 * i + 2] += torque
+    for k in range(ts_pa.shape[0]):
+        a, b = ts_pa[k], ts_pb[k]
+        i, j = pt_body[a], pt_body[b]
+        dx = x[j] + ax[b] - x[i] - ax[a]
+        dy = y[j] + ay[b] - y[i] - ay[a]
+        length = np.sqrt(dx * dx + dy * dy)
+        ex, ey = dx / length, dy / length
+        rate = ex * (vx[j] - ay[b] * w[j] - vx[i] + ay[a] * w[i]) + ey * (vy[j] + ax[b] * w[j] - vy[i] - ax[a] * w[i])
+        f = ts_k[k] * (length - ts_rest[k]) + ts_c[k] * rate
+        fx, fy = ex * f, ey * f  # on body i's point, toward j
+        res[3 * i] -= fx
+        res[3 * i + 1] -= fy
+        res[3 * i + 2] -= -ay[a] * fx + ax[a] * fy
+        res[3 * j] += fx
+        res[3 * j + 1] += fy
+        res[3 * j + 2] += -ay[b] * fx + ax[b] * fy
+    for k in range(in_body.shape[0]):
+        res[3 * in_body[k] + 2] -= in_dir[k] * u[k]
+    return res[:n], phi
+
+
+residual = njit(cache=True)(_residual) if njit is not None else None
+
+
+def _newton_rhs(res, phi, beta_p):
+    """-[res / beta'; phi]: the scaled right-hand side, and max |phi|."""
+    n, m = res.shape[0], phi.shape[0]
+    out = np.empty(n + m)
+    worst = 0.0
+    for k in range(n):
+        out[k] = -res[k] / beta_p
+    for k in range(m):
+        out[n + k] = -phi[k]
+        worst = max(worst, abs(phi[k]))
+    return out, worst
+
+
+def _newton_update(q, v, qdd, lam, dx, gamma_p, beta_p):
+    """Apply a Newton correction (q += dq, v += gamma' dq, q'' += beta' dq, lam += beta' dlam); max |dq|."""
+    n = q.shape[0]
+    size = 0.0
+    for k in range(n):
+        d = dx[k]
+        q[k] += d
+        v[k] += gamma_p * d
+        qdd[k] += beta_p * d
+        size = max(size, abs(d))
+    for k in range(lam.shape[0]):
+        lam[k] += beta_p * dx[n + k]
+    return size
+
+
+if njit is not None:
+    newton_rhs = njit(cache=True)(_newton_rhs)
+    newton_update = njit(cache=True)(_newton_update)
+else:
+    newton_rhs, newton_update = _newton_rhs, _newton_update
