@@ -131,7 +131,8 @@ def validate(study, pattern):
 def simulate(study, pattern, out, quiet):
     """Inverse dynamics: the motor follows the reference motion, the driving torque is recorded.
 
-    Starts from static equilibrium at the reference's start. Writes timeseries.csv (time, reference
+    For a generic `mechanism:` study the driver (if any) follows the reference; without one the
+    mechanism moves freely under its loads. Starts from static equilibrium at the reference's start. Writes timeseries.csv (time, reference
     and every sensor, units in the header), metrics.json, and torque and deflection plots
     (PNG and SVG); prints peak and RMS torque, peak deflection per link and the residual
     vibration after each move.
@@ -139,9 +140,8 @@ def simulate(study, pattern, out, quiet):
     from . import report
 
     st = _study(study)
-    _sixbar_only(st, study)
     ref = _reference(st, study)
-    pat = pattern or st.pattern
+    pat = (pattern or st.pattern) if st.links is not None else "generic"
     out = Path(out) if out else Path("results") / st.name / pat / "simulate"
     built = _closed(build(st, pat, reference=ref), study)
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
@@ -162,10 +162,16 @@ def simulate(study, pattern, out, quiet):
     report.write_csv(result.to_frame(), out / "timeseries.csv")
     report.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats},
                       out / "metrics.json")
-    report.save_figure(report.plot_torque(result, st.motor.torque_limit), out / "torque")
-    report.save_figure(report.plot_deflections(result, built.deflection_sensors), out / "deflection")
+    written = ["timeseries.csv", "metrics.json"]
+    if built.driver is not None:
+        limit = st.motor.torque_limit if st.links is not None else None
+        report.save_figure(report.plot_torque(result, limit), out / "torque")
+        written.append("torque.png/svg")
+    if st.links is not None:  # every six-bar run gets one, all-rigid included, so outputs line up
+        report.save_figure(report.plot_deflections(result, built.deflection_sensors), out / "deflection")
+        written.append("deflection.png/svg")
     click.echo(report.inverse_summary(result))
-    click.echo(f"wrote {out}/timeseries.csv, metrics.json, torque.png/svg, deflection.png/svg")
+    click.echo(f"wrote {out}/" + ", ".join(written))
 
 
 @main.command()

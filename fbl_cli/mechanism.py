@@ -259,7 +259,7 @@ def build_generic(study: Study, reference: Reference | None = None) -> BuiltMode
     for d in spec.drivers:
         model.add(mb.Driver(d.name, d.joint, motion=lambda t: reference.evaluate(t)))
         driver = d.name
-        sensors.append(mb.DriverLoad(f"{d.name}_torque", "N m", driver=d.name))
+        sensors.append(mb.DriverLoad("driving_torque", "N m", driver=d.name))
     model.compile()
     for j in spec.joints:
         if j.type == "revolute":

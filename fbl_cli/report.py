@@ -93,10 +93,11 @@ def inverse_summary(result: InverseDynamicsResult) -> str:
     if not result.success:
         return f"pattern {result.pattern}: FAILED: {result.message}"
     m = result.metrics
-    lines = [f"pattern {result.pattern}: {result.stats['bodies']} bodies, {result.stats['coordinates']} "
-             f"coordinates, {result.stats['steps']} steps",
-             f"  peak driving torque   {m['peak_torque [N m]']:.4f} N m",
-             f"  RMS driving torque    {m['rms_torque [N m]']:.4f} N m"]
+    lines = [f"pattern {result.pattern or '(generic mechanism)'}: {result.stats['bodies']} bodies, "
+             f"{result.stats['coordinates']} coordinates, {result.stats['steps']} steps"]
+    if "peak_torque [N m]" in m:
+        lines += [f"  peak driving torque   {m['peak_torque [N m]']:.4f} N m",
+                  f"  RMS driving torque    {m['rms_torque [N m]']:.4f} N m"]
     for key, value in m.items():
         if key.startswith("peak_deflection_"):
             link = key.split("_")[2].split(" ")[0]

@@ -39,8 +39,10 @@ def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
 def inverse_metrics(frame: pd.DataFrame, built: BuiltModel, reference: Reference) -> dict[str, float]:
     """Peak and RMS driving torque, peak deflection per flexible link, residual vibration after each move."""
     t = _column(frame, "time")
-    tau = _column(frame, "driving_torque")
-    out = {"moving_mass [kg]": built.moving_mass, "peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau)}
+    out = {"moving_mass [kg]": built.moving_mass}
+    if built.driver is not None:
+        tau = _column(frame, "driving_torque")
+        out.update({"peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau)})
     ends = list(reference.move_end_times) + [reference.end_time]
     overall, residual = 0.0, 0.0
     for link, names in built.deflection_sensors.items():
