@@ -139,3 +139,17 @@ def test_smooth_profiles_monotone_between_ends(q0, q1, T, profile):
     assert np.all(steps >= -tol)
     assert np.all(rate * np.sign(q1 - q0) >= -tol / T)
     assert angle[0] == pytest.approx(q0, abs=tol) and angle[-1] == pytest.approx(q1, abs=tol)
+
+
+def test_scalar_fast_path_equals_vectorised():
+    """The integrator's per-step scalar evaluation gives the vectorised answer for every profile."""
+    from fbl_cli.schema import ReferenceMotion, Segment
+
+    for profile in ("quintic", "cycloidal", "trapezoidal", "step"):
+        ref = Reference.from_schema(ReferenceMotion(start=0.1, segments=(
+            Segment(target=1.0, duration=0.5, hold=0.2, profile=profile),
+            Segment(target=-0.3, duration=0.3, hold=0.1, profile=profile))))
+        ts = np.linspace(-0.1, 1.3, 1401)
+        vec = np.array(ref.evaluate(ts))
+        scalar = np.array([ref.evaluate(float(t)) for t in ts]).T
+        assert np.max(np.abs(vec - scalar)) < 1e-12

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
+
 from .. import multibody as mb
-from ..mechanism import BuiltModel, build
+from ..mechanism import BuiltModel, build, build_sixbar
 from ..motion import Reference
 from ..schema import ReferenceMotion, Segment, Study
 
@@ -37,3 +41,36 @@ def trim_at(study: Study, pattern: str | None, angle: float) -> tuple[BuiltModel
     """Build the six-bar with a ramp to ``angle`` and trim it there."""
     built = build(study, pattern, reference=ramp_reference(angle))
     return built, trim(built, angle)
+
+
+@dataclass
+class OperatingPoint:
+    """The six-bar with the motor torque as input, in static equilibrium at a motor angle, linearised."""
+
+    success: bool
+    message: str
+    built: BuiltModel | None  # no driver; one input: the motor torque (positive along q)
+    equilibrium: mb.Equilibrium | None
+    holding_torque: float
+    linear: mb.LinearModel | None
+
+
+def operating_point(study: Study, pattern: str | None, angle: float,
+                    outputs: list[str] | None = None) -> OperatingPoint:
+    """Trim at ``angle`` with the motor held, then release it: the holding torque becomes the input's
+    operating value, and the linear model maps motor torque to the named sensors (default: all)."""
+    held, eqm = trim_at(study, pattern, angle)
+    if not eqm.success:
+        return OperatingPoint(False, eqm.message, None, None, float("nan"), None)
+    hold = float(eqm.driver_loads(held.model)[0])
+    free = build_sixbar(study, pattern, with_driver=False, motor_input=True)
+    eq_free = mb.equilibrium(free.model, eqm.q, u=np.array([hold]))
+    if not eq_free.success:
+        return OperatingPoint(False, f"released motor: {eq_free.message}", free, eq_free, hold, None)
+    names = outputs or [s.name for s in free.sensors]
+    chosen = [s for s in free.sensors if s.name in names]
+    missing = set(names) - {s.name for s in chosen}
+    if missing:
+        raise ValueError(f"unknown sensors {sorted(missing)}; available: {[s.name for s in free.sensors]}")
+    lin = mb.linearize(free.model, eq_free, outputs=chosen)
+    return OperatingPoint(True, eq_free.message, free, eq_free, hold, lin)
