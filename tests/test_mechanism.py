@@ -112,3 +112,29 @@ def test_static_holding_torque_matches_virtual_work(thesis):
     ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
                       pins={"A": thesis.pins.A, "C": thesis.pins.C, "M": thesis.pins.M, "R": thesis.pins.R})
     assert res.holding_torque == pytest.approx(ref.dV(0.8), rel=1e-3)
+
+
+def test_flexible_sixbar_free_motion_conserves_energy(thesis):
+    """FFR-RR released, no gravity, no damping, spun from rest: kinetic + spring energy drift < 0.1 % in 1 s.
+
+    Generalized-alpha with rho_inf = 1 conserves energy to O(h^2) on nonlinear systems: 1.7 % at
+    h = 1 ms, 0.43 % at 0.5 ms, 0.07 % at 0.2 ms (measured), so the step, not the tolerance, is set here.
+    """
+    from fbl_cli.mechanism import r1_extension
+
+    free = thesis.model_copy(update={"gravity": (0.0, 0.0), "lpm_damping": 0.0,
+                                     "r1_spring": thesis.r1_spring.model_copy(update={"damping": 0.0})})
+    built = build_sixbar(free, "FFR-RR", with_driver=False)
+    m = built.model
+    q = mb.assemble(m)
+    k = m.body_index("r")
+    v = np.zeros_like(q)
+    v[3 * k:3 * k + 3] = [3.0 * q[3 * k + 1], -3.0 * q[3 * k], -3.0]  # r spinning about O_r
+    res = mb.simulate(m, 1.0, step=2e-4, q0=q, v0=v, rho_inf=1.0)
+    assert res.success and res.stats.max_constraint_residual < 1e-8
+    kinetic = 0.5 * np.sum(m.mass_diagonal * res.v ** 2, axis=1)
+    th = np.hstack([res.q[:, 2::3], np.zeros((len(res.t), 1))])
+    bending = 0.5 * np.sum(m.rs_k * (th[:, m.rs_j] - th[:, m.rs_i] - m.rs_rest) ** 2, axis=1)
+    axial = np.array([0.5 * m.ts_k[0] * r1_extension(built, x) ** 2 for x in res.q])
+    E = kinetic + bending + axial
+    assert np.ptp(E) / E[0] < 1e-3
