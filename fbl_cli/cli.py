@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -10,10 +11,14 @@ import click
 from . import __version__
 from . import multibody as mb
 from .analysis import run_inverse_dynamics, run_modes
-from .io import StudyError, load_motion_table, load_study
+from .analysis.sweep import (SweepError, apply_values, axes_from_spec, dask_client, expand, geometry_problem,
+                             merge_axes, parse_axis, parse_setting, resolve_patterns, run_dask,
+                             run_local)
+from .analysis.trim import ramp_reference
+from .io import StudyError, load_motion_table, load_study, study_hash
 from .mechanism import build, closure_error
 from .motion import Reference
-from .schema import parse_pattern
+from .schema import Sweep, parse_pattern
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -33,7 +38,8 @@ def _pattern(ctx, param, value):
     try:
         return parse_pattern(value)
     except ValueError as exc:
-        raise click.BadParameter(str(exc)) from None
+        click.echo(f"error: --pattern: {exc}", err=True)  # one line, as for every bad input
+        ctx.exit(EXIT_BAD_INPUT)
 
 
 def _reference(study, path: str):
@@ -47,18 +53,23 @@ def _reference(study, path: str):
     return Reference.from_schema(study.reference, table)
 
 
-def _closed(built, path):
-    """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint."""
+def _closed(study, pattern, path):
+    """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint.
+
+    A six-bar is checked at its home pose (motor at q = 0), where the lengths must close with
+    the r1 spring at rest; a generic mechanism at its reference's start.
+    """
+    home = ramp_reference(0.0) if study.links is not None else None
+    built = build(study, pattern, reference=home)
     try:
         q = mb.assemble(built.model)
     except mb.AssemblyError as exc:
         click.echo(f"error: {path}: geometry: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
-    problem = closure_error(built, q) if built.links else None
+    problem = closure_error(built, q) if study.links is not None else None
     if problem:
         click.echo(f"error: {path}: geometry: {problem}", err=True)
         sys.exit(EXIT_BAD_INPUT)
-    return built
 
 
 def _sixbar_only(study, path):
@@ -95,7 +106,8 @@ def validate(study, pattern):
     """
     st = _study(study)
     ref = _reference(st, study)
-    built = _closed(build(st, pattern, reference=ref), study)
+    _closed(st, pattern, study)
+    built = build(st, pattern, reference=ref)
     m = built.model
     click.echo(f"study {st.name!r} ({study}): valid")
     if st.links is not None:
@@ -143,7 +155,8 @@ def simulate(study, pattern, out, quiet):
     ref = _reference(st, study)
     pat = (pattern or st.pattern) if st.links is not None else "generic"
     out = Path(out) if out else Path("results") / st.name / pat / "simulate"
-    built = _closed(build(st, pat, reference=ref), study)
+    _closed(st, pat, study)
+    built = build(st, pat, reference=ref)
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
 
     def progress(t):
@@ -192,7 +205,7 @@ def modes(study, pattern, angle, count, out):
 
     st = _study(study)
     _sixbar_only(st, study)
-    _closed(build(st, pattern), study)
+    _closed(st, pattern, study)
     result = run_modes(st, pattern, angle, count)
     click.echo(report.modes_summary(result))
     if not result.success:
@@ -202,6 +215,90 @@ def modes(study, pattern, angle, count, out):
     report.write_csv(result.to_frame(), out / "modes.csv")
     report.save_figure(report.plot_modes(result), out / "mode_shapes")
     click.echo(f"wrote {out}/modes.csv, mode_shapes.png/svg")
+
+
+@main.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--patterns", default=None,
+              help="'all' (the 32) or a comma list, e.g. FFR-RR,FRF-RR. Default: the study's sweep.patterns, "
+                   "else all.")
+@click.option("--set", "settings", multiple=True, metavar="PATH=VALUE",
+              help="Set a study field for every configuration, e.g. --set links.a.lpm_units=4 (repeatable).")
+@click.option("--grid", "grids", multiple=True, metavar="PATH=V1,V2,..|START:STOP:N",
+              help="A sweep axis over a study field, e.g. --grid r1_spring.stiffness=1e6:1e8:3 (repeatable; "
+                   "adds to or replaces the study's sweep.grid).")
+@click.option("--combine", type=click.Choice(["product", "zip"]), default=None,
+              help="Axes full-factorial or element-wise. Default: the study's sweep.combine, else product.")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+              help="Worker processes (local) or LocalCluster workers (dask). Default: all cores.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+              help="local: a process pool here; dask: a Dask distributed cluster.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Dask scheduler address (tcp://host:8786); without it a LocalCluster is started.")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Run folder. Default: results/<study name>/sweep")
+@click.option("--resume/--no-resume", default=True, show_default=True,
+              help="Skip configurations already stored in the run folder with the same inputs.")
+def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, out, resume):
+    """Inverse dynamics of every configuration (pattern x grid axes), ranked, in parallel and resumable.
+
+    Each configuration's result is stored as it finishes under <out>/configs/; an interrupted
+    sweep re-run with the same inputs computes only what is missing. Writes summary.csv (a row
+    per configuration, units in the header), manifest.json and the torque, deflection heatmap,
+    Pareto and ranking plots (PNG and SVG), and prints the recommended configuration next to
+    the thesis's FFR-RR. Exit code 1 if any configuration failed.
+    """
+    from . import report  # noqa: F401  (matplotlib backend before the sweep report)
+    from . import sweep_report as sr
+
+    st = _study(study)
+    if st.links is None:
+        click.echo(f"error: {study}: fbl sweep needs a six-bar study (`links:`)", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    spec = st.sweep or Sweep()
+    try:
+        st = apply_values(st, [parse_setting(s) for s in settings])
+        axes = merge_axes(axes_from_spec(spec), [parse_axis(g) for g in grids])
+        pats = resolve_patterns(patterns if patterns is not None else spec.patterns)
+        table = load_motion_table(st.reference.table) if st.reference.table is not None else None
+        tasks = expand(st, pats, axes, combine or spec.combine, table)
+    except (SweepError, StudyError) as exc:
+        click.echo(f"error: {study}: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    problem = geometry_problem(st, pats[0])
+    if problem:
+        click.echo(f"error: {study}: geometry: {problem}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    jobs = jobs or os.cpu_count() or 1
+    out = Path(out) if out else Path("results") / st.name / "sweep"
+    click.echo(f"sweep of {len(tasks)} configurations ({len(pats)} patterns x {len(tasks) // len(pats)} grid "
+               f"points) on {executor}, {jobs} jobs, into {out}", err=True)
+
+    def progress(line):
+        click.echo(f"\r{line}   ", nl=False, err=True)
+
+    try:
+        if executor == "dask":
+            with dask_client(scheduler, jobs) as client:
+                outcome = sr.execute_sweep(tasks, out, resume, lambda t, cb: run_dask(t, client, cb), progress)
+        else:
+            outcome = sr.execute_sweep(tasks, out, resume, lambda t, cb: run_local(t, jobs, cb), progress)
+    except SweepError as exc:
+        click.echo(f"\nerror: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    click.echo("", err=True)
+    table, ranking = sr.summary_table(outcome.results, spec.ranking)
+    sr.write_summary(table, out / "summary.csv")
+    best = table.loc[ranking.best, "config"] if ranking.success else None
+    sr.write_manifest(out / "manifest.json", st.name, study_hash(st), outcome, executor, jobs, best)
+    sr.write_plots(out, table, ranking, st.motor.torque_limit)
+    for res in outcome.failed:
+        click.echo(f"failed: {res.key}: {res.message}", err=True)
+    click.echo(sr.recommendation(table, ranking, spec.ranking))
+    click.echo(f"wrote {out}/summary.csv, manifest.json, configs/, torque, deflection_heatmap, pareto, "
+               f"ranking (.png/.svg); {outcome.message}")
+    if not outcome.success:
+        sys.exit(EXIT_FAILED)
 
 
 if __name__ == "__main__":

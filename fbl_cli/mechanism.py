@@ -196,7 +196,10 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
     if with_driver:
         sensors.insert(2, mb.DriverLoad("driving_torque", "N m", driver="motor"))
     deflections: dict[str, list[str]] = {}
-    for name, chain in (("a", a), ("b", b), ("c", c), ("r", r)):
+    # r1's halves read as one link from R to M (the slide point counts as a node)
+    r1 = LinkChain("r1", r1a.bodies + r1b.bodies, np.concatenate([r1a.breaks, r1b.breaks[1:]]),
+                   r1a.centre_line, L1)
+    for name, chain in (("a", a), ("b", b), ("c", c), ("r", r), ("r1", r1)):
         if flex[name]:
             _add_deflection_sensors(chain, sensors, deflections)
     moving = sum(bd.mass for bd in model.bodies)

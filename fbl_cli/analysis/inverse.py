@@ -84,9 +84,10 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
     pattern = built.pattern
     empty = pd.DataFrame()
     try:
-        if study.links is not None and ref.start != 0.0:
+        first = ref.evaluate(0.0)[0]  # a step at t = 0 starts the run at its target
+        if study.links is not None and first != 0.0:
             # start pose away from home: reach it quasi-statically, then polish in this model
-            _, near = trim_at(study, pattern, ref.start)
+            _, near = trim_at(study, pattern, first)
             start = mb.equilibrium(model, near.q, t=0.0) if near.success else near
         else:
             start = mb.equilibrium(model, t=0.0)

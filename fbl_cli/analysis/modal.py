@@ -29,7 +29,7 @@ class ModalResult:
         if self.modes is None:
             return pd.DataFrame()
         return pd.DataFrame({
-            "mode": np.arange(1, len(self.modes.frequency) + 1),
+            "mode [-]": np.arange(1, len(self.modes.frequency) + 1),
             "frequency [Hz]": self.modes.frequency,
             "undamped_frequency [Hz]": self.modes.undamped_frequency,
             "damping_ratio [-]": self.modes.damping_ratio,

@@ -53,7 +53,9 @@ class Modes:
     ``frequency`` and ``damping_ratio`` come from the complex eigenvalues of the state
     matrix, matched to the undamped modes by their modal participation, so they hold for
     non-proportional damping too; a mode whose pole pair went real (overdamped) has
-    damped frequency 0 and damping ratio >= 1.
+    damped frequency 0 and damping ratio >= 1. A very strong damper (the six-bar's r1) can
+    lock its joint, so a damped frequency may exceed the undamped one: the damped mode
+    belongs to the stiffer, locked system.
     """
 
     undamped_frequency: np.ndarray

@@ -1,0 +1,325 @@
+"""fbl_cli.report: atomic CSV/JSON/figure writing, text summaries and plots.
+
+The plotting and summary tests use one small real inverse-dynamics run (pattern FFF-FF, 4 LPM units
+per link, 0.15 s) and one small modal analysis, shared per module.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+import pytest  # noqa: E402
+import yaml  # noqa: E402
+
+from fbl_cli import report  # noqa: E402
+from fbl_cli.analysis import InverseDynamicsResult, run_inverse_dynamics, run_modes  # noqa: E402
+from fbl_cli.io import load_study  # noqa: E402
+from fbl_cli.mechanism import build  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+THESIS = ROOT / "studies" / "thesis.yaml"
+
+
+def small_study(folder: Path):
+    data = yaml.safe_load(THESIS.read_text(encoding="utf-8"))
+    for link in data["links"].values():
+        link["lpm_units"] = 4
+    data["reference"] = {"start": 0.0, "segments": [
+        {"target": 0.3, "duration": 0.1, "hold": 0.05, "profile": "quintic"}]}
+    data["integrator"]["step"] = 1e-3
+    path = folder / "small.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return load_study(path)
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    return small_study(tmp_path_factory.mktemp("study"))
+
+
+@pytest.fixture(scope="module")
+def all_flexible(study):
+    result = run_inverse_dynamics(study, "FFF-FF")
+    assert result.success, result.message
+    return result
+
+
+@pytest.fixture(scope="module")
+def modal(study):
+    result = run_modes(study, "FFR-RR", 0.5, count=3)
+    assert result.success, result.message
+    return result
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+def sample_frame(n: int = 200, seed: int = 0) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, n)
+    return pd.DataFrame({
+        "time [s]": t,
+        "driving_torque [N m]": rng.normal(size=n),
+        "tiny [m]": 1e-9 * rng.normal(size=n),
+        "huge [Pa]": 7e10 * (1 + rng.random(n)),
+        "mixed [-]": rng.normal(size=n) * 10.0 ** rng.integers(-12, 12, size=n),
+        "third [rad]": t / 3.0,
+        "step [-]": np.arange(n),
+    })
+
+
+def folder_names(folder: Path) -> list[str]:
+    return sorted(p.name for p in folder.iterdir())
+
+
+# ------------------------------------------------------------------------------------------ write_csv
+
+
+def test_write_csv_round_trip(tmp_path):
+    frame = sample_frame()
+    path = tmp_path / "timeseries.csv"
+    assert report.write_csv(frame, path) == path
+    back = pd.read_csv(path)
+    assert list(back.columns) == list(frame.columns)
+    assert len(back) == len(frame)
+    for col in frame.columns:
+        np.testing.assert_allclose(back[col].to_numpy(float), frame[col].to_numpy(float), rtol=1e-9, atol=0,
+                                   err_msg=col)
+    assert (back["step [-]"] == frame["step [-]"]).all()
+    assert back["time [s]"].iloc[0] == 0.0 and back["time [s]"].iloc[-1] == 1.0
+
+
+def test_write_csv_no_index_column_and_is_deterministic(tmp_path):
+    frame = sample_frame(20)
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    report.write_csv(frame, a)
+    report.write_csv(frame.copy(), b)
+    assert a.read_bytes() == b.read_bytes()
+    assert a.read_text().splitlines()[0] == ",".join(frame.columns)
+
+
+def test_write_csv_leaves_no_temporary_files(tmp_path):
+    path = tmp_path / "timeseries.csv"
+    report.write_csv(sample_frame(), path)
+    report.write_csv(sample_frame(seed=1), path)  # overwrite
+    assert folder_names(tmp_path) == ["timeseries.csv"]
+    np.testing.assert_allclose(pd.read_csv(path)["driving_torque [N m]"],
+                               sample_frame(seed=1)["driving_torque [N m]"], rtol=1e-9)
+
+
+def _failing_to_csv(*args, **kwargs):
+    """Write part of the file, then fail, like a full disk or a crash half-way."""
+    target = Path(args[0]) if args else Path(kwargs["path_or_buf"])
+    target.write_text("time [s]\n0\n")
+    raise OSError("disk full")
+
+
+def test_write_csv_failure_creates_nothing(tmp_path, monkeypatch):
+    frame = sample_frame()
+    monkeypatch.setattr(frame, "to_csv", _failing_to_csv)
+    path = tmp_path / "timeseries.csv"
+    with pytest.raises(OSError, match="disk full"):
+        report.write_csv(frame, path)
+    assert not path.exists()
+    assert folder_names(tmp_path) == []
+
+
+def test_write_csv_failure_keeps_previous_file(tmp_path, monkeypatch):
+    path = tmp_path / "timeseries.csv"
+    report.write_csv(sample_frame(seed=3), path)
+    before = path.read_bytes()
+    frame = sample_frame()
+    monkeypatch.setattr(frame, "to_csv", _failing_to_csv)
+    with pytest.raises(OSError):
+        report.write_csv(frame, path)
+    assert path.read_bytes() == before
+    assert folder_names(tmp_path) == ["timeseries.csv"]
+
+
+def test_write_csv_keyboard_interrupt_cleans_up(tmp_path, monkeypatch):
+    frame = sample_frame()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(frame, "to_csv", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        report.write_csv(frame, tmp_path / "x.csv")
+    assert folder_names(tmp_path) == []
+
+
+# ----------------------------------------------------------------------------------------- write_json
+
+
+def test_write_json_round_trip_and_numpy_values(tmp_path):
+    path = tmp_path / "metrics.json"
+    data = {"pattern": "FFR-RR", "metrics": {"peak_torque [N m]": np.float64(1.25), "steps": 3}}
+    report.write_json(data, path)
+    assert json.loads(path.read_text()) == {"pattern": "FFR-RR", "metrics": {"peak_torque [N m]": 1.25,
+                                                                            "steps": 3}}
+    assert path.read_text().endswith("\n")
+    assert folder_names(tmp_path) == ["metrics.json"]
+
+
+def test_write_json_failure_keeps_previous_file(tmp_path):
+    path = tmp_path / "metrics.json"
+    report.write_json({"a": 1}, path)
+    with pytest.raises(TypeError):
+        report.write_json({"a": object()}, path)  # not serialisable (float(object()) fails)
+    assert json.loads(path.read_text()) == {"a": 1}
+    assert folder_names(tmp_path) == ["metrics.json"]
+
+
+# ---------------------------------------------------------------------------------------- save_figure
+
+
+def test_save_figure_png_and_svg(tmp_path):
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    paths = report.save_figure(fig, tmp_path / "torque")
+    assert [p.name for p in paths] == ["torque.png", "torque.svg"]
+    assert folder_names(tmp_path) == ["torque.png", "torque.svg"]
+    assert (tmp_path / "torque.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert b"<svg" in (tmp_path / "torque.svg").read_bytes()[:2000]
+    assert not plt.fignum_exists(fig.number)  # closed after saving
+
+
+def test_save_figure_failure_leaves_nothing(tmp_path, monkeypatch):
+    fig, _ = plt.subplots()
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("renderer crashed")
+
+    monkeypatch.setattr(fig, "savefig", broken)
+    with pytest.raises(RuntimeError):
+        report.save_figure(fig, tmp_path / "torque")
+    assert folder_names(tmp_path) == []
+
+
+# ------------------------------------------------------------------------------------------ summaries
+
+
+def test_inverse_summary_all_flexible(all_flexible):
+    text = report.inverse_summary(all_flexible)
+    m = all_flexible.metrics
+    assert text.splitlines()[0].startswith("pattern FFF-FF:")
+    peak = re.search(r"peak driving torque\s+(-?[\d.]+) N m", text)
+    assert peak and float(peak.group(1)) == pytest.approx(m["peak_torque [N m]"], abs=1e-4)
+    assert re.search(r"RMS driving torque\s+[\d.]+ N m", text)
+    for link in ("a", "b", "c", "r"):
+        line = re.search(rf"^\s*link {link}\s+peak deflection\s+([\d.]+) um, residual vibration\s+([\d.]+) um$",
+                         text, re.M)
+        assert line, (link, text)
+        assert float(line.group(1)) == pytest.approx(m[f"peak_deflection_{link} [m]"] * 1e6, abs=1e-3)
+    assert "max constraint residual" in text
+
+
+def test_inverse_summary_mentions_flexible_r1(all_flexible):
+    assert re.search(r"^\s*link r1\s+peak deflection", report.inverse_summary(all_flexible), re.M)
+
+
+def test_inverse_summary_only_flexible_links(study):
+    built = build(study, "FFR-RR")
+    frame_links = list(built.deflection_sensors)
+    assert frame_links == ["a", "b"]
+    metrics = {"peak_torque [N m]": 1.0, "rms_torque [N m]": 0.5, "peak_deflection_a [m]": 2e-6,
+               "residual_vibration_a [m]": 1e-6, "peak_deflection_b [m]": 3e-6, "residual_vibration_b [m]": 0.0,
+               "peak_deflection [m]": 3e-6, "residual_vibration [m]": 1e-6}
+    stats = {"bodies": 14, "coordinates": 42, "steps": 10, "max_constraint_residual [m]": 1e-12}
+    result = InverseDynamicsResult(True, "ok", "FFR-RR", pd.DataFrame(), metrics, stats)
+    text = report.inverse_summary(result)
+    assert "peak driving torque   1.0000 N m" in text
+    assert re.search(r"link a\s+peak deflection\s+2.000 um", text)
+    assert re.search(r"link b\s+peak deflection\s+3.000 um", text)
+    assert not re.search(r"link (c|r|r1)\b", text)
+
+
+def test_inverse_summary_failure():
+    result = InverseDynamicsResult(False, "Newton iteration diverged at t = 0.02 s", "FFR-RR", pd.DataFrame())
+    text = report.inverse_summary(result)
+    assert "FAILED" in text and "Newton iteration diverged" in text and "FFR-RR" in text
+    assert "peak driving torque" not in text
+
+
+def test_modes_summary(modal):
+    text = report.modes_summary(modal)
+    assert "q = 0.5 rad" in text and "holding torque" in text
+    rows = [ln for ln in text.splitlines() if re.match(r"^\s+\d+\s", ln)]
+    assert len(rows) == 3
+
+
+# -------------------------------------------------------------------------------------------- plots
+
+
+def _labels(ax):
+    return ax.get_xlabel(), ax.get_ylabel()
+
+
+def test_plot_torque_labelled(all_flexible):
+    fig = report.plot_torque(all_flexible, motor_limit=0.45)
+    assert isinstance(fig, matplotlib.figure.Figure)
+    main_ax, twin = fig.axes[0], fig.axes[1]
+    assert _labels(main_ax) == ("time [s]", "driving torque [N m]")
+    assert "[deg]" in twin.get_ylabel()
+    assert "FFF-FF" in main_ax.get_title()
+    torque = main_ax.lines[0]
+    np.testing.assert_allclose(torque.get_ydata(), all_flexible.frame["driving_torque [N m]"])
+    limits = sorted(ln.get_ydata()[0] for ln in main_ax.lines[1:])
+    assert limits == pytest.approx([-0.45, 0.45])
+
+
+def test_plot_torque_without_limit(all_flexible):
+    fig = report.plot_torque(all_flexible)
+    assert len(fig.axes[0].lines) == 1
+
+
+def test_plot_deflections_labelled(all_flexible, study):
+    sensors = build(study, "FFF-FF").deflection_sensors
+    fig = report.plot_deflections(all_flexible, sensors)
+    assert isinstance(fig, matplotlib.figure.Figure)
+    axes = fig.axes
+    assert len(axes) == len(sensors)
+    for ax, link in zip(axes, sensors):
+        assert ax.get_ylabel().startswith(f"link {link} ")
+        assert "[um]" in ax.get_ylabel()
+        assert len(ax.lines) == 2
+    assert axes[-1].get_xlabel() == "time [s]"
+    assert fig._suptitle is not None and "FFF-FF" in fig._suptitle.get_text()
+
+
+def test_plot_deflections_all_rigid(all_flexible):
+    fig = report.plot_deflections(all_flexible, {})
+    assert len(fig.axes) == 1
+    assert fig.axes[0].get_xlabel() == "time [s]"
+    assert any("rigid" in t.get_text() for t in fig.axes[0].texts)
+
+
+def test_plot_modes(modal):
+    fig = report.plot_modes(modal)
+    assert isinstance(fig, matplotlib.figure.Figure)
+    assert len(fig.axes) == 3  # min(default 4, modes available)
+    for k, ax in enumerate(fig.axes):
+        title = ax.get_title()
+        assert title.startswith(f"mode {k + 1}: ") and "Hz" in title  # stick figures: axes off, titled
+        assert ax.lines
+    assert "q = 0.5 rad" in fig._suptitle.get_text()
+    assert len(report.plot_modes(modal, count=2).axes) == 2
+
+
+def test_modal_frame_for_csv(modal, tmp_path):
+    path = report.write_csv(modal.to_frame(), tmp_path / "modes.csv")
+    back = pd.read_csv(path)
+    assert len(back) == 3
+    assert list(back["mode [-]"]) == [1, 2, 3]
+    np.testing.assert_allclose(back["undamped_frequency [Hz]"], modal.modes.undamped_frequency, rtol=1e-9)
