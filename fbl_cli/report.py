@@ -122,7 +122,11 @@ def _stick_segments(model: Model, q: np.ndarray) -> list[np.ndarray]:
 
 
 def plot_modes(result: ModalResult, count: int = 4):
-    """Mode shapes drawn over the trimmed pose (amplitude scaled to 15 % of the mechanism size)."""
+    """Mode shapes drawn over the trimmed pose.
+
+    The amplitude is 6 % of the mechanism's size: the shapes are linear, so a larger one would
+    visibly tear the LPM pieces apart.
+    """
     model, q0, md = result.built.model, result.q, result.modes
     count = min(count, md.shapes.shape[1])
     fig, axes = plt.subplots(1, count, figsize=(3.2 * count, 3.4), squeeze=False)
@@ -131,7 +135,7 @@ def plot_modes(result: ModalResult, count: int = 4):
     for k, ax in enumerate(axes[0]):
         shape = md.shapes[:, k]
         disp = np.max(np.abs(shape.reshape(-1, 3)[:, :2])) or 1.0
-        scale = 0.15 * size / disp
+        scale = 0.06 * size / disp
         for seg in _stick_segments(model, q0):
             ax.plot(seg[:, 0], seg[:, 1], color="0.75", lw=2)
         for seg in _stick_segments(model, q0 + scale * shape):
