@@ -14,6 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from small_study import small_study_dict
 from click.testing import CliRunner
 
 from fbl_cli.cli import EXIT_BAD_INPUT, EXIT_FAILED, main
@@ -44,17 +45,6 @@ def _stderr(result) -> str:
 
 def invoke(*args: str):
     return _runner().invoke(main, [str(a) for a in args], catch_exceptions=False)
-
-
-def small_study_dict() -> dict:
-    """The thesis study made cheap: 4 LPM units per link, one short quintic move, 1 ms step."""
-    data = yaml.safe_load(THESIS.read_text(encoding="utf-8"))
-    for link in data["links"].values():
-        link["lpm_units"] = 4
-    data["reference"] = {"start": 0.0, "segments": [
-        {"target": 0.3, "duration": 0.1, "hold": 0.05, "profile": "quintic"}]}
-    data["integrator"]["step"] = 1e-3
-    return data
 
 
 def write_study(folder: Path, data: dict, name: str = "study.yaml") -> Path:

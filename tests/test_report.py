@@ -23,20 +23,15 @@ from fbl_cli import report  # noqa: E402
 from fbl_cli.analysis import InverseDynamicsResult, run_inverse_dynamics, run_modes  # noqa: E402
 from fbl_cli.io import load_study  # noqa: E402
 from fbl_cli.mechanism import build  # noqa: E402
+from small_study import small_study_dict  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = ROOT / "studies" / "thesis.yaml"
 
 
 def small_study(folder: Path):
-    data = yaml.safe_load(THESIS.read_text(encoding="utf-8"))
-    for link in data["links"].values():
-        link["lpm_units"] = 4
-    data["reference"] = {"start": 0.0, "segments": [
-        {"target": 0.3, "duration": 0.1, "hold": 0.05, "profile": "quintic"}]}
-    data["integrator"]["step"] = 1e-3
     path = folder / "small.yaml"
-    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    path.write_text(yaml.safe_dump(small_study_dict()), encoding="utf-8")
     return load_study(path)
 
 
