@@ -111,9 +111,9 @@ reference:
 
 # The thesis used ode23t; this tool uses generalized-alpha with a fixed 1 ms step.
 integrator:
-  # 0.7 ms with rho_inf 0.8 puts the peak driving torque within 1 % of its converged value
-  # (0.72 % for FFF-RR at N = 20 against a 4x smaller step; benchmarks/simulate.py)
-  step: 7.0e-4
+  # The soft coupler makes leaving the toggle ring hard (peak torque ~10 N m): peak torque
+  # 9.60 / 9.93 / 10.09 N m at h = 0.7 / 0.35 / 0.175 ms (FFR-RR), so this study takes 0.175 ms.
+  step: 1.75e-4
   rho_inf: 0.8
 
 residual_band: 0.05
