@@ -240,3 +240,25 @@ def test_compiled_residual_equals_numpy_formulation():
     res, phi = kernel.residual(q, v, qdd, lam, drive[:, 0].copy(), u, np.zeros(n), *eq.kernel_arrays(m))
     assert res == pytest.approx(ref_res, abs=1e-12)
     assert phi == pytest.approx(ref_phi, abs=1e-14)
+
+
+def test_spring_load_sensor_matches_element_forces():
+    """The vectorised sensor against the equations' own spring forces, state by state."""
+    from fbl_cli.multibody import equations as eq
+
+    m = mb.Model(gravity=(0.0, 0.0))
+    m.add(mb.Body("a", 1.0, 0.1, (0.0, 0.5), 0.2))
+    m.add(mb.Body("b", 0.5, 0.05, (0.4, 0.6), -0.1))
+    m.add(mb.RotationalSpring("k", "a", "b", 30.0, 0.2))
+    m.add(mb.TranslationalSpring("s", "a", (0.1, 0.5), "b", (0.5, 0.7), 500.0, 3.0))
+    m.compile()
+    rng = np.random.default_rng(2)
+    Q = m.initial_coordinates() + 0.05 * rng.standard_normal((5, 6))
+    V = rng.standard_normal((5, 6))
+    L = np.zeros((5, 0))
+    torque = mb.SpringLoad("k", spring="k").evaluate(m, Q, V, L)
+    tension = mb.SpringLoad("s", spring="s").evaluate(m, Q, V, L)
+    for k in range(5):
+        t_ref, f_ref, _ = eq.spring_forces(m, Q[k], V[k])
+        assert torque[k] == pytest.approx(t_ref[0], rel=1e-12)
+        assert tension[k] == pytest.approx(f_ref[0], rel=1e-12)

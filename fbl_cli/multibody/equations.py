@@ -158,6 +158,13 @@ def acceleration_rhs(model: Model, q: np.ndarray, v: np.ndarray, drive: np.ndarr
 
 
 def constraint_stiffness(model: Model, q: np.ndarray, lam: np.ndarray) -> sp.csr_matrix:
+    """d(Phi_q^T lam)/dq for the revolute joints (diagonal theta terms); see ``constraint_stiffness_entries``."""
+    n = model.n_coordinates
+    idx, val = constraint_stiffness_entries(model, q, lam)
+    return sp.csr_matrix((val, (idx, idx)), shape=(n, n))
+
+
+def constraint_stiffness_entries(model: Model, q: np.ndarray, lam: np.ndarray):
     """d(Phi_q^T lam)/dq for the revolute joints (diagonal theta terms); prismatic terms omitted.
 
     Used only in the Newton iteration matrix, where an approximation costs iterations, not accuracy.
@@ -169,7 +176,7 @@ def constraint_stiffness(model: Model, q: np.ndarray, lam: np.ndarray) -> sp.csr
     idx = np.concatenate([3 * model.rv_i + 2, 3 * model.rv_j + 2])
     val = np.concatenate([-(lx * k.ax[a] + ly * k.ay[a]), lx * k.ax[b] + ly * k.ay[b]])
     keep = idx < n
-    return sp.csr_matrix((val[keep], (idx[keep], idx[keep])), shape=(n, n))
+    return idx[keep], val[keep]
 
 
 def _spring_kinematics(model: Model, k: Kinematics, v: np.ndarray):
@@ -260,6 +267,13 @@ def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u,
 def force_tangents(model: Model, q: np.ndarray, v: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     """K = -dQ/dq and C = -dQ/dv (springs exact in their axial part; geometric terms omitted)."""
     n = model.n_coordinates
+    rows, cols, kv, cv = force_tangent_entries(model, q, v)
+    return (sp.csr_matrix((kv, (rows, cols)), shape=(n, n)), sp.csr_matrix((cv, (rows, cols)), shape=(n, n)))
+
+
+def force_tangent_entries(model: Model, q: np.ndarray, v: np.ndarray):
+    """(rows, cols, K values, C values) of ``force_tangents``: a fixed pattern for a given model."""
+    n = model.n_coordinates
     k = Kinematics(model, q)
     rows, cols, kv, cv = [], [], [], []
     a, b = 3 * model.rs_i + 2, 3 * model.rs_j + 2
@@ -288,6 +302,4 @@ def force_tangents(model: Model, q: np.ndarray, v: np.ndarray) -> tuple[sp.csr_m
         cv.append(Ct.ravel())
     rows, cols = np.concatenate(rows).astype(int), np.concatenate(cols).astype(int)
     keep = (rows < n) & (cols < n)
-    K = sp.csr_matrix((np.concatenate(kv)[keep], (rows[keep], cols[keep])), shape=(n, n))
-    C = sp.csr_matrix((np.concatenate(cv)[keep], (rows[keep], cols[keep])), shape=(n, n))
-    return K, C
+    return rows[keep], cols[keep], np.concatenate(kv)[keep], np.concatenate(cv)[keep]

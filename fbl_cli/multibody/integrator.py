@@ -90,6 +90,7 @@ class GeneralizedAlpha:
         self.stats = StepStats()
         self._lu = None
         self._lu_h = None
+        self._slot = None  # CSC slots of the iteration matrix entries, built at the first factorisation
         self._mass = sp.diags(model.mass_diagonal)
         self._kernel_args = eq.kernel_arrays(model) if kernel.residual is not None else None
         self._timed = bool(model.timed_torques or model.timed_forces)
@@ -111,14 +112,32 @@ class GeneralizedAlpha:
         gamma_p = self.gamma / (h * self.beta)
         return beta_p, gamma_p
 
+    def _iteration_pattern(self, q, v, lam):
+        """CSC structure of the iteration matrix, from the (fixed) patterns of its blocks."""
+        model, jac, n = self.model, self.jac, self.model.n_coordinates
+        kr, kc, _, _ = eq.force_tangent_entries(model, q, v)
+        gi, _ = eq.constraint_stiffness_entries(model, q, lam)
+        diag = np.arange(n)
+        rows = np.concatenate([diag, kr, gi, n + jac.rows, jac.cols])
+        cols = np.concatenate([diag, kc, gi, jac.cols, n + jac.rows])
+        size = n + model.n_constraints
+        keys, self._slot = np.unique(cols * size + rows, return_inverse=True)
+        counts = np.bincount(keys // size, minlength=size)
+        self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self._indices = (keys % size).astype(np.int32)
+        self._size = size
+
     def _factorize(self, q, v, lam, h):
         """LU of the scaled iteration matrix [M + (gamma' C + K)/beta', Phi_q^T; Phi_q, 0]."""
         beta_p, gamma_p = self._coefficients(h)
-        K, C = eq.force_tangents(self.model, q, v)
-        K = K + eq.constraint_stiffness(self.model, q, lam)
-        G = self.jac.matrix(self.jac.values(self.model, q))
-        top = self._mass + (gamma_p * C + K) / beta_p
-        A = sp.bmat([[top, G.T], [G, None]], format="csc")
+        if self._slot is None:
+            self._iteration_pattern(q, v, lam)
+        _, _, kv, cv = eq.force_tangent_entries(self.model, q, v)
+        _, gv = eq.constraint_stiffness_entries(self.model, q, lam)
+        g = self.jac.values(self.model, q)
+        data = np.concatenate([self.model.mass_diagonal, (gamma_p * cv + kv) / beta_p, gv / beta_p, g, g])
+        values = np.bincount(self._slot, data, minlength=len(self._indices))
+        A = sp.csc_matrix((values, self._indices, self._indptr), shape=(self._size, self._size))
         self._lu = splu(A)
         self._lu_h = h
         self.stats.factorizations += 1

@@ -135,12 +135,17 @@ class SpringLoad(Sensor):
     spring: str = ""
 
     def evaluate(self, model, Q, V, L):
-        from .equations import spring_forces
-
-        names_r = [s.name for s in model.rotational_springs]
-        out = []
-        for q, v in zip(Q, V):
-            torque, tension, _ = spring_forces(model, q, v)
-            out.append(torque[names_r.index(self.spring)] if self.spring in names_r else
-                       tension[[s.name for s in model.translational_springs].index(self.spring)])
-        return np.array(out)
+        for k, sp in enumerate(model.rotational_springs):
+            if sp.name == self.spring:
+                phi = _angle(model, Q, sp.body_j) - _angle(model, Q, sp.body_i) - model.rs_rest[k]
+                rate = _angle(model, V, sp.body_j) - _angle(model, V, sp.body_i)
+                return -sp.stiffness * phi - sp.damping * rate
+        for k, sp in enumerate(model.translational_springs):
+            if sp.name == self.spring:
+                pi, vi = _point(model, Q, V, sp.body_i, sp.point_i)
+                pj, vj = _point(model, Q, V, sp.body_j, sp.point_j)
+                d = pj - pi
+                length = np.linalg.norm(d, axis=1)
+                rate = np.einsum("ij,ij->i", d, vj - vi) / length
+                return sp.stiffness * (length - model.ts_rest[k]) + sp.damping * rate
+        raise KeyError(f"unknown spring {self.spring!r}")
