@@ -39,3 +39,45 @@ def settling_time(t: np.ndarray, y: np.ndarray, start: float, end: float, band: 
     if k + 1 >= len(tw):
         return float("nan")
     return float(tw[k + 1] - start)
+
+
+def time_above(t: np.ndarray, y: np.ndarray, limit: float) -> float:
+    """Time [s] during which |y| exceeds ``limit``, crossings located by linear interpolation of |y| - limit."""
+    if len(t) < 2:
+        return 0.0
+    g = np.abs(np.asarray(y, float)) - limit
+    g0, g1, dt = g[:-1], g[1:], np.diff(t)
+    both = (g0 > 0) & (g1 > 0)
+    cross = (g0 > 0) != (g1 > 0)
+    pos = np.where(g0 > 0, g0, g1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        part = np.where(cross, dt * pos / np.abs(g1 - g0), 0.0)
+    return float(np.sum(dt[both]) + np.sum(part))
+
+
+def energy_drawn(t: np.ndarray, torque: np.ndarray, rate: np.ndarray) -> float:
+    """Energy [J] the actuator handles: integral of |torque * rate| dt (trapezoidal rule)."""
+    if len(t) < 2:
+        return 0.0
+    return float(np.trapezoid(np.abs(torque * rate), t))
+
+
+def rms_columns(t: np.ndarray, y: np.ndarray) -> float:
+    """Largest RMS over time among the columns of a (samples, signals) array (a 1-D array is one signal)."""
+    y2 = np.asarray(y, float).reshape(len(t), -1)
+    return max((rms(t, col) for col in y2.T), default=0.0)
+
+
+def windowed_residual(t: np.ndarray, y: np.ndarray, windows: list[tuple[float, float]]) -> float:
+    """Largest residual amplitude over the dwell windows and the columns of ``y`` (see residual_amplitude)."""
+    y2 = np.asarray(y, float).reshape(len(t), -1)
+    return max((residual_amplitude(t, col, a, b) for a, b in windows for col in y2.T), default=0.0)
+
+
+def windowed_settling(t: np.ndarray, y: np.ndarray, windows: list[tuple[float, float]], band: float) -> float:
+    """Longest settling time over the dwell windows and the columns of ``y``; nan if one never settles."""
+    y2 = np.asarray(y, float).reshape(len(t), -1)
+    times = [settling_time(t, col, a, b, band) for a, b in windows if b > a for col in y2.T]
+    if not times:
+        return 0.0
+    return float("nan") if np.any(np.isnan(times)) else float(max(times))

@@ -1,0 +1,114 @@
+"""Selecting a configuration: a weighted ranking of normalised metrics, and the Pareto set.
+
+Ranking (weights in the study's ``sweep.ranking``, defaults in ``schema.RankingWeights``):
+each objective's values over the successful configurations are scaled to [0, 1] by
+min-max (0 = the best value seen, 1 = the worst; a metric equal everywhere scores 0; a
+nan, e.g. a settling time never reached, scores 1); the score is the weighted mean of
+these, lowest best; ties go to the earlier configuration. Every objective is minimised.
+
+Pareto set: the configurations that no other beats on every objective with a positive
+weight (at least as good on all, strictly better on one).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..schema import RankingWeights
+
+THESIS_CHOICE = "FFR-RR"
+
+# ranking weight name -> summary column (all minimised)
+OBJECTIVES: dict[str, str] = {
+    "rigid_mass": "rigid_mass [kg]",
+    "peak_torque": "peak_torque [N m]",
+    "residual_vibration": "residual_vibration [m]",
+    "rms_torque": "rms_torque [N m]",
+    "time_over_limit": "time_over_limit [s]",
+    "energy": "energy [J]",
+    "peak_deflection": "peak_deflection [m]",
+    "settling_time": "settling_time [s]",
+}
+
+
+def normalise(values: np.ndarray) -> np.ndarray:
+    """Min-max scale to [0, 1] (0 best = smallest); constant -> 0; nan -> 1."""
+    v = np.asarray(values, float)
+    finite = v[np.isfinite(v)]
+    out = np.ones_like(v)
+    if finite.size:
+        lo, hi = finite.min(), finite.max()
+        span = hi - lo
+        ok = np.isfinite(v)
+        out[ok] = (v[ok] - lo) / span if span > 0 else 0.0
+    return out
+
+
+def active_objectives(weights: RankingWeights) -> dict[str, float]:
+    """Objectives with a positive weight, in OBJECTIVES order."""
+    w = weights.model_dump()
+    return {name: float(w[name]) for name in OBJECTIVES if w[name] > 0}
+
+
+def contributions(table: pd.DataFrame, weights: RankingWeights) -> pd.DataFrame:
+    """Per row and active objective: weight * normalised value / sum of weights (they add up to the score)."""
+    active = active_objectives(weights)
+    total = sum(active.values())
+    return pd.DataFrame({name: w / total * normalise(table[OBJECTIVES[name]].to_numpy(float))
+                         for name, w in active.items()}, index=table.index)
+
+
+def pareto_mask(points: np.ndarray) -> np.ndarray:
+    """True for the rows of ``points`` (n, k), all minimised, that no other row dominates; nan counts as worst."""
+    p = np.where(np.isfinite(points), points, np.inf)
+    n = len(p)
+    mask = np.ones(n, bool)
+    for i in range(n):
+        no_worse = np.all(p <= p[i], axis=1)
+        better = np.any(p < p[i], axis=1)
+        if np.any(no_worse & better):
+            mask[i] = False
+    return mask
+
+
+@dataclass
+class Ranking:
+    """Scores, ranks (1 = best) and Pareto membership of the successful rows of a summary table."""
+
+    success: bool
+    message: str
+    index: pd.Index
+    score: np.ndarray
+    rank: np.ndarray
+    pareto: np.ndarray
+    contributions: pd.DataFrame
+
+    @property
+    def best(self):
+        """Index label of the rank-1 row (None if nothing ranked)."""
+        return self.index[int(np.argmin(self.rank))] if len(self.index) else None
+
+    def to_frame(self) -> pd.DataFrame:
+        out = pd.DataFrame({"score [-]": self.score, "rank [-]": self.rank, "pareto [-]": self.pareto},
+                           index=self.index)
+        return out.join(self.contributions.add_prefix("contribution_"))
+
+
+def rank(table: pd.DataFrame, weights: RankingWeights) -> Ranking:
+    """Rank the rows of ``table`` (successful configurations, in a stable order) by weighted score."""
+    if table.empty:
+        empty = np.array([])
+        return Ranking(False, "no successful configuration to rank", table.index, empty, empty.astype(int),
+                       empty.astype(bool), pd.DataFrame(index=table.index))
+    contrib = contributions(table, weights)
+    score = contrib.sum(axis=1).to_numpy(float)
+    order = np.lexsort((np.arange(len(score)), score))
+    ranks = np.empty(len(score), int)
+    ranks[order] = np.arange(1, len(score) + 1)
+    cols = [OBJECTIVES[name] for name in active_objectives(weights)]
+    pareto = pareto_mask(table[cols].to_numpy(float))
+    return Ranking(True, f"{len(score)} configurations ranked on {', '.join(active_objectives(weights))}",
+                   table.index, score, ranks, pareto, contrib)
