@@ -1,0 +1,399 @@
+"""Sweep outputs: per-configuration result files (resume), summary.csv, manifest.json, plots, recommendation.
+
+Run folder layout::
+
+    summary.csv          a row per configuration, a column per metric, units in the header
+    manifest.json        study hash, versions, times, each configuration's status
+    configs/<key>/       result.json (status, metrics) and timeseries.csv of one configuration
+    torque.png/svg, deflection_heatmap.png/svg, pareto.png/svg, ranking.png/svg
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import json
+import math
+import platform
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from .analysis.selection import OBJECTIVES, THESIS_CHOICE, Ranking, rank
+from .analysis.sweep import ConfigurationResult, SweepTask, field_unit, metric_columns, progress_line
+from .io import atomic_write_text
+from .report import plt, save_figure, write_csv, write_json
+from .schema import LINK_NAMES, RankingWeights
+
+FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
+RESULT_FILE = "result.json"
+SERIES_FILE = "timeseries.csv"
+
+
+# ---------------------------------------------------------------- per-configuration files
+
+def config_dir(out: Path, key: str) -> Path:
+    return out / "configs" / key
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_result(out: Path, result: ConfigurationResult) -> None:
+    """Store one configuration: the time series first, then result.json (its presence marks it finished)."""
+    folder = config_dir(out, result.key)
+    folder.mkdir(parents=True, exist_ok=True)
+    if result.success:
+        write_csv(result.to_frame(), folder / SERIES_FILE)
+    doc = {"key": result.key, "pattern": result.pattern, "values": [list(v) for v in result.values],
+           "hash": result.hash, "status": result.status, "message": result.message,
+           "metrics": {k: _json_safe(float(v)) for k, v in result.metrics.items()},
+           "wall_time [s]": result.wall_time, "cpu_time [s]": result.cpu_time}
+    atomic_write_text(folder / RESULT_FILE, json.dumps(doc, indent=1, sort_keys=True) + "\n")
+
+
+def read_result(out: Path, task: SweepTask) -> ConfigurationResult | None:
+    """The stored result of ``task`` if present, readable and computed from the same inputs (hash)."""
+    path = config_dir(out, task.key) / RESULT_FILE
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if doc.get("hash") != task.hash:
+        return None
+    if doc.get("status") == "ok" and not (config_dir(out, task.key) / SERIES_FILE).is_file():
+        return None
+    metrics = {k: (math.nan if v is None else float(v)) for k, v in doc.get("metrics", {}).items()}
+    return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash,
+                               doc.get("status") == "ok", str(doc.get("message", "")), metrics,
+                               wall_time=float(doc.get("wall_time [s]", 0.0)),
+                               cpu_time=float(doc.get("cpu_time [s]", 0.0)))
+
+
+def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(time [s], driving torque [N m]) of a stored configuration."""
+    try:
+        frame = pd.read_csv(config_dir(out, key) / SERIES_FILE, usecols=["time [s]", "driving_torque [N m]"])
+    except (OSError, ValueError):
+        return None
+    return frame["time [s]"].to_numpy(), frame["driving_torque [N m]"].to_numpy()
+
+
+# ---------------------------------------------------------------- running with resume
+
+@dataclass
+class SweepOutcome:
+    """Every configuration's result in sweep order, which were computed now, and the wall time."""
+
+    success: bool
+    message: str
+    results: list[ConfigurationResult]
+    computed: set[str] = field(default_factory=set)
+    started: float = 0.0
+    wall_time: float = 0.0
+
+    @property
+    def failed(self) -> list[ConfigurationResult]:
+        return [r for r in self.results if not r.success]
+
+
+Runner = Callable[[Sequence[SweepTask], Callable[[ConfigurationResult], None]], None]
+
+
+def execute_sweep(tasks: Sequence[SweepTask], out: Path, resume: bool, runner: Runner,
+                  on_progress: Callable[[str], None] | None = None) -> SweepOutcome:
+    """Run the tasks not already stored (with ``resume``, same hash and ok), storing each as it finishes.
+
+    The returned results are re-read from the files, so a resumed and a fresh sweep report alike.
+    """
+    started, t0 = time.time(), time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    stored = {t.key: read_result(out, t) for t in tasks} if resume else {}
+    todo = [t for t in tasks if not (stored.get(t.key) and stored[t.key].success)]
+    skipped = len(tasks) - len(todo)
+    counts = {"done": skipped, "failed": 0}
+
+    def report(result: ConfigurationResult) -> None:
+        write_result(out, result)
+        counts["done"] += 1
+        counts["failed"] += 0 if result.success else 1
+        if on_progress is not None:
+            on_progress(progress_line(counts["done"], len(tasks), counts["failed"], time.perf_counter() - t0,
+                                      skipped))
+
+    if on_progress is not None:
+        on_progress(progress_line(skipped, len(tasks), 0, 0.0, skipped))
+    if todo:
+        runner(todo, report)
+    results = []
+    for task in tasks:
+        res = read_result(out, task)
+        results.append(res if res is not None else ConfigurationResult(
+            task.key, task.order, task.pattern, task.values, task.hash, False, "no result was stored"))
+    failed = [r for r in results if not r.success]
+    msg = f"{len(results) - len(failed)} of {len(results)} configurations ok"
+    return SweepOutcome(not failed, msg, results, {t.key for t in todo}, started, time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------- summary table
+
+def _fmt(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "1" if value else "0"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return "" if math.isnan(value) else FLOAT_FORMAT.format(float(value))
+    if value is None:
+        return ""
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value, separators=(",", ":"))
+    return str(value)
+
+
+def _rounded(value: float) -> float:
+    """The value as summary.csv shows it, so the ranking follows from the file alone."""
+    return float(FLOAT_FORMAT.format(value)) if math.isfinite(value) else value
+
+
+def axis_header(path: str) -> str:
+    unit = field_unit(path)
+    return f"{path} [{unit}]" if unit else path
+
+
+def summary_table(results: Sequence[ConfigurationResult], weights: RankingWeights) -> tuple[pd.DataFrame, Ranking]:
+    """One row per configuration (sweep order): keys, axis values, status, metrics, score, rank, Pareto."""
+    metrics = metric_columns()
+    rows = []
+    for r in sorted(results, key=lambda r: r.order):
+        row = {"config": r.key, "pattern": r.pattern}
+        row.update({axis_header(p): v for p, v in r.values})
+        row["status"] = r.status
+        row.update({m: _rounded(r.metrics.get(m, math.nan)) if r.success else math.nan for m in metrics})
+        row["message"] = "" if r.success else r.message
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    ok = table[table["status"] == "ok"] if len(table) else table
+    ranking = rank(ok, weights)
+    ranked = ranking.to_frame()
+    for col in ("score [-]", "rank [-]", "pareto [-]"):
+        table[col] = ranked[col] if len(ranked) else np.nan
+    table["rank [-]"] = table["rank [-]"].astype("Int64")
+    table["pareto [-]"] = table["pareto [-]"].astype("boolean")
+    cols = [c for c in table.columns if c != "message"] + ["message"]
+    return table[cols], ranking
+
+
+def summary_csv(table: pd.DataFrame) -> str:
+    """The table as CSV text with fixed float formatting and '\\n' line ends."""
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(list(table.columns))
+    for row in table.itertuples(index=False):
+        writer.writerow([_fmt(None if v is pd.NA else v) for v in row])
+    return buf.getvalue()
+
+
+def write_summary(table: pd.DataFrame, path: Path) -> Path:
+    atomic_write_text(path, summary_csv(table))
+    return path
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in ("fbl", "numpy", "scipy", "pandas", "pydantic", "matplotlib", "control", "distributed"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def write_manifest(path: Path, study_name: str, study_hash: str, outcome: SweepOutcome, executor: str,
+                   jobs: int, recommended: str | None) -> Path:
+    """manifest.json: provenance, times and every configuration's status."""
+    iso = lambda t: time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(t))  # noqa: E731
+    doc = {"study": study_name, "study_hash": study_hash, "versions": _versions(), "executor": executor,
+           "jobs": jobs, "started": iso(outcome.started), "finished": iso(outcome.started + outcome.wall_time),
+           "wall_time [s]": round(outcome.wall_time, 3), "recommended": recommended,
+           "configurations": [{"key": r.key, "pattern": r.pattern, "values": [list(v) for v in r.values],
+                               "hash": r.hash, "status": r.status, "message": r.message,
+                               "computed_this_run": r.key in outcome.computed,
+                               "wall_time [s]": round(r.wall_time, 3), "cpu_time [s]": round(r.cpu_time, 3)}
+                              for r in outcome.results]}
+    return write_json(doc, path)
+
+
+# ---------------------------------------------------------------- text
+
+def _label(row: pd.Series, axes: Sequence[str]) -> str:
+    extra = ", ".join(f"{a.split(' [')[0]}={_fmt(row[a])}" for a in axes)
+    return f"{row['pattern']}" + (f" ({extra})" if extra else "")
+
+
+def axis_columns(table: pd.DataFrame) -> list[str]:
+    start, stop = list(table.columns).index("pattern") + 1, list(table.columns).index("status")
+    return list(table.columns)[start:stop]
+
+
+def _runner_up(table: pd.DataFrame, ranking: Ranking) -> pd.Series | None:
+    second = [i for i, r in zip(ranking.index, ranking.rank) if r == 2]
+    return table.loc[second[0]] if second else None
+
+
+def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeights) -> str:
+    """The recommended configuration, the metrics that decided it, and the thesis's FFR-RR beside it."""
+    if not ranking.success:
+        return f"no recommendation: {ranking.message}"
+    axes = axis_columns(table)
+    best = table.loc[ranking.best]
+    contrib = ranking.contributions
+    lines = [f"recommended: {_label(best, axes)}  [{best['config']}], rank 1 of {len(ranking.score)}, "
+             f"score {best['score [-]']:.3f} (0 best, 1 worst; {ranking.message})"]
+    thesis = table[(table["pattern"] == THESIS_CHOICE) & (table["status"] == "ok")]
+    tb = thesis.loc[thesis["rank [-]"].astype(float).idxmin()] if len(thesis) else None
+    head = f"  {'metric':<24}{'weight':>7}{'recommended':>14}"
+    lines.append(head + (f"{'thesis ' + THESIS_CHOICE:>16}" if tb is not None else ""))
+    w = weights.model_dump()
+    for name, col in OBJECTIVES.items():
+        if w[name] <= 0 and name not in ("rigid_mass", "peak_torque", "residual_vibration", "peak_deflection"):
+            continue
+        line = f"  {col:<24}{w[name]:>7.3g}{_fmt(best[col]):>14}"
+        lines.append(line + (f"{_fmt(tb[col]):>16}" if tb is not None else ""))
+    other = tb if tb is not None and tb["pattern"] != best["pattern"] else _runner_up(table, ranking)
+    if other is not None:
+        gap = (contrib.loc[other.name] - contrib.loc[ranking.best]).sort_values(ascending=False)
+        lines.append(f"  decided by (score gained over {_label(other, axes)}, by metric): "
+                     + ", ".join(f"{k} {v:+.3f}" for k, v in gap.items()))
+    if tb is None:
+        lines.append(f"the thesis's choice {THESIS_CHOICE} was not in this sweep (or failed)")
+        return "\n".join(lines)
+    if tb["pattern"] == best["pattern"]:
+        lines.append(f"the simulation agrees with the thesis: {THESIS_CHOICE} ranks first")
+        return "\n".join(lines)
+    worse = [f"{col.split(' [')[0]} {_fmt(tb[col])} vs {_fmt(best[col])}"
+             for name, col in OBJECTIVES.items() if w[name] > 0 and float(tb[col]) > float(best[col])]
+    pareto = "on" if bool(tb["pareto [-]"]) else "not on"
+    lines.append(f"the simulation disagrees with the thesis: {THESIS_CHOICE} ranks {int(tb['rank [-]'])} of "
+                 f"{len(ranking.score)} (score {tb['score [-]']:.3f}) and is {pareto} the Pareto set; "
+                 f"it is worse on " + ("; ".join(worse) if worse else "no weighted metric"))
+    over = float(tb["torque_over_limit [N m]"])
+    if over > 0:
+        lines.append(f"  {THESIS_CHOICE} needs {_fmt(tb['peak_torque [N m]'])} N m peak, above the motor's "
+                     f"torque limit by {_fmt(over)} N m for {_fmt(tb['time_over_limit [s]'])} s")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- plots
+
+def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray, np.ndarray]],
+                        torque_limit: float | None, highlight: Sequence[str] = ()):
+    """Driving torque of every configuration overlaid (the thesis's Fig. 5.1 for all of them)."""
+    fig, ax = plt.subplots(figsize=(10, 5))
+    axes = axis_columns(table)
+    for k, (_, row) in enumerate(table.iterrows()):
+        data = series.get(row["config"])
+        if data is None:
+            continue
+        strong = row["config"] in highlight
+        ax.plot(data[0], data[1], lw=1.8 if strong else 0.7, alpha=1.0 if strong else 0.6,
+                color=f"C{k % 10}", ls="-" if k < 10 else ("--" if k < 20 else ":"), label=_label(row, axes),
+                zorder=3 if strong else 2)
+    if torque_limit:
+        for sign in (1, -1):
+            ax.axhline(sign * torque_limit, color="k", ls="--", lw=0.8)
+        ax.text(ax.get_xlim()[1], torque_limit, " motor limit", va="bottom", ha="right", fontsize=8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("driving torque [N m]")
+    ax.grid(alpha=0.3)
+    ax.set_title("Driving torque of every configuration (inverse dynamics)")
+    if len(series) <= 40:
+        ax.legend(fontsize=6, ncol=2, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    return fig
+
+
+def plot_deflection_heatmap(table: pd.DataFrame):
+    """Peak transverse deflection [um], configuration x link; R marks a rigid link, n/a an unmeasured one."""
+    ok = table[table["status"] == "ok"]
+    axes = axis_columns(table)
+    data = np.array([[row[f"peak_deflection_{link} [m]"] * 1e6 for link in LINK_NAMES] for _, row in ok.iterrows()])
+    data = data.reshape(len(ok), len(LINK_NAMES))
+    fig, ax = plt.subplots(figsize=(6, 1.0 + 0.28 * max(1, len(ok))))
+    im = ax.imshow(np.ma.masked_invalid(data), aspect="auto", cmap="viridis")
+    for i, (_, row) in enumerate(ok.iterrows()):
+        for j, link in enumerate(LINK_NAMES):
+            v = data[i, j]
+            letter = row["pattern"].replace("-", "")[j]
+            text = "R" if letter == "R" else ("n/a" if not np.isfinite(v) else f"{v:.3g}")
+            ax.text(j, i, text, ha="center", va="center", fontsize=6,
+                    color="w" if np.isfinite(v) and v < np.nanmax(data) * 0.5 else "k")
+    ax.set_xticks(range(len(LINK_NAMES)), [f"link {n}" for n in LINK_NAMES])
+    ax.set_yticks(range(len(ok)), [_label(row, axes) for _, row in ok.iterrows()], fontsize=6)
+    fig.colorbar(im, ax=ax, label="peak transverse deflection [um]")
+    ax.set_title("Peak deflection per link (R: rigid; n/a: no sensor)", fontsize=9)
+    return fig
+
+
+def plot_pareto(table: pd.DataFrame):
+    """Rigid mass against residual vibration and against peak torque, Pareto set marked."""
+    ok = table[table["status"] == "ok"]
+    pareto = ok["pareto [-]"].astype(bool).to_numpy()
+    fig, axs = plt.subplots(1, 2, figsize=(11, 4.5))
+    x = ok["rigid_mass [kg]"].to_numpy(float)
+    for ax, col, unit, scale in ((axs[0], "residual_vibration [m]", "um", 1e6),
+                                 (axs[1], "peak_torque [N m]", "N m", 1.0)):
+        y = ok[col].to_numpy(float) * scale
+        ax.scatter(x[~pareto], y[~pareto], s=18, color="0.6", label="dominated")
+        ax.scatter(x[pareto], y[pareto], s=36, color="C3", marker="D", label="Pareto set")
+        for xi, yi, (_, row), p in zip(x, y, ok.iterrows(), pareto):
+            if p or row["pattern"] == THESIS_CHOICE:
+                ax.annotate(row["pattern"], (xi, yi), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        ax.set_xlabel("mass of the rigid links [kg] (flexible links may be built light)")
+        ax.set_ylabel(f"{col.split(' [')[0].replace('_', ' ')} [{unit}]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Mass against vibration and torque (Pareto set over the weighted objectives)")
+    return fig
+
+
+def plot_ranking(table: pd.DataFrame, ranking: Ranking):
+    """Scores, best at the top, as stacked contributions of each weighted objective."""
+    ok = table.loc[ranking.index] if ranking.success else table.iloc[:0]
+    order = np.argsort(ranking.rank) if ranking.success else []
+    axes = axis_columns(table)
+    fig, ax = plt.subplots(figsize=(8, 1.0 + 0.25 * max(1, len(ok))))
+    labels = [_label(ok.iloc[i], axes) for i in order]
+    left = np.zeros(len(order))
+    for k, name in enumerate(ranking.contributions.columns):
+        v = ranking.contributions[name].to_numpy()[order]
+        ax.barh(range(len(order)), v, left=left, color=f"C{k}", label=name)
+        left += v
+    ax.set_yticks(range(len(order)), labels, fontsize=6)
+    ax.invert_yaxis()
+    ax.set_xlabel("score [-] (weighted mean of min-max scaled metrics; 0 best)")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(alpha=0.3, axis="x")
+    ax.set_title("Ranking of the configurations")
+    return fig
+
+
+def write_plots(out: Path, table: pd.DataFrame, ranking: Ranking, torque_limit: float | None) -> list[Path]:
+    """All four sweep figures, PNG and SVG."""
+    ok = table[table["status"] == "ok"]
+    series = {k: s for k in ok["config"] if (s := read_torque(out, k)) is not None}
+    highlight = [table.loc[ranking.best, "config"]] if ranking.success else []
+    highlight += list(ok[ok["pattern"] == THESIS_CHOICE]["config"])
+    paths = save_figure(plot_torque_overlay(table, series, torque_limit, highlight), out / "torque")
+    if len(ok):
+        paths += save_figure(plot_deflection_heatmap(table), out / "deflection_heatmap")
+        paths += save_figure(plot_pareto(table), out / "pareto")
+        paths += save_figure(plot_ranking(table, ranking), out / "ranking")
+    return paths

@@ -1,0 +1,220 @@
+"""fbl sweep: grid expansion, hashing, execution (local, Dask), failures, resume, reproducibility."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from fbl_cli.analysis.sweep import (DIED, Axis, SweepError, apply_values, expand, failed_result, field_unit,
+                                    parse_axis, resolve_patterns, run_configuration, run_dask, run_local)
+from fbl_cli.cli import main
+from fbl_cli.io import load_study
+from fbl_cli.schema import RankingWeights
+from fbl_cli.sweep_report import execute_sweep, summary_csv, summary_table
+
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+PATTERNS = ("RRR-RR", "FRF-RR", "FFR-RR")
+
+
+def _tiny_data() -> dict:
+    data = yaml.safe_load((STUDIES / "thesis.yaml").read_text())
+    data["name"] = "tiny"
+    for link in data["links"].values():
+        link["lpm_units"] = 2
+    data["reference"]["segments"] = [{"target": 0.5, "duration": 0.05, "hold": 0.05, "profile": "quintic"}]
+    return data
+
+
+@pytest.fixture(scope="module")
+def tiny_path(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("study") / "tiny.yaml"
+    path.write_text(yaml.safe_dump(_tiny_data()))
+    return path
+
+
+@pytest.fixture(scope="module")
+def tiny(tiny_path):
+    return load_study(tiny_path)
+
+
+def _run_cli(*args):
+    return CliRunner().invoke(main, ["sweep", *map(str, args)], catch_exceptions=False)
+
+
+# ---------------------------------------------------------------- grid and hashing
+
+def test_parse_axis_lists_ranges_and_flow_values():
+    assert parse_axis("links.a.youngs_modulus=5e10,7e10").values == ("5e10", "7e10")
+    assert parse_axis("r1_spring.stiffness=1:3:3").values == (1.0, 2.0, 3.0)
+    assert parse_axis("gravity=[0, -9.81],[0, 0]").values == ([0, -9.81], [0, 0])
+    with pytest.raises(SweepError, match="PATH=VALUE"):
+        parse_axis("links.a.length")
+    with pytest.raises(SweepError, match="--patterns"):
+        parse_axis("pattern=FFR-RR")
+
+
+def test_apply_values_names_the_field(tiny):
+    st = apply_values(tiny, [("links.a.youngs_modulus", "5e10"), ("reference.segments.0.duration", 0.1)])
+    assert st.links.a.youngs_modulus == 5e10 and st.reference.segments[0].duration == 0.1
+    with pytest.raises(SweepError, match=r"links\.a\.length: Input should be greater than 0"):
+        apply_values(tiny, [("links.a.length", -1)])
+    with pytest.raises(SweepError, match=r"links\.a\.colour"):
+        apply_values(tiny, [("links.a.colour", 1)])
+    with pytest.raises(SweepError, match=r"reference\.segments\.7"):
+        apply_values(tiny, [("reference.segments.7.duration", 1)])
+    with pytest.raises(SweepError, match="is a value"):
+        apply_values(tiny, [("lpm_damping.x", 1)])
+
+
+def test_field_units_from_the_schema():
+    assert field_unit("links.a.youngs_modulus") == "Pa"
+    assert field_unit("r1_spring.stiffness") == "N/m"
+    assert field_unit("reference.segments.0.duration") == "s"
+    assert field_unit("links.a") == ""
+
+
+def test_expand_order_and_hashes(tiny):
+    axes = [Axis("r1_spring.damping", (1e4, 1e5)), Axis("lpm_damping", (1e-5, 2e-5))]
+    tasks = expand(tiny, ("FFR-RR", "RRR-RR"), axes, "product")
+    assert len(tasks) == 8 and [t.order for t in tasks] == list(range(8))
+    assert [t.pattern for t in tasks[:4]] == ["RRR-RR"] * 4  # pattern-major, binary pattern order
+    assert len({t.hash for t in tasks}) == 8
+    again = expand(tiny.model_copy(update={"name": "renamed"}), ("FFR-RR", "RRR-RR"), axes, "product")
+    assert [t.hash for t in again] == [t.hash for t in tasks]  # the name does not change results
+    zipped = expand(tiny, ("FFR-RR",), axes, "zip")
+    assert [t.values for t in zipped] == [(("r1_spring.damping", 1e4), ("lpm_damping", 1e-5)),
+                                          (("r1_spring.damping", 1e5), ("lpm_damping", 2e-5))]
+    with pytest.raises(SweepError, match="equal lengths"):
+        expand(tiny, ("FFR-RR",), [axes[0], Axis("lpm_damping", (1.0,))], "zip")
+    with pytest.raises(SweepError, match=r"lpm_units.*grid point"):
+        expand(tiny, ("FFR-RR",), [Axis("links.a.lpm_units", (0,))], "product")
+
+
+def test_resolve_patterns():
+    assert len(resolve_patterns("all")) == 32
+    assert resolve_patterns("ffr-rr,FFR-RR,rrr-rr") == ("FFR-RR", "RRR-RR")
+    with pytest.raises(SweepError, match="pattern must be"):
+        resolve_patterns("FFX-RR")
+
+
+def test_study_sweep_block_validates(tiny_path, tmp_path):
+    data = _tiny_data()
+    data["sweep"] = {"patterns": ["frf-rr"], "grid": {"r1_spring.damping": {"start": 1e4, "stop": 1e6, "num": 3,
+                                                                           "spacing": "log"}},
+                     "ranking": {"energy": 2.0}}
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(data))
+    st = load_study(path)
+    assert st.sweep.patterns == ("FRF-RR",) and st.sweep.ranking.energy == 2.0
+    data["sweep"]["grid"] = {"pattern": ["FFR-RR"]}
+    path.write_text(yaml.safe_dump(data))
+    result = CliRunner().invoke(main, ["sweep", str(path)])
+    assert result.exit_code == 2 and "sweep.grid" in result.output
+
+
+# ---------------------------------------------------------------- execution
+
+def killer(task):
+    """A worker whose process dies (SIGKILL) on FFR-RR."""
+    if task.pattern == "FFR-RR":
+        os.kill(os.getpid(), signal.SIGKILL)
+    return run_configuration(task)
+
+
+def flaky(task):
+    """A worker that reports FFR-RR failed without running it."""
+    return failed_result(task, "injected failure") if task.pattern == "FFR-RR" else run_configuration(task)
+
+
+def test_killed_worker_is_isolated_and_resume_computes_only_it(tiny, tmp_path):
+    tasks = expand(tiny, PATTERNS, [], "product")
+    out = tmp_path / "run"
+    first = execute_sweep(tasks, out, True, lambda t, cb: run_local(t, 2, cb, worker=killer))
+    status = {r.pattern: (r.success, r.message) for r in first.results}
+    assert status["FFR-RR"] == (False, DIED)
+    assert status["RRR-RR"][0] and status["FRF-RR"][0]
+    second = execute_sweep(tasks, out, True, lambda t, cb: run_local(t, 2, cb))
+    assert second.success and second.computed == {t.key for t in tasks if t.pattern == "FFR-RR"}
+    fresh = execute_sweep(tasks, tmp_path / "fresh", False, lambda t, cb: run_local(t, 1, cb))
+    w = RankingWeights()
+    assert summary_csv(summary_table(second.results, w)[0]) == summary_csv(summary_table(fresh.results, w)[0])
+
+
+def test_injected_failure_recorded_then_resumed(tiny, tmp_path):
+    tasks = expand(tiny, PATTERNS, [], "product")
+    out = tmp_path / "run"
+    first = execute_sweep(tasks, out, True, lambda t, cb: run_local(t, 2, cb, worker=flaky))
+    assert [r.message for r in first.failed] == ["injected failure"]
+    table, _ = summary_table(first.results, RankingWeights())
+    row = table[table["pattern"] == "FFR-RR"].iloc[0]
+    assert row["status"] == "failed" and row["message"] == "injected failure"
+    second = execute_sweep(tasks, out, True, lambda t, cb: run_local(t, 2, cb))
+    assert second.success and len(second.computed) == 1
+
+
+def test_cli_sweep_end_to_end_resume_and_failure(tiny_path, tmp_path):
+    out = tmp_path / "cli"
+    args = [tiny_path, "--patterns", "RRR-RR,FFR-RR", "--grid", "integrator.max_newton_iterations=1,12",
+            "--jobs", "2", "--out", out]
+    result = _run_cli(*args)
+    assert result.exit_code == 1, result.output
+    for name in ("summary.csv", "manifest.json", "torque.png", "torque.svg", "deflection_heatmap.svg",
+                 "pareto.png", "ranking.svg"):
+        assert (out / name).is_file(), name
+    lines = (out / "summary.csv").read_text().splitlines()
+    assert len(lines) == 5
+    header = lines[0].split(",")
+    assert header[:4] == ["config", "pattern", "integrator.max_newton_iterations [-]", "status"]
+    assert "peak_torque [N m]" in header and "f1_target [Hz]" in header and header[-1] == "message"
+    assert sum(",failed," in line for line in lines) == 2  # one Newton iteration cannot converge
+    assert "Newton" in result.output and "FFR-RR" in result.output and "configurations" in result.output
+    first = (out / "summary.csv").read_bytes()
+    again = _run_cli(*args)
+    assert again.exit_code == 1 and "2 resumed" in again.output
+    assert (out / "summary.csv").read_bytes() == first
+
+
+def test_cli_bad_path_and_value_exit_2(tiny_path, tmp_path):
+    bad = _run_cli(tiny_path, "--set", "links.q.length=1", "--out", tmp_path / "x")
+    assert bad.exit_code == 2 and "links.q" in bad.output
+    neg = _run_cli(tiny_path, "--grid", "links.a.length=0.2,-1", "--out", tmp_path / "x")
+    assert neg.exit_code == 2 and "links.a.length" in neg.output
+    assert not (tmp_path / "x").exists()
+
+
+def test_interrupted_sweep_resumes(tiny_path, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "fbl_cli.cli", "sweep", str(tiny_path), "--patterns", "RRR-RR,FRF-RR,FFR-RR,FFF-FF",
+           "--jobs", "1", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(out.glob("configs/*/result.json")):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)  # kill -9 of the sweep and its workers
+    proc.wait()
+    done = len(list(out.glob("configs/*/result.json")))
+    assert 1 <= done < 4
+    result = _run_cli(tiny_path, "--patterns", "RRR-RR,FRF-RR,FFR-RR,FFF-FF", "--jobs", "2", "--out", out)
+    assert result.exit_code == 0, result.output
+    assert f"{done} resumed" in result.output
+    fresh = _run_cli(tiny_path, "--patterns", "RRR-RR,FRF-RR,FFR-RR,FFF-FF", "--jobs", "2", "--out", tmp_path / "f")
+    assert (out / "summary.csv").read_bytes() == (tmp_path / "f" / "summary.csv").read_bytes()
+
+
+def test_dask_local_cluster_equals_local(tiny_path, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    args = [tiny_path, "--patterns", "RRR-RR,FRF-RR,FFR-RR", "--grid", "r1_spring.damping=1e4,1e5"]
+    local = _run_cli(*args, "--jobs", "2", "--out", tmp_path / "local")
+    assert local.exit_code == 0, local.output
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as c:
+        dask = _run_cli(*args, "--executor", "dask", "--scheduler", c.scheduler_address, "--out", tmp_path / "dask")
+    assert dask.exit_code == 0, dask.output
+    assert (tmp_path / "dask" / "summary.csv").read_bytes() == (tmp_path / "local" / "summary.csv").read_bytes()
