@@ -168,9 +168,6 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
     model.add(mb.TranslationalSpring("r1.spring", r1a.bodies[-1], tuple(R), r1b.bodies[0], tuple(M),
                                      study.r1_spring.stiffness, study.r1_spring.damping))
 
-    def end(chain, s=None):
-        return chain.bodies[-1] if s is None else chain.body_at(s)
-
     model.add(mb.Revolute("O_r", r.bodies[0], mb.GROUND, tuple(O_r)))
     model.add(mb.Revolute("O_a", a.bodies[0], mb.GROUND, tuple(O_a)))
     model.add(mb.Revolute("O_c", c.bodies[0], mb.GROUND, tuple(O_c)))

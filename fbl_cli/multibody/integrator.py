@@ -20,9 +20,6 @@ from . import kernel
 from .model import Model
 
 
-TRACE: list = []  # debugging aid: append a sentinel to record Newton iterations
-
-
 class SimulationError(RuntimeError):
     """The integration could not continue (Newton failed at the smallest step)."""
 
@@ -74,6 +71,7 @@ class GeneralizedAlpha:
     def __init__(self, model: Model, state: State, step: float, rho_inf: float = 0.6,
                  newton_tol: float = 1e-10, max_iterations: int = 12, adaptive: bool = False,
                  rtol: float = 1e-4, atol: float = 1e-7, min_step: float = 1e-8, max_step: float | None = None):
+        model.require_compiled()
         self.model = model
         self.jac = eq.JacobianAssembler(model)
         self.state = state
@@ -164,8 +162,6 @@ class GeneralizedAlpha:
             rhs, phi_max = kernel.newton_rhs(res, phi, beta_p)
             size = kernel.newton_update(q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p)
             self.stats.iterations += 1
-            if TRACE:
-                TRACE.append((s.t, it, size, phi_max, fresh))
             if not np.isfinite(size):
                 return None
             if size < self.newton_tol and phi_max < 10 * self.newton_tol:

@@ -180,6 +180,11 @@ class Model:
                 return j
         raise KeyError(f"unknown revolute joint {name!r}")
 
+    def require_compiled(self):
+        """Raise a clear error when elements were added after the last ``compile()``."""
+        if not self._compiled:
+            raise RuntimeError("the model changed since it was compiled: call model.compile() first")
+
     @property
     def n_bodies(self) -> int:
         return len(self.bodies)

@@ -31,6 +31,7 @@ def constraint_labels(model: Model) -> list[str]:
 def assemble(model: Model, q: np.ndarray | None = None, t: float = 0.0, tol: float = 1e-12,
              max_iterations: int = 50) -> np.ndarray:
     """Close the constraints from an approximate pose (Gauss-Newton, minimum-norm steps, line search)."""
+    model.require_compiled()
     q = model.initial_coordinates() if q is None else np.array(q, float)
     if model.n_constraints == 0:
         return q
