@@ -27,7 +27,7 @@ import pandas as pd
 from .analysis.selection import OBJECTIVES, THESIS_CHOICE, Ranking, rank
 from .analysis.sweep import ConfigurationResult, SweepTask, field_unit, metric_columns, progress_line
 from .io import atomic_write_text
-from .report import plt, save_figure, write_csv, write_json
+from .report import plt, save_figure, write_json
 from .schema import LINK_NAMES, RankingWeights
 
 FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
@@ -47,12 +47,22 @@ def _json_safe(value):
     return value
 
 
+def write_series(frame: pd.DataFrame, path: Path) -> Path:
+    """A numeric time series as CSV (header with units, %.10g like report.write_csv), atomically; fast."""
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(list(frame.columns))
+    np.savetxt(buf, frame.to_numpy(float), fmt="%.10g", delimiter=",")
+    atomic_write_text(path, buf.getvalue())
+    return path
+
+
 def write_result(out: Path, result: ConfigurationResult) -> None:
     """Store one configuration: the time series first, then result.json (its presence marks it finished)."""
     folder = config_dir(out, result.key)
     folder.mkdir(parents=True, exist_ok=True)
     if result.success:
-        write_csv(result.to_frame(), folder / SERIES_FILE)
+        write_series(result.to_frame(), folder / SERIES_FILE)
     doc = {"key": result.key, "pattern": result.pattern, "values": [list(v) for v in result.values],
            "hash": result.hash, "status": result.status, "message": result.message,
            "metrics": {k: _json_safe(float(v)) for k, v in result.metrics.items()},
