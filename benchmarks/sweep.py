@@ -23,7 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from fbl_cli import sweep_report as sr  # noqa: E402
-from fbl_cli.analysis.sweep import expand, resolve_patterns, run_local  # noqa: E402
+from fbl_cli.analysis.grid import expand, resolve_patterns  # noqa: E402
+from fbl_cli.analysis.sweep import run_local  # noqa: E402
 from fbl_cli.io import load_study  # noqa: E402
 from fbl_cli.schema import Sweep  # noqa: E402
 

@@ -9,14 +9,13 @@ from pathlib import Path
 import click
 
 from . import __version__
-from . import multibody as mb
 from .analysis import run_inverse_dynamics, run_modes
-from .analysis.sweep import (SweepError, apply_values, axes_from_spec, dask_client, expand, geometry_problem,
-                             merge_axes, parse_axis, parse_setting, resolve_patterns, run_dask,
-                             run_local)
-from .analysis.trim import ramp_reference
+from .analysis.grid import (SweepError, apply_values, axes_from_spec, expand, merge_axes, parse_axis,
+                            parse_setting, resolve_patterns)
+from .analysis.sweep import dask_client, run_dask, run_local
+from .analysis.trim import geometry_problem
 from .io import StudyError, load_motion_table, load_study, study_hash
-from .mechanism import build, closure_error
+from .mechanism import build
 from .motion import Reference
 from .schema import Sweep, parse_pattern
 
@@ -54,19 +53,8 @@ def _reference(study, path: str):
 
 
 def _closed(study, pattern, path):
-    """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint.
-
-    A six-bar is checked at its home pose (motor at q = 0), where the lengths must close with
-    the r1 spring at rest; a generic mechanism at its reference's start.
-    """
-    home = ramp_reference(0.0) if study.links is not None else None
-    built = build(study, pattern, reference=home)
-    try:
-        q = mb.assemble(built.model)
-    except mb.AssemblyError as exc:
-        click.echo(f"error: {path}: geometry: {exc}", err=True)
-        sys.exit(EXIT_BAD_INPUT)
-    problem = closure_error(built, q) if study.links is not None else None
+    """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint or lengths."""
+    problem = geometry_problem(study, pattern)
     if problem:
         click.echo(f"error: {path}: geometry: {problem}", err=True)
         sys.exit(EXIT_BAD_INPUT)

@@ -25,7 +25,8 @@ import numpy as np
 import pandas as pd
 
 from .analysis.selection import OBJECTIVES, THESIS_CHOICE, Ranking, rank
-from .analysis.sweep import ConfigurationResult, SweepTask, field_unit, metric_columns, progress_line
+from .analysis.grid import SweepTask, field_unit
+from .analysis.sweep import ConfigurationResult, metric_columns, progress_line
 from .io import atomic_write_text
 from .report import plt, save_figure, write_json
 from .schema import LINK_NAMES, RankingWeights

@@ -11,7 +11,8 @@ import pytest
 
 from fbl_cli.analysis.metrics import (energy_drawn, peak, residual_amplitude, rms, rms_columns, settling_time,
                                       time_above, windowed_residual, windowed_settling)
-from fbl_cli.analysis.sweep import configuration_metrics, dwell_windows
+from fbl_cli.analysis.inverse import dwell_windows
+from fbl_cli.analysis.sweep import configuration_metrics
 from fbl_cli.io import load_study
 from fbl_cli.motion import Reference
 from fbl_cli.schema import ReferenceMotion, Segment
@@ -89,10 +90,11 @@ def test_settling_time_of_a_decaying_sine():
     assert ts == pytest.approx(t[outside + 1])
 
 
-def test_undamped_sine_settles_only_at_the_window_end():
+def test_undamped_sine_never_settles():
+    """A sustained oscillation is not settled, rather than settling just before the window ends."""
     t = np.linspace(0.0, 1.0, 1001)
     y = np.sin(2 * np.pi * 10 * t + 0.3)
-    assert settling_time(t, y, 0.0, 1.0, 0.01) > 0.99
+    assert math.isnan(settling_time(t, y, 0.0, 1.0, 0.01))
     assert math.isnan(settling_time(t, y, 2.0, 3.0, 0.01))  # empty window
 
 

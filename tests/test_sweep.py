@@ -13,8 +13,9 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from fbl_cli.analysis.sweep import (DIED, Axis, SweepError, apply_values, expand, failed_result, field_unit,
-                                    parse_axis, resolve_patterns, run_configuration, run_dask, run_local)
+from fbl_cli.analysis.grid import (Axis, SweepError, apply_values, expand, field_unit, parse_axis,
+                                   resolve_patterns)
+from fbl_cli.analysis.sweep import DIED, failed_result, run_configuration, run_dask, run_local
 from fbl_cli.cli import main
 from fbl_cli.io import load_study
 from fbl_cli.schema import RankingWeights

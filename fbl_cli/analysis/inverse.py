@@ -12,7 +12,7 @@ from .. import multibody as mb
 from ..mechanism import BuiltModel, build
 from ..motion import Reference
 from ..schema import Study
-from .metrics import peak, residual_amplitude, rms
+from .metrics import peak, rms, windowed_residual
 from .trim import trim_at
 
 
@@ -36,23 +36,27 @@ def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
     return frame[next(c for c in frame.columns if c.split(" [")[0] == name)].to_numpy()
 
 
+def dwell_windows(reference: Reference) -> list[tuple[float, float]]:
+    """The hold after each move: from the end of its motion to the start of the next move (or the end)."""
+    if reference.moves:
+        return [(m.motion_end, m.end) for m in reference.moves]
+    return [(reference.end_time, reference.end_time)]
+
+
 def inverse_metrics(frame: pd.DataFrame, built: BuiltModel, reference: Reference) -> dict[str, float]:
-    """Peak and RMS driving torque, peak deflection per flexible link, residual vibration after each move."""
+    """Peak and RMS driving torque, peak deflection per flexible link, residual vibration in each dwell."""
     t = _column(frame, "time")
     out = {"moving_mass [kg]": built.moving_mass}
     if built.driver is not None:
         tau = _column(frame, "driving_torque")
         out.update({"peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau)})
-    ends = list(reference.move_end_times) + [reference.end_time]
+    windows = dwell_windows(reference)
     overall, residual = 0.0, 0.0
     for link, names in built.deflection_sensors.items():
         defl = np.column_stack([_column(frame, n) for n in names])
         out[f"peak_deflection_{link} [m]"] = peak(defl)
         overall = max(overall, peak(defl))
-        amp = 0.0
-        for k, start in enumerate(reference.move_end_times):
-            stop = min([e for e in ends if e > start], default=reference.end_time)
-            amp = max(amp, max(residual_amplitude(t, d, start, stop) for d in defl.T))
+        amp = windowed_residual(t, defl, windows)
         out[f"residual_vibration_{link} [m]"] = amp
         residual = max(residual, amp)
     out["peak_deflection [m]"] = overall

@@ -27,7 +27,11 @@ def residual_amplitude(t: np.ndarray, y: np.ndarray, start: float, end: float) -
 
 
 def settling_time(t: np.ndarray, y: np.ndarray, start: float, end: float, band: float) -> float:
-    """Time after ``start`` until |y - y(end)| stays within ``band``; nan if it never does in the window."""
+    """Time after ``start`` until |y - y(end)| stays within ``band``; nan if it does not in the window.
+
+    The final value stands in for the settled one, so a signal still outside the band in the
+    last tenth of the window counts as not settled (nan), not as settling just before the end.
+    """
     w = (t >= start) & (t <= end)
     if not np.any(w):
         return float("nan")
@@ -35,10 +39,10 @@ def settling_time(t: np.ndarray, y: np.ndarray, start: float, end: float, band: 
     outside = np.nonzero(dev > band)[0]
     if len(outside) == 0:
         return 0.0
-    k = outside[-1]
-    if k + 1 >= len(tw):
+    settled = tw[min(outside[-1] + 1, len(tw) - 1)]
+    if settled > start + 0.9 * (tw[-1] - start):
         return float("nan")
-    return float(tw[k + 1] - start)
+    return float(settled - start)
 
 
 def time_above(t: np.ndarray, y: np.ndarray, limit: float) -> float:

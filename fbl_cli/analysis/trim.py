@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import multibody as mb
-from ..mechanism import BuiltModel, build, build_sixbar
+from ..mechanism import BuiltModel, build, build_sixbar, closure_error
 from ..motion import Reference
 from ..schema import ReferenceMotion, Segment, Study
 
@@ -74,3 +74,17 @@ def operating_point(study: Study, pattern: str | None, angle: float,
         raise ValueError(f"unknown sensors {sorted(missing)}; available: {[s.name for s in free.sensors]}")
     lin = mb.linearize(free.model, eq_free, outputs=chosen)
     return OperatingPoint(True, eq_free.message, free, eq_free, hold, lin)
+
+
+def geometry_problem(study: Study, pattern: str | None) -> str | None:
+    """Why the mechanism cannot close, or None.
+
+    A six-bar is checked at its home pose (motor at q = 0), where its lengths must close with
+    the r1 spring at rest; a generic mechanism at its reference's start.
+    """
+    built = build(study, pattern, reference=ramp_reference(0.0) if study.links is not None else None)
+    try:
+        q = mb.assemble(built.model)
+    except mb.AssemblyError as exc:
+        return str(exc)
+    return closure_error(built, q) if study.links is not None else None
