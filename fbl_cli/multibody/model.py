@@ -210,7 +210,8 @@ class Model:
         """Body-fixed coordinates of a global point given in the pose q0 (initial by default)."""
         if body == GROUND:
             return np.asarray(at, float)
-        q0 = self.initial_coordinates() if q0 is None else q0
+        if q0 is None:
+            q0 = self._q0 if self._compiled else self.initial_coordinates()
         k = self.body_index(body)
         x, y, th = q0[3 * k:3 * k + 3]
         return rotate(np.array([-th]), (np.asarray(at, float) - [x, y])[None])[0]
@@ -219,6 +220,7 @@ class Model:
     def compile(self) -> "Model":
         """Turn the element lists into index arrays used by the evaluators."""
         q0 = self.initial_coordinates()
+        self._q0 = q0
         nb = self.n_bodies
         self.mass_diagonal = np.array([[b.mass, b.mass, b.inertia] for b in self.bodies], float).ravel()
         if np.any(self.mass_diagonal <= 0):
