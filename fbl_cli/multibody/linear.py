@@ -10,7 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 import scipy.linalg as la
 
@@ -34,8 +33,10 @@ class LinearModel:
     input_names: list[str]
     output_names: list[str]
 
-    def state_space(self) -> control.StateSpace:
+    def state_space(self) -> "control.StateSpace":  # noqa: F821
         """x = [z, z'] -> python-control StateSpace with the named inputs and outputs."""
+        import control  # here, not at module level: importing python-control takes ~1.3 s
+
         nd = self.mass.shape[0]
         Minv = np.linalg.inv(self.mass)
         A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-Minv @ self.stiffness, -Minv @ self.damping]])
