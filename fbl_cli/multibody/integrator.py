@@ -151,7 +151,8 @@ class GeneralizedAlpha:
         a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)
         v = s.v + h * (1 - self.gamma) * self.a + h * self.gamma * a1
         q = s.q + h * s.v + h * h * (0.5 - self.beta) * self.a + h * h * self.beta * a1
-        if self._lu is None or self._lu_h != h:
+        # a matrix factorised for a nearby step still makes Newton contract (modified Newton)
+        if self._lu is None or not 0.75 < h / self._lu_h < 1.33:
             self._factorize(q, v, lam, h)
             fresh = True
         else:
