@@ -16,7 +16,7 @@ import scipy.linalg as la
 from . import equations as eq
 from .model import Model
 from .sensors import Sensor
-from .statics import Equilibrium, static_tangent
+from .statics import Equilibrium, load_residual_function, static_tangent
 
 
 @dataclass
@@ -86,17 +86,18 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
     n, nd = model.n_coordinates, len(model.drivers)
     N = _null_space(model, q0, hold_drivers)
     K = static_tangent(model, q0, lam, eqm.t, step=step)
+    F = load_residual_function(model, eqm.t)
     v0 = np.zeros(n)
     nu = len(model.inputs)
     u0 = np.zeros(nu)
     C = np.empty((n, n))
-    for k in range(n):
+    for k in range(n):  # C = -dQ/dv = dF/dv
         dv = np.zeros(n)
         dv[k] = step
-        C[:, k] = -(eq.applied_forces(model, q0, dv, eqm.t, u0) - eq.applied_forces(model, q0, -dv, eqm.t, u0)) / (2 * step)
-    base = eq.applied_forces(model, q0, v0, eqm.t, u0)
-    B = np.column_stack([eq.applied_forces(model, q0, v0, eqm.t, np.eye(nu)[k]) - base for k in range(nu)]) \
-        if nu else np.zeros((n, 0))
+        C[:, k] = (F(q0, dv, lam, u0) - F(q0, -dv, lam, u0)) / (2 * step)
+    base = F(q0, v0, lam, u0)
+    # B = dQ/du = -dF/du (F is linear in u)
+    B = np.column_stack([base - F(q0, v0, lam, np.eye(nu)[k]) for k in range(nu)]) if nu else np.zeros((n, 0))
     Y_q = np.zeros((len(outputs), n))
     Y_v = np.zeros((len(outputs), n))
     for k in range(n):

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import GROUND, Model, perp, rotate
+from .model import GROUND, Model, perp
 
 
 def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[np.ndarray, np.ndarray]:
@@ -21,9 +21,12 @@ def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[n
         T = Q.shape[0]
         return np.tile(s, (T, 1)), np.zeros((T, 2))
     k = model.body_index(body)
-    th = Q[:, 3 * k + 2]
-    arm = rotate(th, np.tile(s, (len(th), 1)))
-    return Q[:, 3 * k:3 * k + 2] + arm, V[:, 3 * k:3 * k + 2] + perp(arm) * V[:, 3 * k + 2:3 * k + 3]
+    c, sn = np.cos(Q[:, 3 * k + 2]), np.sin(Q[:, 3 * k + 2])
+    ax, ay = c * s[0] - sn * s[1], sn * s[0] + c * s[1]
+    w = V[:, 3 * k + 2]
+    pos = np.column_stack([Q[:, 3 * k] + ax, Q[:, 3 * k + 1] + ay])
+    vel = np.column_stack([V[:, 3 * k] - ay * w, V[:, 3 * k + 1] + ax * w])
+    return pos, vel
 
 
 def _angle(model: Model, X: np.ndarray, body: str) -> np.ndarray:

@@ -70,22 +70,31 @@ def _force_residual(model: Model, q, lam, t, u, jac):
     return jac.transpose_times(jac.values(model, q), lam) - eq.applied_forces(model, q, np.zeros_like(q), t, u)
 
 
-def force_residual_function(model: Model, t: float, u: np.ndarray):
-    """F(q, lam) at time t and inputs u, through the compiled kernel when there is one (12x faster)."""
+def load_residual_function(model: Model, t: float):
+    """F(q, v, lam, u) = Phi_q^T lam - Q(q, v, t, u), through the compiled kernel when there is one.
+
+    Zero at static equilibrium (v = 0); its derivatives give the linear model's K, C and B.
+    """
     jac = eq.JacobianAssembler(model)
     if kernel.residual is None:
-        return lambda q, lam: _force_residual(model, q, lam, t, u, jac)
+        return lambda q, v, lam, u: (jac.transpose_times(jac.values(model, q), lam)
+                                     - eq.applied_forces(model, q, v, t, u))
     args = eq.kernel_arrays(model)
     zeros = np.zeros(model.n_coordinates)
     drive = eq.driver_values(model, t)[:, 0].copy()
     timed = bool(model.timed_torques or model.timed_forces)
-    u = np.asarray(u, float)
 
-    def F(q, lam):  # with q'' = 0 and v = 0 the dynamic residual is Phi_q^T lam - Q
+    def F(q, v, lam, u):  # with q'' = 0 the dynamic residual is Phi_q^T lam - Q
         extra = eq.timed_loads(model, q, t) if timed else zeros
-        return kernel.residual(q, zeros, zeros, lam, drive, u, extra, *args)[0]
+        return kernel.residual(q, v, zeros, lam, drive, np.asarray(u, float), extra, *args)[0]
 
     return F
+
+
+def force_residual_function(model: Model, t: float, u: np.ndarray):
+    """F(q, lam) = Phi_q^T lam - Q(q, 0, t, u): the static force residual."""
+    F, zeros = load_residual_function(model, t), np.zeros(model.n_coordinates)
+    return lambda q, lam: F(q, zeros, lam, u)
 
 
 def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
