@@ -62,8 +62,10 @@ def centre_line(link: Link, start: np.ndarray, direction: np.ndarray):
     if link.centre_line == "straight":
         return lambda s: start + np.multiply.outer(s, e) if np.ndim(s) else start + s * e
     phi = link.arc_angle
+    if link.arc_side == "right":
+        n = -n
     R = L / (2 * np.sin(phi / 2))
-    centre = start + 0.5 * L * e - R * np.cos(phi / 2) * n  # the arc bulges to the left of the chord
+    centre = start + 0.5 * L * e - R * np.cos(phi / 2) * n  # the arc bulges to the +n side of the chord
 
     def p(s):
         ang = np.pi / 2 + phi / 2 - np.asarray(s) / R  # angle about the centre, in the (e, n) frame
@@ -75,8 +77,12 @@ def centre_line(link: Link, start: np.ndarray, direction: np.ndarray):
 
 def _piece_properties(p, s0, s1, line_density, width, point_masses):
     """Mass, centre of mass, centroidal inertia and chord angle of the centre-line piece [s0, s1]."""
-    s = s0 + (np.arange(_SAMPLES) + 0.5) * (s1 - s0) / _SAMPLES
-    pts = np.atleast_2d(p(s))
+    ds = (s1 - s0) / _SAMPLES
+    s = s0 + (np.arange(_SAMPLES) + 0.5) * ds
+    mid, ends = np.atleast_2d(p(s)), 0.5 * (np.atleast_2d(p(s - ds / 2)) + np.atleast_2d(p(s + ds / 2)))
+    # each sample stands for a short element; its centroid sits 2/3 of the way from its chord to
+    # its midpoint (a circular segment's, to O(ds^4)); for a straight element that is the midpoint
+    pts = ends + 2.0 / 3.0 * (mid - ends)
     w = np.full(_SAMPLES, line_density * (s1 - s0) / _SAMPLES)
     for at, m in point_masses:
         pts = np.vstack([pts, at])
@@ -85,7 +91,6 @@ def _piece_properties(p, s0, s1, line_density, width, point_masses):
     com = (w[:, None] * pts).sum(0) / mass
     # each sample is a short straight element of length ds with its own ds^2/12 (exact for a straight
     # piece), and the strip's width adds w^2/12: I = m (L^2 + w^2)/12 for a uniform bar
-    ds = (s1 - s0) / _SAMPLES
     own = line_density * (s1 - s0) * (width ** 2 + ds ** 2) / 12
     inertia = float((w * ((pts - com) ** 2).sum(1)).sum() + own)
     d = p(s1) - p(s0)

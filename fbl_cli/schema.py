@@ -59,6 +59,10 @@ class Link(_Model):
     arc_angle: Optional[float] = Field(
         None, description="Angle subtended by the arc whose chord is `length`; arc only [rad]"
     )
+    arc_side: Literal["left", "right"] = Field(
+        "left", description="Side of the chord the arc bulges to, looking from the link's first pin "
+                            "to its second (a: O_a->A, b: A->C, c: O_c->C, r: O_r->R, r1: R->M) [-]"
+    )
     width: float = Field(0.02, gt=0, description="In-plane section width [m]")
     thickness: float = Field(0.005, gt=0, description="Out-of-plane section thickness [m]")
     hole_diameter: float = Field(0.008, ge=0, description="Diameter of each end pin hole [m]")

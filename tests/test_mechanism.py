@@ -138,3 +138,31 @@ def test_flexible_sixbar_free_motion_conserves_energy(thesis):
     axial = np.array([0.5 * m.ts_k[0] * r1_extension(built, x) ** 2 for x in res.q])
     E = kinetic + bending + axial
     assert np.ptp(E) / E[0] < 1e-3
+
+
+def test_rigid_arc_link_mass_properties_match_the_thin_arc():
+    """A quarter-circle link as one body: centroid and inertia of a thin circular arc (I = m R^2 - m d^2)."""
+    phi, chord = np.pi / 2, 0.2
+    arc = Link(length=chord, centre_line="arc", arc_angle=phi, width=1e-5, hole_diameter=0.0, mass=0.05)
+    m = mb.Model(gravity=(0.0, 0.0))
+    add_link(m, "arc", arc, (0.0, 0.0), (1.0, 0.0), False, 0.0)
+    body = m.bodies[0]
+    R = chord / (2 * np.sin(phi / 2))
+    d = R * np.sin(phi / 2) / (phi / 2)  # centroid distance from the arc's centre
+    centre_y = -R * np.cos(phi / 2)  # the arc bulges to the left (+y) of the chord along +x
+    assert body.mass == pytest.approx(0.05, rel=1e-12)
+    assert body.position == pytest.approx((chord / 2, centre_y + d), abs=1e-9)
+    assert body.inertia == pytest.approx(0.05 * (R ** 2 - d ** 2), rel=1e-4)
+
+
+def test_flexible_arc_link_keeps_mass_and_centroid():
+    """An LPM arc chain carries the rigid arc's mass and centre of mass, and bulges to ``arc_side``."""
+    arc = Link(length=0.2, centre_line="arc", arc_angle=np.pi / 2, arc_side="right", mass=0.05, lpm_units=12)
+    rigid, flexible = mb.Model(), mb.Model()
+    add_link(rigid, "r", arc, (0.0, 0.0), (1.0, 0.0), False, 0.0)
+    add_link(flexible, "f", arc, (0.0, 0.0), (1.0, 0.0), True, 0.0)
+    masses = np.array([b.mass for b in flexible.bodies])
+    com = (masses[:, None] * np.array([b.position for b in flexible.bodies])).sum(0) / masses.sum()
+    assert masses.sum() == pytest.approx(0.05, rel=1e-12)
+    assert com == pytest.approx(rigid.bodies[0].position, abs=1e-9)
+    assert com[1] < 0  # right of the chord along +x

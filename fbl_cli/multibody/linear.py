@@ -134,7 +134,9 @@ def modes(lin: LinearModel, count: int | None = None) -> Modes:
             zeta[k] = -p.real / abs(p) if abs(p) > 0 else np.nan
         else:  # overdamped pair: zeta from the two real roots, s1*s2 = wn^2 and s1+s2 = -2 zeta wn
             s1, s2 = (np.sort(mine.real)[[0, -1]] if len(mine) > 1 else (mine.real[0], mine.real[0]))
-            zeta[k] = -(s1 + s2) / (2 * np.sqrt(max(s1 * s2, 1e-300)))
+            # a (near-)zero root is a rigid-body or neutral mode: it has no damping ratio
+            if s1 * s2 > (1e-6 * np.max(np.abs(poles))) ** 2:
+                zeta[k] = -(s1 + s2) / (2 * np.sqrt(s1 * s2))
     shapes = lin.basis @ Z[:, :count]
     shapes = shapes / np.max(np.abs(shapes), axis=0, keepdims=True)
     return Modes(wn[:count] / (2 * np.pi), freq, zeta, shapes, poles)

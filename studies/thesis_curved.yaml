@@ -1,0 +1,123 @@
+# Thesis study: flexible-link Stephenson six-bar, quarter-turn of the motor and back.
+# Numbers resolved from /work/shared/thesis/MECHANISM.md (thesis Table 5.1 vs appendix code).
+# Units are SI: m, kg, s, rad, N, Pa.
+name: thesis_curved
+description: >-
+  Thesis six-bar with the curved (quarter-circle) crank and rocker, pattern FFR-RR, quintic 0 -> pi/2 -> 0 with
+  physical in-plane stiffness t*w^3/12.
+
+# Ambiguity: the thesis name "FFR-RR-" means a and b flexible; one passage says
+# "the two longest side links" (a and c). This file takes the name literally: a, b flexible.
+pattern: FFR-RR
+
+links:
+  # Lengths are pin-to-pin from the appendix kinematic synthesis.
+  # a = c are given to 11 digits on purpose: MECHANISM.md's rounded 0.213454 leaves a 2.6e-7 m
+  # closure gap at the home (toggle) pose, which the stiff r1 spring turns into a ~2.7 N preload.
+  # Ambiguity: Table 5.1 gives a = c = 0.231 (close to the arc length of the curved
+  # crank variant) and swaps r/r1 (0.135/0.068). This file takes the appendix synthesis:
+  # straight links, a = c = 0.270/(sin t + cos t) with t = atan(0.135/0.405), r = 0.0675, r1 = 0.135.
+  # Masses: the appendix masses (including end bosses and holes) are given explicitly;
+  # Table 5.1 rounds them (a 0.060, b 0.036, c 0.060, r 0.021, r1 0.039).
+  # Density: Table 5.1's 2700 (the appendix uses 2770); it only matters where `mass` is absent.
+  # Second moment: omitted, so the physical in-plane value t*w^3/12 = 3.333e-9 m^4 is used
+  # (EI = 233 N m^2). Ambiguity: the appendix computes a much softer L*t^3/12; see thesis_soft.yaml.
+  # lpm_units: Table 5.1 discretisation (a 20, b 16, c 20, r 16, r1 10).
+  # Ambiguity: the appendix code uses more (40 crank, 32 coupler and r1, 16 r); the text says
+  # beyond a certain number the result no longer changes. This file takes Table 5.1.
+  # Curved variant (thesis Fig. 3.2, appendix "Crank.curved"): crank and rocker are quarter-circle
+  # arcs whose chord is the pin-to-pin length, bulging outward; mass 0.0650708 kg each (appendix).
+  # Ambiguity: the appendix draws the arc with a 5 % larger radius and computes the crank's second
+  # moment with an annulus formula; this file keeps chord = pin-to-pin and the strip's t*w^3/12.
+  a:
+    length: 0.21345374206   # = 0.0675*sqrt(10), exact synthesis value (see below)
+    centre_line: arc
+    arc_angle: 1.5707963267949
+    arc_side: left          # O_a -> A: left of the chord is outward (-x)
+    mass: 0.0650708
+    density: 2700.0
+    youngs_modulus: 70.0e9   # appendix comment says "modified"; 70 GPa taken as given
+    lpm_units: 20
+  b:
+    length: 0.135
+    mass: 0.0370443
+    density: 2700.0
+    youngs_modulus: 70.0e9
+    lpm_units: 16
+  c:
+    length: 0.21345374206   # = 0.0675*sqrt(10), exact synthesis value (see below)
+    centre_line: arc
+    arc_angle: 1.5707963267949
+    arc_side: right         # O_c -> C: right of the chord is outward (+x)
+    mass: 0.0650708
+    density: 2700.0
+    youngs_modulus: 70.0e9
+    lpm_units: 20
+  r:
+    length: 0.0675
+    mass: 0.0214228
+    density: 2700.0
+    youngs_modulus: 70.0e9
+    lpm_units: 16
+  r1:
+    length: 0.135
+    mass: 0.0386
+    density: 2700.0
+    youngs_modulus: 70.0e9
+    lpm_units: 10
+
+base:
+  length: 0.27
+
+# Joint hardware (appendix): A, C, M ride on the coupler b, R on the tip of r.
+pins:
+  A: 0.0015664
+  C: 0.0015664
+  R: 0.0015664
+  M: 0.0109648
+
+# Ambiguity: the thesis writes "10e7 N/m" and "10e5 N/(m/s)", which read literally are
+# 1e8 and 1e6; the text also writes them as 1e7 and 1e5. This study takes 1e7 / 1e5.
+r1_spring:
+  stiffness: 1.0e7
+  damping: 1.0e5
+
+# LPM damping constant alpha (appendix "dc"), b_R = alpha * k_R (thesis eq. 3.10).
+lpm_damping: 2.5781e-5
+
+# The mechanism stands vertically; gravity along -y.
+gravity: [0.0, -9.81]
+
+# Table 5.2 / appendix. Ambiguity: rotor inertia is 5.55 g cm^2 in an appendix comment
+# (5.55e-8 kg m^2) but 1e-6 kg m^2 in the code; this file takes the code's 1e-6.
+# Back-EMF is off as in the appendix.
+motor:
+  torque_constant: 18.4e-3
+  speed_constant: 54.4543      # 520 rpm/V
+  back_emf: false
+  inductance: 1.2e-5
+  resistance: 1.0
+  rotor_inertia: 1.0e-6
+  rotor_damping: 0.0
+  gear_ratio: 21.0
+  rated_power: 24.0
+  max_speed: 1884.9556         # 18000 rpm at the rotor
+  torque_limit: 0.45           # at the output shaft
+  torque_filter_time_constant: 6.07e-3
+
+# Ambiguity: the thesis reference is "two steps" 0 -> 1.57 rad and back, with no stated
+# timing. This file takes smooth quintic moves of 0.5 s, each followed by a 0.5 s hold.
+reference:
+  start: 0.0
+  segments:
+    - {target: 1.5707963, duration: 0.5, hold: 0.5, profile: quintic}
+    - {target: 0.0, duration: 0.5, hold: 0.5, profile: quintic}
+
+# The thesis used ode23t; this tool uses generalized-alpha with a fixed 1 ms step.
+integrator:
+  # 0.7 ms with rho_inf 0.8 puts the peak driving torque within 1 % of its converged value
+  # (0.72 % for FFF-RR at N = 20 against a 4x smaller step; benchmarks/simulate.py)
+  step: 7.0e-4
+  rho_inf: 0.8
+
+residual_band: 0.05
