@@ -166,8 +166,9 @@ def simulate(study, pattern, out, quiet):
     written = ["timeseries.csv", "metrics.json"]
     if built.driver is not None:
         limit = st.motor.torque_limit if st.links is not None else None
-        report.save_figure(report.plot_torque(result, limit), out / "torque")
-        written.append("torque.png/svg")
+        kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"
+        report.save_figure(report.plot_torque(result, limit), out / kind)
+        written.append(f"{kind}.png/svg")
     if st.links is not None:  # every six-bar run gets one, all-rigid included, so outputs line up
         report.save_figure(report.plot_deflections(result, built.deflection_sensors), out / "deflection")
         written.append("deflection.png/svg")

@@ -261,15 +261,19 @@ def build_generic(study: Study, reference: Reference | None = None) -> BuiltMode
         model.add(mb.Torque(tq.name, tq.body, tq.value))
     sensors: list[mb.Sensor] = []
     driver = None
+    kinds = {j.name: j.type for j in spec.joints}
     for d in spec.drivers:
         model.add(mb.Driver(d.name, d.joint, motion=lambda t: reference.evaluate(t)))
         driver = d.name
-        sensors.append(mb.DriverLoad("driving_torque", "N m", driver=d.name))
+        sensors.append(mb.DriverLoad("driving_torque", "N m", driver=d.name) if kinds[d.joint] == "revolute"
+                       else mb.DriverLoad("driving_force", "N", driver=d.name))
     model.compile()
     for j in spec.joints:
         if j.type == "revolute":
             sensors.append(mb.JointAngle(f"{j.name}_angle", "rad", joint=j.name,
                                          offset=_initial_relative_angle(model, j.body_i, j.body_j)))
+        else:
+            sensors.append(mb.JointSlide(f"{j.name}_slide", "m", joint=j.name))
     for bd in spec.bodies:
         sensors.append(mb.PointCoordinate(f"{bd.name}_x", "m", body=bd.name, at=tuple(bd.position), axis=0))
         sensors.append(mb.PointCoordinate(f"{bd.name}_y", "m", body=bd.name, at=tuple(bd.position), axis=1))

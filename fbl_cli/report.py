@@ -49,19 +49,26 @@ def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None)
     """Driving torque with the reference motor angle on a second axis."""
     f = result.frame
     t = f[_col(f, "time")]
+    kind = "torque" if any(c.startswith("driving_torque") for c in f.columns) else "force"
+    column = _col(f, f"driving_{kind}")
     fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(t, f[_col(f, "driving_torque")], color="C0", label="driving torque")
+    ax.plot(t, f[column], color="C0", label=f"driving {kind}")
     if motor_limit:
         for sign in (1, -1):
             ax.axhline(sign * motor_limit, color="C3", ls="--", lw=0.8)
         ax.text(t.iloc[-1], motor_limit, " motor limit", color="C3", va="bottom", ha="right", fontsize=8)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("driving torque [N m]")
+    ax.set_ylabel(f"driving {kind} [{column.split('[')[1].rstrip(']')}]")
     ax.grid(alpha=0.3)
     ax2 = ax.twinx()
-    ax2.plot(t, np.degrees(f[_col(f, "motor_angle_reference")]), color="0.5", ls=":", label="reference angle")
-    ax2.set_ylabel("reference motor angle [deg]")
-    ax.set_title(f"Inverse dynamics, pattern {result.pattern}")
+    ref = next(c for c in f.columns if c.split(" [")[0] in ("motor_angle_reference", "driver_reference"))
+    if ref.endswith("[rad]"):
+        ax2.plot(t, np.degrees(f[ref]), color="0.5", ls=":", label="reference")
+        ax2.set_ylabel("reference angle [deg]")
+    else:
+        ax2.plot(t, f[ref], color="0.5", ls=":", label="reference")
+        ax2.set_ylabel(f"reference [{ref.split('[')[1].rstrip(']')}]")
+    ax.set_title(f"Inverse dynamics, pattern {result.pattern}" if result.pattern else "Inverse dynamics")
     fig.legend(loc="upper right", bbox_to_anchor=(0.88, 0.88), fontsize=8)
     return fig
 
@@ -98,6 +105,9 @@ def inverse_summary(result: InverseDynamicsResult) -> str:
     if "peak_torque [N m]" in m:
         lines += [f"  peak driving torque   {m['peak_torque [N m]']:.4f} N m",
                   f"  RMS driving torque    {m['rms_torque [N m]']:.4f} N m"]
+    if "peak_force [N]" in m:
+        lines += [f"  peak driving force    {m['peak_force [N]']:.4f} N",
+                  f"  RMS driving force     {m['rms_force [N]']:.4f} N"]
     for key, value in m.items():
         if key.startswith("peak_deflection_"):
             link = key.split("_")[2].split(" ")[0]

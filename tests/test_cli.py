@@ -391,3 +391,14 @@ def test_validate_accepts_reference_starting_away_from_home(tmp_path):
     result = invoke("validate", study)
     assert result.exit_code == 0, _stderr(result)
 
+
+
+def test_simulate_generic_mechanism_with_a_slide_driver(tmp_path):
+    """studies/cart_pendulum.yaml: a prismatic driver reports a force, the reference is in metres."""
+    out = tmp_path / "out"
+    result = invoke("simulate", ROOT / "studies" / "cart_pendulum.yaml", "-o", out, "-q")
+    assert result.exit_code == 0, _stderr(result)
+    frame = pd.read_csv(out / "timeseries.csv")
+    assert {"driving_force [N]", "driver_reference [m]", "rail_slide [m]"} <= set(frame.columns)
+    assert frame["rail_slide [m]"].iloc[-1] == pytest.approx(0.3, abs=1e-9)
+    assert (out / "force.png").exists() and "peak driving force" in result.stdout

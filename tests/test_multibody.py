@@ -229,6 +229,7 @@ def test_compiled_residual_equals_numpy_formulation():
     m.add(mb.TranslationalSpring("s", "b", (0.5, 0.7), "c", (0.9, 0.4), 500.0, 3.0))
     m.add(mb.Torque("u", "c", None, direction=-1.0))
     m.add(mb.Driver("d", "O", motion=lambda t: (0.3 * t, 0.3, 0.0)))
+    m.add(mb.Driver("slide", "bc", motion=lambda t: (0.1 * t, 0.1, 0.0)))
     m.compile()
     rng = np.random.default_rng(1)
     n, k = m.n_coordinates, m.n_constraints
@@ -262,3 +263,46 @@ def test_spring_load_sensor_matches_element_forces():
         t_ref, f_ref, _ = eq.spring_forces(m, Q[k], V[k])
         assert torque[k] == pytest.approx(t_ref[0], rel=1e-12)
         assert tension[k] == pytest.approx(f_ref[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_slide_driver_force_on_an_incline(solver):
+    """A block pushed up a 30 degree incline at constant acceleration: F = m (a + g sin 30)."""
+    beta, mass, acc = np.radians(30.0), 2.0, 1.5
+    axis = (np.cos(beta), np.sin(beta))
+    m = mb.Model(gravity=(0.0, -G))
+    m.add(mb.Body("block", mass, 0.01, (0.0, 0.0), beta))
+    m.add(mb.Prismatic("rail", mb.GROUND, "block", (0.0, 0.0), axis))
+    m.add(mb.Driver("push", "rail", motion=lambda t: (0.5 * acc * t * t, acc * t, acc)))
+    m.compile()
+    res = mb.simulate(m, 0.5, **SOLVERS[solver])
+    assert res.success and res.stats.max_constraint_residual < 1e-8
+    force = res.sensor(m, mb.DriverLoad("F", driver="push"))
+    assert force[3:] == pytest.approx(mass * (acc + G * np.sin(beta)), rel=1e-6)
+    travelled = res.q[-1, :2] @ np.asarray(axis)
+    assert travelled == pytest.approx(0.5 * acc * 0.5 ** 2, rel=1e-9)
+
+
+def test_slider_crank_driver_torque_by_virtual_work():
+    """Crank-driven slider with a spring on the slider: tau = F x'(theta) from the closed-form kinematics."""
+    r, l, k_s = 0.05, 0.2, 400.0
+    m = mb.Model(gravity=(0.0, 0.0))
+    m.add(mb.Body("crank", 1e-6, 1e-9, (r / 2, 0.0), 0.0))
+    m.add(mb.Body("rod", 1e-6, 1e-9, (r + l / 2, 0.0), 0.0))
+    m.add(mb.Body("slider", 1e-6, 1e-9, (r + l, 0.0), 0.0))
+    m.add(mb.Revolute("O", mb.GROUND, "crank", (0.0, 0.0)))
+    m.add(mb.Revolute("A", "crank", "rod", (r, 0.0)))
+    m.add(mb.Revolute("B", "rod", "slider", (r + l, 0.0)))
+    m.add(mb.Prismatic("rail", mb.GROUND, "slider", (r + l, 0.0), (1.0, 0.0)))
+    m.add(mb.TranslationalSpring("spring", mb.GROUND, (0.0, 0.0), "slider", (r + l, 0.0), k_s, 0.0))
+    w = 0.5  # slow, and nearly massless links: the torque is the spring's, through the kinematics
+    m.add(mb.Driver("motor", "O", motion=lambda t: (w * t, w, 0.0)))
+    m.compile()
+    res = mb.simulate(m, 2.0, step=1e-3)
+    assert res.success
+    th = w * res.t
+    x = r * np.cos(th) + np.sqrt(l ** 2 - (r * np.sin(th)) ** 2)
+    dx = -r * np.sin(th) - r ** 2 * np.sin(th) * np.cos(th) / np.sqrt(l ** 2 - (r * np.sin(th)) ** 2)
+    expected = k_s * (x - (r + l)) * dx  # the driver supplies the spring's generalized force
+    torque = res.sensor(m, mb.DriverLoad("tau", driver="motor"))
+    assert np.max(np.abs(torque - expected)[5:]) < 1e-4 * np.max(np.abs(expected))

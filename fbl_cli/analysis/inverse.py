@@ -36,6 +36,15 @@ def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
     return frame[next(c for c in frame.columns if c.split(" [")[0] == name)].to_numpy()
 
 
+def reference_column(built: BuiltModel) -> str:
+    """Name and unit of the reference's column: the six-bar's motor angle, or a generic driver's coordinate."""
+    if built.pattern or built.driver is None:
+        return "motor_angle_reference [rad]"
+    slide = built.driver in {d.name for d in built.model.drivers
+                             if d.joint in {p.name for p in built.model.prismatics}}
+    return "driver_reference [m]" if slide else "driver_reference [rad]"
+
+
 def dwell_windows(reference: Reference) -> list[tuple[float, float]]:
     """The hold after each move: from the end of its motion to the start of the next move (or the end)."""
     if reference.moves:
@@ -47,9 +56,13 @@ def inverse_metrics(frame: pd.DataFrame, built: BuiltModel, reference: Reference
     """Peak and RMS driving torque, peak deflection per flexible link, residual vibration in each dwell."""
     t = _column(frame, "time")
     out = {"moving_mass [kg]": built.moving_mass}
-    if built.driver is not None:
+    names = {c.split(" [")[0] for c in frame.columns}
+    if "driving_torque" in names:
         tau = _column(frame, "driving_torque")
         out.update({"peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau)})
+    if "driving_force" in names:  # a generic mechanism driven along a prismatic joint
+        force = _column(frame, "driving_force")
+        out.update({"peak_force [N]": peak(force), "rms_force [N]": rms(t, force)})
     windows = dwell_windows(reference)
     overall, residual = 0.0, 0.0
     for link, names in built.deflection_sensors.items():
@@ -104,7 +117,7 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
                       adaptive=opts.adaptive, rtol=opts.rtol, atol=opts.atol, output_step=opts.output_step,
                       progress=progress)
     frame = res.to_frame(model, built.sensors)
-    frame.insert(1, "motor_angle_reference [rad]", ref.evaluate(res.t)[0])
+    frame.insert(1, reference_column(built), ref.evaluate(res.t)[0])
     stats = {"bodies": model.n_bodies, "coordinates": model.n_coordinates, "constraints": model.n_constraints,
              "steps": res.stats.steps, "newton_iterations": res.stats.iterations,
              "factorizations": res.stats.factorizations,

@@ -13,14 +13,14 @@ from .integrator import GeneralizedAlpha, SimulationError, State, consistent_sta
 from .linear import LinearModel, Modes, linearize, modes
 from .model import (GROUND, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring, Torque,
                     TranslationalSpring)
-from .sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, PointCoordinate, Sensor,
-                      SpringLoad)
+from .sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, JointSlide, PointCoordinate,
+                      Sensor, SpringLoad)
 from .simulation import Controller, SimulationResult, simulate
 from .statics import AssemblyError, Equilibrium, assemble, constraint_labels, equilibrium, static_tangent
 
 __all__ = [
     "GROUND", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
-    "TranslationalSpring", "ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "PointCoordinate",
+    "TranslationalSpring", "ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "JointSlide", "PointCoordinate",
     "Sensor", "SpringLoad", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
     "LinearModel", "Modes", "linearize", "modes", "Controller", "SimulationResult", "simulate",
     "AssemblyError", "Equilibrium", "assemble", "constraint_labels", "equilibrium", "static_tangent",

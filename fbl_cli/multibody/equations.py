@@ -63,13 +63,28 @@ def constraints(model: Model, q: np.ndarray, drive: np.ndarray, kin: Kinematics 
         k.px[a] - k.px[b], k.py[a] - k.py[b],
         nx * (k.px[pb] - k.px[pa]) + ny * (k.py[pb] - k.py[pa]),
         th[model.pr_j] - th[model.pr_i] - model.pr_angle,
-        th[model.dr_j] - th[model.dr_i] - model.dr_offset - drive[:, 0],
+        th[model.dr_j] - th[model.dr_i] - model.dr_offset - drive[:len(model.dr_i), 0],
+        _slide(model, k) - model.ds_offset - drive[len(model.dr_i):, 0],
     ])
+
+
+def _slide_axis(model: Model, k: Kinematics):
+    """Global axis (ux, uy) of each slide driver's prismatic joint."""
+    i = model.ds_i
+    return (k.c[i] * model.ds_axis[:, 0] - k.s[i] * model.ds_axis[:, 1],
+            k.s[i] * model.ds_axis[:, 0] + k.c[i] * model.ds_axis[:, 1])
+
+
+def _slide(model: Model, k: Kinematics) -> np.ndarray:
+    """Slide u.(p_j - p_i) of each slide driver's joint."""
+    ux, uy = _slide_axis(model, k)
+    a, b = model.ds_pa, model.ds_pb
+    return ux * (k.px[b] - k.px[a]) + uy * (k.py[b] - k.py[a])
 
 
 def jacobian_pattern(model: Model) -> tuple[np.ndarray, np.ndarray]:
     """Row and column of every entry ``jacobian_values`` returns (ground columns included)."""
-    nr, npr, nd = len(model.rv_i), len(model.pr_i), len(model.dr_i)
+    nr, npr, nd = len(model.rv_i), len(model.pr_i), len(model.dr_i)  # nd: angle drivers
     r = np.arange(nr)
     i3, j3 = 3 * model.rv_i, 3 * model.rv_j
     rows = [r, r, r, r, nr + r, nr + r, nr + r, nr + r]
@@ -82,6 +97,10 @@ def jacobian_pattern(model: Model) -> tuple[np.ndarray, np.ndarray]:
     d = 2 * nr + 2 * npr + np.arange(nd)
     rows += [d, d]
     cols += [3 * model.dr_j + 2, 3 * model.dr_i + 2]
+    g = 2 * nr + 2 * npr + nd + np.arange(len(model.ds_i))
+    i3, j3 = 3 * model.ds_i, 3 * model.ds_j
+    rows += [g, g, g, g, g, g]
+    cols += [i3, i3 + 1, i3 + 2, j3, j3 + 1, j3 + 2]
     return np.concatenate(rows).astype(int), np.concatenate(cols).astype(int)
 
 
@@ -101,6 +120,10 @@ def jacobian_values(model: Model, q: np.ndarray, kin: Kinematics | None = None) 
     vals += [-nx, -ny, dti, nx, ny, dtj, ones, -ones]
     ones = np.ones(len(model.dr_i))
     vals += [ones, -ones]
+    # slide rows: the prismatic normal row's derivatives with the axis u in place of n
+    ux, uy = _slide_axis(model, k)
+    b, ri = model.ds_pb, k.qe[model.ds_i, :2]
+    vals += [-ux, -uy, -uy * (k.px[b] - ri[:, 0]) + ux * (k.py[b] - ri[:, 1]), ux, uy, uy * k.ax[b] - ux * k.ay[b]]
     return np.concatenate(vals)
 
 
@@ -154,7 +177,15 @@ def acceleration_rhs(model: Model, q: np.ndarray, v: np.ndarray, drive: np.ndarr
     quad = (-wi ** 2 * (nx * (k.px[pb] - ri[:, 0]) + ny * (k.py[pb] - ri[:, 1]))
             + (2 * wi * wj - wj ** 2) * (nx * k.ax[pb] + ny * k.ay[pb])
             + 2 * wi * (-ny * dv[:, 0] + nx * dv[:, 1]))
-    return np.concatenate([gx, gy, -quad, np.zeros(len(pa)), drive[:, 2] if len(drive) else np.zeros(0)])
+    ux, uy = _slide_axis(model, k)
+    b, ri = model.ds_pb, k.qe[model.ds_i, :2]
+    wi, wj = ve[model.ds_i, 2], ve[model.ds_j, 2]
+    dv = ve[model.ds_j, :2] - ve[model.ds_i, :2]
+    slide = (-wi ** 2 * (ux * (k.px[b] - ri[:, 0]) + uy * (k.py[b] - ri[:, 1]))
+             + (2 * wi * wj - wj ** 2) * (ux * k.ax[b] + uy * k.ay[b])
+             + 2 * wi * (-uy * dv[:, 0] + ux * dv[:, 1]))
+    nd = len(model.dr_i)
+    return np.concatenate([gx, gy, -quad, np.zeros(len(pa)), drive[:nd, 2], drive[nd:, 2] - slide])
 
 
 def constraint_stiffness(model: Model, q: np.ndarray, lam: np.ndarray) -> sp.csr_matrix:
@@ -248,7 +279,8 @@ def kernel_arrays(model: Model) -> tuple:
     inputs = np.array([model.body_index(t.body) for t in model.inputs], np.int64)
     return (model.mass_diagonal, model.constant_force, model.pt_body, model.pt_local,
             model.rv_pa, model.rv_pb, model.pr_i, model.pr_j, model.pr_pa, model.pr_pb, model.pr_normal,
-            model.pr_angle, model.dr_i, model.dr_j, model.dr_offset, model.rs_i, model.rs_j, model.rs_k,
+            model.pr_angle, model.dr_i, model.dr_j, model.dr_offset, model.ds_i, model.ds_j, model.ds_pa,
+            model.ds_pb, model.ds_axis, model.ds_offset, model.rs_i, model.rs_j, model.rs_k,
             model.rs_c, model.rs_rest, model.ts_pa, model.ts_pb, model.ts_k, model.ts_c, model.ts_rest,
             inputs, model.input_direction)
 

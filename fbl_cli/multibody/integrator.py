@@ -20,6 +20,9 @@ from . import kernel
 from .model import Model
 
 
+LAMBDA_RTOL = 1e-5  # Newton also stops only when the multipliers change less than this, relatively
+
+
 class SimulationError(RuntimeError):
     """The integration could not continue (Newton failed at the smallest step)."""
 
@@ -161,11 +164,11 @@ class GeneralizedAlpha:
         for it in range(2 * self.max_iterations):
             res, phi = self.residual(q, v, qdd, lam, t1, u, drive)
             rhs, phi_max = kernel.newton_rhs(res, phi, beta_p)
-            size = kernel.newton_update(q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p)
+            size, lam_change = kernel.newton_update(q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p)
             self.stats.iterations += 1
             if not np.isfinite(size):
                 return None
-            if size < self.newton_tol and phi_max < 10 * self.newton_tol:
+            if size < self.newton_tol and phi_max < 10 * self.newton_tol and lam_change < LAMBDA_RTOL:
                 # phi_max is the residual before this last correction: a bound on the final one
                 self._residual = phi_max
                 a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)

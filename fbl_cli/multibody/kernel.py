@@ -18,7 +18,7 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps the 
 
 def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
               rv_pa, rv_pb, pr_i, pr_j, pr_pa, pr_pb, pr_normal, pr_angle, dr_i, dr_j, dr_offset,
-              rs_i, rs_j, rs_k, rs_c, rs_rest, ts_pa, ts_pb, ts_k, ts_c, ts_rest, in_body, in_dir):
+              ds_i, ds_j, ds_pa, ds_pb, ds_axis, ds_offset, rs_i, rs_j, rs_k, rs_c, rs_rest, ts_pa, ts_pb, ts_k, ts_c, ts_rest, in_body, in_dir):
     """(M q'' + Phi_q^T lam - Q, Phi) for the compiled model's arrays; ground is body n/3."""
     n = q.shape[0]
     nb = n // 3
@@ -43,8 +43,8 @@ def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
     res = np.zeros(n + 3)  # the last three rows collect (and drop) ground terms
     for k in range(n):
         res[k] = mass[k] * qdd[k] - cforce[k] - extra[k]
-    nr, npr, nd = rv_pa.shape[0], pr_i.shape[0], dr_i.shape[0]
-    phi = np.empty(2 * nr + 2 * npr + nd)
+    nr, npr, nd, ns = rv_pa.shape[0], pr_i.shape[0], dr_i.shape[0], ds_i.shape[0]
+    phi = np.empty(2 * nr + 2 * npr + nd + ns)
     for k in range(nr):
         a, b = rv_pa[k], rv_pb[k]
         i, j = pt_body[a], pt_body[b]
@@ -77,6 +77,20 @@ def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
         ld = lam[2 * nr + 2 * npr + k]
         res[3 * j + 2] += ld
         res[3 * i + 2] -= ld
+    for k in range(ns):  # slide drivers: u.(p_j - p_i) - offset = f(t), u carried by body i
+        i, j, a, b = ds_i[k], ds_j[k], ds_pa[k], ds_pb[k]
+        ux = c[i] * ds_axis[k, 0] - s[i] * ds_axis[k, 1]
+        uy = s[i] * ds_axis[k, 0] + c[i] * ds_axis[k, 1]
+        pbx, pby = x[j] + ax[b], y[j] + ay[b]
+        row = 2 * nr + 2 * npr + nd + k
+        phi[row] = ux * (pbx - x[i] - ax[a]) + uy * (pby - y[i] - ay[a]) - ds_offset[k] - drive[nd + k]
+        ls = lam[row]
+        res[3 * i] -= ls * ux
+        res[3 * i + 1] -= ls * uy
+        res[3 * i + 2] += ls * (-uy * (pbx - x[i]) + ux * (pby - y[i]))
+        res[3 * j] += ls * ux
+        res[3 * j + 1] += ls * uy
+        res[3 * j + 2] += ls * (uy * ax[b] - ux * ay[b])
     for k in range(rs_i.shape[0]):
         i, j = rs_i[k], rs_j[k]
         torque = -rs_k[k] * (th[j] - th[i] - rs_rest[k]) - rs_c[k] * (w[j] - w[i])
@@ -120,7 +134,11 @@ def _newton_rhs(res, phi, beta_p):
 
 
 def _newton_update(q, v, qdd, lam, dx, gamma_p, beta_p):
-    """Apply a Newton correction (q += dq, v += gamma' dq, q'' += beta' dq, lam += beta' dlam); max |dq|."""
+    """Apply a Newton correction (q += dq, v += gamma' dq, q'' += beta' dq, lam += beta' dlam).
+
+    Returns max |dq|, and max |dlam| relative to max |lam|: the multipliers (the driver torques)
+    must have converged too, not only the positions, which the constraints may pin down alone.
+    """
     n = q.shape[0]
     size = 0.0
     for k in range(n):
@@ -129,9 +147,13 @@ def _newton_update(q, v, qdd, lam, dx, gamma_p, beta_p):
         v[k] += gamma_p * d
         qdd[k] += beta_p * d
         size = max(size, abs(d))
+    change, scale = 0.0, 1e-300
     for k in range(lam.shape[0]):
-        lam[k] += beta_p * dx[n + k]
-    return size
+        d = beta_p * dx[n + k]
+        lam[k] += d
+        change = max(change, abs(d))
+        scale = max(scale, abs(lam[k]))
+    return size, change / scale
 
 
 if njit is not None:

@@ -122,7 +122,8 @@ class Force:
 
 @dataclass
 class Driver:
-    """Prescribe a revolute joint's coordinate theta_j - theta_i - offset = f(t)."""
+    """Prescribe a joint's coordinate = f(t): theta_j - theta_i - offset for a revolute joint,
+    the slide u.(p_j - p_i) - offset along the axis for a prismatic one (0 in the initial pose)."""
 
     name: str
     joint: str
@@ -254,16 +255,27 @@ class Model:
         self.pr_normal = np.array(normals, float).reshape(-1, 2)
         self.pr_angle = np.array([angle0[idx(p.body_j)] - angle0[idx(p.body_i)] for p in pr], float)
 
-        self.dr_i, self.dr_j, self.dr_offset = [], [], []
-        for d in self.drivers:
-            jnt = self.joint(d.joint)
-            i, j = idx(jnt.body_i), idx(jnt.body_j)
-            self.dr_i.append(i)
-            self.dr_j.append(j)
-            self.dr_offset.append(angle0[j] - angle0[i] if d.offset is None else d.offset)
-        self.dr_i = np.array(self.dr_i, int)
-        self.dr_j = np.array(self.dr_j, int)
-        self.dr_offset = np.array(self.dr_offset, float)
+        # drivers: on revolute joints (angle rows) first, then on prismatic joints (slide rows)
+        revolute_names = {j.name for j in rv}
+        prismatic = {p.name: k for k, p in enumerate(pr)}
+        unknown = [d.joint for d in self.drivers if d.joint not in revolute_names and d.joint not in prismatic]
+        if unknown:
+            raise KeyError(f"driver on unknown joint {unknown[0]!r}")
+        self.drivers.sort(key=lambda d: d.joint in prismatic)
+        angle = [d for d in self.drivers if d.joint in revolute_names]
+        slide = [d for d in self.drivers if d.joint in prismatic]
+        self.dr_i = np.array([idx(self.joint(d.joint).body_i) for d in angle], int)
+        self.dr_j = np.array([idx(self.joint(d.joint).body_j) for d in angle], int)
+        self.dr_offset = np.array([angle0[j] - angle0[i] if d.offset is None else d.offset
+                                   for d, i, j in zip(angle, self.dr_i, self.dr_j)], float)
+        # a slide driver prescribes u.(p_j - p_i), u the joint's axis carried by body i
+        ks = [prismatic[d.joint] for d in slide]
+        self.ds_i, self.ds_j = self.pr_i[ks], self.pr_j[ks]
+        self.ds_pa, self.ds_pb = self.pr_pa[ks], self.pr_pb[ks]
+        self.ds_axis = np.array([rotate(np.array([-angle0[idx(pr[k].body_i)]]),
+                                        (np.asarray(pr[k].axis, float) / np.linalg.norm(pr[k].axis))[None])[0]
+                                 for k in ks], float).reshape(-1, 2)
+        self.ds_offset = np.array([0.0 if d.offset is None else d.offset for d in slide], float)
 
         rs = self.rotational_springs
         self.rs_i = np.array([idx(s.body_i) for s in rs], int)

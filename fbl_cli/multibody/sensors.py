@@ -61,6 +61,29 @@ class JointAngle(Sensor):
 
 
 @dataclass
+class JointSlide(Sensor):
+    """Slide of a prismatic joint along its axis (m), 0 in the initial pose, or its rate (m/s)."""
+
+    joint: str = ""
+    rate: bool = False
+
+    def evaluate(self, model, Q, V, L):
+        p = next(j for j in model.prismatics if j.name == self.joint)
+        pi, vi = _point(model, Q, V, p.body_i, p.at)
+        pj, vj = _point(model, Q, V, p.body_j, p.at)
+        u0 = np.asarray(p.axis, float) / np.linalg.norm(p.axis)
+        u_local = model.local_point(p.body_i, u0) - model.local_point(p.body_i, (0.0, 0.0))
+        th = _angle(model, Q, p.body_i)
+        c, sn = np.cos(th), np.sin(th)
+        u = np.column_stack([c * u_local[0] - sn * u_local[1], sn * u_local[0] + c * u_local[1]])
+        if not self.rate:
+            return np.einsum("ij,ij->i", u, pj - pi)
+        w = _angle(model, V, p.body_i)
+        du = np.column_stack([-u[:, 1] * w, u[:, 0] * w])
+        return np.einsum("ij,ij->i", u, vj - vi) + np.einsum("ij,ij->i", du, pj - pi)
+
+
+@dataclass
 class PointCoordinate(Sensor):
     """x or y of a body point (m), or of its velocity (m/s)."""
 
