@@ -1,0 +1,178 @@
+"""A planar linkage given directly as bodies, joints, springs, torques and drivers."""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, Optional
+
+from pydantic import Field, field_validator, model_validator
+
+from .base import GROUND, _Model
+
+
+def _name_field(what: str):
+    """Return a required non-empty name Field."""
+    return Field(..., min_length=1, description=f"Name of the {what} [-]")
+
+
+class BodySpec(_Model):
+    """A rigid body of a generic planar mechanism."""
+
+    name: str = _name_field("body (not 'ground')")
+    mass: float = Field(..., gt=0, description="Mass [kg]")
+    inertia: float = Field(..., gt=0, description="Centroidal moment of inertia [kg m^2]")
+    position: tuple[float, float] = Field(
+        ..., description="Centre of mass in the initial approximate pose, global [m]"
+    )
+    angle: float = Field(0.0, description="Body orientation in the initial pose [rad]")
+
+    @field_validator("name")
+    @classmethod
+    def _not_ground(cls, value: str) -> str:
+        """'ground' is reserved for the fixed frame."""
+        if value == GROUND:
+            raise ValueError("'ground' is reserved and cannot name a body")
+        return value
+
+
+class JointSpec(_Model):
+    """A lower pair between two bodies (either may be 'ground')."""
+
+    name: str = _name_field("joint")
+    type: Literal["revolute", "prismatic"] = Field(..., description="Joint kind [-]")
+    body_i: str = Field(..., min_length=1, description="First body name or 'ground' [-]")
+    body_j: str = Field(..., min_length=1, description="Second body name or 'ground' [-]")
+    at: tuple[float, float] = Field(..., description="Joint point in the initial pose, global [m]")
+    axis: Optional[tuple[float, float]] = Field(
+        None, description="Sliding direction, global, prismatic only; normalised on load [-]"
+    )
+
+    @field_validator("axis")
+    @classmethod
+    def _unit_axis(cls, value: Optional[tuple[float, float]]) -> Optional[tuple[float, float]]:
+        """Normalise the axis to unit length; refuse a zero vector."""
+        if value is None:
+            return None
+        norm = math.hypot(*value)
+        if norm == 0.0 or not math.isfinite(norm):
+            raise ValueError("axis must be a non-zero finite vector")
+        return (value[0] / norm, value[1] / norm)
+
+    @model_validator(mode="after")
+    def _check_joint(self) -> "JointSpec":
+        """Prismatic joints need an axis, revolute joints take none; bodies must differ."""
+        if self.type == "prismatic" and self.axis is None:
+            raise ValueError(f"joint '{self.name}': axis is required for a prismatic joint")
+        if self.type == "revolute" and self.axis is not None:
+            raise ValueError(f"joint '{self.name}': axis is only for prismatic joints")
+        if self.body_i == self.body_j:
+            raise ValueError(f"joint '{self.name}': body_i and body_j must differ")
+        return self
+
+
+class SpringSpec(_Model):
+    """A linear spring-damper: on a revolute joint's angle, or between two body points."""
+
+    name: str = _name_field("spring")
+    type: Literal["rotational", "translational"] = Field(..., description="Spring kind [-]")
+    joint: Optional[str] = Field(None, description="Revolute joint carrying a rotational spring [-]")
+    body_i: Optional[str] = Field(None, description="Translational: first body or 'ground' [-]")
+    point_i: Optional[tuple[float, float]] = Field(
+        None, description="Translational: attachment on body_i in the initial pose, global [m]"
+    )
+    body_j: Optional[str] = Field(None, description="Translational: second body or 'ground' [-]")
+    point_j: Optional[tuple[float, float]] = Field(
+        None, description="Translational: attachment on body_j in the initial pose, global [m]"
+    )
+    stiffness: float = Field(..., ge=0, description="Stiffness [N m/rad rotational, N/m translational]")
+    damping: float = Field(0.0, ge=0, description="Damping [N m s/rad rotational, N s/m translational]")
+    rest: Optional[float] = Field(
+        None, description="Rest angle/length; None = value in the initial pose [rad or m]"
+    )
+
+    @model_validator(mode="after")
+    def _check_attachment(self) -> "SpringSpec":
+        """Rotational springs name a joint only; translational springs name two bodies and points."""
+        ends = (self.body_i, self.point_i, self.body_j, self.point_j)
+        if self.type == "rotational":
+            if self.joint is None or any(e is not None for e in ends):
+                raise ValueError(f"spring '{self.name}': a rotational spring takes 'joint' only")
+        elif self.joint is not None or any(e is None for e in ends):
+            raise ValueError(
+                f"spring '{self.name}': a translational spring needs body_i, point_i, body_j, "
+                "point_j and no 'joint'"
+            )
+        return self
+
+
+class TorqueSpec(_Model):
+    """A constant external torque on one body."""
+
+    name: str = _name_field("torque")
+    body: str = Field(..., min_length=1, description="Body receiving the torque [-]")
+    value: float = Field(..., description="Torque, counter-clockwise positive [N m]")
+
+
+class DriverSpec(_Model):
+    """Prescribes one joint's coordinate along the study's reference motion."""
+
+    name: str = _name_field("driver")
+    joint: str = Field(..., min_length=1, description="Driven joint [-]")
+
+
+class GenericMechanism(_Model):
+    """Any planar linkage given directly as bodies, joints and force elements."""
+
+    bodies: tuple[BodySpec, ...] = Field(..., min_length=1, description="Moving bodies (units per BodySpec)")
+    joints: tuple[JointSpec, ...] = Field(..., description="Joints (units per JointSpec)")
+    springs: tuple[SpringSpec, ...] = Field((), description="Spring-dampers (units per SpringSpec)")
+    torques: tuple[TorqueSpec, ...] = Field((), description="Constant torques (units per TorqueSpec)")
+    drivers: tuple[DriverSpec, ...] = Field(
+        (), max_length=1, description="At most one motion driver (units per DriverSpec)"
+    )
+
+    @model_validator(mode="after")
+    def _check_references(self) -> "GenericMechanism":
+        """Names are unique and every referenced body or joint exists."""
+        _require_unique("body", [b.name for b in self.bodies])
+        _require_unique("joint", [j.name for j in self.joints])
+        _require_unique("spring", [s.name for s in self.springs])
+        bodies = {b.name for b in self.bodies} | {GROUND}
+        joints = {j.name: j for j in self.joints}
+        for joint in self.joints:
+            _require_known("body", joint.body_i, bodies, f"joint '{joint.name}'")
+            _require_known("body", joint.body_j, bodies, f"joint '{joint.name}'")
+        for spring in self.springs:
+            _check_spring_refs(spring, bodies, joints)
+        for torque in self.torques:
+            _require_known("body", torque.body, bodies - {GROUND}, f"torque '{torque.name}'")
+        for driver in self.drivers:
+            _require_known("joint", driver.joint, set(joints), f"driver '{driver.name}'")
+        return self
+
+
+def _require_unique(kind: str, names: list[str]) -> None:
+    """Raise ValueError naming the first duplicated name."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            raise ValueError(f"duplicate {kind} name '{name}'")
+        seen.add(name)
+
+
+def _require_known(kind: str, name: str, known: set[str], where: str) -> None:
+    """Raise ValueError if `name` is not among `known`, naming the referrer."""
+    if name not in known:
+        raise ValueError(f"{where} refers to unknown {kind} '{name}'")
+
+
+def _check_spring_refs(spring: SpringSpec, bodies: set[str], joints: dict[str, JointSpec]) -> None:
+    """Check a spring's joint (must be revolute) or its two bodies exist."""
+    where = f"spring '{spring.name}'"
+    if spring.type == "rotational":
+        _require_known("joint", spring.joint or "", set(joints), where)
+        if joints[spring.joint or ""].type != "revolute":
+            raise ValueError(f"{where}: joint '{spring.joint}' is not revolute")
+    else:
+        _require_known("body", spring.body_i or "", bodies, where)
+        _require_known("body", spring.body_j or "", bodies, where)

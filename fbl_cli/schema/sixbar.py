@@ -1,0 +1,203 @@
+"""The six-bar's links, joint hardware, r1 spring, motor, reference motion and solver settings."""
+
+from __future__ import annotations
+
+import math
+from typing import Literal, Optional
+
+from pydantic import Field, model_validator
+
+from .base import _Model
+
+
+class Link(_Model):
+    """One strip link: geometry, section, material and LPM discretisation."""
+
+    length: float = Field(..., gt=0, description="Pin-to-pin chord length [m]")
+    centre_line: Literal["straight", "arc"] = Field(
+        "straight", description="Centre-line shape: straight bar or circular arc through both pins [-]"
+    )
+    arc_angle: Optional[float] = Field(
+        None, description="Angle subtended by the arc whose chord is `length`; arc only [rad]"
+    )
+    arc_side: Literal["left", "right"] = Field(
+        "left", description="Side of the chord the arc bulges to, looking from the link's first pin "
+                            "to its second (a: O_a->A, b: A->C, c: O_c->C, r: O_r->R, r1: R->M) [-]"
+    )
+    width: float = Field(0.02, gt=0, description="In-plane section width [m]")
+    thickness: float = Field(0.005, gt=0, description="Out-of-plane section thickness [m]")
+    hole_diameter: float = Field(0.008, ge=0, description="Diameter of each end pin hole [m]")
+    density: float = Field(2700.0, gt=0, description="Material density [kg/m^3]")
+    youngs_modulus: float = Field(70e9, gt=0, description="Young's modulus [Pa]")
+    mass: Optional[float] = Field(
+        None, gt=0, description="Total link mass; overrides density*volume when given [kg]"
+    )
+    second_moment: Optional[float] = Field(
+        None, gt=0, description="In-plane second moment of area; default t*w^3/12 [m^4]"
+    )
+    bending_stiffness: Optional[float] = Field(
+        None, gt=0, description="Flexural rigidity EI; overrides E*I when given [N m^2]"
+    )
+    stiffness_scale: float = Field(1.0, gt=0, description="Factor multiplying EI [-]")
+    lpm_units: int = Field(
+        10, ge=1, description="Number of LPM flexible units when the link is flexible [-]"
+    )
+
+    @model_validator(mode="after")
+    def _check_shape(self) -> "Link":
+        """Require arc_angle in (0, 2 pi) exactly for arcs, and holes narrower than the strip."""
+        if self.centre_line == "arc":
+            if self.arc_angle is None:
+                raise ValueError("arc_angle is required when centre_line is 'arc'")
+            if not 0.0 < self.arc_angle < 2.0 * math.pi:
+                raise ValueError(f"arc_angle must be > 0 and < 2*pi rad; got {self.arc_angle}")
+        elif self.arc_angle is not None:
+            raise ValueError("arc_angle must be omitted when centre_line is 'straight'")
+        if self.hole_diameter >= self.width:
+            raise ValueError(
+                f"hole_diameter ({self.hole_diameter}) must be smaller than width ({self.width})"
+            )
+        return self
+
+    def second_moment_of_area(self) -> float:
+        """In-plane second moment of area [m^4]: the given value, else t*w^3/12."""
+        if self.second_moment is not None:
+            return self.second_moment
+        return self.thickness * self.width**3 / 12.0
+
+    def flexural_rigidity(self) -> float:
+        """Effective EI [N m^2]: bending_stiffness (or E*I) times stiffness_scale."""
+        base = self.bending_stiffness
+        if base is None:
+            base = self.youngs_modulus * self.second_moment_of_area()
+        return base * self.stiffness_scale
+
+    def centre_line_length(self) -> float:
+        """Length along the centre line [m]: the chord if straight, R*angle if an arc."""
+        if self.centre_line == "straight" or self.arc_angle is None:
+            return self.length
+        radius = self.length / (2.0 * math.sin(self.arc_angle / 2.0))
+        return radius * self.arc_angle
+
+    def link_mass(self) -> float:
+        """Link mass [kg]: `mass` if given, else density*t*(w*centre-line length - two end holes).
+
+        The estimate is a plain strip of the centre-line length minus the area of the two
+        pin holes; end bosses and rounded ends are ignored (the thesis masses include them).
+        """
+        if self.mass is not None:
+            return self.mass
+        hole_area = math.pi * self.hole_diameter**2 / 4.0
+        area = self.width * self.centre_line_length() - 2.0 * hole_area
+        return self.density * self.thickness * area
+
+
+class Links(_Model):
+    """The five links of the six-bar."""
+
+    a: Link = Field(..., description="Crank a, O_a to A (units per Link fields)")
+    b: Link = Field(..., description="Coupler b, A to C with middle hole M (units per Link fields)")
+    c: Link = Field(..., description="Rocker c, O_c to C (units per Link fields)")
+    r: Link = Field(..., description="Actuated middle link r, O_r to R (units per Link fields)")
+    r1: Link = Field(..., description="Middle link r1, R to M, carries the axial spring (units per Link fields)")
+
+
+class Base(_Model):
+    """Ground link geometry."""
+
+    length: float = Field(0.27, gt=0, description="Distance O_a..O_c; O_r sits midway [m]")
+
+
+class PinMasses(_Model):
+    """Point masses of joint hardware: A, C, M ride on the coupler b; R rides on the tip of r."""
+
+    A: float = Field(0.0015664, ge=0, description="Joint A hardware, on coupler b [kg]")
+    C: float = Field(0.0015664, ge=0, description="Joint C hardware, on coupler b [kg]")
+    R: float = Field(0.0015664, ge=0, description="Joint R hardware, on the tip of r [kg]")
+    M: float = Field(0.0109648, ge=0, description="Joint M hardware, on the coupler middle [kg]")
+
+
+class AxialSpring(_Model):
+    """Axial spring-damper inside link r1 (removes the toggle singularity at q = 0)."""
+
+    stiffness: float = Field(1e7, gt=0, description="Axial stiffness [N/m]")
+    damping: float = Field(1e5, ge=0, description="Axial damping [N s/m]")
+
+
+class Motor(_Model):
+    """Geared DC motor (thesis Table 5.2 and appendix)."""
+
+    torque_constant: float = Field(18.4e-3, gt=0, description="Torque constant Kt [N m/A]")
+    speed_constant: float = Field(
+        520.0 * 2.0 * math.pi / 60.0, gt=0, description="Speed constant Kv (520 rpm/V) [rad/s/V]"
+    )
+    back_emf: bool = Field(False, description="Include back-EMF (the appendix sets it to zero) [-]")
+    inductance: float = Field(1.2e-5, gt=0, description="Armature inductance La [H]")
+    resistance: float = Field(1.0, gt=0, description="Armature resistance Ra [ohm]")
+    rotor_inertia: float = Field(1e-6, ge=0, description="Rotor inertia, at the rotor [kg m^2]")
+    rotor_damping: float = Field(0.0, ge=0, description="Rotor viscous damping, at the rotor [N m s/rad]")
+    gear_ratio: float = Field(21.0, gt=0, description="Gearbox ratio, rotor speed / output speed [-]")
+    rated_power: float = Field(24.0, gt=0, description="Rated power [W]")
+    max_speed: float = Field(
+        18000.0 * 2.0 * math.pi / 60.0, gt=0, description="Maximum speed at the rotor (18000 rpm) [rad/s]"
+    )
+    torque_limit: float = Field(0.45, gt=0, description="Torque saturation at the output shaft [N m]")
+    torque_filter_time_constant: float = Field(
+        6.07e-3, ge=0, description="Time constant of the first-order torque low-pass filter [s]"
+    )
+
+
+
+class Segment(_Model):
+    """One move of the reference motion followed by a dwell."""
+
+    target: float = Field(..., description="Motor angle at the end of the move [rad]")
+    duration: float = Field(..., ge=0, description="Move duration; > 0 except for 'step' [s]")
+    hold: float = Field(0.0, ge=0, description="Dwell after the move [s]")
+    profile: Literal["quintic", "cycloidal", "trapezoidal", "step"] = Field(
+        "quintic", description="Motion law over the move [-]"
+    )
+    accel_fraction: float = Field(
+        0.25, gt=0, le=0.5, description="Trapezoidal only: fraction of duration spent accelerating [-]"
+    )
+
+    @model_validator(mode="after")
+    def _check_duration(self) -> "Segment":
+        """Smooth profiles need a positive duration; a step may be instantaneous."""
+        if self.profile != "step" and self.duration <= 0:
+            raise ValueError(f"duration must be > 0 for profile '{self.profile}'")
+        return self
+
+
+class ReferenceMotion(_Model):
+    """Reference motor angle: chained segments, or a CSV table (time [s], angle [rad])."""
+
+    start: float = Field(0.0, description="Motor angle before the first move [rad]")
+    segments: tuple[Segment, ...] = Field(
+        (), description="Moves in order; each starts at the previous target (units per Segment)"
+    )
+    table: Optional[str] = Field(
+        None, description="CSV path with columns time [s], angle [rad]; relative to the study file"
+    )
+
+    @model_validator(mode="after")
+    def _check_source(self) -> "ReferenceMotion":
+        """Exactly one of segments / table must be given."""
+        if bool(self.segments) == (self.table is not None):
+            raise ValueError("give exactly one of 'segments' (non-empty) or 'table'")
+        return self
+
+
+class Integrator(_Model):
+    """Time-integration settings (generalized-alpha)."""
+
+    step: float = Field(1e-3, gt=0, description="Time step (initial step if adaptive) [s]")
+    rho_inf: float = Field(0.6, ge=0, le=1, description="Spectral radius at infinity [-]")
+    adaptive: bool = Field(False, description="Adapt the step to the error estimate [-]")
+    rtol: float = Field(1e-4, gt=0, description="Relative error tolerance, adaptive only [-]")
+    atol: float = Field(1e-7, gt=0, description="Absolute error tolerance, adaptive only [m or rad]")
+    newton_tol: float = Field(1e-10, gt=0, description="Newton convergence tolerance on the scaled residual [-]")
+    max_newton_iterations: int = Field(12, ge=1, description="Newton iteration limit per step [-]")
+    output_step: Optional[float] = Field(
+        None, gt=0, description="Output sampling interval; None = every step [s]"
+    )
