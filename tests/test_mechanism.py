@@ -166,3 +166,33 @@ def test_flexible_arc_link_keeps_mass_and_centroid():
     assert masses.sum() == pytest.approx(0.05, rel=1e-12)
     assert com == pytest.approx(rigid.bodies[0].position, abs=1e-9)
     assert com[1] < 0  # right of the chord along +x
+
+
+def test_flexible_sixbar_torque_matches_exudyn(thesis):
+    """FFF-RR at N = 10 against Exudyn (C++, its own rigid-body, joint and spring formulation).
+
+    tests/reference holds Exudyn's driving torque for the same model, start state and step,
+    written by ``benchmarks/exudyn_compare.py --save-reference`` (Exudyn is not needed here).
+    """
+    import re
+    from pathlib import Path
+
+    import pandas as pd
+
+    from fbl_cli.motion import Reference
+    from fbl_cli.schema import ReferenceMotion, Segment
+
+    path = Path(__file__).parent / "reference" / "exudyn_sixbar_FFF-RR_N10.csv"
+    step = float(re.search(r"step ([0-9.e-]+) s", path.read_text().splitlines()[0]).group(1))
+    exu = pd.read_csv(path, comment="#")
+    links = {k: getattr(thesis.links, k).model_copy(update={"lpm_units": 10}) for k in ("a", "b", "c", "r", "r1")}
+    motion = ReferenceMotion(start=0.0, segments=(Segment(target=np.pi / 2, duration=0.5, hold=0.5),))
+    study = thesis.model_copy(update={"links": thesis.links.model_copy(update=links), "reference": motion})
+    built = build_sixbar(study, "FFF-RR", reference=Reference.from_schema(motion))
+    start = mb.equilibrium(built.model)
+    res = mb.simulate(built.model, 1.0, step=step, q0=start.q, rho_inf=study.integrator.rho_inf)
+    assert res.success
+    tau = np.interp(exu["time [s]"], res.t, res.sensor(built.model, mb.DriverLoad("tau", driver="motor")))
+    ref = exu["driving_torque [N m]"].to_numpy()
+    assert np.max(np.abs(ref)) > 0.8  # the toggle-departure ringing is in the reference
+    assert np.max(np.abs(tau - ref)) < 1e-4 * np.max(np.abs(ref))  # measured: 4.5e-7
