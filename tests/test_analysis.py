@@ -33,3 +33,30 @@ def test_linear_plant_matches_nonlinear_torque_step(thesis):
     err = np.max(np.abs(np.interp(t, res.t, nonlin) - lin))
     assert np.max(np.abs(lin)) > 0
     assert err < 0.02 * np.max(np.abs(lin))
+
+
+@pytest.mark.parametrize("pattern", ["RRR-RR", "FFR-RR", "FFF-FF"])
+def test_trim_works_at_and_near_the_toggle(thesis, pattern):
+    """Trim where Simscape's failed: at the toggle q = 0, just off it, and at the target pose.
+
+    The rigid pattern's holding torque equals V'(q) from the kinematics alone
+    (tests/reference_sixbar.py); flexible ones too away from the toggle, where the micrometre
+    deflections cannot move the r1 line of action.
+    """
+    from fbl_cli.analysis import run_modes
+    from reference_sixbar import RigidSixBar
+
+    links = {k: getattr(thesis.links, k).model_copy(update={"lpm_units": 4}) for k in ("a", "b", "c", "r", "r1")}
+    coarse = thesis.model_copy(update={"links": thesis.links.model_copy(update=links)})
+    if pattern == "RRR-RR":  # a stiff r1, as the reference's r1 is rigid: near the toggle its
+        # compliance shows (4e-4 of the torque at q = 0.02 with the default 1e7 N/m, 9e-8 with 1e9)
+        coarse = coarse.model_copy(update={"r1_spring": coarse.r1_spring.model_copy(update={"stiffness": 1e9})})
+    rigid = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
+                        pins={"A": thesis.pins.A, "C": thesis.pins.C, "M": thesis.pins.M, "R": thesis.pins.R})
+    for angle in (0.0, 0.02, -0.3, np.pi / 2):
+        res = run_modes(coarse, pattern, angle, count=2)
+        assert res.success, (angle, res.message)
+        if pattern == "RRR-RR":
+            assert res.holding_torque == pytest.approx(rigid.dV(angle), rel=1e-5, abs=1e-9)
+        elif abs(angle) > 0.1:
+            assert res.holding_torque == pytest.approx(rigid.dV(angle), rel=2e-3)

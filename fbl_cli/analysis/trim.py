@@ -18,23 +18,36 @@ def ramp_reference(angle: float) -> Reference:
                                                                                  hold=0.0, profile="quintic"),)))
 
 
-def trim(built: BuiltModel, angle: float, settle: float = 0.3, step: float = 1e-3) -> mb.Equilibrium:
+def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7, 2.0),
+         step: float = 1e-3) -> mb.Equilibrium:
     """Static equilibrium with the motor held at ``angle`` (the model's reference must be ``ramp_reference``).
 
-    Newton straight from the home pose can fail near the toggle, where the stiff r1 spring
-    makes the equilibrium path turn sharply; so the motor is driven there slowly (1 s quintic,
-    then ``settle`` s of hold, damped by the model's own dampers) and Newton polishes the result.
+    Newton straight from the home pose is tried first; it converges close to home (just off the
+    toggle) but can fail further away, where the stiff r1 spring makes the equilibrium path
+    turn sharply. Then the motor is driven there slowly (1 s quintic),
+    held while the model's own dampers settle it, and Newton polishes the result after each
+    stretch of ``settle`` seconds. Just off the toggle the mechanism mode is slow and barely
+    damped, so there the later, longer stretches are what it takes.
     """
     model = built.model
     home = mb.equilibrium(model, t=0.0)
     if not home.success or angle == 0.0:
         return home
-    res = mb.simulate(model, 1.0 + settle, step=step, q0=home.q, rho_inf=0.0)
-    if not res.success:
-        return mb.Equilibrium(False, f"driving to q = {angle:.4g} rad: {res.message}", res.q[-1], res.lam[-1],
-                              res.t[-1], 0)
-    return mb.equilibrium(model, res.q[-1], t=1.0 + settle)
-
+    direct = mb.equilibrium(model, home.q, t=1.0)  # close to home (just off the toggle) this is enough
+    if direct.success:
+        return direct
+    q, t, result = home.q, 0.0, home
+    for k, hold in enumerate(settle):
+        span = (1.0 if k == 0 else 0.0) + hold
+        res = mb.simulate(model, t + span, step=step, q0=q, t0=t, rho_inf=0.0)
+        if not res.success:
+            return mb.Equilibrium(False, f"driving to q = {angle:.4g} rad: {res.message}", res.q[-1],
+                                  res.lam[-1], res.t[-1], 0)
+        q, t = res.q[-1], res.t[-1]
+        result = mb.equilibrium(model, q, t=t)
+        if result.success:
+            return result
+    return result
 
 
 def trim_at(study: Study, pattern: str | None, angle: float) -> tuple[BuiltModel, mb.Equilibrium]:
