@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 
 import click
@@ -263,8 +264,14 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     click.echo(f"sweep of {len(tasks)} configurations ({len(pats)} patterns x {len(tasks) // len(pats)} grid "
                f"points) on {executor}, {jobs} jobs, into {out}", err=True)
 
+    tty, last = sys.stderr.isatty(), [0.0]
+
     def progress(line):
-        click.echo(f"\r{line}   ", nl=False, err=True)
+        if tty:  # one line, rewritten in place
+            click.echo(f"\r{line}   ", nl=False, err=True)
+        elif time.monotonic() - last[0] > 2.0 or line.rstrip().endswith("done"):  # logs: a line every 2 s
+            last[0] = time.monotonic()
+            click.echo(line, err=True)
 
     try:
         if executor == "dask":
@@ -275,7 +282,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     except SweepError as exc:
         click.echo(f"\nerror: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
-    click.echo("", err=True)
+    if tty:
+        click.echo("", err=True)
     table, ranking = sr.summary_table(outcome.results, spec.ranking)
     sr.write_summary(table, out / "summary.csv")
     best = table.loc[ranking.best, "config"] if ranking.success else None
