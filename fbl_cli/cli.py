@@ -53,9 +53,9 @@ def _reference(study, path: str):
     return Reference.from_schema(study.reference, table)
 
 
-def _closed(study, pattern, path):
+def _closed(study, pattern, path, reference=None):
     """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint or lengths."""
-    problem = geometry_problem(study, pattern)
+    problem = geometry_problem(study, pattern, reference)
     if problem:
         click.echo(f"error: {path}: geometry: {problem}", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -95,7 +95,7 @@ def validate(study, pattern):
     """
     st = _study(study)
     ref = _reference(st, study)
-    _closed(st, pattern, study)
+    _closed(st, pattern, study, ref)
     built = build(st, pattern, reference=ref)
     m = built.model
     click.echo(f"study {st.name!r} ({study}): valid")
@@ -144,7 +144,7 @@ def simulate(study, pattern, out, quiet):
     ref = _reference(st, study)
     pat = (pattern or st.pattern) if st.links is not None else "generic"
     out = Path(out) if out else Path("results") / st.name / pat / "simulate"
-    _closed(st, pat, study)
+    _closed(st, pat, study, ref)
     built = build(st, pat, reference=ref)
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
 

@@ -133,7 +133,8 @@ def load_motion_table(path: PathLike) -> tuple[np.ndarray, np.ndarray]:
 def atomic_path(path: PathLike) -> Iterator[Path]:
     """Yield a temporary path beside `path`; rename it over `path` on success, delete it on failure.
 
-    The temporary name keeps the target's suffix so writers that infer the format from it work.
+    The temporary name keeps the target's suffix so writers that infer the format from it work;
+    the file is flushed to disk before the rename, so a crash leaves the old file or the new one.
     """
     target = Path(path)
     fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix)
@@ -142,6 +143,8 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
     try:
         os.chmod(tmp, 0o644)
         yield tmp
+        with tmp.open("rb+") as handle:
+            os.fsync(handle.fileno())
         os.replace(tmp, target)
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -151,10 +154,7 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
 def atomic_write_bytes(path: PathLike, data: bytes) -> None:
     """Write bytes to `path` atomically (temporary file, fsync, rename)."""
     with atomic_path(path) as tmp:
-        with tmp.open("wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
+        tmp.write_bytes(data)
 
 
 def atomic_write_text(path: PathLike, text: str, encoding: str = "utf-8") -> None:

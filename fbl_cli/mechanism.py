@@ -125,7 +125,8 @@ def add_link(model: mb.Model, name: str, link: Link, start, direction, flexible:
 
 
 def _add_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
-    """Transverse deflection of every LPM node from the link's pin-to-pin chord, and the horizontal one."""
+    """Transverse deflection of every LPM node from the link's pin-to-pin chord, and the x component of
+    the link midpoint's transverse deflection (the thesis's "horizontal deflection")."""
     start, end = chain.point(chain.breaks[0]), chain.point(chain.breaks[-1])
     names = []
     for k, s in enumerate(chain.breaks[1:-1], start=1):

@@ -74,7 +74,7 @@ def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None)
 
 
 def plot_deflections(result: InverseDynamicsResult, deflection_sensors: dict[str, list[str]]):
-    """Per flexible link: the largest transverse node deflection and the mid-node horizontal deflection."""
+    """Per flexible link: the largest transverse node deflection and the midpoint's horizontal component."""
     f = result.frame
     t = f[_col(f, "time")]
     links = list(deflection_sensors)
@@ -84,7 +84,7 @@ def plot_deflections(result: InverseDynamicsResult, deflection_sensors: dict[str
         nodes = np.column_stack([f[_col(f, n)] for n in deflection_sensors[link]])
         worst = np.argmax(np.max(np.abs(nodes), axis=0))
         ax.plot(t, 1e6 * nodes[:, worst], label=f"transverse, node {worst + 1} (largest)")
-        ax.plot(t, 1e6 * f[_col(f, f"{link}_horizontal_deflection")], label="horizontal, mid node", alpha=0.8)
+        ax.plot(t, 1e6 * f[_col(f, f"{link}_horizontal_deflection")], label="horizontal (x) component, midpoint", alpha=0.8)
         ax.set_ylabel(f"link {link} [um]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")

@@ -161,3 +161,15 @@ def test_dwell_windows_are_the_holds():
     ref = Reference.from_schema(ReferenceMotion(segments=(Segment(target=1.0, duration=0.5, hold=0.25),
                                                           Segment(target=0.0, duration=0.5, hold=0.5))))
     assert dwell_windows(ref) == [(0.5, 0.75), (1.25, 1.75)]
+
+
+def test_dwell_window_of_a_table_reference_is_its_final_constant_stretch():
+    import numpy as np
+
+    from fbl_cli.motion import Reference
+    from fbl_cli.schema import ReferenceMotion
+
+    t = np.array([0.0, 0.2, 0.5, 0.8, 1.2])
+    angle = np.array([0.0, 0.4, 1.0, 1.0, 1.0])
+    ref = Reference.from_schema(ReferenceMotion(table="x.csv"), table=(t, angle))
+    assert dwell_windows(ref) == [(0.5, 1.2)]

@@ -248,3 +248,26 @@ def test_study_hash_stable_and_sensitive():
     assert study_hash(study) == study_hash(again) and len(study_hash(study)) == 64
     changed = study.model_copy(update={"lpm_damping": 1e-5})
     assert study_hash(changed) != study_hash(study)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m["torques"].extend([{"name": "t", "body": "crank", "value": 0.0}] * 2), "duplicate torque name 't'"),
+    (lambda m: m["joints"][0].update(name="ground"), "'ground' is reserved"),
+    (lambda m: m["springs"].append({"name": "s", "type": "translational", "body_i": "crank", "point_i": [0, 0.05],
+                                    "body_j": "coupler", "point_j": [0, 0.05], "stiffness": 1.0, "damping": 0.0}),
+     "point_i and point_j coincide"),
+])
+def test_generic_mechanism_element_errors_name_the_element(tmp_path, change, message):
+    data = yaml.safe_load((STUDIES / "fourbar.yaml").read_text())
+    data["mechanism"].setdefault("torques", [])
+    data["mechanism"].setdefault("springs", [])
+    change(data["mechanism"])
+    with pytest.raises(StudyError, match=message):
+        load_study(_write(tmp_path, data))
+
+
+def test_r1_lpm_units_must_be_even(tmp_path):
+    data = _thesis_data()
+    data["links"]["r1"]["lpm_units"] = 3
+    with pytest.raises(StudyError, match=r"links: .*r1.lpm_units must be even"):
+        load_study(_write(tmp_path, data))

@@ -104,6 +104,16 @@ def test_resolve_patterns():
     assert resolve_patterns("ffr-rr,FFR-RR,rrr-rr") == ("FFR-RR", "RRR-RR")
     with pytest.raises(SweepError, match="pattern must be"):
         resolve_patterns("FFX-RR")
+    with pytest.raises(SweepError, match="no pattern given"):
+        resolve_patterns(",")
+
+
+def test_grid_point_that_cannot_close_fails_alone(tiny):
+    """A grid value that breaks the closure is a failed configuration with its reason, not a preload."""
+    tasks = expand(tiny, ["RRR-RR"], [Axis("links.a.length", (0.21345374206, 0.25))], "product")
+    ok, bad = (run_configuration(t) for t in tasks)
+    assert ok.success
+    assert not bad.success and "do not close" in bad.message
 
 
 def test_study_sweep_block_validates(tiny_path, tmp_path):

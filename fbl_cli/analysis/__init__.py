@@ -1,4 +1,4 @@
-"""Studies on a built model: inverse dynamics, modes, metrics (and later sweeps and control)."""
+"""Studies on a built model: inverse dynamics, trim, modes, metrics, sweeps and their ranking."""
 
 from .inverse import InverseDynamicsResult, run_inverse_dynamics
 from .metrics import peak, residual_amplitude, rms, settling_time

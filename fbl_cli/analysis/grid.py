@@ -113,9 +113,12 @@ def resolve_patterns(spec: str | Sequence[str] | None) -> tuple[str, ...]:
         return ALL_PATTERNS
     items = spec.split(",") if isinstance(spec, str) else list(spec)
     try:
-        return tuple(dict.fromkeys(parse_pattern(p) for p in items if str(p).strip()))
+        out = tuple(dict.fromkeys(parse_pattern(p) for p in items if str(p).strip()))
     except ValueError as exc:
         raise SweepError(f"--patterns: {exc}") from exc
+    if not out:
+        raise SweepError("--patterns: no pattern given (use 'all' or e.g. FFR-RR,RRR-RR)")
+    return out
 
 
 # ---------------------------------------------------------------- applying values to a study

@@ -46,9 +46,18 @@ def reference_column(built: BuiltModel) -> str:
 
 
 def dwell_windows(reference: Reference) -> list[tuple[float, float]]:
-    """The hold after each move: from the end of its motion to the start of the next move (or the end)."""
+    """The hold after each move: from the end of its motion to the start of the next move (or the end).
+
+    For a table reference, the final stretch where the table's angle no longer changes.
+    """
     if reference.moves:
         return [(m.motion_end, m.end) for m in reference.moves]
+    if reference.spline is not None:  # a table: its final stretch at a constant angle
+        t = reference.spline.x
+        angle = reference.spline(t)
+        moving = np.nonzero(np.abs(angle - angle[-1]) > 1e-12 * max(1.0, np.max(np.abs(angle))))[0]
+        start = t[moving[-1] + 1] if len(moving) else t[0]
+        return [(float(start), float(t[-1]))]
     return [(reference.end_time, reference.end_time)]
 
 

@@ -26,6 +26,7 @@ from ..motion import Reference
 from ..schema import LINK_NAMES, Study, flexible_links
 from .grid import SweepError, SweepTask
 from .inverse import dwell_windows, run_inverse_dynamics
+from .trim import geometry_problem
 from .metrics import energy_drawn, peak, rms, rms_columns, time_above, windowed_residual, windowed_settling
 
 MODE_COUNT = 3
@@ -90,7 +91,8 @@ def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, refer
                           moving_mass: float, frequencies: dict[str, np.ndarray]) -> dict[str, float]:
     """Every summary metric of one inverse-dynamics run (keys and units of ``metric_columns``).
 
-    Deflection metrics of a rigid link are 0; of a flexible link without sensors (r1), nan.
+    Deflection metrics of a rigid link are 0 (a flexible link without sensors, which the six-bar
+    builder never makes, would get nan).
     Settling: the time after a move's motion ends until every node stays within
     ``study.residual_band`` times the link's peak deflection of its final value in that dwell.
     """
@@ -137,8 +139,13 @@ def run_configuration(task: SweepTask) -> ConfigurationResult:
     wall, cpu = time.perf_counter(), time.process_time()
     try:
         ref = Reference.from_schema(task.study.reference, task.table)
-        res = run_inverse_dynamics(task.study, task.pattern, reference=ref, mode_count=MODE_COUNT)
-        if not res.success:
+        # a grid point may change lengths: the r1 slide would absorb a bad closure as a huge preload
+        problem = geometry_problem(task.study, task.pattern, ref)
+        res = None if problem else run_inverse_dynamics(task.study, task.pattern, reference=ref,
+                                                        mode_count=MODE_COUNT)
+        if problem:
+            out = failed_result(task, f"geometry: {problem}")
+        elif not res.success:
             out = failed_result(task, res.message)
         else:
             metrics = configuration_metrics(res.frame, task.study, task.pattern, ref,

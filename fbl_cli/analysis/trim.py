@@ -89,13 +89,14 @@ def operating_point(study: Study, pattern: str | None, angle: float,
     return OperatingPoint(True, eq_free.message, free, eq_free, hold, lin)
 
 
-def geometry_problem(study: Study, pattern: str | None) -> str | None:
+def geometry_problem(study: Study, pattern: str | None, reference: Reference | None = None) -> str | None:
     """Why the mechanism cannot close, or None.
 
     A six-bar is checked at its home pose (motor at q = 0), where its lengths must close with
-    the r1 spring at rest; a generic mechanism at its reference's start.
+    the r1 spring at rest; a generic mechanism at its reference's start (``reference``: the
+    study's, loaded with its table if it has one).
     """
-    built = build(study, pattern, reference=ramp_reference(0.0) if study.links is not None else None)
+    built = build(study, pattern, reference=ramp_reference(0.0) if study.links is not None else reference)
     try:
         q = mb.assemble(built.model)
     except mb.AssemblyError as exc:

@@ -41,7 +41,7 @@ class Kinematics:
 
 def driver_values(model: Model, t: float) -> np.ndarray:
     """(n_drivers, 3) array of prescribed value, rate and acceleration at time t."""
-    return np.array([d.motion(t) for d in model.drivers], float).reshape(-1, 3)
+    return np.array([d.motion(t) for d in model.driver_rows], float).reshape(-1, 3)
 
 
 def _prismatic_geometry(model: Model, k: Kinematics):
@@ -188,15 +188,9 @@ def acceleration_rhs(model: Model, q: np.ndarray, v: np.ndarray, drive: np.ndarr
     return np.concatenate([gx, gy, -quad, np.zeros(len(pa)), drive[:nd, 2], drive[nd:, 2] - slide])
 
 
-def constraint_stiffness(model: Model, q: np.ndarray, lam: np.ndarray) -> sp.csr_matrix:
-    """d(Phi_q^T lam)/dq for the revolute joints (diagonal theta terms); see ``constraint_stiffness_entries``."""
-    n = model.n_coordinates
-    idx, val = constraint_stiffness_entries(model, q, lam)
-    return sp.csr_matrix((val, (idx, idx)), shape=(n, n))
-
-
 def constraint_stiffness_entries(model: Model, q: np.ndarray, lam: np.ndarray):
-    """d(Phi_q^T lam)/dq for the revolute joints (diagonal theta terms); prismatic terms omitted.
+    """(index, value) of d(Phi_q^T lam)/dq for the revolute joints (diagonal theta terms); prismatic
+    terms omitted.
 
     Used only in the Newton iteration matrix, where an approximation costs iterations, not accuracy.
     """
@@ -246,9 +240,8 @@ def _force_terms(model: Model, k: Kinematics, v: np.ndarray, t: float, u: np.nda
     mb = k.ay[b] * fx - k.ax[b] * fy
     timed = [tq.direction * tq.value(t) for tq in model.timed_torques]
     parts = [torque, -torque, fx, fy, ma, -fx, -fy, mb, model.input_direction * u, np.asarray(timed, float)]
-    for fc in model.timed_forces:
+    for fc, p in zip(model.timed_forces, model.force_points):
         f = np.asarray(fc.value(t) if callable(fc.value) else fc.value, float)
-        p = fc._point
         parts.append(np.array([f[0], f[1], -k.ay[p] * f[0] + k.ax[p] * f[1]]))
     return np.concatenate(parts)
 
@@ -267,9 +260,9 @@ def timed_loads(model: Model, q: np.ndarray, t: float) -> np.ndarray:
     k = Kinematics(model, q)
     for tq in model.timed_torques:
         out[3 * model.body_index(tq.body) + 2] += tq.direction * tq.value(t)
-    for fc in model.timed_forces:
+    for fc, p in zip(model.timed_forces, model.force_points):
         f = np.asarray(fc.value(t) if callable(fc.value) else fc.value, float)
-        b, p = 3 * model.body_index(fc.body), fc._point
+        b = 3 * model.body_index(fc.body)
         out[b:b + 3] += [f[0], f[1], -k.ay[p] * f[0] + k.ax[p] * f[1]]
     return out[:-3]
 
@@ -296,15 +289,11 @@ def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u,
     return res, constraints(model, q, drive, k)
 
 
-def force_tangents(model: Model, q: np.ndarray, v: np.ndarray) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """K = -dQ/dq and C = -dQ/dv (springs exact in their axial part; geometric terms omitted)."""
-    n = model.n_coordinates
-    rows, cols, kv, cv = force_tangent_entries(model, q, v)
-    return (sp.csr_matrix((kv, (rows, cols)), shape=(n, n)), sp.csr_matrix((cv, (rows, cols)), shape=(n, n)))
-
-
 def force_tangent_entries(model: Model, q: np.ndarray, v: np.ndarray):
-    """(rows, cols, K values, C values) of ``force_tangents``: a fixed pattern for a given model."""
+    """(rows, cols, K values, C values) of K = -dQ/dq and C = -dQ/dv for the Newton matrix, in a
+    pattern fixed for a given model: torsion springs exact; point springs' axial and (T/L)
+    transverse stiffness, without the rotation of their attachment arms or the damper's
+    dependence on q (those cost Newton iterations, not accuracy)."""
     n = model.n_coordinates
     k = Kinematics(model, q)
     rows, cols, kv, cv = [], [], [], []

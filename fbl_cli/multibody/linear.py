@@ -2,8 +2,8 @@
 
 With q = q0 + N z (N an orthonormal basis of the null space of Phi_q at q0),
 the reduced matrices are M_r = N^T M N, K_r = N^T (K + d(Phi_q^T lam)/dq) N and
-C_r = N^T C N: the constraint forces' contribution (geometric stiffness) and
-gravity's enter through K exactly (Hessian of the Lagrangian).
+C_r = N^T C N: the constraint forces' contribution (geometric stiffness) and gravity's
+enter through K, the Hessian of the Lagrangian (taken by central differences, ~1e-9 relative).
 """
 
 from __future__ import annotations
@@ -69,8 +69,8 @@ class Modes:
 def _null_space(model: Model, q: np.ndarray, keep_drivers: bool) -> np.ndarray:
     jac = eq.JacobianAssembler(model)
     G = jac.matrix(jac.values(model, q)).toarray()
-    if not keep_drivers and model.drivers:
-        G = G[: model.n_constraints - len(model.drivers)]
+    if not keep_drivers and model.driver_rows:
+        G = G[: model.n_constraints - len(model.driver_rows)]
     return la.null_space(G, rcond=1e-10) if G.size else np.eye(model.n_coordinates)
 
 
@@ -83,7 +83,7 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
     """
     outputs = outputs or []
     q0, lam = eqm.q, eqm.lam.copy()
-    n, nd = model.n_coordinates, len(model.drivers)
+    n, nd = model.n_coordinates, len(model.driver_rows)
     N = _null_space(model, q0, hold_drivers)
     K = static_tangent(model, q0, lam, eqm.t, step=step)
     F = load_residual_function(model, eqm.t)

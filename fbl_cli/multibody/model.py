@@ -134,8 +134,9 @@ class Driver:
 class Model:
     """A planar multibody system: add elements, then ``compile()``.
 
-    Coordinates are ordered body by body, (x, y, theta) each. Constraint rows
-    are ordered revolute (2 each), prismatic (2 each), driver (1 each).
+    Coordinates are ordered body by body, (x, y, theta) each. Constraint rows: every revolute's
+    x row, then every revolute's y row, prismatic normal rows, prismatic angle rows, then the
+    drivers in ``driver_rows`` order (those on revolute joints first, then those on prismatic ones).
     """
 
     def __init__(self, gravity: tuple[float, float] = (0.0, -9.81)):
@@ -261,9 +262,9 @@ class Model:
         unknown = [d.joint for d in self.drivers if d.joint not in revolute_names and d.joint not in prismatic]
         if unknown:
             raise KeyError(f"driver on unknown joint {unknown[0]!r}")
-        self.drivers.sort(key=lambda d: d.joint in prismatic)
         angle = [d for d in self.drivers if d.joint in revolute_names]
         slide = [d for d in self.drivers if d.joint in prismatic]
+        self.driver_rows = angle + slide  # the drivers in constraint-row order (the user's list is kept)
         self.dr_i = np.array([idx(self.joint(d.joint).body_i) for d in angle], int)
         self.dr_j = np.array([idx(self.joint(d.joint).body_j) for d in angle], int)
         self.dr_offset = np.array([angle0[j] - angle0[i] if d.offset is None else d.offset
@@ -306,8 +307,7 @@ class Model:
         self.input_direction = np.array([t.direction for t in self.inputs], float)
         self.timed_torques = [t for t in self.torques if callable(t.value)]
         self.timed_forces = list(self.forces)
-        for fc in self.timed_forces:
-            fc._point = point(fc.body, fc.at)
+        self.force_points = np.array([point(fc.body, fc.at) for fc in self.timed_forces], int)
         ti, tj = 3 * self.ts_i, 3 * self.ts_j
         self.force_index = np.concatenate([
             3 * self.rs_j + 2, 3 * self.rs_i + 2, ti, ti + 1, ti + 2, tj, tj + 1, tj + 2,

@@ -150,8 +150,8 @@ class DriverLoad(Sensor):
     driver: str = ""
 
     def evaluate(self, model, Q, V, L):
-        k = [d.name for d in model.drivers].index(self.driver)
-        return -L[:, model.n_constraints - len(model.drivers) + k]
+        k = [d.name for d in model.driver_rows].index(self.driver)
+        return -L[:, model.n_constraints - len(model.driver_rows) + k]
 
 
 @dataclass

@@ -81,7 +81,8 @@ def simulate(model: Model, t_end: float, step: float, q0: np.ndarray | None = No
             break
         if not output_step or s.t >= next_out - eps or s.t >= t_end - eps:
             rec_t.append(s.t), rec_q.append(s.q), rec_v.append(s.v), rec_l.append(s.lam), rec_u.append(u)
-            next_out += output_step or 0.0
+            while output_step and next_out <= s.t + eps:  # the first step at or after each output time
+                next_out += output_step
         if controller is not None:
             u = np.asarray(controller(s.t, s.q, s.v), float)
         if progress is not None:

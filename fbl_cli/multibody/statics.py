@@ -20,12 +20,11 @@ class AssemblyError(ValueError):
 
 def constraint_labels(model: Model) -> list[str]:
     """A readable name for every constraint row."""
-    out = []
-    for j in model.revolutes:
-        out += [f"revolute {j.name} (x)", f"revolute {j.name} (y)"]
+    out = [f"revolute {j.name} (x)" for j in model.revolutes]
+    out += [f"revolute {j.name} (y)" for j in model.revolutes]
     out += [f"prismatic {p.name} (normal offset)" for p in model.prismatics]
     out += [f"prismatic {p.name} (angle)" for p in model.prismatics]
-    out += [f"driver {d.name}" for d in model.drivers]
+    out += [f"driver {d.name}" for d in model.driver_rows]
     return out
 
 
@@ -65,11 +64,6 @@ def assemble(model: Model, q: np.ndarray | None = None, t: float = 0.0, tol: flo
                         f"is off by {abs(phi[worst]):.3g} (m or rad) after {max_iterations} iterations")
 
 
-def _force_residual(model: Model, q, lam, t, u, jac):
-    """F(q, lam) = Phi_q^T lam - Q(q, 0, t, u): zero at static equilibrium."""
-    return jac.transpose_times(jac.values(model, q), lam) - eq.applied_forces(model, q, np.zeros_like(q), t, u)
-
-
 def load_residual_function(model: Model, t: float):
     """F(q, v, lam, u) = Phi_q^T lam - Q(q, v, t, u), through the compiled kernel when there is one.
 
@@ -99,7 +93,7 @@ def force_residual_function(model: Model, t: float, u: np.ndarray):
 
 def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
                    u: np.ndarray | None = None, step: float = 1e-7) -> np.ndarray:
-    """Exact tangent stiffness dF/dq = K + d(Phi_q^T lam)/dq by central differences (dense)."""
+    """Tangent stiffness dF/dq = K + d(Phi_q^T lam)/dq by central differences (dense; error ~1e-9 relative)."""
     u = np.zeros(len(model.inputs)) if u is None else u
     F = force_residual_function(model, t, u)
     n = len(q)
@@ -136,8 +130,8 @@ class Equilibrium:
     iterations: int
 
     def driver_loads(self, model: Model) -> np.ndarray:
-        """Holding torque of each driver (positive in the direction of its coordinate)."""
-        nd = len(model.drivers)
+        """Holding torque or force of each driver (positive along its coordinate), in ``driver_rows`` order."""
+        nd = len(model.driver_rows)
         return -self.lam[model.n_constraints - nd:] if nd else np.zeros(0)
 
 
@@ -145,7 +139,7 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
                 tol: float = 1e-6, max_iterations: int = 100) -> Equilibrium:
     """Static equilibrium with the drivers held at their values at time t.
 
-    Newton on [F(q, lam); Phi(q)] = 0 with the exact tangent, regularised by mu*M
+    Newton on [F(q, lam); Phi(q)] = 0 with the central-difference tangent, regularised by mu*M
     (pseudo-transient continuation) so that it also converges from far away and
     near singular poses such as a toggle, where the plain Newton matrix is singular.
     Converged when every force residual is below ``tol`` times the largest load in play
@@ -164,12 +158,10 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     def residual(q, lam):
         return np.concatenate([F(q, lam), eq.constraints(model, q, drive)])
 
-    r = residual(q, lam)
     # forces are judged against the largest load in play (gravity, springs, constraint forces)
     force_scale = lambda: np.max(np.abs(eq.applied_forces(model, q, np.zeros(n), t, u)), initial=0.0) + \
         np.max(np.abs(jac.transpose_times(jac.values(model, q), lam)), initial=0.0) + 1e-12
     mu = 0.0
-    lowest = np.nan
     Z = np.zeros((m, m))
 
     def newton_step(K, G, shift):

@@ -102,6 +102,9 @@ class SpringSpec(_Model):
                 f"spring '{self.name}': a translational spring needs body_i, point_i, body_j, "
                 "point_j and no 'joint'"
             )
+        elif self.rest is None and tuple(self.point_i) == tuple(self.point_j):
+            raise ValueError(f"spring '{self.name}': point_i and point_j coincide, so give its 'rest' length "
+                             "(a point-to-point spring needs a direction)")
         return self
 
 
@@ -134,9 +137,12 @@ class GenericMechanism(_Model):
     @model_validator(mode="after")
     def _check_references(self) -> "GenericMechanism":
         """Names are unique and every referenced body or joint exists."""
-        _require_unique("body", [b.name for b in self.bodies])
-        _require_unique("joint", [j.name for j in self.joints])
-        _require_unique("spring", [s.name for s in self.springs])
+        groups = {"body": self.bodies, "joint": self.joints, "spring": self.springs,
+                  "torque": self.torques, "driver": self.drivers}
+        for kind, items in groups.items():
+            _require_unique(kind, [x.name for x in items])
+            if any(x.name == GROUND for x in items):
+                raise ValueError(f"'{GROUND}' is reserved for the fixed frame: rename the {kind}")
         bodies = {b.name for b in self.bodies} | {GROUND}
         joints = {j.name: j for j in self.joints}
         for joint in self.joints:

@@ -101,6 +101,14 @@ class Links(_Model):
     r: Link = Field(..., description="Actuated middle link r, O_r to R (units per Link fields)")
     r1: Link = Field(..., description="Middle link r1, R to M, carries the axial spring (units per Link fields)")
 
+    @model_validator(mode="after")
+    def _r1_halves(self) -> "Links":
+        """r1 is built as two halves with its axial spring between them: an even number of LPM units."""
+        if self.r1.lpm_units % 2:
+            raise ValueError(f"r1.lpm_units must be even (r1 is two halves joined by its axial spring); "
+                             f"got {self.r1.lpm_units}")
+        return self
+
 
 class Base(_Model):
     """Ground link geometry."""
