@@ -13,6 +13,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from .analysis import InverseDynamicsResult, ModalResult  # noqa: E402
+from .analysis.inverse import column_name  # noqa: E402
 from .io import atomic_path, atomic_write_text  # noqa: E402
 from .multibody import Model  # noqa: E402
 
@@ -41,16 +42,12 @@ def save_figure(fig, path_stem: Path) -> list[Path]:
     return out
 
 
-def _col(frame: pd.DataFrame, name: str) -> str:
-    return next(c for c in frame.columns if c.split(" [")[0] == name)
-
-
 def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None):
     """Driving torque with the reference motor angle on a second axis."""
     f = result.frame
-    t = f[_col(f, "time")]
+    t = f[column_name(f, "time")]
     kind = "torque" if any(c.startswith("driving_torque") for c in f.columns) else "force"
-    column = _col(f, f"driving_{kind}")
+    column = column_name(f, f"driving_{kind}")
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, f[column], color="C0", label=f"driving {kind}")
     if motor_limit:
@@ -76,15 +73,15 @@ def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None)
 def plot_deflections(result: InverseDynamicsResult, deflection_sensors: dict[str, list[str]]):
     """Per flexible link: the largest transverse node deflection and the midpoint's horizontal component."""
     f = result.frame
-    t = f[_col(f, "time")]
+    t = f[column_name(f, "time")]
     links = list(deflection_sensors)
     fig, axes = plt.subplots(max(1, len(links)), 1, figsize=(8, 2.4 * max(1, len(links))), sharex=True,
                              squeeze=False)
     for ax, link in zip(axes[:, 0], links):
-        nodes = np.column_stack([f[_col(f, n)] for n in deflection_sensors[link]])
+        nodes = np.column_stack([f[column_name(f, n)] for n in deflection_sensors[link]])
         worst = np.argmax(np.max(np.abs(nodes), axis=0))
         ax.plot(t, 1e6 * nodes[:, worst], label=f"transverse, node {worst + 1} (largest)")
-        ax.plot(t, 1e6 * f[_col(f, f"{link}_horizontal_deflection")], label="horizontal (x) component, midpoint", alpha=0.8)
+        ax.plot(t, 1e6 * f[column_name(f, f"{link}_horizontal_deflection")], label="horizontal (x) component, midpoint", alpha=0.8)
         ax.set_ylabel(f"link {link} [um]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")

@@ -32,8 +32,14 @@ class InverseDynamicsResult:
         return self.frame
 
 
-def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
-    return frame[next(c for c in frame.columns if c.split(" [")[0] == name)].to_numpy()
+def column_name(frame: pd.DataFrame, name: str) -> str:
+    """The full header ('driving_torque [N m]') of the column whose name, without its unit, is ``name``."""
+    return next(c for c in frame.columns if c.split(" [")[0] == name)
+
+
+def column_values(frame: pd.DataFrame, name: str) -> np.ndarray:
+    """The values of the column named ``name`` (without its unit), as floats."""
+    return frame[column_name(frame, name)].to_numpy(float)
 
 
 def reference_column(built: BuiltModel) -> str:
@@ -63,19 +69,19 @@ def dwell_windows(reference: Reference) -> list[tuple[float, float]]:
 
 def inverse_metrics(frame: pd.DataFrame, built: BuiltModel, reference: Reference) -> dict[str, float]:
     """Peak and RMS driving torque, peak deflection per flexible link, residual vibration in each dwell."""
-    t = _column(frame, "time")
+    t = column_values(frame, "time")
     out = {"moving_mass [kg]": built.moving_mass}
     names = {c.split(" [")[0] for c in frame.columns}
     if "driving_torque" in names:
-        tau = _column(frame, "driving_torque")
+        tau = column_values(frame, "driving_torque")
         out.update({"peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau)})
     if "driving_force" in names:  # a generic mechanism driven along a prismatic joint
-        force = _column(frame, "driving_force")
+        force = column_values(frame, "driving_force")
         out.update({"peak_force [N]": peak(force), "rms_force [N]": rms(t, force)})
     windows = dwell_windows(reference)
     overall, residual = 0.0, 0.0
     for link, names in built.deflection_sensors.items():
-        defl = np.column_stack([_column(frame, n) for n in names])
+        defl = np.column_stack([column_values(frame, n) for n in names])
         out[f"peak_deflection_{link} [m]"] = peak(defl)
         overall = max(overall, peak(defl))
         amp = windowed_residual(t, defl, windows)

@@ -25,7 +25,7 @@ import pandas as pd
 from ..motion import Reference
 from ..schema import LINK_NAMES, Study, flexible_links
 from .grid import SweepError, SweepTask
-from .inverse import dwell_windows, run_inverse_dynamics
+from .inverse import column_values, dwell_windows, run_inverse_dynamics
 from .trim import geometry_problem
 from .metrics import energy_drawn, peak, rms, rms_columns, time_above, windowed_residual, windowed_settling
 
@@ -76,10 +76,6 @@ def failed_result(task: SweepTask, message: str) -> ConfigurationResult:
     return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash, False, message)
 
 
-def _column(frame: pd.DataFrame, name: str) -> np.ndarray:
-    return frame[next(c for c in frame.columns if c.split(" [")[0] == name)].to_numpy(float)
-
-
 def link_deflections(frame: pd.DataFrame, link: str) -> np.ndarray:
     """(samples, nodes) transverse node deflections of a link; no columns if it has none."""
     pattern = re.compile(rf"^{re.escape(link)}_deflection_\d+ \[")
@@ -96,7 +92,7 @@ def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, refer
     Settling: the time after a move's motion ends until every node stays within
     ``study.residual_band`` times the link's peak deflection of its final value in that dwell.
     """
-    t, tau, rate = _column(frame, "time"), _column(frame, "driving_torque"), _column(frame, "motor_rate")
+    t, tau, rate = column_values(frame, "time"), column_values(frame, "driving_torque"), column_values(frame, "motor_rate")
     flex = flexible_links(pattern)
     masses = {n: getattr(study.links, n).link_mass() for n in LINK_NAMES}
     limit = study.motor.torque_limit

@@ -133,7 +133,13 @@ class AxialSpring(_Model):
 
 
 class Motor(_Model):
-    """Geared DC motor (thesis Table 5.2 and appendix)."""
+    """Geared DC motor (thesis Table 5.2 and appendix).
+
+    Inverse dynamics reports the torque the mechanism demands at the motor shaft, as the thesis
+    does to choose the actuator: the rotor's own reflected inertia (rotor_inertia * gear_ratio^2 =
+    4.4e-4 kg m^2 here) is not in it; only `torque_limit` is used there. The electrical and rotor
+    data are for the closed-loop motor model.
+    """
 
     torque_constant: float = Field(18.4e-3, gt=0, description="Torque constant Kt [N m/A]")
     speed_constant: float = Field(
