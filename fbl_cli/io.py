@@ -16,7 +16,7 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
-from fbl_cli.schema import Study
+from fbl_cli.schema import Study, validation_message
 
 PathLike = str | os.PathLike[str]
 
@@ -25,20 +25,9 @@ class StudyError(Exception):
     """A study or data file cannot be used; the message is one line naming file, field and reason."""
 
 
-def _format_loc(loc: tuple[int | str, ...]) -> str:
-    """Join a pydantic error location into a dotted path, e.g. 'links.a.length'."""
-    return ".".join(str(part) for part in loc) or "(top level)"
-
-
-def _format_msg(msg: str) -> str:
-    """Drop pydantic's 'Value error, ' prefix so custom messages read as written."""
-    return msg.removeprefix("Value error, ").replace("\n", " ")
-
-
 def format_validation_error(source: PathLike, error: ValidationError) -> str:
     """One-line message 'file: path: msg; path: msg' for a pydantic ValidationError."""
-    parts = [f"{_format_loc(e['loc'])}: {_format_msg(e['msg'])}" for e in error.errors()]
-    return f"{source}: " + "; ".join(parts)
+    return f"{source}: {validation_message(error)}"
 
 
 def _read_yaml(path: Path) -> object:

@@ -18,7 +18,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from .. import __version__
-from ..schema import ALL_PATTERNS, Study, Sweep, SweepRange, parse_pattern
+from ..schema import ALL_PATTERNS, Study, Sweep, SweepRange, parse_pattern, validation_message
 
 METRICS_VERSION = 2  # bump when a metric's definition changes: it invalidates stored results
 Table = tuple[np.ndarray, np.ndarray] | None
@@ -172,14 +172,6 @@ def get_path(data: dict, path: str) -> object:
     return node[parts[-1]]
 
 
-def _validation_message(error: ValidationError) -> str:
-    parts = []
-    for e in error.errors():
-        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
-        parts.append(f"{loc}: {e['msg'].removeprefix('Value error, ')}")
-    return "; ".join(parts)
-
-
 def _lists(node: object) -> object:
     """A dumped model with tuples turned into lists, so items can be set by index."""
     if isinstance(node, dict):
@@ -199,7 +191,7 @@ def apply_values(study: Study, values: Iterable[tuple[str, object]]) -> Study:
     try:
         return Study.model_validate(data)
     except ValidationError as exc:
-        raise SweepError(_validation_message(exc)) from None
+        raise SweepError(validation_message(exc)) from None
 
 
 def field_unit(path: str) -> str:

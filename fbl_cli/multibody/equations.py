@@ -165,27 +165,25 @@ def acceleration_rhs(model: Model, q: np.ndarray, v: np.ndarray, drive: np.ndarr
     ve = np.append(v, np.zeros(3)).reshape(-1, 3)
     w = ve[model.pt_body, 2]
     a, b = model.rv_pa, model.rv_pb
-    # revolute: d2/dt2 (R s) = perp(R s) theta'' - R s theta'^2
+    # revolute: d2/dt2 (R s) = perp(R s) theta'' - R s theta'^2; the normal-type rows: -qd^T H qd
     gx = k.ax[a] * w[a] ** 2 - k.ax[b] * w[b] ** 2
     gy = k.ay[a] * w[a] ** 2 - k.ay[b] * w[b] ** 2
-    # prismatic normal row: gamma = -qd^T H qd with H the Hessian of n.(p_j - p_i)
     nx, ny = _prismatic_geometry(model, k)
-    pa, pb = model.pr_pa, model.pr_pb
-    ri = k.qe[model.pr_i, :2]
-    wi, wj = ve[model.pr_i, 2], ve[model.pr_j, 2]
-    dv = ve[model.pr_j, :2] - ve[model.pr_i, :2]
-    quad = (-wi ** 2 * (nx * (k.px[pb] - ri[:, 0]) + ny * (k.py[pb] - ri[:, 1]))
-            + (2 * wi * wj - wj ** 2) * (nx * k.ax[pb] + ny * k.ay[pb])
-            + 2 * wi * (-ny * dv[:, 0] + nx * dv[:, 1]))
+    quad = _axis_row_quadratic(k, ve, nx, ny, model.pr_i, model.pr_j, model.pr_pb)
     ux, uy = _slide_axis(model, k)
-    b, ri = model.ds_pb, k.qe[model.ds_i, :2]
-    wi, wj = ve[model.ds_i, 2], ve[model.ds_j, 2]
-    dv = ve[model.ds_j, :2] - ve[model.ds_i, :2]
-    slide = (-wi ** 2 * (ux * (k.px[b] - ri[:, 0]) + uy * (k.py[b] - ri[:, 1]))
-             + (2 * wi * wj - wj ** 2) * (ux * k.ax[b] + uy * k.ay[b])
-             + 2 * wi * (-uy * dv[:, 0] + ux * dv[:, 1]))
+    slide = _axis_row_quadratic(k, ve, ux, uy, model.ds_i, model.ds_j, model.ds_pb)
     nd = len(model.dr_i)
-    return np.concatenate([gx, gy, -quad, np.zeros(len(pa)), drive[:nd, 2], drive[nd:, 2] - slide])
+    return np.concatenate([gx, gy, -quad, np.zeros(len(model.pr_i)), drive[:nd, 2], drive[nd:, 2] - slide])
+
+
+def _axis_row_quadratic(k: Kinematics, ve, ex, ey, i, j, b) -> np.ndarray:
+    """qd^T H qd for rows e.(p_j - p_i), e a unit vector carried by body i (prismatic normal, slide)."""
+    ri = k.qe[i, :2]
+    wi, wj = ve[i, 2], ve[j, 2]
+    dv = ve[j, :2] - ve[i, :2]
+    return (-wi ** 2 * (ex * (k.px[b] - ri[:, 0]) + ey * (k.py[b] - ri[:, 1]))
+            + (2 * wi * wj - wj ** 2) * (ex * k.ax[b] + ey * k.ay[b])
+            + 2 * wi * (-ey * dv[:, 0] + ex * dv[:, 1]))
 
 
 def constraint_stiffness_entries(model: Model, q: np.ndarray, lam: np.ndarray):
@@ -238,8 +236,13 @@ def _force_terms(model: Model, k: Kinematics, v: np.ndarray, t: float, u: np.nda
     a, b = model.ts_pa, model.ts_pb
     ma = -k.ay[a] * fx + k.ax[a] * fy
     mb = k.ay[b] * fx - k.ax[b] * fy
-    timed = [tq.direction * tq.value(t) for tq in model.timed_torques]
-    parts = [torque, -torque, fx, fy, ma, -fx, -fy, mb, model.input_direction * u, np.asarray(timed, float)]
+    return np.concatenate([torque, -torque, fx, fy, ma, -fx, -fy, mb, model.input_direction * u,
+                           _timed_terms(model, k, t)])
+
+
+def _timed_terms(model: Model, k: Kinematics, t: float) -> np.ndarray:
+    """Time-dependent torques, then (fx, fy, moment) of each point force: the tail of ``force_index``."""
+    parts = [np.array([tq.direction * tq.value(t) for tq in model.timed_torques], float)]
     for fc, p in zip(model.timed_forces, model.force_points):
         f = np.asarray(fc.value(t) if callable(fc.value) else fc.value, float)
         parts.append(np.array([f[0], f[1], -k.ay[p] * f[0] + k.ax[p] * f[1]]))
@@ -256,15 +259,9 @@ def applied_forces(model: Model, q: np.ndarray, v: np.ndarray, t: float, u: np.n
 
 def timed_loads(model: Model, q: np.ndarray, t: float) -> np.ndarray:
     """Generalized force of the time-dependent torques and of the point forces alone."""
-    out = np.zeros(model.n_coordinates + 3)
-    k = Kinematics(model, q)
-    for tq in model.timed_torques:
-        out[3 * model.body_index(tq.body) + 2] += tq.direction * tq.value(t)
-    for fc, p in zip(model.timed_forces, model.force_points):
-        f = np.asarray(fc.value(t) if callable(fc.value) else fc.value, float)
-        b = 3 * model.body_index(fc.body)
-        out[b:b + 3] += [f[0], f[1], -k.ay[p] * f[0] + k.ax[p] * f[1]]
-    return out[:-3]
+    vals = _timed_terms(model, Kinematics(model, q), t)
+    index = model.force_index[len(model.force_index) - len(vals):]
+    return np.bincount(index, vals, minlength=model.n_coordinates + 3)[:-3]
 
 
 def kernel_arrays(model: Model) -> tuple:

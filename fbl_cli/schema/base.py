@@ -41,3 +41,13 @@ class _Model(BaseModel):
     """Base for all schema models: unknown keys refused, instances immutable."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def validation_message(error) -> str:
+    """One line 'links.a.length: msg; path: msg' for a pydantic ValidationError."""
+    parts = []
+    for e in error.errors():
+        loc = ".".join(str(part) for part in e["loc"]) or "(top level)"
+        # drop pydantic's 'Value error, ' prefix so custom messages read as written
+        parts.append(f"{loc}: {e['msg'].removeprefix('Value error, ').replace(chr(10), ' ')}")
+    return "; ".join(parts)
