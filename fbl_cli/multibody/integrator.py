@@ -160,12 +160,13 @@ class GeneralizedAlpha:
             fresh = True
         else:
             fresh = False
-        prev = np.inf
-        for it in range(2 * self.max_iterations):
+        prev, since = np.inf, 0  # since: iterations with the current factorisation
+        while True:
             res, phi = self.residual(q, v, qdd, lam, t1, u, drive)
             rhs, phi_max = kernel.newton_rhs(res, phi, beta_p)
             size, lam_change = kernel.newton_update(q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p)
             self.stats.iterations += 1
+            since += 1
             if not np.isfinite(size):
                 return None
             if size < self.newton_tol and phi_max < 10 * self.newton_tol and lam_change < LAMBDA_RTOL:
@@ -173,18 +174,14 @@ class GeneralizedAlpha:
                 self._residual = phi_max
                 a1 = (self.af * s.qdd - self.am * self.a + (1 - self.af) * qdd) / (1 - self.am)
                 return State(t1, q, v, qdd, lam), a1
-            # a reused matrix that contracts poorly is refreshed once, at the current iterate
-            if it > 0 and size > 0.25 * prev or it + 1 == self.max_iterations:
-                if fresh:
-                    if size > prev or it + 1 >= self.max_iterations:
-                        return None
-                else:
+            if (since > 1 and size > 0.25 * prev) or since >= self.max_iterations:
+                if not fresh:  # a reused matrix that contracts poorly is refreshed once, here
                     self._factorize(q, v, lam, h)
-                    fresh = True
-                    prev = np.inf
+                    fresh, prev, since = True, np.inf, 0
                     continue
+                if size > prev or since >= self.max_iterations:  # a fresh one diverges or stalls
+                    return None
             prev = size
-        return None
 
     def step(self, u: np.ndarray | None = None) -> State:
         """Advance one (accepted) step with inputs u held over it; returns the new state.
