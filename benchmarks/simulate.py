@@ -53,6 +53,7 @@ def main():
     p.add_argument("--step", type=float, default=7e-4, help="integration step [s]")
     p.add_argument("--no-reference", action="store_true", help="skip the small-step reference runs")
     a = p.parse_args()
+    run(configure(2), "FFF-FF", a.step)  # untimed: load the compiled kernel before the first figure
     print(f"{'pattern':8} {'N':>3} {'bodies':>6} {'coords':>6} {'step':>8} {'steps':>6} "
           f"{'wall/sim s':>10} {'iter/step':>9} {'peak tau':>9} {'ref tau':>9} {'error':>8}")
     for units in (int(u) for u in a.units.split(",")):
