@@ -18,13 +18,13 @@ from pathlib import Path
 
 import fbl_cli  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 
-from fbl_cli.analysis.closed_loop import simulate_closed_loop
-from fbl_cli.analysis.control import run_control
-from fbl_cli.analysis.controllers import Designed, step_reference
-from fbl_cli.analysis.inverse import run_inverse_dynamics
-from fbl_cli.analysis.plant import Actuator, build_plant, pose_tables
-from fbl_cli.io import load_study
-from fbl_cli.motion import Reference
+from fbl_cli.control.closed_loop import simulate_closed_loop
+from fbl_cli.control.run import run_control
+from fbl_cli.control.controllers import Designed, step_reference
+from fbl_cli.dynamics.inverse import run_inverse_dynamics
+from fbl_cli.control.plant import Actuator, build_plant, pose_tables
+from fbl_cli.schema.load import load_study
+from fbl_cli.mechanism.motion import Reference
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "thesis.yaml"
 

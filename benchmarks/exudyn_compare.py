@@ -56,9 +56,9 @@ import fbl_cli  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 import numpy as np
 
 from fbl_cli import multibody as mb
-from fbl_cli.io import load_study
+from fbl_cli.schema.load import load_study
 from fbl_cli.mechanism import build, build_sixbar
-from fbl_cli.motion import Reference
+from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import ReferenceMotion, Segment
 
 try:

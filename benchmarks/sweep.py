@@ -22,12 +22,13 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fbl_cli import sweep_plots  # noqa: E402
-from fbl_cli import sweep_report as sr  # noqa: E402
-from fbl_cli.analysis.grid import define_sweep  # noqa: E402
-from fbl_cli.analysis.sweep import open_runner  # noqa: E402
-from fbl_cli.analysis.sweep_run import run_sweep  # noqa: E402
-from fbl_cli.io import load_study  # noqa: E402
+from fbl_cli.output import sweep_plots  # noqa: E402
+from fbl_cli.output import sweep_store as sr  # noqa: E402
+from fbl_cli.output import sweep_text  # noqa: E402
+from fbl_cli.sweep.grid import define_sweep  # noqa: E402
+from fbl_cli.sweep.executors import open_runner  # noqa: E402
+from fbl_cli.sweep.run import run_sweep  # noqa: E402
+from fbl_cli.schema.load import load_study  # noqa: E402
 
 
 class TreeMonitor:
@@ -74,7 +75,7 @@ def main() -> None:
     with TreeMonitor() as mon:
         t0 = time.perf_counter()
         with open_runner("local", args.jobs) as runner:
-            outcome = run_sweep(sweep, sr.RunFolder(out), runner, resume=False)
+            outcome = run_sweep(sweep, sr.SweepFolder(out), runner, resume=False)
         t_sweep = time.perf_counter() - t0
         table, ranking = sr.summary_table(outcome.results, sweep.weights)
         sr.write_summary(table, out / "summary.csv")
@@ -89,7 +90,7 @@ def main() -> None:
           f"{sum(r.cpu_time for r in outcome.results) / len(tasks):.2f} s mean)")
     print(f"  peak memory {mon.peak / 2**20:6.0f} MiB (PSS of the process tree)")
     print(f"  results in {out}")
-    print(sr.recommendation(table, ranking, sweep.weights))
+    print(sweep_text.recommendation(table, ranking, sweep.weights))
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 from click.testing import CliRunner
 
-from fbl_cli.cli import main
+from fbl_cli.cli.main import main
 from small_study import small_study_dict
 
 PATTERNS = ("FFR-RR", "RRR-RR", "FRF-RR")
@@ -37,7 +37,7 @@ def _run(*args) -> str:
 
 def write_animation(path: Path) -> None:
     """A three-frame animation as matplotlib writes it (to_jshtml), standing in for `fbl animate`."""
-    from fbl_cli.report import plt
+    import matplotlib.pyplot as plt
     from matplotlib.animation import FuncAnimation
 
     fig, ax = plt.subplots(figsize=(3, 2))

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from fbl_cli import multibody as mb
-from fbl_cli.analysis.inverse import COUPLER_RATE_TOL, R1_TENSION_RATE_TOL, column_values, run_inverse_dynamics
-from fbl_cli.analysis.trim import operating_point, trim_at
-from fbl_cli.io import load_study
+from fbl_cli.dynamics.inverse import COUPLER_RATE_TOL, R1_TENSION_RATE_TOL, column_values, run_inverse_dynamics
+from fbl_cli.dynamics.trim import operating_point, trim_at
+from fbl_cli.schema.load import load_study
 from fbl_cli.schema import ReferenceMotion, Segment
 
 
@@ -111,7 +111,7 @@ def test_trim_works_at_and_near_the_toggle(thesis, pattern):
     (tests/reference_sixbar.py); flexible ones too away from the toggle, where the micrometre
     deflections cannot move the r1 line of action.
     """
-    from fbl_cli.analysis import run_modes
+    from fbl_cli.dynamics.modes import run_modes
     from reference_sixbar import RigidSixBar
 
     links = {k: getattr(thesis.links, k).model_copy(update={"lpm_units": 4}) for k in ("a", "b", "c", "r", "r1")}
@@ -171,7 +171,7 @@ def test_inverse_dynamics_flags_a_coarse_step(step, coarse):
     """The small study's 0.1 s move in 100 steps is resolved; in 40 (< 50) the run says it is coarse."""
     from small_study import small_study_dict
 
-    from fbl_cli.analysis import run_inverse_dynamics
+    from fbl_cli.dynamics.inverse import run_inverse_dynamics
     from fbl_cli.schema import Study
 
     data = small_study_dict()

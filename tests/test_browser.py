@@ -35,7 +35,7 @@ def page_path(tmp_path_factory) -> Path:
         return Path(given).resolve()
     from report_runs import make_runs
 
-    from fbl_cli.cli import main
+    from fbl_cli.cli.main import main
 
     study, results = make_runs(tmp_path_factory.getbasetemp() / "report_runs")
     out = tmp_path_factory.mktemp("browser") / "report.html"

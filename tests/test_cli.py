@@ -19,7 +19,8 @@ import yaml
 from small_study import small_study_dict
 from click.testing import CliRunner
 
-from fbl_cli.cli import EXIT_BAD_INPUT, EXIT_FAILED, main
+from fbl_cli.cli.common import EXIT_BAD_INPUT, EXIT_FAILED
+from fbl_cli.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = ROOT / "studies" / "thesis.yaml"
@@ -616,7 +617,7 @@ def test_redundant_joint_refused_naming_joints_and_real_dof(kind, joints, comman
 
 
 def test_unexpected_failure_is_one_line_exit_1_and_debug_shows_the_traceback(small, tmp_path, monkeypatch):
-    import fbl_cli.cli as cli
+    import fbl_cli.cli.simulate as cli
 
     def broken(*args, **kwargs):
         raise RuntimeError("Factor is exactly\nsingular")
@@ -703,7 +704,7 @@ def test_output_under_a_file_refused_before_computing(small, tmp_path):
 
 
 def test_read_only_output_folder_refused(small, tmp_path, monkeypatch):
-    import fbl_cli.io as fio
+    from fbl_cli.output import files as fio
 
     def refuse(**kwargs):
         raise PermissionError(13, "Permission denied")
@@ -718,8 +719,7 @@ def test_full_disk_before_and_during_the_writes(small, tmp_path, monkeypatch):
     import errno
     from collections import namedtuple
 
-    import fbl_cli.io as fio
-    from fbl_cli import report
+    from fbl_cli.output import files as fio
 
     out = tmp_path / "out"
     usage = namedtuple("usage", "total used free")
@@ -734,7 +734,7 @@ def test_full_disk_before_and_during_the_writes(small, tmp_path, monkeypatch):
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
-    monkeypatch.setattr(report, "save_figure", full)  # timeseries.csv and metrics.json are written by then
+    monkeypatch.setattr(fio, "save_figure", full)  # timeseries.csv and metrics.json are written by then
     result = invoke("simulate", small, "-o", out, "-q")
     assert_one_line_error(result, f"{out}: cannot write the results: No space left on device; nothing was written")
     assert [p.name for p in out.iterdir()] == ["timeseries.csv"] and (out / "timeseries.csv").read_text() == "old\n"

@@ -8,9 +8,9 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from fbl_cli.analysis.control import BRANCH_TOLERANCE, THESIS_TARGETS, run_control
-from fbl_cli.cli import main
-from fbl_cli.io import load_study
+from fbl_cli.control.run import BRANCH_TOLERANCE, THESIS_TARGETS, run_control
+from fbl_cli.cli.main import main
+from fbl_cli.schema.load import load_study
 
 
 @pytest.fixture(scope="module")

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import scipy.linalg as la
 
-from fbl_cli.analysis.controllers import (QUINTIC_RISE, FilteredDerivative, Lead, feedforward_torque,
-                                          shaped_reference, shortest_move_time, step_reference)
-from fbl_cli.analysis.inverse import column_values, run_inverse_dynamics
-from fbl_cli.analysis.plant import pose_tables
-from fbl_cli.analysis.response import step_metrics
-from fbl_cli.io import load_study
-from fbl_cli.motion import Reference
+from fbl_cli.control.controllers import (QUINTIC_RISE, FilteredDerivative, Lead, feedforward_torque,
+                                         shaped_reference, shortest_move_time, step_reference)
+from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
+from fbl_cli.control.plant import pose_tables
+from fbl_cli.control.response import step_metrics
+from fbl_cli.schema.load import load_study
+from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import ReferenceMotion, Segment, Step
 
 

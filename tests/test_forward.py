@@ -10,11 +10,12 @@ import pytest
 import yaml
 from scipy.special import ellipk
 
-from fbl_cli.analysis import run_forward_dynamics, run_inverse_dynamics
-from fbl_cli.analysis.forward import initial_state, mechanical_energy
-from fbl_cli.io import load_study
+from fbl_cli.dynamics.forward import run_forward_dynamics
+from fbl_cli.dynamics.inverse import run_inverse_dynamics
+from fbl_cli.dynamics.forward import initial_state, mechanical_energy
+from fbl_cli.schema.load import load_study
 from fbl_cli.mechanism import build_generic
-from fbl_cli.motion import Reference
+from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import Study
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"

@@ -10,8 +10,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fbl_cli import io as fio
-from fbl_cli.io import StudyError, load_study, output_folder_problem
+from fbl_cli.schema import load
+from fbl_cli.output import files as fio
+from fbl_cli.schema.load import StudyError, load_study
+from fbl_cli.output.files import output_folder_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = ROOT / "studies" / "thesis.yaml"
@@ -60,12 +62,12 @@ def test_yaml_errors_name_their_line(tmp_path, text, message):
 
 def test_merge_key_may_still_be_overridden():
     """``<<: *anchor`` then one of its keys is YAML's override, not a duplicate."""
-    data = yaml.load("base: &b {x: 1, y: 2}\nother:\n  <<: *b\n  y: 3\n", Loader=fio._StudyLoader)
+    data = yaml.load("base: &b {x: 1, y: 2}\nother:\n  <<: *b\n  y: 3\n", Loader=load._StudyLoader)
     assert data["other"] == {"x": 1, "y": 3}
 
 
 def test_equal_keys_in_different_mappings_are_fine():
-    data = yaml.load("a: {k: 1}\nb: {k: 2}\n", Loader=fio._StudyLoader)
+    data = yaml.load("a: {k: 1}\nb: {k: 2}\n", Loader=load._StudyLoader)
     assert data == {"a": {"k": 1}, "b": {"k": 2}}
 
 

@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 
 from fbl_cli import multibody as mb
-from fbl_cli.analysis import run_inverse_dynamics, run_modes
-from fbl_cli.io import load_study
+from fbl_cli.dynamics.inverse import run_inverse_dynamics
+from fbl_cli.dynamics.modes import run_modes
+from fbl_cli.schema.load import load_study
 from fbl_cli.mechanism import add_link, build_sixbar
 from fbl_cli.schema import Link, RigidVariant
 
@@ -87,7 +88,7 @@ def test_rigid_sixbar_torque_matches_virtual_work(thesis):
     The move starts at q = 0.3 rad: leaving the toggle at q = 0 excites the mechanism mode
     (four-bar against the r1 spring, an unstable real pole pair at the toggle), which a rigid 1-DOF model lacks.
     """
-    from fbl_cli.motion import Reference
+    from fbl_cli.mechanism.motion import Reference
     from fbl_cli.schema import ReferenceMotion, Segment
 
     motion = ReferenceMotion(start=0.3, segments=(Segment(target=1.5, duration=0.5, hold=0.1),))
@@ -182,7 +183,7 @@ def test_flexible_sixbar_torque_matches_exudyn(thesis):
 
     import pandas as pd
 
-    from fbl_cli.motion import Reference
+    from fbl_cli.mechanism.motion import Reference
     from fbl_cli.schema import ReferenceMotion, Segment
 
     path = Path(__file__).parent / "reference" / "exudyn_sixbar_FFF-RR_N10.csv"

@@ -10,14 +10,14 @@ import pandas as pd
 import pytest
 from scipy.signal import butter, sosfiltfilt
 
-from fbl_cli.analysis.metrics import (energy_drawn, peak, quasi_static, rms, rms_columns, settling_time, tail_rate,
+from fbl_cli.dynamics.metrics import (energy_drawn, peak, quasi_static, rms, rms_columns, settling_time, tail_rate,
                                       time_above, windowed_peak, windowed_range, windowed_settling)
-from fbl_cli.analysis.inverse import (COUPLER_RATE_TOL, R1_TENSION_RATE_TOL, dwell_windows, first_bending_frequency,
+from fbl_cli.dynamics.inverse import (COUPLER_RATE_TOL, R1_TENSION_RATE_TOL, dwell_windows, first_bending_frequency,
                                       mechanism_settling, quasi_static_cutoff)
 from fbl_cli import multibody as mb
-from fbl_cli.analysis.sweep import configuration_metrics
-from fbl_cli.io import load_study
-from fbl_cli.motion import Reference
+from fbl_cli.sweep.worker import configuration_metrics
+from fbl_cli.schema.load import load_study
+from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import ReferenceMotion, Segment
 
 T = np.linspace(0.0, 2.0 * np.pi, 200001)
@@ -331,7 +331,7 @@ def test_dwell_windows_are_the_holds():
 def test_dwell_window_of_a_table_reference_is_its_final_constant_stretch():
     import numpy as np
 
-    from fbl_cli.motion import Reference
+    from fbl_cli.mechanism.motion import Reference
     from fbl_cli.schema import ReferenceMotion
 
     t = np.array([0.0, 0.2, 0.5, 0.8, 1.2])

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fbl_cli.io import load_study
-from fbl_cli.motion import Reference
+from fbl_cli.schema.load import load_study
+from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import ReferenceMotion, Segment
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"

@@ -9,8 +9,8 @@ import pandas as pd
 import pytest
 
 from fbl_cli import multibody as mb
-from fbl_cli.analysis.motor_sizing import MOTOR_COLUMNS, size_motor, size_motor_run
-from fbl_cli.motion import Reference
+from fbl_cli.dynamics.motor_sizing import MOTOR_COLUMNS, size_motor, size_motor_run
+from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import Motor, ReferenceMotion, Segment
 
 G = 9.81

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from fbl_cli.analysis.plant import Actuator, build_plant, pose_tables, thesis_gravity_torque
-from fbl_cli.io import load_study
+from fbl_cli.control.plant import Actuator, build_plant, pose_tables, thesis_gravity_torque
+from fbl_cli.schema.load import load_study
 from fbl_cli.schema import Motor
 from reference_sixbar import RigidSixBar
 

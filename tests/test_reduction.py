@@ -7,7 +7,7 @@ import scipy.linalg as la
 from linear_plants import flexible_pendulum, mixed, response
 from slycot import ab09md
 
-from fbl_cli.analysis import reduction as rd
+from fbl_cli.control import reduction as rd
 
 
 def relaxation(a: np.ndarray, seed: int = 0):

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from fbl_cli.analysis.response import (Step, multi_step_metrics, saturation_time, step_metrics, step_segments,
-                                       torque_within_limit, vibration_suppression_time)
+from fbl_cli.control.response import (Step, multi_step_metrics, saturation_time, step_metrics, step_segments,
+                                      torque_within_limit, vibration_suppression_time)
 
 TAU = 0.05
 

@@ -9,14 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fbl_cli.io import (
-    StudyError,
-    atomic_path,
-    atomic_write_text,
-    load_motion_table,
-    load_study,
-    study_hash,
-)
+from fbl_cli.schema.load import StudyError, load_motion_table, load_study, study_hash
+from fbl_cli.output.files import atomic_path, atomic_write_text
 from fbl_cli.schema import ALL_PATTERNS, Link, Study, flexible_links, parse_pattern
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"

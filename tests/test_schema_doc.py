@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from fbl_cli import schema_doc
+from fbl_cli.output import schema_doc
 from fbl_cli.schema import Link, Study
 
 COMMITTED = Path(__file__).resolve().parents[1] / "docs" / "study_fields.md"

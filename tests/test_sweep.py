@@ -14,14 +14,15 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from fbl_cli.analysis.grid import (Axis, SweepError, apply_values, define_sweep, expand, field_unit, parse_axis,
-                                   resolve_patterns)
-from fbl_cli.analysis.sweep import DIED, failed_result, run_configuration, run_dask, run_local
-from fbl_cli.analysis.sweep_run import run_sweep
-from fbl_cli.cli import main
-from fbl_cli.io import load_study
+from fbl_cli.sweep.grid import (Axis, SweepError, apply_values, define_sweep, expand, field_unit, parse_axis,
+                                resolve_patterns)
+from fbl_cli.sweep.executors import DIED, run_dask, run_local
+from fbl_cli.sweep.worker import failed_result, run_configuration
+from fbl_cli.sweep.run import run_sweep
+from fbl_cli.cli.main import main
+from fbl_cli.schema.load import load_study
 from fbl_cli.schema import RankingWeights
-from fbl_cli.sweep_report import RunFolder, summary_csv, summary_table
+from fbl_cli.output.sweep_store import SweepFolder, summary_csv, summary_table
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 PATTERNS = ("RRR-RR", "FRF-RR", "FFR-RR")
@@ -135,9 +136,9 @@ def test_study_sweep_block_validates(tiny_path, tmp_path):
 
 def test_motor_limit_under_both_readings_and_infeasible_not_recommended(tiny):
     """Real runs: the columns follow the limit's reading, and a configuration over it is listed, not ranked."""
-    from fbl_cli.analysis.sweep import configuration_metrics
-    from fbl_cli.motion import Reference
-    from fbl_cli.sweep_report import recommendation
+    from fbl_cli.sweep.worker import configuration_metrics
+    from fbl_cli.mechanism.motion import Reference
+    from fbl_cli.output.sweep_text import recommendation
 
     runs = [run_configuration(t) for t in expand(tiny, ("RRR-RR", "FFR-RR"), [], "product")]
     assert all(r.success for r in runs)
@@ -185,13 +186,13 @@ def flaky(task):
 def test_killed_worker_is_isolated_and_resume_computes_only_it(tiny, tmp_path):
     sweep = define_sweep(tiny, PATTERNS)
     out = tmp_path / "run"
-    first = run_sweep(sweep, RunFolder(out), lambda t, cb: run_local(t, 2, cb, worker=killer))
+    first = run_sweep(sweep, SweepFolder(out), lambda t, cb: run_local(t, 2, cb, worker=killer))
     status = {r.pattern: (r.success, r.message) for r in first.results}
     assert status["FFR-RR"] == (False, DIED)
     assert status["RRR-RR"][0] and status["FRF-RR"][0]
-    second = run_sweep(sweep, RunFolder(out), lambda t, cb: run_local(t, 2, cb))
+    second = run_sweep(sweep, SweepFolder(out), lambda t, cb: run_local(t, 2, cb))
     assert second.success and second.computed == {t.key for t in sweep.tasks if t.pattern == "FFR-RR"}
-    fresh = run_sweep(sweep, RunFolder(tmp_path / "fresh"), lambda t, cb: run_local(t, 1, cb), resume=False)
+    fresh = run_sweep(sweep, SweepFolder(tmp_path / "fresh"), lambda t, cb: run_local(t, 1, cb), resume=False)
     w = RankingWeights()
     assert summary_csv(summary_table(second.results, w)[0]) == summary_csv(summary_table(fresh.results, w)[0])
 
@@ -199,12 +200,12 @@ def test_killed_worker_is_isolated_and_resume_computes_only_it(tiny, tmp_path):
 def test_injected_failure_recorded_then_resumed(tiny, tmp_path):
     sweep = define_sweep(tiny, PATTERNS)
     out = tmp_path / "run"
-    first = run_sweep(sweep, RunFolder(out), lambda t, cb: run_local(t, 2, cb, worker=flaky))
+    first = run_sweep(sweep, SweepFolder(out), lambda t, cb: run_local(t, 2, cb, worker=flaky))
     assert [r.message for r in first.failed] == ["injected failure"]
     table, _ = summary_table(first.results, RankingWeights())
     row = table[table["pattern"] == "FFR-RR"].iloc[0]
     assert row["status"] == "failed" and row["message"] == "injected failure"
-    second = run_sweep(sweep, RunFolder(out), lambda t, cb: run_local(t, 2, cb))
+    second = run_sweep(sweep, SweepFolder(out), lambda t, cb: run_local(t, 2, cb))
     assert second.success and len(second.computed) == 1
 
 
@@ -296,8 +297,8 @@ def test_definition_hash_follows_patterns_grid_and_settings_only(tiny):
 
 def test_interrupted_run_keeps_what_finished_and_resumes(tiny):
     """Orchestration alone (a runner that stores one result, then Ctrl-C): kept count, message, resume."""
-    from fbl_cli.analysis.sweep_run import MemoryStore, SweepInterrupted
-    from fbl_cli.analysis.sweep import ConfigurationResult
+    from fbl_cli.sweep.run import MemoryStore, SweepInterrupted
+    from fbl_cli.sweep.worker import ConfigurationResult
 
     sweep = define_sweep(tiny, PATTERNS, settings=[("links.a.lpm_units", 2)])
     store, ran = MemoryStore(), []
@@ -456,9 +457,9 @@ def test_ctrl_c_on_dask_is_quiet_and_ends_the_cluster(tiny_path, tmp_path):
 def test_sweep_control_adds_closed_loop_columns():
     """`--control NAME`: each configuration also runs the controller closed loop; the columns say how
     it behaved, and the configuration's hash (so its stored result) differs from the open-loop one."""
-    from fbl_cli.analysis.grid import define_sweep
-    from fbl_cli.analysis.sweep import CONTROL_COLUMNS, run_configuration
-    from fbl_cli.io import load_study
+    from fbl_cli.sweep.grid import define_sweep
+    from fbl_cli.sweep.worker import CONTROL_COLUMNS, run_configuration
+    from fbl_cli.schema.load import load_study
 
     thesis = load_study("studies/thesis.yaml")
     plain = define_sweep(thesis, ["RRR-RR"])
@@ -474,8 +475,8 @@ def test_sweep_control_adds_closed_loop_columns():
 
 
 def test_sweep_control_names_a_study_controller():
-    from fbl_cli.analysis.grid import SweepError, define_sweep
-    from fbl_cli.io import load_study
+    from fbl_cli.sweep.grid import SweepError, define_sweep
+    from fbl_cli.schema.load import load_study
 
     with pytest.raises(SweepError, match="--control nope"):
         define_sweep(load_study("studies/thesis.yaml"), ["RRR-RR"], controller="nope")

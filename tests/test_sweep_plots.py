@@ -20,10 +20,10 @@ from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from fbl_cli import sweep_plots as sp  # noqa: E402
-from fbl_cli import sweep_report as sr  # noqa: E402
-from fbl_cli.analysis.selection import THESIS_CHOICE  # noqa: E402
-from fbl_cli.analysis.sweep import ConfigurationResult, metric_columns  # noqa: E402
+from fbl_cli.output import sweep_plots as sp  # noqa: E402
+from fbl_cli.output import sweep_store as sr  # noqa: E402
+from fbl_cli.sweep.ranking import THESIS_CHOICE  # noqa: E402
+from fbl_cli.sweep.worker import ConfigurationResult, metric_columns  # noqa: E402
 from fbl_cli.schema import LINK_NAMES, Motor, RankingWeights  # noqa: E402
 
 MASS = {"a": 0.062, "b": 0.037, "c": 0.062, "r": 0.021, "r1": 0.039}

@@ -9,16 +9,16 @@ It knows nothing of six-bars. Typical use::
     result = simulate(m, t_end=1.0, step=1e-3)
 """
 
-from .integrator import GeneralizedAlpha, SimulationError, State, consistent_state
-from .linear import NEUTRAL_RATE, LinearModel, Modes, linearize, modes, stability
-from .model import (GROUND, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring, Torque,
-                    TranslationalSpring)
-from .sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, JointSlide, PointCoordinate,
-                      Sensor, SpringLoad)
-from .simulation import Controller, SimulationResult, simulate
-from .statics import (RANK_RTOL, AssemblyError, ConstraintRank, Equilibrium, RedundantConstraintError, assemble,
-                      check_redundancy, constraint_joints, constraint_labels, constraint_rank, equilibrium,
-                      static_tangent)
+from fbl_cli.multibody.integrator import GeneralizedAlpha, SimulationError, State, consistent_state
+from fbl_cli.multibody.linear import NEUTRAL_RATE, LinearModel, Modes, linearize, modes, stability
+from fbl_cli.multibody.model import (GROUND, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring,
+                                     Torque, TranslationalSpring)
+from fbl_cli.multibody.sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, JointSlide,
+                                       PointCoordinate, Sensor, SpringLoad)
+from fbl_cli.multibody.simulation import Controller, SimulationResult, simulate
+from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank, Equilibrium,
+                                       RedundantConstraintError, assemble, check_redundancy, constraint_joints,
+                                       constraint_labels, constraint_rank, equilibrium, static_tangent)
 
 __all__ = [
     "GROUND", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .model import Model
+from fbl_cli.multibody.model import Model
 
 
 class Kinematics:

@@ -16,9 +16,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from . import equations as eq
-from . import kernel
-from .model import Model
+from fbl_cli.multibody import equations as eq
+from fbl_cli.multibody import kernel
+from fbl_cli.multibody.model import Model
 
 
 ROUNDING = 16 * np.finfo(float).eps

@@ -16,10 +16,10 @@ import numpy as np
 import pandas as pd
 import scipy.linalg as la
 
-from . import equations as eq
-from .model import Model
-from .sensors import DriverLoad, Sensor
-from .statics import Equilibrium, load_residual_function, static_tangent
+from fbl_cli.multibody import equations as eq
+from fbl_cli.multibody.model import Model
+from fbl_cli.multibody.sensors import DriverLoad, Sensor
+from fbl_cli.multibody.statics import Equilibrium, load_residual_function, static_tangent
 
 NEUTRAL_RATE = 1e-3
 """[1/s] A pole with |lambda| below this is neutral (a free coordinate): a time constant over

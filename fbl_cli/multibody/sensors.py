@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import GROUND, Model, perp
+from fbl_cli.multibody.model import GROUND, Model, perp
 
 
 def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[np.ndarray, np.ndarray]:

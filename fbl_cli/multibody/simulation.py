@@ -8,10 +8,10 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from .integrator import GeneralizedAlpha, SimulationError, StepStats, consistent_state
-from .model import Model
-from .sensors import Sensor
-from .statics import AssemblyError, assemble, check_redundancy
+from fbl_cli.multibody.integrator import GeneralizedAlpha, SimulationError, StepStats, consistent_state
+from fbl_cli.multibody.model import Model
+from fbl_cli.multibody.sensors import Sensor
+from fbl_cli.multibody.statics import AssemblyError, assemble, check_redundancy
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 """u = controller(t, q, v): the inputs to hold over the next step."""

@@ -9,9 +9,9 @@ import scipy.linalg as la
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from . import equations as eq
-from . import kernel
-from .model import Model
+from fbl_cli.multibody import equations as eq
+from fbl_cli.multibody import kernel
+from fbl_cli.multibody.model import Model
 
 
 RANK_RTOL = 1e-8

@@ -3,14 +3,14 @@
 Units are SI throughout; each field's description states its unit once.
 """
 
-from .base import ALL_PATTERNS, GROUND, LINK_NAMES, flexible_links, parse_pattern, validation_message
-from .control import Control, DesignedController, PDController, PDLQRController, Step
-from .generic import (BodyInitial, BodySpec, DriverSpec, GenericMechanism, InitialConditions, JointInitial, JointSpec,
-                      SpringSpec, TorqueSpec)
-from .sixbar import (AxialSpring, Base, Integrator, Link, Links, Motor, PinMasses, ReferenceMotion, RigidVariant,
-                     Segment)
-from .study import Study
-from .sweep import RankingWeights, Sweep, SweepRange
+from fbl_cli.schema.base import ALL_PATTERNS, GROUND, LINK_NAMES, flexible_links, parse_pattern, validation_message
+from fbl_cli.schema.control import Control, DesignedController, PDController, PDLQRController, Step
+from fbl_cli.schema.generic import (BodyInitial, BodySpec, DriverSpec, GenericMechanism, InitialConditions,
+                                    JointInitial, JointSpec, SpringSpec, TorqueSpec)
+from fbl_cli.schema.sixbar import (AxialSpring, Base, Integrator, Link, Links, Motor, PinMasses, ReferenceMotion,
+                                   RigidVariant, Segment)
+from fbl_cli.schema.study import Study
+from fbl_cli.schema.sweep import RankingWeights, Sweep, SweepRange
 
 __all__ = ["ALL_PATTERNS", "GROUND", "LINK_NAMES", "flexible_links", "parse_pattern", "validation_message",
            "BodyInitial", "BodySpec", "DriverSpec", "GenericMechanism", "InitialConditions", "JointInitial",

@@ -7,7 +7,7 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import Field, field_validator, model_validator
 
-from .base import _Model
+from fbl_cli.schema.base import _Model
 
 
 class Step(_Model):

@@ -7,7 +7,7 @@ from typing import Literal, Optional
 
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
-from .base import GROUND, _Model
+from fbl_cli.schema.base import GROUND, _Model
 
 
 def _name_field(what: str):

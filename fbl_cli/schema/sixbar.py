@@ -7,7 +7,7 @@ from typing import Literal, Optional
 
 from pydantic import Field, model_validator
 
-from .base import LINK_NAMES, _Model
+from fbl_cli.schema.base import LINK_NAMES, _Model
 
 
 class RigidVariant(_Model):
@@ -189,7 +189,7 @@ class Motor(_Model):
     """Geared DC motor (thesis Table 5.2 and appendix).
 
     Inverse dynamics reports the torque the mechanism demands at the output shaft (after the
-    gearbox), without the rotor. Motor sizing (``analysis.motor_sizing``) adds the rotor's
+    gearbox), without the rotor. Motor sizing (``fbl_cli.dynamics.motor_sizing``) adds the rotor's
     reflected inertia and damping, refers the torque to the motor shaft and checks it, the
     speed and the voltage against this block. The electrical and rotor data also serve the
     closed-loop motor model.

@@ -7,12 +7,13 @@ from typing import Optional
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_serializer, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from .base import LINK_NAMES, _Model, parse_pattern
-from .control import Control
-from .generic import GenericMechanism, InitialConditions, check_initial
-from .sixbar import AxialSpring, Base, Integrator, Links, Motor, PinMasses, ReferenceMotion, step_problem
-from .size import bodies_problem, link_bodies, mass_spread_problem, run_problem
-from .sweep import Sweep
+from fbl_cli.schema.base import LINK_NAMES, _Model, parse_pattern
+from fbl_cli.schema.control import Control
+from fbl_cli.schema.generic import GenericMechanism, InitialConditions, check_initial
+from fbl_cli.schema.sixbar import (AxialSpring, Base, Integrator, Links, Motor, PinMasses, ReferenceMotion,
+                                   step_problem)
+from fbl_cli.schema.size import bodies_problem, link_bodies, mass_spread_problem, run_problem
+from fbl_cli.schema.sweep import Sweep
 
 SIXBAR_ONLY = ("pattern", "base", "pins", "r1_spring", "lpm_damping", "motor", "residual_band", "sweep", "control")
 """Top-level fields only the six-bar uses: refused in a generic study rather than ignored."""

@@ -6,7 +6,7 @@ from typing import Any, Literal, Union
 
 from pydantic import Field, field_validator, model_validator
 
-from .base import _Model, parse_pattern
+from fbl_cli.schema.base import _Model, parse_pattern
 
 
 class SweepRange(_Model):

@@ -1,0 +1,153 @@
+"""Shared pieces of the ``fbl`` commands: exit codes, one-line refusals, the guarded group, common options."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+from pydantic import ValidationError
+
+from fbl_cli.dynamics.trim import geometry_problem
+from fbl_cli.mechanism.motion import Reference
+from fbl_cli.multibody import AssemblyError, SimulationError
+from fbl_cli.output.files import discard_staged, output_folder_problem
+from fbl_cli.schema import parse_pattern
+from fbl_cli.schema.load import StudyError, load_motion_table, load_study
+from fbl_cli.schema.size import run_problem
+from fbl_cli.sweep.grid import SweepError
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
+
+
+def _refuse(line: str):
+    """Print one error line and exit 2 (bad input): nothing computed, nothing written."""
+    click.echo(f"error: {line}", err=True)
+    sys.exit(EXIT_BAD_INPUT)
+
+
+def _study(path: str, pattern: str | None = None):
+    """Load the study (exit 2 with one line if it is bad); refuse --pattern on a generic study, which has none."""
+    try:
+        st = load_study(path)
+    except StudyError as exc:
+        _refuse(str(exc))
+    if pattern is not None and st.links is None:
+        _refuse(f"{path}: --pattern is for a six-bar study (`links:`); this study gives a generic `mechanism:`")
+    return st
+
+
+def _finite(ctx, param, value):
+    """A float option must be a finite number (click's float accepts 'inf' and 'nan')."""
+    if value is not None and not (abs(value) < float("inf")):
+        _refuse(f"--{param.name}: must be a finite number; got {value}")
+    return value
+
+
+def _output_folder(option: str | None, default: Path) -> Path:
+    """The output folder, refused before any computing if it cannot take the results (exit 2, naming it)."""
+    out = Path(option) if option else default
+    problem = output_folder_problem(out)
+    if problem:
+        _refuse(f"{'-o ' if option else 'output folder '}{out}: {problem}")
+    return out
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+class _Guarded(click.Group):
+    """The fbl group: an exception no command handled becomes one error line and an exit code, not a traceback.
+
+    Input errors (a study, a file or folder that cannot be used) exit 2; anything else is a failure
+    of the computation or a bug, exit 1, with the exception's type and message. ``fbl --debug``
+    shows the traceback instead. Results half-written when it happened are removed.
+    """
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort, SystemExit,
+                KeyboardInterrupt):
+            discard_staged()
+            raise
+        except Exception as exc:
+            out = discard_staged()
+            if ctx.params.get("debug"):
+                raise
+            name = ctx.invoked_subcommand or "fbl"
+            if isinstance(exc, OSError) and out is not None:
+                line = (f"{out}: cannot write the results: {exc.strerror or _one_line(exc)}"
+                        f"{f' ({exc.filename})' if exc.filename else ''}; nothing was written")
+                code = EXIT_BAD_INPUT
+            elif isinstance(exc, OSError) and exc.filename:
+                line, code = f"{exc.filename}: {exc.strerror or _one_line(exc)}", EXIT_BAD_INPUT
+            elif isinstance(exc, (StudyError, SweepError, ValidationError, AssemblyError)):
+                line, code = _one_line(exc), EXIT_BAD_INPUT
+            elif isinstance(exc, SimulationError):
+                line, code = f"fbl {name} failed: {_one_line(exc)}", EXIT_FAILED
+            elif isinstance(exc, MemoryError):
+                line, code = f"fbl {name}: out of memory", EXIT_FAILED
+            else:
+                line = (f"fbl {name} failed: {type(exc).__name__}: {_one_line(exc)} "
+                        f"(unexpected: `fbl --debug {name} ...` shows where)")
+                code = EXIT_FAILED
+            click.echo(f"error: {line}", err=True)
+            ctx.exit(code)
+
+
+def _pattern(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        return parse_pattern(value)
+    except ValueError as exc:
+        click.echo(f"error: --pattern: {exc}", err=True)  # one line, as for every bad input
+        ctx.exit(EXIT_BAD_INPUT)
+
+
+def _reference(study, path: str):
+    table = None
+    if study.reference.table is not None:
+        try:
+            table = load_motion_table(study.reference.table)
+        except StudyError as exc:
+            _refuse(str(exc))
+    ref = Reference.from_schema(study.reference, table)
+    if table is not None:  # a segment reference is bounded when the study loads; a table's length is known now
+        problem = run_problem(study.model_bodies(), ref.end_time, study.integrator.step,
+                              study.integrator.output_step, "reference.table")
+        if problem:
+            _refuse(f"{path}: {problem}")
+    return ref
+
+
+def _closed(study, pattern, path, reference=None):
+    """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint or lengths."""
+    problem = geometry_problem(study, pattern, reference)
+    if problem:
+        click.echo(f"error: {path}: geometry: {problem}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def _sixbar_only(study, path):
+    if study.links is None:
+        click.echo(f"error: {path}: this command needs a six-bar study (`links:`); "
+                   "the study gives a generic `mechanism:`", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def _sweep_options(executor: str, scheduler: str | None, jobs: int | None) -> None:
+    """Refuse sweep options that would be ignored: --scheduler without dask, --jobs with a remote scheduler."""
+    if scheduler is not None and executor != "dask":
+        _refuse("--scheduler: applies only with --executor dask (the local executor runs a process pool here)")
+    if scheduler is not None and jobs is not None:
+        _refuse("--jobs: sets the workers of a local pool or LocalCluster; a cluster at --scheduler has its own")
+
+
+pattern_option = click.option("--pattern", "-p", callback=_pattern, default=None,
+                              help="Rigid/flexible pattern: links a, b, c, then r, r1, e.g. FFR-RR "
+                                   "(F = flexible). Default: the study's.")

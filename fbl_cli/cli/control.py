@@ -1,0 +1,83 @@
+"""`fbl control`: the study's controllers closed loop on the nonlinear plant."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from fbl_cli.cli.common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    _closed,
+    _output_folder,
+    _sixbar_only,
+    _study,
+    pattern_option,
+)
+from fbl_cli.output.files import publish, stage_folder
+from fbl_cli.schema import flexible_links
+
+
+@click.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@pattern_option
+@click.option("--controller", "-c", "controllers", multiple=True, metavar="NAME",
+              help="Run only this controller of the study's `control.controllers` (repeatable). Default: all.")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output folder. Default: results/<study>/<pattern>/control.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress line.")
+def control(study, pattern, controllers, out, quiet):
+    """Closed-loop control of the six-bar: the study's controllers on the nonlinear plant with the motor.
+
+    The plant is the pattern's flexible six-bar with the motor torque as input, the rotor's
+    reflected inertia J N^2 on link r, the torque saturated at the study's limit (read at the
+    motor shaft or the output, `motor.torque_limit_at`) and low-passed by the motor's 6.07 ms
+    filter; controllers sample the measured angles at their sample time (zero-order hold).
+    The reference is `control.steps` (thesis: 0 -> 1.57 rad at 0 s, back at 1 s). Defaults compare
+    the thesis's PD on the motor angle and on the coupler angle (Kp 2.0, Kd 0.0667, N 100, gravity
+    compensated), its PD-LQR (Kalman estimator, balanced-reduced model) in the deviation and the
+    literal form, and this tool's designed controller. Writes <name>_timeseries.csv,
+    control_summary.csv (rise, settling, overshoot and steady-state error per step, torque,
+    saturation, the branch check, deflection per link, vibration suppression, meets-targets),
+    control.json and tracking/torque/deflection/design plots; prints each controller beside the
+    thesis's rise 0.1 s, settling 0.2 s, no overshoot, and the fastest move the motor allows.
+    Exit 1 if a controller failed (diverged or ran away); the others still run and are written.
+    """
+    from fbl_cli.control.run import ControlError, run_control
+    from fbl_cli.output import control_report
+
+    st = _study(study)
+    _sixbar_only(st, study)
+    pat = pattern or st.pattern
+    _closed(st, pat, study)
+    out = _output_folder(out, Path("results") / st.name / pat / "control")
+
+    tty, last = sys.stderr.isatty(), [0.0]
+
+    def progress(name, t):  # rewritten in place on a terminal, a line every 2 s in logs (CI)
+        now = time.monotonic()
+        if quiet or now - last[0] < (0.2 if tty else 2.0):
+            return
+        last[0] = now
+        line = f"{name}: t = {t:.2f} of {st.control.duration:g} s"
+        click.echo(f"\r{line}" if tty else line, nl=not tty, err=True)
+
+    try:
+        result = run_control(st, pat, list(controllers) or None, progress=progress)
+    except ControlError as exc:
+        click.echo(f"error: {study}: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    if not quiet and tty:
+        click.echo("", err=True)
+    links = [l for l, f in flexible_links(pat).items() if f]
+    folder = stage_folder(out)
+    written = control_report.write_control(result, folder, links)
+    publish(folder)
+    click.echo(control_report.summary_text(result, result.bounds))
+    click.echo(f"wrote {out}/" + ", ".join(written))
+    if not result.success:
+        click.echo(f"error: {result.message}", err=True)
+        sys.exit(EXIT_FAILED)

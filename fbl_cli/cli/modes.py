@@ -1,0 +1,50 @@
+"""`fbl modes`: natural frequencies, damping and stability about a held pose."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from fbl_cli.cli.common import EXIT_FAILED, _closed, _finite, _output_folder, _sixbar_only, _study, pattern_option
+from fbl_cli.dynamics.modes import run_modes
+from fbl_cli.output.files import publish, stage_folder
+
+
+@click.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@pattern_option
+@click.option("--angle", "-a", type=float, default=0.0, show_default=True, callback=_finite,
+              help="Motor angle q to hold the mechanism at [rad].")
+@click.option("--count", "-n", type=click.IntRange(1, 50), default=6, show_default=True,
+              help="Number of modes.")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output folder. Default: results/<study name>/<pattern>/modes")
+def modes(study, pattern, angle, count, out):
+    """Trim at motor angle --angle, linearize, and print and plot the lowest modes and the stability.
+
+    Every mode comes from the eigenvalues: an oscillatory pair (natural and damped frequency,
+    damping ratio) or a real pole (its growth rate; positive = unstable). Writes modes.csv
+    (kind, natural and damped frequency, damping ratio, growth rate, unstable), mode-shape plots
+    (as many as --count) and mode_shapes.npz (for `fbl animate`).
+    """
+    from fbl_cli.output import dynamics_report as report
+    from fbl_cli.output import files
+    from fbl_cli.output.animation import mode_shapes
+
+    st = _study(study)
+    _sixbar_only(st, study)
+    out = _output_folder(out, Path("results") / st.name / (pattern or st.pattern) / "modes")
+    _closed(st, pattern, study)
+    result = run_modes(st, pattern, angle, count)
+    if not result.success:
+        click.echo(f"error: {report.modes_summary(result)}", err=True)
+        sys.exit(EXIT_FAILED)
+    click.echo(report.modes_summary(result))
+    folder = stage_folder(out)
+    files.write_csv(result.to_frame(), folder / "modes.csv")
+    files.save_figure(report.plot_modes(result, count), folder / "mode_shapes")
+    files.write_npz(mode_shapes(result, count).to_arrays(), folder / "mode_shapes.npz")  # for `fbl animate`
+    publish(folder)
+    click.echo(f"wrote {out}/modes.csv, mode_shapes.png/svg, mode_shapes.npz")

@@ -1,0 +1,101 @@
+"""`fbl simulate`: inverse dynamics of the study's configuration (or forward dynamics of a generic mechanism)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from fbl_cli.cli.common import EXIT_FAILED, _closed, _output_folder, _reference, _study, pattern_option
+from fbl_cli.dynamics.forward import run_forward_dynamics
+from fbl_cli.dynamics.inverse import run_inverse_dynamics
+from fbl_cli.dynamics.motor_sizing import size_motor_run
+from fbl_cli.mechanism import build
+from fbl_cli.output.files import publish, stage_folder
+
+
+@click.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@pattern_option
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Output folder. Default: results/<study name>/<pattern>/simulate")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
+def simulate(study, pattern, out, quiet):
+    """Inverse dynamics of a driven mechanism; forward dynamics of a generic one without drivers.
+
+    Six-bar, or generic `mechanism:` with a driver: starts from static equilibrium at the
+    reference's start, the motor (driver) follows the reference motion and the driving torque
+    (force) is recorded; writes timeseries.csv (time, reference and every sensor, units in the
+    header), coordinates.npz (for `fbl animate`), metrics.json, torque (force) and, for the
+    six-bar, deflection plots (PNG and SVG);
+    prints peak and RMS torque, peak deflection per link and the residual vibration after each move,
+    and for the six-bar the motor sizing (torque with the rotor, speed, current, voltage, RMS against
+    the continuous rating, feasible or why not).
+
+    Generic `mechanism:` without drivers: forward dynamics. It starts from the study's
+    `initial:` block (given joint values and rates or body poses and velocities, made
+    consistent with the loops, each value that had to move reported as a warning; or
+    `from: equilibrium`, the default: static equilibrium at rest) and moves freely under its
+    loads to the reference's end time; writes timeseries.csv (every joint's coordinate and
+    rate, body positions and rotations, mechanical energy), metrics.json and a motion plot.
+    """
+    from fbl_cli.output import dynamics_report as report
+    from fbl_cli.output import files
+
+    st = _study(study, pattern)
+    ref = _reference(st, study)
+    pat = (pattern or st.pattern) if st.links is not None else "generic"
+    out = _output_folder(out, Path("results") / st.name / pat / "simulate")
+    _closed(st, pat, study, ref)
+    built = build(st, pat, reference=ref)
+    forward = st.mechanism is not None and built.driver is None
+    bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
+
+    def progress(t):
+        if bar is not None:
+            bar.update(int(1000 * t / ref.end_time) - bar.pos)
+
+    if bar is not None:
+        bar.__enter__()
+    if forward:
+        result = run_forward_dynamics(st, reference=ref, progress=progress)
+    else:
+        result = run_inverse_dynamics(st, pat, reference=ref, progress=progress)
+    if bar is not None:
+        bar.__exit__(None, None, None)
+    if not result.success:
+        click.echo(f"error: simulation failed: {result.message}", err=True)
+        sys.exit(EXIT_FAILED)
+    if forward:
+        for line in result.adjusted:
+            click.echo(f"warning: adjusted to close the loops: {line}", err=True)
+    folder = stage_folder(out)  # results land in `out` all together, or not at all
+    sizing = size_motor_run(result.frame, st.motor, ref) if st.links is not None else None
+    files.write_csv(result.to_frame(), folder / "timeseries.csv")
+    files.write_npz(result.history.to_arrays(), folder / "coordinates.npz")  # for `fbl animate`
+    written = ["timeseries.csv", "coordinates.npz", "metrics.json"]
+    if forward:
+        files.write_json({"analysis": "forward dynamics", "initial": {"from": result.start,
+                           "adjusted": list(result.adjusted)}, "metrics": result.metrics, "solver": result.stats},
+                          folder / "metrics.json")
+        files.save_figure(report.plot_motion(result), folder / "motion")
+        publish(folder)
+        click.echo(report.forward_summary(result))
+        click.echo(f"wrote {out}/" + ", ".join(written + ["motion.png/svg"]))
+        return
+    files.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats,
+                       **({"motor_sizing": sizing.metrics()} if sizing is not None else {})}, folder / "metrics.json")
+    if built.driver is not None:
+        limit = st.motor.output_torque_limit() if st.links is not None else None
+        kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"
+        files.save_figure(report.plot_torque(result, limit, st.name), folder / kind)
+        written.append(f"{kind}.png/svg")
+    if st.links is not None:  # every six-bar run gets one, all-rigid included, so outputs line up
+        files.save_figure(report.plot_deflections(result, built.deflection_sensors, st.name), folder / "deflection")
+        written.append("deflection.png/svg")
+    publish(folder)
+    click.echo(report.inverse_summary(result))
+    if sizing is not None:
+        click.echo(report.motor_sizing_summary(sizing))
+    click.echo(f"wrote {out}/" + ", ".join(written))

@@ -1,0 +1,113 @@
+"""`fbl sweep`: every rigid/flexible pattern (and grid point) by inverse dynamics, ranked."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from fbl_cli.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, _study, _sweep_options
+from fbl_cli.dynamics.trim import geometry_problem
+from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
+from fbl_cli.sweep.grid import SweepError, apply_values, define_sweep, parse_axis, parse_setting
+from fbl_cli.sweep.ranking import rigid_mass_note
+from fbl_cli.sweep.run import SweepInterrupted, run_sweep
+from fbl_cli.sweep.executors import open_runner
+
+
+@click.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@click.option("--patterns", default=None,
+              help="'all' (the 32) or a comma list, e.g. FFR-RR,FRF-RR. Default: the study's sweep.patterns, "
+                   "else all.")
+@click.option("--set", "settings", multiple=True, metavar="PATH=VALUE",
+              help="Set a study field for every configuration, e.g. --set links.a.lpm_units=4 (repeatable).")
+@click.option("--grid", "grids", multiple=True, metavar="PATH=V1,V2,..|START:STOP:N",
+              help="A sweep axis over a study field, e.g. --grid r1_spring.stiffness=1e6:1e8:3 (repeatable; "
+                   "adds to or replaces the study's sweep.grid).")
+@click.option("--combine", type=click.Choice(["product", "zip"]), default=None,
+              help="Axes full-factorial or element-wise. Default: the study's sweep.combine, else product.")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+              help="Worker processes (local) or LocalCluster workers (dask). Default: all cores.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+              help="local: a process pool here; dask: a Dask distributed cluster.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Dask scheduler address (tcp://host:8786); without it a LocalCluster is started.")
+@click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
+              help="Run folder. Default: results/<study name>/sweep-<hash of the patterns, grid and --set values>")
+@click.option("--resume/--no-resume", default=True, show_default=True,
+              help="Skip configurations already stored in the run folder with the same inputs.")
+@click.option("--control", "controller", default=None, metavar="NAME",
+              help="Also run this controller of the study's `control.controllers` closed loop on every "
+                   "configuration; its metrics become control_* columns (and objectives in sweep.ranking).")
+def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, out, resume, controller):
+    """Inverse dynamics of every configuration (pattern x grid axes), ranked, in parallel and resumable.
+
+    Each configuration's result is stored as it finishes under <out>/configs/; an interrupted
+    sweep re-run with the same inputs computes only what is missing. Each sweep definition
+    (patterns, grid, --set values) has its own default run folder. Writes summary.csv (a row
+    per configuration, units in the header), manifest.json and the torque, deflection heatmap,
+    Pareto and ranking plots (PNG and SVG), and prints the recommended configuration next to
+    the thesis's FFR-RR. Exit code 1 if any configuration failed, 130 if interrupted.
+    """
+    from fbl_cli.output import dynamics_report as report  # noqa: F401  (matplotlib backend before the sweep report)
+    from fbl_cli.output import sweep_store as sr
+    from fbl_cli.output import sweep_text
+
+    _sweep_options(executor, scheduler, jobs)
+    st = _study(study)
+    if st.links is None:
+        click.echo(f"error: {study}: fbl sweep needs a six-bar study (`links:`)", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    try:
+        values = [parse_setting(s) for s in settings]
+        path = apply_values(st, values).reference.table  # a --set may name another motion table
+        table = load_motion_table(path) if path is not None else None
+        definition = define_sweep(st, patterns, values, [parse_axis(g) for g in grids], combine, table,
+                                  controller)
+    except (SweepError, StudyError) as exc:
+        click.echo(f"error: {study}: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    problem = geometry_problem(definition.study, definition.patterns[0])
+    if problem:
+        click.echo(f"error: {study}: geometry: {problem}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    jobs = jobs or os.cpu_count() or 1
+    out = Path(out) if out else Path("results") / st.name / definition.folder_name
+    tasks, pats = definition.tasks, definition.patterns
+    click.echo(f"sweep of {len(tasks)} configurations ({len(pats)} patterns x {len(tasks) // len(pats)} grid "
+               f"points) on {executor}, {jobs} jobs, into {out}", err=True)
+
+    tty, last = sys.stderr.isatty(), [0.0]
+
+    def progress(p):
+        if tty:  # one line, rewritten in place
+            click.echo(f"\r{p.line()}   ", nl=False, err=True)
+        elif time.monotonic() - last[0] > 2.0 or p.finished:  # logs: a line every 2 s
+            last[0] = time.monotonic()
+            click.echo(p.line(), err=True)
+
+    try:
+        with open_runner(executor, jobs, scheduler) as runner:
+            result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
+    except SweepError as exc:
+        click.echo(f"\nerror: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    except SweepInterrupted as exc:
+        click.echo(f"\n{exc.result.message} in {out}; run the same command again to resume", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    except KeyboardInterrupt:  # before the first configuration was handed out
+        click.echo("\ninterrupted before the sweep started; nothing was run", err=True)
+        sys.exit(EXIT_INTERRUPTED)
+    if tty:
+        click.echo("", err=True)
+    table, ranking, written = sr.write_sweep(out, result, study_hash(definition.study), executor, jobs)
+    for res in result.failed:
+        click.echo(f"failed: {res.key}: {res.message}", err=True)
+    click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds())))
+    click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
+    if not result.success:
+        sys.exit(EXIT_FAILED)

@@ -1,0 +1,52 @@
+"""`fbl validate`: check a study file and print the model it resolves to."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from fbl_cli.cli.common import EXIT_FAILED, _closed, _reference, _study, pattern_option
+from fbl_cli.dynamics.modes import run_modes
+from fbl_cli.mechanism import build
+
+
+@click.command()
+@click.argument("study", type=click.Path(dir_okay=False))
+@pattern_option
+def validate(study, pattern):
+    """Check a study file and print the resolved model, or the errors.
+
+    Prints the bodies, coordinates and masses the file resolves to, and with the motor held at
+    the reference's start angle the first natural frequencies (oscillatory modes) and whether
+    the pose is stable, with its unstable poles. Exit 2 if the study is refused (one line naming
+    the field; redundant joints are named with the real degrees of freedom), 1 if the trim fails.
+    """
+    st = _study(study, pattern)
+    ref = _reference(st, study)
+    _closed(st, pattern, study, ref)
+    built = build(st, pattern, reference=ref)
+    m = built.model
+    res = run_modes(st, pattern, ref.start, count=None) if st.links is not None else None
+    click.echo(f"study {st.name!r} ({study}): valid")
+    if st.links is not None:
+        click.echo(f"pattern {built.pattern}")
+        for name in ("a", "b", "c", "r", "r1"):
+            link = getattr(st.links, name)
+            chains = [built.links[k] for k in ((name,) if name != "r1" else ("r1a", "r1b"))]
+            pieces = sum(len(c.bodies) for c in chains)
+            ei = link.flexural_rigidity()
+            click.echo(f"  link {name:<2}: length {link.length:.6g} m, mass {link.link_mass():.6g} kg, "
+                       f"EI {ei:.4g} N m^2, {pieces} bod{'y' if pieces == 1 else 'ies'}")
+    click.echo(f"bodies {m.n_bodies}, coordinates {m.n_coordinates}, constraints {m.n_constraints}, "
+               f"degrees of freedom with the motor held {m.n_coordinates - m.n_constraints}")
+    click.echo(f"moving mass {built.moving_mass:.6g} kg (links and pin hardware)")
+    if res is not None:
+        if res.success:
+            f = ", ".join(f"{x:.1f}" for x in res.modes.oscillatory_frequencies()[:3])
+            click.echo(f"first natural frequencies at q = {ref.start:.4g} rad (motor held): "
+                       + (f"{f} Hz" if f else "none (no oscillatory mode: every pole is real)"))
+            click.echo(f"stability at q = {ref.start:.4g} rad (motor held): {res.modes.stability_message}")
+        else:  # the study is valid, but its modes could not be computed: a failed computation
+            click.echo(f"error: natural frequencies at q = {ref.start:.4g} rad: trim failed: {res.message}", err=True)
+            sys.exit(EXIT_FAILED)

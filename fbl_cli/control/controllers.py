@@ -1,0 +1,207 @@
+"""Sampled controllers of the six-bar: the thesis's PD, and this tool's shaped-feedforward design.
+
+Every filter is discretised exactly at the sample time for a zero-order-held input: a first-order
+low-pass x' = N (e - x) becomes x[k+1] = a x[k] + (1 - a) e[k] with a = exp(-N Ts).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fbl_cli.mechanism.motion import Move, Reference, evaluate_moves
+from fbl_cli.schema import DesignedController, PDController, Study
+from fbl_cli.control.plant import PoseTables, thesis_gravity_torque
+
+
+def _step_moves(steps, move_time: float, profile: str, start: float) -> Reference:
+    """Each step (at, target) as a move from the previous target: a jump, or a smooth move of move_time."""
+    moves, q = [], start
+    for k, s in enumerate(steps):
+        end = steps[k + 1].at if k + 1 < len(steps) else math.inf
+        moves.append(Move(q, s.target, s.at, move_time, end - s.at - move_time, profile, 0.25))
+        q = s.target
+    return Reference(start, math.inf, tuple(m.motion_end for m in moves), moves=tuple(moves))
+
+
+def step_reference(steps, start: float = 0.0) -> Reference:
+    """Piecewise-constant motor-angle reference from (at, target) steps."""
+    return _step_moves(steps, 0.0, "step", start)
+
+
+def shaped_reference(steps, move_time: float, start: float = 0.0) -> Reference:
+    """The same steps as quintic moves of ``move_time`` each (zero rate and acceleration at both ends)."""
+    return _step_moves(steps, move_time, "quintic", start)
+
+
+class FilteredDerivative:
+    """Kd N s/(s + N) of a sampled signal, exact for a zero-order-held input; starts from ``initial``."""
+
+    def __init__(self, gain: float, coefficient: float, sample_time: float, initial: float = 0.0):
+        self.gain, self.N = gain, coefficient
+        self.a = math.exp(-coefficient * sample_time)
+        self.initial = initial
+        self.x = initial
+
+    def reset(self):
+        self.x = self.initial
+
+    def output(self, e: float) -> float:
+        """The derivative estimate at this sample; then the filter state advances over the sample."""
+        d = self.gain * self.N * (e - self.x)
+        self.x = self.a * self.x + (1 - self.a) * e
+        return d
+
+
+def gravity_compensation(kind: str, study: Study, tables: PoseTables, q: float) -> float:
+    """Motor torque that holds the pose against gravity at measured q: exact, thesis eq. 4.12, or 0.
+
+    The thesis's T_mg is the torque gravity exerts; the compensation opposes it (sign -T_mg), so
+    that at q = 0.785 rad both give about -0.08 N m along q.
+    """
+    if kind == "exact":
+        return float(tables.at("gravity_torque", q))
+    if kind == "thesis":
+        return -thesis_gravity_torque(study, q, float(tables.at("r1_angle", q)))
+    return 0.0
+
+
+class PD:
+    """T = Kp e + Kd N s/(s+N) e + gravity; e on the motor angle or on the coupler angle theta2(q_ref)."""
+
+    def __init__(self, spec: PDController, study: Study, tables: PoseTables, reference: Reference):
+        self.spec, self.study, self.tables, self.reference = spec, study, tables, reference
+        self.sample_time = spec.sample_time
+        self.measures = ("motor_angle", "coupler_angle") if spec.feedback == "coupler" else ("motor_angle",)
+        self.derivative = FilteredDerivative(spec.kd, spec.derivative_filter, spec.sample_time)
+        self._last: dict[str, float] = {}
+
+    def reset(self):
+        self.derivative.reset()
+        self._last = {}
+
+    def tracked(self, t: float, y: dict[str, float]) -> tuple[float, float]:
+        """(reference, measurement) of the fed-back angle."""
+        q_ref = float(self.reference.evaluate(t)[0])
+        if self.spec.feedback == "coupler":
+            return float(self.tables.at("coupler_angle", q_ref)), y["coupler_angle"]
+        return q_ref, y["motor_angle"]
+
+    def update(self, t: float, y: dict[str, float]) -> float:
+        r, m = self.tracked(t, y)
+        e = r - m
+        d = self.derivative.output(e if self.spec.derivative_on == "error" else -m)
+        g = gravity_compensation(self.spec.gravity_compensation, self.study, self.tables, y["motor_angle"])
+        self._last = {"error [rad]": e, "proportional [N m]": self.spec.kp * e, "derivative [N m]": d,
+                      "gravity_compensation [N m]": g}
+        return self.spec.kp * e + d + g
+
+    def internals(self) -> dict[str, float]:
+        return self._last
+
+
+QUINTIC_RISE = 0.5062  # 10-90 % rise of the quintic 10s^3 - 15s^4 + 6s^5, as a fraction of its duration
+
+
+def feedforward_torque(tables: PoseTables, rotor: float, rotor_damping: float, reference: Reference,
+                       t: np.ndarray) -> np.ndarray:
+    """Rigid-mechanism torque along the reference: (J + J_r) q'' + J'/2 q'^2 + b_r q' + G(q) [N m]."""
+    q, qd, qdd = evaluate_moves(reference.start, reference.moves, np.atleast_1d(np.asarray(t, float)))
+    J = tables.at("inertia", q) + rotor
+    return J * qdd + 0.5 * tables.slope("inertia", q) * qd ** 2 + rotor_damping * qd + tables.at("gravity_torque", q)
+
+
+def shortest_move_time(tables: PoseTables, rotor: float, rotor_damping: float, steps, limit: float,
+                       lower: float = 0.01, upper: float = 2.0) -> float:
+    """Shortest quintic move time whose rigid feedforward torque stays within ``limit`` (bisection)."""
+    def peak(T):
+        ref = shaped_reference(steps, T)
+        t = np.concatenate([np.linspace(s.at, s.at + T, 401) for s in steps])
+        return float(np.max(np.abs(feedforward_torque(tables, rotor, rotor_damping, ref, t))))
+
+    if peak(upper) > limit:
+        return math.inf
+    for _ in range(40):
+        mid = 0.5 * (lower + upper)
+        lower, upper = (lower, mid) if peak(mid) <= limit else (mid, upper)
+    return upper
+
+
+class Lead:
+    """(tau s + 1)/(tau/ratio s + 1) = ratio - (ratio - 1)/(tau/ratio s + 1), exact for a held input."""
+
+    def __init__(self, tau: float, ratio: float, sample_time: float):
+        self.ratio = ratio
+        self.a = math.exp(-sample_time * ratio / tau) if tau > 0 and ratio > 1 else 0.0
+        self.x = 0.0
+
+    def reset(self):
+        self.x = 0.0
+
+    def output(self, u: float) -> float:
+        y = self.ratio * u + (1 - self.ratio) * self.x
+        self.x = self.a * self.x + (1 - self.a) * u
+        return y
+
+
+class Designed:
+    """This tool's controller (MECHANISM.md section 9 says why each part is there).
+
+    - Reference: each step becomes a quintic move (no overshoot in the reference itself), as short as
+      ``target_rise_time`` asks, never shorter than the torque limit allows for the rigid feedforward.
+    - Feedforward: the rigid mechanism's inverse dynamics along it, rotor included, with the command
+      filter's first-order lag inverted (T + tau dT/dt); gravity at the measured q.
+    - Feedback: PD on q with gains for the smallest inertia the motor sees (rotor and r alone, at the
+      toggle, where the four-bar decouples), so the loop cannot ring there; plus PD on the coupler
+      angle's error from theta2(q_ref), which holds the four-bar at the toggle where gravity would tip
+      it onto its other assembly branch; a lead network cancels the command filter's pole.
+    """
+
+    def __init__(self, spec: DesignedController, study: Study, tables: PoseTables, steps,
+                 limit: float, motor_link_inertia: float):
+        self.spec, self.study, self.tables = spec, study, tables
+        m = study.motor
+        self.rotor = m.reflected_inertia()
+        self.rotor_damping = m.rotor_damping * m.gear_ratio ** 2
+        fastest = shortest_move_time(tables, self.rotor, self.rotor_damping, steps, spec.torque_margin * limit)
+        self.move_time = spec.move_time or max(fastest, spec.target_rise_time / QUINTIC_RISE)
+        self.reference = shaped_reference(steps, self.move_time)
+        self.sample_time = spec.sample_time
+        self.measures = ("motor_angle", "coupler_angle")
+        w, J = 2 * math.pi * spec.bandwidth, self.rotor + motor_link_inertia
+        self.kp, self.kd = J * w ** 2, 2 * spec.damping_ratio * w * J
+        self.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
+        self.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
+        tau = m.torque_filter_time_constant if study.control.command_filter else 0.0
+        self.lead = Lead(tau, spec.lead_ratio, spec.sample_time)
+        # the inertial feedforward on a fine grid (gravity is taken at the measured q), lag inverted
+        grid = np.arange(0.0, steps[-1].at + self.move_time + 1.0, 1e-4)
+        inertial = feedforward_torque(tables, self.rotor, self.rotor_damping, self.reference, grid) \
+            - tables.at("gravity_torque", self.reference.evaluate(grid)[0])
+        self._grid, self._feedforward = grid, inertial + tau * np.gradient(inertial, grid)
+        q_s, qd_s, _ = self.reference.evaluate(grid)  # the coupler's reference theta2(q_s) and its rate
+        self._coupler, self._coupler_rate = tables.at("coupler_angle", q_s), tables.slope("coupler_angle", q_s) * qd_s
+        self._last: dict[str, float] = {}
+
+    def reset(self):
+        for part in (self.rate, self.coupler_rate, self.lead):
+            part.reset()
+        self._last = {}
+
+    def update(self, t: float, y: dict[str, float]) -> float:
+        q_s, qd_s, _ = self.reference.evaluate(float(t))
+        q, theta2 = y["motor_angle"], y["coupler_angle"]
+        rate, coupler_rate = self.rate.output(q), self.coupler_rate.output(theta2)
+        ff = float(np.interp(t, self._grid, self._feedforward))
+        theta2_s = float(np.interp(t, self._grid, self._coupler))
+        theta2_rate_s = float(np.interp(t, self._grid, self._coupler_rate))
+        pd = self.kp * (q_s - q) + self.kd * (qd_s - rate) + self.spec.coupler_gain * (theta2_s - theta2)
+        fb = self.lead.output(pd) + self.spec.coupler_damping * (theta2_rate_s - coupler_rate)
+        g = gravity_compensation(self.spec.gravity_compensation, self.study, self.tables, q)
+        self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
+                      "gravity_compensation [N m]": g}
+        return ff + fb + g
+
+    def internals(self) -> dict[str, float]:
+        return self._last

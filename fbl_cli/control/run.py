@@ -1,0 +1,263 @@
+"""`fbl control`: the study's controllers on the nonlinear six-bar with the motor, measured against the
+thesis's stated result (rise 0.1 s, settling 0.2 s, no overshoot, vibration suppressed after 0.06 s).
+
+``run_control(study)`` returns a ``ControlResult`` (one ``ControllerRun`` per controller); nothing here
+touches the disk.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from fbl_cli.schema import LINK_NAMES, Study, flexible_links
+from scipy.interpolate import CubicSpline
+
+from fbl_cli.control.bounds import bang_bang
+from fbl_cli.control.closed_loop import simulate_closed_loop
+from fbl_cli.dynamics.inverse import quasi_static_cutoff
+from fbl_cli.dynamics.metrics import quasi_static
+from fbl_cli.control.controllers import PD, Designed, step_reference
+from fbl_cli.control.plant import Actuator, PoseTables, build_plant, pose_tables
+from fbl_cli.control.response import saturation_time, step_metrics, torque_within_limit, vibration_suppression_time
+
+# the thesis's stated closed-loop result (MECHANISM.md section 7)
+THESIS_TARGETS = {"rise_time [s]": 0.1, "settling_time [s]": 0.2, "overshoot [%]": 2.0,
+                  "vibration_suppression_time [s]": 0.06}
+RUNAWAY = 2 * math.pi  # rad: a motor angle beyond a turn either way ends the run as unstable
+BRANCH_TOLERANCE = 0.1  # rad: the other assembly branch sits ~0.8 rad away in coupler angle at q ~ 0
+
+
+class ControlError(ValueError):
+    """A controller or control setting that cannot be run as given (bad input)."""
+
+
+@dataclass
+class ControllerRun:
+    """One controller's closed-loop run: time series, metrics, design data; check ``success``."""
+
+    name: str
+    kind: str
+    success: bool
+    message: str
+    frame: pd.DataFrame = field(default_factory=pd.DataFrame)
+    metrics: dict[str, object] = field(default_factory=dict)
+    design: dict[str, object] = field(default_factory=dict)  # e.g. Hankel values, closed-loop poles
+    wall_time: float = 0.0
+
+    def to_frame(self) -> pd.DataFrame:
+        return self.frame
+
+
+@dataclass
+class ControlResult:
+    """Every controller's run on one pattern, plus the physical bound on the move."""
+
+    pattern: str
+    torque_limit: float  # at the output [N m]
+    torque_limit_at: str
+    runs: list[ControllerRun]
+    bounds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return all(r.success for r in self.runs)
+
+    @property
+    def message(self) -> str:
+        bad = [f"{r.name}: {r.message}" for r in self.runs if not r.success]
+        return "; ".join(bad) if bad else f"{len(self.runs)} controllers ran"
+
+    def to_frame(self) -> pd.DataFrame:
+        """control_summary: one row per controller, metrics with units in the column names."""
+        rows = [{"controller": r.name, "type": r.kind, "status": "ok" if r.success else "failed",
+                 "message": r.message, **r.metrics} for r in self.runs]
+        return pd.DataFrame(rows)
+
+
+def _controller(spec, study: Study, tables: PoseTables, plant, limit: float, cache: dict):
+    ref = step_reference(study.control.steps)
+    if spec.type == "pd":
+        return PD(spec, study, tables, ref)
+    if spec.type == "designed":
+        return Designed(spec, study, tables, study.control.steps, limit, plant.motor_link_inertia())
+    from fbl_cli.control.pd_lqr import PDLQR  # builds a linear model: only when asked for
+    return PDLQR(spec, study, tables, ref, plant, limit, cache)
+
+
+def reference_step_metrics(t: np.ndarray, y: np.ndarray, steps, start: float = 0.0) -> list:
+    """StepMetrics of y for each step of the reference (from the previous target), up to the next step."""
+    out, y0 = [], start
+    for k, s in enumerate(steps):
+        end = steps[k + 1].at if k + 1 < len(steps) else float(t[-1])
+        out.append(step_metrics(t, y, s.at, y0, s.target, end))
+        y0 = s.target
+    return out
+
+
+def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTables,
+                limit: float) -> dict[str, object]:
+    """Step metrics of q per step, torque use, the branch check, deflection per flexible link."""
+    t = frame["time [s]"].to_numpy(float)
+    q = frame["motor_angle [rad]"].to_numpy(float)
+    u = frame["applied_torque [N m]"].to_numpy(float)
+    out: dict[str, object] = {}
+    steps = reference_step_metrics(t, q, study.control.steps)
+    windows = []
+    for k, m in enumerate(steps, start=1):
+        out.update({f"step{k}_{key}": val for key, val in m.to_dict("rad").items()
+                    if key.split(" [")[0] in ("rise_time", "settling_time", "overshoot", "steady_state_error",
+                                              "settled", "risen")})
+        windows.append((m.step_time, m.end_time, m.step_time + (m.settling_time if m.settled else 0.0)))
+    out["peak_torque [N m]"] = float(np.max(np.abs(u)))
+    out["rms_torque [N m]"] = float(np.sqrt(np.trapezoid(u * u, t) / (t[-1] - t[0])))
+    command = frame["saturated_command [-]"].to_numpy(float)
+    out["time_saturated [s]"] = saturation_time(t, command, limit) if study.control.command == "torque" else \
+        saturation_time(t, command, study.motor.supply_voltage)
+    out["torque_within_limit [-]"] = torque_within_limit(u, limit, 1e-9)
+    theta2 = frame["coupler_angle [rad]"].to_numpy(float)
+    expected = float(tables.at("coupler_angle", q[-1]))
+    out["final_coupler_angle [rad]"] = float(theta2[-1])
+    out["coupler_branch_error [rad]"] = float(theta2[-1] - expected)
+    out["right_branch [-]"] = bool(abs(theta2[-1] - expected) <= BRANCH_TOLERANCE)
+    flex = flexible_links(pattern)
+    worst = 0.0
+    for link in LINK_NAMES:
+        cols = [c for c in frame.columns if c.startswith(f"{link}_deflection_")]
+        if not flex[link] or not cols:
+            continue
+        d = frame[cols].to_numpy(float)
+        out[f"peak_deflection_{link} [m]"] = float(np.max(np.abs(d)))
+        out[f"rms_deflection_{link} [m]"] = float(np.sqrt(np.mean(d * d)))
+        # vibration is the oscillatory part, the deflection less its quasi-static part (as in the sweep)
+        wobble = d - quasi_static(t, d, quasi_static_cutoff(getattr(study.links, link), t))
+        for k, (a, b, moved) in enumerate(windows, start=1):
+            w = (t >= a) & (t <= b)
+            node = np.argmax(np.max(np.abs(wobble[w]), axis=0))  # the node that vibrates most here
+            band = study.residual_band * float(np.max(np.abs(d[w])))  # of the move's peak deflection
+            s = vibration_suppression_time(t[w], wobble[w, node], moved, band)
+            key = f"step{k}_vibration_suppression_time_{link} [s]"
+            out[key] = s.time
+            worst = max(worst, s.time if s.settled else math.inf)
+    out["vibration_suppression_time [s]"] = worst
+    out["meets_thesis_targets [-]"] = meets_targets(out, len(steps))
+    return out
+
+
+def design_metrics(design: dict) -> dict[str, object]:
+    """Summary columns of a linear design (PD-LQR): orders, the reduction's bound, closed-loop poles."""
+    if "closed_loop_poles_full" not in design:
+        return {}
+    full = np.asarray(design["closed_loop_poles_full"], complex)
+    return {"reduced_order [-]": design["reduced_order"], "unstable_states_kept [-]": design["unstable_order"],
+            "reduction_error_bound [-]": design["error_bound"],
+            "linear_closed_loop_max_real_pole [1/s]": float(np.max(full.real)),
+            "linear_closed_loop_stable [-]": bool(design["regulator_stable_on_full_model"])}
+
+
+def meets_targets(m: dict[str, object], steps: int) -> bool:
+    """Rise, settling and overshoot on every step within the thesis's figures, on the right branch,
+    torque within the limit and vibration suppressed in time."""
+    ok = bool(m["right_branch [-]"]) and bool(m["torque_within_limit [-]"])
+    for k in range(1, steps + 1):
+        rise, settle = m[f"step{k}_rise_time [s]"], m[f"step{k}_settling_time [s]"]
+        ok &= bool(m[f"step{k}_settled [-]"]) and rise <= THESIS_TARGETS["rise_time [s]"]
+        ok &= settle <= THESIS_TARGETS["settling_time [s]"]
+        ok &= m[f"step{k}_overshoot [%]"] <= THESIS_TARGETS["overshoot [%]"]
+    return bool(ok and m["vibration_suppression_time [s]"] <= THESIS_TARGETS["vibration_suppression_time [s]"])
+
+
+def check_controllers(study: Study, specs, plant) -> None:
+    """Refuse, before anything runs, what a controller names that the plant does not have (ControlError)."""
+    names = {s.name for s in plant.built.sensors}
+    model = plant.built.model
+    states = 2 * (model.n_coordinates - model.n_constraints)  # the released plant's linear model
+    for k, spec in enumerate(study.control.controllers):
+        if spec not in specs or spec.type != "pd_lqr":
+            continue
+        where = f"control.controllers[{k}] ({spec.name})"
+        unknown = [o for o in spec.outputs if o not in names]
+        if unknown:
+            raise ControlError(f"{where}.outputs: no sensor {', '.join(unknown)} in pattern "
+                               f"{plant.built.pattern}; it has {', '.join(sorted(names))}")
+        if spec.order is not None and spec.order > states:
+            raise ControlError(f"{where}.order: {spec.order} is above the linear model's {states} states")
+        tracked = "coupler_angle" if spec.feedback == "coupler" else "motor_angle"
+        if spec.form == "deviation" and tracked not in spec.outputs:
+            raise ControlError(f"{where}.outputs: the deviation form needs the fed-back angle {tracked}")
+
+
+def run_control(study: Study, pattern: str | None = None, names: list[str] | None = None,
+                progress: Callable[[str, float], None] | None = None) -> ControlResult:
+    """Run the study's controllers (all, or those named) on the pattern's plant, in order."""
+    if study.links is None:
+        raise ControlError("fbl control needs a six-bar study (links:), not a generic mechanism")
+    pattern = pattern or study.pattern
+    specs = study.control.controllers
+    if names:
+        known = {c.name for c in specs}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise ControlError(f"--controller: no controller named {', '.join(unknown)} in the study; "
+                               f"it has {', '.join(sorted(known))}")
+        specs = [c for c in specs if c.name in names]
+    plant = build_plant(study, pattern)
+    check_controllers(study, specs, plant)
+    tables = pose_tables(study)
+    cfg = study.control
+    runs, designs = [], {}
+    for spec in specs:
+        if spec.sample_time is None:
+            spec = spec.model_copy(update={"sample_time": study.integrator.step})
+        wall = time.perf_counter()
+        actuator = Actuator(study.motor, cfg.command, cfg.command_filter)
+        try:
+            ctl = _controller(spec, study, tables, plant, actuator.limit, designs)
+        except ControlError:
+            raise
+        except Exception as exc:  # a design that cannot be made is that controller's failure
+            runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}"))
+            continue
+        ref = step_reference(cfg.steps)
+        res = simulate_closed_loop(plant, ctl, actuator, lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
+                                   study.integrator.step, rho_inf=study.integrator.rho_inf, noise=cfg.noise,
+                                   seed=cfg.seed, bounds={"motor_angle": RUNAWAY},
+                                   progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)))
+        frame = res.to_frame(plant)
+        frame.insert(2, "coupler_angle_reference [rad]", tables.at("coupler_angle", frame["reference [rad]"]))
+        design = getattr(ctl, "design", {})
+        if not res.success:  # the metrics up to the failure still say how it went
+            metrics = run_metrics(frame, study, pattern, tables, actuator.limit) \
+                if len(frame) > 10 else {}
+            runs.append(ControllerRun(spec.name, spec.type, False, res.message, frame, metrics, design,
+                                      time.perf_counter() - wall))
+            continue
+        metrics = run_metrics(frame, study, pattern, tables, actuator.limit)
+        if hasattr(ctl, "move_time"):
+            metrics["shaped_move_time [s]"] = ctl.move_time
+        metrics.update(design_metrics(design))
+        runs.append(ControllerRun(spec.name, spec.type, True, res.message, frame, metrics, design,
+                                  time.perf_counter() - wall))
+    return ControlResult(pattern, Actuator(study.motor, cfg.command, cfg.command_filter).limit,
+                         study.motor.torque_limit_at, runs, move_bounds(study, tables))
+
+
+def move_bounds(study: Study, tables: PoseTables) -> dict[str, float]:
+    """The fastest first move the motor allows (rigid bang-bang, rotor included) under both readings
+    of the torque limit: at the output, and at the motor shaft through the gear."""
+    target = study.control.steps[0].target
+    m = study.motor
+    J = CubicSpline(tables.q, tables.inertia + m.reflected_inertia())
+    G = CubicSpline(tables.q, tables.gravity_torque)
+    V = G.antiderivative()
+    out = {}
+    for reading, limit in (("output", m.torque_limit), ("motor_shaft", m.torque_limit * m.gear_ratio * m.gear_efficiency)):
+        bb = bang_bang(J, G, V, 0.0, target, limit)
+        out[f"minimum_time_arrival_{reading}_reading [s]"] = bb.arrival_time if bb.success else math.inf
+        out[f"minimum_time_rise_{reading}_reading [s]"] = bb.rise_time if bb.success else math.inf
+    return out

@@ -1,0 +1,51 @@
+"""Trim at a held motor angle, linearize, and take the modes (frequencies, stability) and mode shapes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from fbl_cli import multibody as mb
+from fbl_cli.mechanism import BuiltModel, build
+from fbl_cli.schema import Study
+from fbl_cli.dynamics.trim import ramp_reference, trim
+
+
+@dataclass
+class ModalResult:
+    """The modes with the motor held at ``angle``; ``modes.stable`` and ``modes.unstable_poles`` say if it stays."""
+
+    success: bool
+    message: str
+    pattern: str
+    angle: float
+    holding_torque: float
+    modes: mb.Modes | None
+    built: BuiltModel | None
+    q: np.ndarray | None
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per mode: kind, natural and damped frequency, damping ratio, growth rate (``Modes.to_frame``)."""
+        return pd.DataFrame() if self.modes is None else self.modes.to_frame()
+
+
+def run_modes(study: Study, pattern: str | None = None, angle: float = 0.0, count: int | None = 6) -> ModalResult:
+    """Static equilibrium with the motor held at ``angle``, then the ``count`` lowest modes (None: all).
+
+    The stability (``modes.stable``, ``modes.unstable_poles``) is over every pole, whatever ``count``.
+    """
+    built = build(study, pattern, reference=ramp_reference(angle))
+    model = built.model
+    try:
+        eqm = trim(built, angle)
+    except mb.AssemblyError as exc:
+        return ModalResult(False, str(exc), built.pattern, angle, float("nan"), None, built, None)
+    if not eqm.success:
+        return ModalResult(False, f"trim at q = {angle:.4g} rad: {eqm.message}", built.pattern, angle,
+                           float("nan"), None, built, eqm.q)
+    lin = mb.linearize(model, eqm)
+    md = mb.modes(lin, count)
+    hold = float(eqm.driver_loads(model)[0]) if model.drivers else 0.0
+    return ModalResult(True, eqm.message, built.pattern, angle, hold, md, built, eqm.q)

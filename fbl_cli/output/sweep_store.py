@@ -1,0 +1,231 @@
+"""A sweep's run folder: per-configuration result files (resume), summary.csv, manifest.json, plots.
+
+Run folder layout::
+
+    summary.csv          a row per configuration, a column per metric, units in the header
+    manifest.json        study hash, the sweep's definition (patterns, axes, --set values), versions,
+                         times, each configuration's status
+    configs/<key>/       result.json (status, metrics), timeseries.csv and coordinates.npz of one
+                         configuration (``SweepFolder``)
+    torque.png/svg, deflection_heatmap.png/svg, pareto.png/svg, ranking.png/svg (``sweep_plots``)
+"""
+
+from __future__ import annotations
+
+import csv
+import io as _io
+import json
+import math
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from fbl_cli.sweep.ranking import Ranking, rank
+from fbl_cli.sweep.grid import SweepTask
+from fbl_cli.sweep.worker import ConfigurationResult
+from fbl_cli.sweep.run import SweepResult, results_frame
+from fbl_cli.output.files import atomic_write_text
+from fbl_cli.output.files import write_json, write_npz
+from fbl_cli.output.sweep_plots import write_plots
+from fbl_cli.schema import RankingWeights
+
+FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
+RESULT_FILE = "result.json"
+SERIES_FILE = "timeseries.csv"
+HISTORY_FILE = "coordinates.npz"  # fbl_cli.dynamics.history.MotionHistory: for `fbl animate`
+
+
+# ---------------------------------------------------------------- per-configuration files
+
+def config_dir(out: Path, key: str) -> Path:
+    return out / "configs" / key
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_series(frame: pd.DataFrame, path: Path) -> Path:
+    """A numeric time series as CSV (header with units, %.10g like report.write_csv), atomically; fast."""
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(list(frame.columns))
+    np.savetxt(buf, frame.to_numpy(float), fmt="%.10g", delimiter=",")
+    atomic_write_text(path, buf.getvalue())
+    return path
+
+
+def write_result(out: Path, result: ConfigurationResult) -> None:
+    """Store one configuration: the time series first, then result.json (its presence marks it finished)."""
+    folder = config_dir(out, result.key)
+    folder.mkdir(parents=True, exist_ok=True)
+    if result.success:
+        write_series(result.to_frame(), folder / SERIES_FILE)
+        if result.history is not None:
+            write_npz(result.history.to_arrays(), folder / HISTORY_FILE)
+    doc = {"key": result.key, "pattern": result.pattern, "values": [list(v) for v in result.values],
+           "hash": result.hash, "status": result.status, "message": result.message,
+           "metrics": {k: v if isinstance(v, str) else _json_safe(float(v)) for k, v in result.metrics.items()},
+           "wall_time [s]": result.wall_time, "cpu_time [s]": result.cpu_time}
+    atomic_write_text(folder / RESULT_FILE, json.dumps(doc, indent=1, sort_keys=True) + "\n")
+
+
+def read_result(out: Path, task: SweepTask) -> ConfigurationResult | None:
+    """The stored result of ``task`` if present, readable and computed from the same inputs (hash)."""
+    path = config_dir(out, task.key) / RESULT_FILE
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if doc.get("hash") != task.hash:
+        return None
+    if doc.get("status") == "ok" and not (config_dir(out, task.key) / SERIES_FILE).is_file():
+        return None
+    metrics = {k: (math.nan if v is None else v if isinstance(v, str) else float(v))
+               for k, v in doc.get("metrics", {}).items()}
+    return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash,
+                               doc.get("status") == "ok", str(doc.get("message", "")), metrics,
+                               wall_time=float(doc.get("wall_time [s]", 0.0)),
+                               cpu_time=float(doc.get("cpu_time [s]", 0.0)))
+
+
+def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(time [s], driving torque [N m]) of a stored configuration."""
+    try:
+        frame = pd.read_csv(config_dir(out, key) / SERIES_FILE, usecols=["time [s]", "driving_torque [N m]"])
+    except (OSError, ValueError):
+        return None
+    return frame["time [s]"].to_numpy(), frame["driving_torque [N m]"].to_numpy()
+
+
+def read_torques(out: Path, table: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """config -> (time, driving torque) of every successful configuration stored under ``out``."""
+    ok = table[table["status"] == "ok"]
+    return {k: s for k in ok["config"] if (s := read_torque(out, k)) is not None}
+
+
+class SweepFolder:
+    """A run folder as a sweep store (a ``fbl_cli.sweep.run.SweepStore``): configs/<key>/ per configuration."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+
+    def load(self, task: SweepTask) -> ConfigurationResult | None:
+        return read_result(self.out, task)
+
+    def save(self, result: ConfigurationResult) -> None:
+        write_result(self.out, result)
+
+
+# ---------------------------------------------------------------- summary table
+
+def _fmt(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return "1" if value else "0"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return "" if math.isnan(value) else FLOAT_FORMAT.format(float(value))
+    if value is None:
+        return ""
+    if isinstance(value, (list, tuple, dict)):
+        return json.dumps(value, separators=(",", ":"))
+    return str(value)
+
+
+def _rounded(value: float | str) -> float | str:
+    """The value as summary.csv shows it, so the ranking follows from the file alone (text as it is)."""
+    if isinstance(value, str):
+        return value
+    return float(FLOAT_FORMAT.format(value)) if math.isfinite(value) else value
+
+
+def summary_table(results: Sequence[ConfigurationResult], weights: RankingWeights,
+                  settings: Sequence[tuple[str, object]] = ()) -> tuple[pd.DataFrame, Ranking]:
+    """One row per configuration (sweep order): keys, axis values, --set values, status, metrics, score, rank, Pareto."""
+    table = results_frame(results, settings, _rounded)
+    ok = table[table["status"] == "ok"] if len(table) else table
+    ranking = rank(ok, weights)
+    ranked = ranking.to_frame()
+    for col in ("score [-]", "rank [-]", "pareto [-]"):
+        table[col] = ranked[col] if len(ranked) else np.nan
+    table["rank [-]"] = table["rank [-]"].astype("Int64")
+    table["pareto [-]"] = table["pareto [-]"].astype("boolean")
+    cols = [c for c in table.columns if c != "message"] + ["message"]
+    return table[cols], ranking
+
+
+def summary_csv(table: pd.DataFrame) -> str:
+    """The table as CSV text with fixed float formatting and '\\n' line ends."""
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(list(table.columns))
+    for row in table.itertuples(index=False):
+        writer.writerow([_fmt(None if v is pd.NA else v) for v in row])
+    return buf.getvalue()
+
+
+def write_summary(table: pd.DataFrame, path: Path) -> Path:
+    atomic_write_text(path, summary_csv(table))
+    return path
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in ("fbl", "numpy", "scipy", "pandas", "pydantic", "matplotlib", "control", "distributed"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: str, jobs: int,
+                   recommended: str | None) -> Path:
+    """manifest.json: provenance, the sweep's definition (patterns, axes, --set values), times, each configuration."""
+    iso = lambda t: time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(t))  # noqa: E731
+    definition = result.definition
+    doc = {"study": definition.study.name, "study_hash": study_hash, "definition": definition.describe(),
+           "versions": _versions(), "executor": executor,
+           "jobs": jobs, "started": iso(result.started), "finished": iso(result.started + result.wall_time),
+           "wall_time [s]": round(result.wall_time, 3), "recommended": recommended,
+           "configurations": [{"key": r.key, "pattern": r.pattern, "values": [list(v) for v in r.values],
+                               "hash": r.hash, "status": r.status, "message": r.message,
+                               "computed_this_run": r.key in result.computed,
+                               "wall_time [s]": round(r.wall_time, 3), "cpu_time [s]": round(r.cpu_time, 3)}
+                              for r in result.results]}
+    return write_json(doc, path)
+
+
+def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int
+                ) -> tuple[pd.DataFrame, Ranking, list[Path]]:
+    """summary.csv, manifest.json and the plots of a finished sweep; the table, ranking and files written."""
+    definition = result.definition
+    table, ranking = summary_table(result.results, definition.weights, definition.settings)
+    written = [write_summary(table, out / "summary.csv")]
+    best = table.loc[ranking.best, "config"] if ranking.success else None
+    written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best))
+    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table))
+    return table, ranking, written
+
+
+def written_list(out: Path, written: Sequence[Path]) -> str:
+    """'summary.csv, manifest.json, configs/, torque, pareto (.png/.svg)': the files written, by name; no plot unnamed."""
+    names, figures = [], []
+    for path in written:
+        if path.suffix in (".png", ".svg"):
+            if path.stem not in figures:
+                figures.append(path.stem)
+        else:
+            names.append(path.name)
+    if (out / "configs").is_dir():
+        names.insert(min(2, len(names)), "configs/")
+    text = ", ".join(names + figures)
+    return text + (" (.png/.svg)" if figures else " (no plots: no configuration succeeded)")

@@ -1,0 +1,219 @@
+"""One sweep configuration, as a worker process runs it: inverse dynamics, its metrics, modes, motor sizing.
+
+``run_configuration`` never raises: a failure comes back as a failed ``ConfigurationResult``
+saying why, so one configuration cannot stop or corrupt the others (``fbl_cli.sweep.executors``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+
+from fbl_cli.mechanism.motion import Reference
+from fbl_cli.multibody import Modes
+from fbl_cli.schema import LINK_NAMES, Study, flexible_links
+from fbl_cli.sweep.grid import SweepTask
+from fbl_cli.dynamics.history import MotionHistory
+from fbl_cli.dynamics.inverse import (column_values, dwell_windows, mechanism_settling, quasi_static_cutoff,
+                                      run_inverse_dynamics)
+from fbl_cli.dynamics.motor_sizing import MOTOR_COLUMNS, size_motor_run
+from fbl_cli.dynamics.trim import geometry_problem
+from fbl_cli.dynamics.metrics import (energy_drawn, peak, quasi_static, rms, rms_columns, time_above, windowed_peak,
+                                      windowed_range, windowed_settling)
+
+MODE_COUNT = 3
+
+
+# ---------------------------------------------------------------- one configuration
+
+def metric_columns(links: Sequence[str] = LINK_NAMES) -> list[str]:
+    """The summary's metric columns, in order, units in brackets.
+
+    Per pose (home, target; motor held): ``f1..f3`` are the natural frequencies |lambda|/2pi of
+    the three lowest oscillatory modes (complex pole pairs; nan if the model has fewer, e.g.
+    RRR-RR at the toggle, whose one mode is an unstable real pair), ``unstable_poles`` how many
+    poles have a positive real part and ``max_growth_rate`` the largest of those [1/s], 0.0 when
+    the pose is stable. All are nan if the pose could not be polished to static equilibrium.
+    """
+    cols = ["moving_mass [kg]", "rigid_mass [kg]", "flexible_mass [kg]", "peak_torque [N m]",
+            "rms_torque [N m]", "torque_over_limit [N m]", "time_over_limit [s]", "energy [J]",
+            "peak_deflection [m]", "rms_deflection [m]", "residual_vibration [m]", "quasi_static_drift [m]",
+            "settling_time [s]", "hold_settled [-]", "coupler_creep_rate [rad/s]", "r1_tension_rate [N/s]"]
+    cols += MOTOR_COLUMNS
+    for link in links:
+        cols += [f"peak_deflection_{link} [m]", f"rms_deflection_{link} [m]", f"residual_vibration_{link} [m]",
+                 f"quasi_static_drift_{link} [m]", f"settling_time_{link} [s]"]
+    for pose in ("home", "target"):
+        cols += [f"f{k}_{pose} [Hz]" for k in range(1, MODE_COUNT + 1)]
+        cols += [f"unstable_poles_{pose} [-]", f"max_growth_rate_{pose} [1/s]"]
+    return cols
+
+
+@dataclass
+class ConfigurationResult:
+    """Outcome of one configuration: status, metrics (keys of metric_columns) and the time series."""
+
+    key: str
+    order: int
+    pattern: str
+    values: tuple[tuple[str, object], ...]
+    hash: str
+    success: bool
+    message: str
+    metrics: dict[str, float | str] = field(default_factory=dict)  # infeasible_reason is text
+    frame: pd.DataFrame = field(default_factory=pd.DataFrame)
+    wall_time: float = 0.0
+    cpu_time: float = 0.0
+    history: MotionHistory | None = None  # coordinates every k-th sample, for animations
+
+    @property
+    def status(self) -> str:
+        return "ok" if self.success else "failed"
+
+    def to_frame(self) -> pd.DataFrame:
+        return self.frame
+
+
+def failed_result(task: SweepTask, message: str) -> ConfigurationResult:
+    """A failed configuration with its reason."""
+    return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash, False, message)
+
+
+def link_deflections(frame: pd.DataFrame, link: str) -> np.ndarray:
+    """(samples, nodes) transverse node deflections of a link; no columns if it has none."""
+    pattern = re.compile(rf"^{re.escape(link)}_deflection_\d+ \[")
+    cols = [c for c in frame.columns if pattern.match(c)]
+    return frame[cols].to_numpy(float) if cols else np.empty((len(frame), 0))
+
+
+def _deflection_metrics(t: np.ndarray, d: np.ndarray, cutoff: float, windows: list[tuple[float, float]],
+                        band: float) -> tuple[float, float, float, float, float]:
+    """Peak, RMS, residual vibration, quasi-static drift and settling time of one link's (samples, nodes) deflection."""
+    p, slow = peak(d), quasi_static(t, d, cutoff)
+    return (p, rms_columns(t, d), windowed_peak(t, d - slow, windows), windowed_range(t, slow, windows),
+            windowed_settling(t, d - slow, windows, band * p) if p > 0 else 0.0)
+
+
+def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, reference: Reference,
+                          moving_mass: float, frequencies: dict[str, Modes | None]) -> dict[str, float | str]:
+    """Every summary metric of one inverse-dynamics run (keys and units of ``metric_columns``).
+
+    Masses are of the links as built (a rigid link's `rigid:` build, if given). The torque limit
+    is the study's reading at the output, against the torque with the rotor's reflected inertia
+    (see ``motor_sizing``); ``peak_torque`` and ``rms_torque`` are the mechanism's, without it.
+    Deflection metrics of a rigid link are 0 (a flexible link without sensors, which the six-bar
+    builder never makes, would get nan). Each node's deflection splits into its quasi-static part
+    (below ``inverse.quasi_static_cutoff``) and the oscillatory rest: residual vibration is the
+    peak of the oscillatory part in the dwells, quasi-static drift the range of the quasi-static
+    part in one dwell. Settling: the time after a move's motion ends until the oscillatory part of
+    every node stays within ``study.residual_band`` times the link's peak deflection.
+    Mechanism settling per dwell: see ``inverse.mechanism_settling``.
+    """
+    t, tau, rate = column_values(frame, "time"), column_values(frame, "driving_torque"), column_values(frame, "motor_rate")
+    flex = flexible_links(pattern)
+    built = study.links.as_built(flex)
+    masses = {n: getattr(built, n).link_mass() for n in LINK_NAMES}
+    sizing = size_motor_run(frame, study.motor, reference)
+    limit = study.motor.output_torque_limit()
+    out = {"moving_mass [kg]": float(moving_mass),
+           "rigid_mass [kg]": float(sum(m for n, m in masses.items() if not flex[n])),
+           "flexible_mass [kg]": float(sum(m for n, m in masses.items() if flex[n])),
+           "peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau),
+           "torque_over_limit [N m]": max(0.0, sizing.peak_torque_with_rotor - limit),
+           "time_over_limit [s]": time_above(t, sizing.output_torque, limit),
+           "energy [J]": energy_drawn(t, tau, rate)}
+    out.update(sizing.metrics())
+    windows = dwell_windows(reference)
+    names = ("peak_deflection", "rms_deflection", "residual_vibration", "quasi_static_drift", "settling_time")
+    per_link = {}
+    for link in LINK_NAMES:
+        d = link_deflections(frame, link)
+        if not flex[link]:
+            vals = (0.0,) * 5
+        elif d.shape[1] == 0:
+            vals = (math.nan,) * 5
+        else:
+            vals = _deflection_metrics(t, d, quasi_static_cutoff(getattr(study.links, link), t), windows,
+                                       study.residual_band)
+        per_link[link] = vals
+    for k, name in enumerate(names[:4]):
+        out[f"{name} [m]"] = float(max((v[k] for v in per_link.values() if not math.isnan(v[k])), default=0.0))
+    settle = [v[4] for link, v in per_link.items() if flex[link] and not math.isnan(v[0])]
+    out["settling_time [s]"] = float(max(settle)) if settle and not np.any(np.isnan(settle)) else (
+        math.nan if settle else 0.0)
+    for link, vals in per_link.items():
+        for name, v in zip(names, vals):
+            out[f"{name}_{link} [{'s' if name == 'settling_time' else 'm'}]"] = float(v)
+    settling = mechanism_settling(frame, windows)
+    out.update({k: settling[k] for k in ("hold_settled [-]", "coupler_creep_rate [rad/s]", "r1_tension_rate [N/s]")})
+    for pose in ("home", "target"):
+        out.update(modal_metrics(frequencies.get(pose), pose))
+    return out
+
+
+def modal_metrics(modes: Modes | None, pose: str) -> dict[str, float]:
+    """f1..f3, unstable pole count and largest growth rate at one pose (see ``metric_columns``)."""
+    f = modes.oscillatory_frequencies() if modes is not None else np.zeros(0)
+    out = {f"f{k + 1}_{pose} [Hz]": float(f[k]) if k < len(f) else math.nan for k in range(MODE_COUNT)}
+    out[f"unstable_poles_{pose} [-]"] = float(len(modes.unstable_poles)) if modes is not None else math.nan
+    out[f"max_growth_rate_{pose} [1/s]"] = modes.max_growth_rate if modes is not None else math.nan
+    return out
+
+
+# closed-loop columns of `fbl sweep --control NAME` (see ``closed_loop_metrics``)
+CONTROL_COLUMNS = ["control_status [-]", "control_meets_thesis_targets [-]", "control_rise_time [s]",
+                   "control_settling_time [s]", "control_overshoot [%]", "control_peak_torque [N m]",
+                   "control_right_branch [-]", "control_vibration_suppression_time [s]"]
+
+
+def closed_loop_metrics(task: SweepTask) -> dict[str, float | str]:
+    """The configuration under ``task.controller`` (``fbl_cli.control.run``): per metric the worse of the
+    reference's steps (longest rise and settling, largest overshoot; nan when a step never rises or
+    settles), peak torque, the branch check and the vibration suppression time; status 'ok' or why not."""
+    from fbl_cli.control.run import run_control  # the closed loop only when a sweep asks for it
+
+    run = run_control(task.study, task.pattern, [task.controller]).runs[0]
+    m = run.metrics
+    steps = range(1, len(task.study.control.steps) + 1)
+    worst = lambda key: max((m.get(f"step{k}_{key}", math.nan) for k in steps), key=lambda v: (math.isnan(v), v))  # noqa: E731
+    return {"control_status [-]": "ok" if run.success else f"failed: {run.message}",
+            "control_meets_thesis_targets [-]": float(bool(m.get("meets_thesis_targets [-]", False))),
+            "control_rise_time [s]": worst("rise_time [s]"), "control_settling_time [s]": worst("settling_time [s]"),
+            "control_overshoot [%]": worst("overshoot [%]"),
+            "control_peak_torque [N m]": m.get("peak_torque [N m]", math.nan),
+            "control_right_branch [-]": float(bool(m.get("right_branch [-]", False))),
+            "control_vibration_suppression_time [s]": m.get("vibration_suppression_time [s]", math.nan)}
+
+
+def run_configuration(task: SweepTask) -> ConfigurationResult:
+    """Inverse dynamics of one configuration with its metrics; any exception becomes a failed result."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    try:
+        ref = Reference.from_schema(task.study.reference, task.table)
+        # a grid point may change lengths: the r1 slide would absorb a bad closure as a huge preload
+        problem = geometry_problem(task.study, task.pattern, ref)
+        res = None if problem else run_inverse_dynamics(task.study, task.pattern, reference=ref,
+                                                        mode_count=MODE_COUNT)
+        if problem:
+            out = failed_result(task, f"geometry: {problem}")
+        elif not res.success:
+            out = failed_result(task, res.message)
+        else:
+            metrics = configuration_metrics(res.frame, task.study, task.pattern, ref,
+                                            res.metrics["moving_mass [kg]"], res.frequencies)
+            bad = [k for k in ("peak_torque [N m]", "peak_deflection [m]") if not math.isfinite(metrics[k])]
+            if task.controller and not bad:
+                metrics.update(closed_loop_metrics(task))
+            out = (failed_result(task, f"non-finite {', '.join(bad)}") if bad else
+                   ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash, True,
+                                       res.message, metrics, res.frame, history=res.history))
+    except Exception as exc:  # a worker must report, never raise: the sweep goes on
+        out = failed_result(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+    out.wall_time, out.cpu_time = time.perf_counter() - wall, time.process_time() - cpu
+    return out
