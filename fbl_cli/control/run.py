@@ -194,7 +194,43 @@ def check_controllers(study: Study, specs, plant) -> None:
 
 def run_control(study: Study, pattern: str | None = None, names: list[str] | None = None,
                 progress: Callable[[str, float], None] | None = None) -> ControlResult:
-    """Run the study's controllers (all, or those named) on the pattern's plant, in order."""
+    """Run the study's controllers (all, or those named) closed loop on the pattern's plant, as ``fbl control``.
+
+    Each controller is a sampled loop on the nonlinear flexible six-bar with the motor (its
+    electrical filter, gearbox, torque limit and rotor), judged against the thesis's targets
+    (rise 0.1 s, settling 0.2 s, no overshoot) and for the assembly branch it ends on.
+
+    Parameters
+    ----------
+    study : Study
+        A six-bar study with a ``control:`` block (steps, sample time, controllers).
+    pattern : str, optional
+        Rigid/flexible pattern of the plant (default: the study's).
+    names : list of str, optional
+        The controllers to run (default: all of the study's, in order).
+    progress : callable, optional
+        Called with (controller name, simulated time [s]) as each run advances.
+
+    Returns
+    -------
+    ControlResult
+        ``success`` (every controller ran and stayed bounded), ``message``, ``runs`` (each with its
+        time series and metrics), ``bounds`` (the minimum-time move) and ``to_frame()``: a row per
+        controller, the columns of ``control_summary.csv``.
+
+    Raises
+    ------
+    ControlError
+        The study cannot be controlled as asked (a generic mechanism, an unknown controller name).
+
+    Examples
+    --------
+    >>> from fbl_cli import load_study
+    >>> result = run_control(load_study("studies/thesis.yaml"), names=["designed"])
+    >>> row = result.to_frame().iloc[0]
+    >>> row["status"], bool(row["meets_thesis_targets [-]"])
+    ('ok', True)
+    """
     if study.links is None:
         raise ControlError("fbl control needs a six-bar study (links:), not a generic mechanism")
     pattern = pattern or study.pattern

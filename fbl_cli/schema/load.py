@@ -108,7 +108,33 @@ def _resolve_table(study: Study, folder: Path, source: Path) -> Study:
 
 
 def load_study(path: PathLike) -> Study:
-    """Read, validate and return a study; raise StudyError with a one-line reason otherwise."""
+    """Read and validate a study file (YAML), as every ``fbl`` command does first.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The study file. A ``reference.table`` in it is resolved relative to the file's folder.
+
+    Returns
+    -------
+    Study
+        The validated study, every field left out at its default (SI units throughout).
+
+    Raises
+    ------
+    StudyError
+        The file cannot be used: one line naming the file, the field (with its line) and the reason.
+
+    Examples
+    --------
+    >>> study = load_study("studies/thesis.yaml")
+    >>> study.name, study.pattern, study.links.b.length
+    ('thesis', 'FFR-RR', 0.135)
+    >>> load_study("studies/no_such_study.yaml")
+    Traceback (most recent call last):
+    ...
+    fbl_cli.schema.load.StudyError: studies/no_such_study.yaml: cannot read file: [Errno 2] No such file or directory: ...
+    """
     source = Path(path)
     data = _read_yaml(source)
     if not isinstance(data, dict):
