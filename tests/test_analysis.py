@@ -54,7 +54,10 @@ def test_released_plant_pole_matches_nonlinear_growth(released):
     md = mb.modes(lin)
     assert not md.stable and len(md.unstable_poles) == 1 and md.unstable_poles[0].imag == 0
     assert len(md.unstable_poles) == np.sum(md.omega_squared < 0)  # damping C >= 0: one per negative w^2
-    assert md.max_growth_rate == pytest.approx(np.sqrt(-md.omega_squared[0]), rel=1e-5)  # barely damped
+    # barely damped: the damped pole is the undamped one to the precision of that slow mode's w^2 (-39 1/s^2),
+    # which shares an eigenproblem with w^2 up to 1.2e12 1/s^2: eps * 3e10 ~ 7e-6 of it before the solver's
+    # own growth (measured 1.4e-5 with numpy 2.4 / scipy 1.17). The nonlinear growth below is the check at 1e-5.
+    assert md.max_growth_rate == pytest.approx(np.sqrt(-md.omega_squared[0]), rel=1e-4)
     assert 6.0 < md.max_growth_rate < 6.5
     angle = next(s for s in released.built.sensors if s.name == "motor_angle")
     nonlinear = growth_along_unstable_mode(model, eqm, angle, 1e-5, 0.5, 0.1, u=np.array([released.holding_torque]))

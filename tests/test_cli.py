@@ -114,7 +114,7 @@ def test_version():
 
 def test_no_command_shows_usage():
     result = _runner().invoke(main, [])
-    assert result.exit_code in (0, 2)  # click's group without a command: usage (2 since click 8.2)
+    assert result.exit_code == 2  # no command is a usage error, as for any command line missing a part
     assert "Usage" in result.stdout + _stderr(result)
 
 

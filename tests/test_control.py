@@ -9,6 +9,10 @@ import yaml
 from click.testing import CliRunner
 
 from fbl_cli.control.run import BRANCH_TOLERANCE, THESIS_TARGETS, run_control
+
+# The thesis's stated closed-loop result (ch. 6; MECHANISM.md, 'Headline results'): written here, not imported
+THESIS_RISE, THESIS_SETTLING, THESIS_SUPPRESSION = 0.1, 0.2, 0.06  # [s]
+NO_OVERSHOOT = 2.0  # [%]: 'no overshoot', read as within the 2 % settling band
 from fbl_cli.cli.main import main
 from fbl_cli.schema.load import load_study
 
@@ -34,13 +38,18 @@ def test_torque_never_exceeds_the_limit(result):
         assert np.max(np.abs(u)) <= result.torque_limit * (1 + 1e-12), r.name
 
 
+def test_targets_are_the_thesis_s():
+    assert THESIS_TARGETS == {"rise_time [s]": THESIS_RISE, "settling_time [s]": THESIS_SETTLING,
+                              "overshoot [%]": NO_OVERSHOOT, "vibration_suppression_time [s]": THESIS_SUPPRESSION}
+
+
 def test_designed_controller_meets_the_thesis_targets(result):
     m = run(result, "designed").metrics
     assert m["meets_thesis_targets [-]"]
     for k in (1, 2):
-        assert m[f"step{k}_rise_time [s]"] <= THESIS_TARGETS["rise_time [s]"]
-        assert m[f"step{k}_settling_time [s]"] <= THESIS_TARGETS["settling_time [s]"]
-        assert m[f"step{k}_overshoot [%]"] <= THESIS_TARGETS["overshoot [%]"]
+        assert m[f"step{k}_rise_time [s]"] <= THESIS_RISE
+        assert m[f"step{k}_settling_time [s]"] <= THESIS_SETTLING
+        assert m[f"step{k}_overshoot [%]"] <= NO_OVERSHOOT
     assert m["right_branch [-]"] and abs(m["final_coupler_angle [rad]"]) < 0.02
 
 

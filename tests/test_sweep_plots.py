@@ -288,7 +288,14 @@ def test_write_plots_on_a_single_configuration(single):
     paths = sp.write_plots(folder, table, ranking, Motor(), sr.read_torques(folder, table))
     assert sorted(p.name for p in paths) == sorted(f"{n}.{e}" for n in ("torque", "deflection_heatmap", "pareto",
                                                                        "ranking") for e in ("png", "svg"))
-    assert all(p.stat().st_size > 1000 for p in paths)
+    for path in paths:  # every figure drawn: a PNG with ink on most rows, an SVG with the same title
+        if path.suffix == ".png":
+            pixels = plt.imread(path)[..., :3]
+            ink = (pixels.min(axis=2) < 0.9).any(axis=1)  # a row with something darker than paper
+            assert min(pixels.shape[:2]) > 200 and ink.mean() > 0.5, path.name  # one row of cells: 291 px tall
+        else:
+            svg = path.read_text()
+            assert svg.lstrip().startswith("<?xml") and svg.count("<path") > 10, path.name
 
 
 def test_overlay_of_hundreds_stays_small_on_disk(large, tmp_path):
