@@ -1,0 +1,1 @@
+"""Studies of one configuration: inverse and forward dynamics, trim, modes, metrics, motor sizing, coordinate history."""
