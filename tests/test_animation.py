@@ -161,6 +161,11 @@ def test_cli_animates_a_simulate_run(study_path, tmp_path):
     text = html.read_text(encoding="utf-8")
     assert text.count("data:image/png;base64") == 3  # every frame embedded
     assert "deflection from each link's chord x 250" in text
+    # offline: matplotlib's player links Font Awesome from a CDN; the page has no network address and
+    # draws each of the player's icons as text instead
+    assert not re.search(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", text, re.I), "a network address"
+    icons = set(re.findall(r'class="fa fa-([a-z-]+)', text))
+    assert icons and all(f".fa-{name}::before" in text for name in icons), icons
 
 
 @pytest.mark.filterwarnings("ignore:Animation was deleted without rendering")

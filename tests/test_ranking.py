@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 from pydantic import ValidationError
 
-from fbl_cli.sweep.ranking import normalise, pareto_mask, rank, rigid_mass_note
+from fbl_cli.sweep.ranking import normalise, pareto_mask, rank, resolution, rigid_mass_note
 from fbl_cli.schema import RankingWeights
 
 
@@ -20,10 +20,35 @@ def _table(**cols):
     return pd.DataFrame(base)
 
 
-def test_normalise_min_max_constant_and_nan():
-    assert normalise(np.array([2.0, 4.0, 3.0])).tolist() == [0.0, 1.0, 0.5]
+def test_normalise_distance_over_largest_constant_nan_and_ties():
+    assert normalise(np.array([2.0, 4.0, 3.0])).tolist() == [0.0, 0.5, 0.25]  # (v - 2) / 4
     assert normalise(np.array([5.0, 5.0])).tolist() == [0.0, 0.0]
-    assert normalise(np.array([1.0, np.nan, 3.0])).tolist() == [0.0, 1.0, 1.0]
+    assert normalise(np.array([1.0, np.nan, 3.0])).tolist() == [0.0, 1.0, 2 / 3]
+    assert normalise(np.array([0.0, 0.0])).tolist() == [0.0, 0.0]  # all zero (every link flexible): no 0/0
+    assert normalise(np.array([1.0, 1.0004, 1.2]), tie_below=1e-3).tolist() == [0.0, 0.0, pytest.approx(0.2 / 1.2)]
+
+
+def test_resolution_absolute_and_relative():
+    assert resolution("residual_vibration", np.array([6.95e-10, 5.80e-10])) == 1e-9  # 1 nm whatever the values
+    assert resolution("peak_torque", np.array([0.5, 0.9, np.nan])) == pytest.approx(0.9e-3)  # 0.1 % of the largest
+
+
+def test_noise_in_one_objective_does_not_decide():
+    """The issue's case: two patterns whose residual vibrations (6.95e-10, 5.80e-10 m) differ by noise under
+    1 nm, the first lighter and lower in torque: it wins on what matters, whatever the vibration says."""
+    t = _table(**{"rigid_mass [kg]": [0.040, 0.077], "peak_torque [N m]": [0.257, 0.890],
+                  "residual_vibration [m]": [6.95e-10, 5.80e-10]})
+    r = rank(t, RankingWeights())
+    assert r.best == 0 and r.rank.tolist() == [1, 2]
+    assert r.contributions["residual_vibration"].tolist() == [0.0, 0.0]  # a tie on it
+    # the contributions are the physical distances over the largest value, weights 1/3 each
+    assert r.contributions.loc[1, "rigid_mass"] == pytest.approx((0.077 - 0.040) / 0.077 / 3)
+    assert r.contributions.loc[1, "peak_torque"] == pytest.approx((0.890 - 0.257) / 0.890 / 3)
+    # swapped noise, same ranking; a vibration 5 nm apart (above the resolution) counts again
+    swapped = t.assign(**{"residual_vibration [m]": [5.80e-10, 6.95e-10]})
+    assert rank(swapped, RankingWeights()).rank.tolist() == [1, 2]
+    apart = t.assign(**{"residual_vibration [m]": [6.0e-9, 1.0e-9]})
+    assert rank(apart, RankingWeights()).contributions.loc[0, "residual_vibration"] == pytest.approx(5 / 6 / 3)
 
 
 def test_pareto_mask_two_objectives():
@@ -77,7 +102,7 @@ def test_infeasible_rows_are_not_ranked_and_say_why():
     r = rank(t, RankingWeights())
     assert r.success and list(r.index) == [1, 2]  # row 0 would score 0, the best
     assert r.best == 2 and r.rank.tolist() == [2, 1]
-    assert r.score == pytest.approx([2 / 3, 0.0])  # normalised over the feasible rows only
+    assert r.score == pytest.approx([1 / 3, 0.0])  # (1 - 0.5) / 1 on mass and torque, over the feasible rows only
     assert r.infeasible.to_dict() == {0: "peak torque 0.4549 N m > limit 0.45 N m at the output"}
     assert "1 infeasible, not ranked" in r.message
     none = rank(t.assign(**{"feasible [-]": [0.0, 0.0, np.nan]}), RankingWeights())

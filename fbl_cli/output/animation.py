@@ -23,6 +23,7 @@ from fbl_cli.dynamics.modes import ModalResult
 from fbl_cli.dynamics.history import (ModeShapes, MotionHistory, body_points, drawing, history_kind,
                                       magnified_points, point_displacement, size)
 from fbl_cli.output.files import atomic_path
+from fbl_cli.output.player import offline
 import matplotlib.pyplot as plt
 from fbl_cli.output.dynamics_report import MODE_SHARE, mode_label
 
@@ -353,10 +354,13 @@ def write_animation(anim, out: Path, title: str) -> list[Path]:
 
 
 def page(player: str, title: str) -> str:
-    """A standalone HTML page around matplotlib's JavaScript player (what ``FuncAnimation.to_jshtml`` returns)."""
+    """A standalone HTML page around matplotlib's JavaScript player (what ``FuncAnimation.to_jshtml`` returns).
+
+    Nothing is loaded from the network: the frames are embedded and the buttons are text (``offline``).
+    """
     heading = title.replace("&", "&amp;").replace("<", "&lt;").replace("\n", "<br>")
     return (f"<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{heading.split('<br>')[0]}</title>"
-            f"</head>\n<body>\n<p>{heading}</p>\n{player}\n</body></html>\n")
+            f"</head>\n<body>\n<p>{heading}</p>\n{offline(player)}\n</body></html>\n")
 
 
 def animate_run(run_dir: Path, pattern: str | None = None, magnify: float | None = None, out: Path | None = None,

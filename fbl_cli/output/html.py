@@ -19,6 +19,7 @@ import pandas as pd
 from fbl_cli.control.run import THESIS_TARGETS
 from fbl_cli.sweep.ranking import OBJECTIVES, THESIS_CHOICE
 from fbl_cli.output.files import atomic_write_text
+from fbl_cli.output.player import offline
 from fbl_cli.dynamics.study_facts import StudyFacts
 from fbl_cli.output.run_folders import FoundRun, RunSet, infeasible, mass_note, sweep_ranking
 from fbl_cli.schema import LINK_NAMES, RankingWeights
@@ -40,9 +41,6 @@ SIMULATE_KEYS = ("peak_torque [N m]", "rms_torque [N m]", "peak_deflection [m]",
                  "quasi_static_drift [m]", "hold_settled [-]", "peak_torque_with_rotor [N m]", "feasible [-]",
                  "infeasible_reason [-]")
 EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.I)
-EXTERNAL_LINK_TAG = re.compile(r"""<link\b[^>]*\bhref\s*=\s*["']?\s*(?:https?:)?//[^>]*>""", re.I)
-ICONS = {"play": "\u25b6", "pause": "\u275a\u275a", "step-forward": "\u25b6|", "step-backward": "|\u25c0",
-         "fast-forward": "\u25b6\u25b6|", "fast-backward": "|\u25c0\u25c0", "plus": "+", "minus": "\u2212"}
 
 CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",sans-serif;margin:0 auto;max-width:1280px;padding:0 1.2em 3em;
@@ -65,7 +63,7 @@ figure img{max-width:100%;border:1px solid #dde3ea}
 figcaption{font-size:.8em;color:#5a6675}
 pre{background:#f6f8fa;padding:.8em;overflow-x:auto;font-size:.82em}
 .note{color:#5a6675;font-size:.9em}.bad{color:#a22}.good{color:#1a7a3a}
-iframe.animation{width:100%;height:640px;border:1px solid #dde3ea}
+iframe.animation{width:100%;height:640px;border:1px solid #dde3ea}  /* until loaded: then its page's height */
 """
 
 SCRIPT = """
@@ -160,14 +158,12 @@ def figure_html(path: Path) -> str:
 
 
 def animation_html(path: Path) -> str:
-    """An animation HTML inline (iframe srcdoc); stylesheet links to the network dropped, icons drawn in text."""
-    text = EXTERNAL_LINK_TAG.sub("", path.read_text(encoding="utf-8"))
+    """An animation HTML inline (iframe srcdoc, as tall as its page); played offline (``animation.offline``)."""
+    text = offline(path.read_text(encoding="utf-8"))  # also a page written before the player was made offline
     if EXTERNAL.search(text):
         return f'<p class="bad">{esc(path)}: not embedded: it loads files from the network.</p>'
-    icons = "".join(f'.fa-{k}::before{{content:"{v}"}}' for k, v in ICONS.items())
-    flip = ".fa-flip-horizontal{display:inline-block;transform:scaleX(-1)}"
-    style = f"<style>i.fa{{font-style:normal}}{icons}{flip}</style>"
-    return (f'<iframe class="animation" title="{esc(path.stem)}" srcdoc="{esc(style + text)}"></iframe>'
+    fit = "this.style.height=(this.contentDocument.documentElement.scrollHeight+16)+'px'"  # slider and buttons too
+    return (f'<iframe class="animation" title="{esc(path.stem)}" onload="{fit}" srcdoc="{esc(text)}"></iframe>'
             f"<p class=\"note\">{esc(path)}</p>")
 
 

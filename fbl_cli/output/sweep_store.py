@@ -141,7 +141,7 @@ def _fmt(value) -> str:
 
 
 def _rounded(value: float | str) -> float | str:
-    """The value as summary.csv shows it, so the ranking follows from the file alone (text as it is)."""
+    """The value as summary.csv shows it (7 significant digits; text as it is)."""
     if isinstance(value, str):
         return value
     return float(FLOAT_FORMAT.format(value)) if math.isfinite(value) else value
@@ -150,9 +150,10 @@ def _rounded(value: float | str) -> float | str:
 def summary_table(results: Sequence[ConfigurationResult], weights: RankingWeights,
                   settings: Sequence[tuple[str, object]] = ()) -> tuple[pd.DataFrame, Ranking]:
     """One row per configuration (sweep order): keys, axis values, --set values, status, metrics, score, rank, Pareto."""
-    table = results_frame(results, settings, _rounded)
-    ok = table[table["status"] == "ok"] if len(table) else table
+    exact = results_frame(results, settings)  # ranked on the computed values; the table shows them rounded
+    ok = exact[exact["status"] == "ok"] if len(exact) else exact
     ranking = rank(ok, weights)
+    table = results_frame(results, settings, _rounded)
     ranked = ranking.to_frame()
     for col in ("score [-]", "rank [-]", "pareto [-]"):
         table[col] = ranked[col] if len(ranked) else np.nan

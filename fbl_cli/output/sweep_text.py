@@ -10,7 +10,7 @@ import pandas as pd
 from fbl_cli.output.sweep_plots import axis_columns
 from fbl_cli.output.sweep_store import _fmt
 from fbl_cli.schema import RankingWeights
-from fbl_cli.sweep.ranking import OBJECTIVES, THESIS_CHOICE, Ranking
+from fbl_cli.sweep.ranking import OBJECTIVES, THESIS_CHOICE, Ranking, resolution
 
 
 def _label(row: pd.Series, axes: Sequence[str]) -> str:
@@ -61,7 +61,6 @@ def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeight
     if not ranking.success:
         return "\n".join([f"no recommendation: {ranking.message}"] + _infeasible_lines(table, ranking, axes))
     best = table.loc[ranking.best]
-    contrib = ranking.contributions
     lines = [f"recommended: {_label(best, axes)}  [{best['config']}], rank 1 of {len(ranking.score)}, "
              f"score {best['score [-]']:.3f} (0 best, 1 worst; {ranking.message})"]
     thesis = table[(table["pattern"] == THESIS_CHOICE) & (table["status"] == "ok")]
@@ -82,14 +81,32 @@ def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeight
     lines += _sizing_warning(best, axes)
     other = tb if tb is not None and tb["pattern"] != best["pattern"] else _runner_up(table, ranking)
     if other is not None:
-        gap = (contrib.loc[other.name] - contrib.loc[ranking.best]).sort_values(ascending=False)
-        lines.append(f"  decided by (score gained over {_label(other, axes)}, by metric): "
-                     + ", ".join(f"{k} {v:+.3f}" for k, v in gap.items()))
+        lines.append(f"  decided by ({_label(other, axes)} minus the recommended, and the score it costs): "
+                     + decided_by(table, ranking, other.name))
     if mass_note:
         lines.append(f"  ({mass_note})")
     lines += _infeasible_lines(table, ranking, axes)
     lines += _thesis_verdict(table, ranking, weights, best, tb, thesis, axes)
     return "\n".join(lines)
+
+
+def decided_by(table: pd.DataFrame, ranking: Ranking, other) -> str:
+    """The physical difference of each weighted objective between row ``other`` and the best, largest score first.
+
+    E.g. 'peak_torque +0.633 N m (+0.237), rigid_mass +0.037 kg (+0.160), residual_vibration tie (< 1e-09 m)'.
+    """
+    gap = (ranking.contributions.loc[other] - ranking.contributions.loc[ranking.best]).sort_values(ascending=False)
+    parts = []
+    for name, score in gap.items():
+        col = OBJECTIVES[name]
+        unit = col.split(" [")[1].rstrip("]") if " [" in col else ""
+        diff = float(table.loc[other, col]) - float(table.loc[ranking.best, col])
+        if score == 0.0 and not math.isnan(diff):
+            tie = resolution(name, table.loc[ranking.index, col].to_numpy(float))
+            parts.append(f"{name} tie (< {tie:.3g} {unit})")
+        else:
+            parts.append(f"{name} {diff:+.3g} {unit} ({score:+.3f})")
+    return ", ".join(parts)
 
 
 def _thesis_verdict(table: pd.DataFrame, ranking: Ranking, weights: RankingWeights, best: pd.Series,

@@ -28,8 +28,9 @@ class SweepRange(_Model):
 
 
 class RankingWeights(_Model):
-    """Weights of the sweep ranking: each metric is scaled to [0, 1] over the successful
-    configurations (0 = best, 1 = worst), and the score is the weighted mean; lowest wins.
+    """Weights of the sweep ranking: each metric scores a configuration's distance from the best
+    value seen over the largest value seen (0 = best; a distance below the metric's resolution,
+    e.g. 1 nm or 0.1 % of the largest torque, is a tie), and the score is the weighted mean; lowest wins.
 
     Defaults: rigid mass, peak driving torque and residual vibration weigh 1 each, the rest 0.
     Rigid mass is the mass of the links kept rigid: a flexible link is one that may be built

@@ -1,10 +1,13 @@
-"""Selecting a configuration: a weighted ranking of normalised metrics, and the Pareto set.
+"""Selecting a configuration: a weighted ranking of the metrics' differences that matter, and the Pareto set.
 
-Ranking (weights in the study's ``sweep.ranking``, defaults in ``schema.RankingWeights``):
-each objective's values over the successful configurations are scaled to [0, 1] by
-min-max (0 = the best value seen, 1 = the worst; a metric equal everywhere scores 0; a
-nan, e.g. a settling time never reached, scores 1); the score is the weighted mean of
-these, lowest best; ties go to the earlier configuration. Every objective is minimised.
+Ranking (weights in the study's ``sweep.ranking``, defaults in ``schema.RankingWeights``): for
+each objective, a configuration's distance from the best value seen, divided by the largest
+value seen (a magnitude that does not vanish with the spread: a 2 nm spread of sub-nanometre
+vibrations weighs 2 nm against the largest vibration, not as much as a 3.5x torque difference);
+a distance below the objective's resolution (``RESOLUTION``: 1 g of mass, 0.1 % of the largest
+torque or energy, 1 nm of deflection, 1 ms) is a tie and scores 0; a nan (e.g. a settling time
+never reached) scores 1, the worst. The score is the weighted mean of these, lowest best; ties
+go to the earlier configuration. Every objective is minimised and ranked on unrounded values.
 
 Pareto set: the configurations that no other beats on every objective with a positive
 weight (at least as good on all, strictly better on one).
@@ -63,16 +66,47 @@ def rigid_mass_note(rigid_builds: bool) -> str:
             "link weighs the same rigid or flexible (the thesis's reasoning: what cannot be built light)")
 
 
-def normalise(values: np.ndarray) -> np.ndarray:
-    """Min-max scale to [0, 1] (0 best = smallest); constant -> 0; nan -> 1."""
+# objective -> (resolution, "abs" in its unit | "rel" to the largest value): differences below it are ties
+RESOLUTION: dict[str, tuple[float, str]] = {
+    "rigid_mass": (1e-3, "abs"),  # 1 g
+    "peak_torque": (1e-3, "rel"),  # 0.1 % of the largest
+    "residual_vibration": (1e-9, "abs"),  # 1 nm
+    "rms_torque": (1e-3, "rel"),
+    "time_over_limit": (1e-3, "abs"),  # 1 ms
+    "energy": (1e-3, "rel"),
+    "peak_deflection": (1e-9, "abs"),
+    "settling_time": (1e-3, "abs"),
+    "control_settling_time": (1e-3, "abs"),
+    "control_peak_torque": (1e-3, "rel"),
+    "quasi_static_drift": (1e-9, "abs"),
+}
+
+
+def resolution(name: str, values: np.ndarray) -> float:
+    """The smallest difference of objective ``name`` that counts, in its unit, over ``values``."""
+    size, kind = RESOLUTION[name]
+    finite = np.abs(np.asarray(values, float))
+    finite = finite[np.isfinite(finite)]
+    return size * float(finite.max()) if kind == "rel" and finite.size else size
+
+
+def normalise(values: np.ndarray, tie_below: float = 0.0) -> np.ndarray:
+    """Distance from the smallest value over the largest |value|, in [0, 1] (0 best); below ``tie_below`` -> 0; nan -> 1.
+
+    Examples
+    --------
+    >>> normalise(np.array([2.0, 4.0, 3.0])).tolist()
+    [0.0, 0.5, 0.25]
+    >>> normalise(np.array([6.95e-10, 5.80e-10]), tie_below=1e-9).tolist()   # sub-nm apart: a tie
+    [0.0, 0.0]
+    """
     v = np.asarray(values, float)
-    finite = v[np.isfinite(v)]
     out = np.ones_like(v)
-    if finite.size:
-        lo, hi = finite.min(), finite.max()
-        span = hi - lo
-        ok = np.isfinite(v)
-        out[ok] = (v[ok] - lo) / span if span > 0 else 0.0
+    ok = np.isfinite(v)
+    if ok.any():
+        distance = v[ok] - v[ok].min()
+        scale = float(np.abs(v[ok]).max())
+        out[ok] = np.where(distance < tie_below, 0.0, distance / scale if scale > 0 else 0.0)
     return out
 
 
@@ -86,8 +120,11 @@ def contributions(table: pd.DataFrame, weights: RankingWeights) -> pd.DataFrame:
     """Per row and active objective: weight * normalised value / sum of weights (they add up to the score)."""
     active = active_objectives(weights)
     total = sum(active.values())
-    return pd.DataFrame({name: w / total * normalise(table[OBJECTIVES[name]].to_numpy(float))
-                         for name, w in active.items()}, index=table.index)
+    columns = {}
+    for name, w in active.items():
+        values = table[OBJECTIVES[name]].to_numpy(float)
+        columns[name] = w / total * normalise(values, resolution(name, values))
+    return pd.DataFrame(columns, index=table.index)
 
 
 def pareto_mask(points: np.ndarray) -> np.ndarray:
