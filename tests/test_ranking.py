@@ -51,6 +51,16 @@ def test_noise_in_one_objective_does_not_decide():
     assert rank(apart, RankingWeights()).contributions.loc[0, "residual_vibration"] == pytest.approx(5 / 6 / 3)
 
 
+def test_vibration_is_judged_against_the_peak_deflection():
+    """0 against 2 nm of residual vibration (over the 1 nm resolution) beside 30 um of peak deflection:
+    the distance is 2 nm / 30 um of the weight, not the whole weight as the vibrations' own largest would make it."""
+    t = _table(**{"rigid_mass [kg]": [0.1, 0.1], "peak_torque [N m]": [0.9, 0.9],
+                  "residual_vibration [m]": [0.0, 2e-9], "peak_deflection [m]": [3e-5, 1e-5]})
+    r = rank(t, RankingWeights())
+    assert r.contributions.loc[1, "residual_vibration"] == pytest.approx(2e-9 / 3e-5 / 3)
+    assert r.best == 0
+
+
 def test_pareto_mask_two_objectives():
     pts = np.array([[1, 5], [2, 2], [5, 1], [3, 3], [2, 2], [6, 6]], float)
     # [3,3] is beaten by [2,2]; [6,6] by all; equal points do not dominate each other

@@ -274,7 +274,8 @@ def test_ranking_lists_an_infeasible_thesis_below_the_bars(tmp_path):
     fig = sp.plot_ranking(table, ranking, sp.roles(table, ranking))
     ax = fig.axes[0]
     ticks = [t.get_text() for t in ax.get_yticklabels()]
-    assert ticks == ["1. RRR-RR", "2. FRF-FF", "\u2013 FFR-RR", "\u2013 RFR-RR"]  # the thesis's first
+    # FRF-FF first: lighter to build rigid than RRR-RR at the same torque; its nm of vibration weigh nothing
+    assert ticks == ["1. FRF-FF", "2. RRR-RR", "\u2013 FFR-RR", "\u2013 RFR-RR"]  # the thesis first of the rest
     notes = [t.get_text() for t in ax.texts if "infeasible" in t.get_text()]
     assert notes == ["  infeasible, not ranked: peak torque 0.9 N m > limit 0.45 N m"] * 2
     assert "2 infeasible, not ranked" in ax.get_title()

@@ -481,7 +481,7 @@ def plot_ranking(table: pd.DataFrame, ranking: Ranking, marked: dict[str, list[s
     ax.set_ylim(max(rows, 1) - 0.5, -0.5)
     top = float(ranking.score.max()) if len(order) else 1.0
     ax.set_xlim(0, 1.4 * top if top > 0 else 1.0)
-    ax.set_xlabel("score [-] (weighted mean of min-max scaled metrics; 0 best)")
+    ax.set_xlabel("score [-] (weighted mean of each metric's distance from the best, over its largest value; 0 best)")
     ax.grid(alpha=0.3, axis="x")
     more = len(reasons) - len(left_out)
     note = (f"; {len(reasons)} infeasible, not ranked (a hard motor limit)" if len(reasons) else "") + (

@@ -105,7 +105,7 @@ def decided_by(table: pd.DataFrame, ranking: Ranking, other) -> str:
             tie = resolution(name, table.loc[ranking.index, col].to_numpy(float))
             parts.append(f"{name} tie (< {tie:.3g} {unit})")
         else:
-            parts.append(f"{name} {diff:+.3g} {unit} ({score:+.3f})")
+            parts.append(f"{name} {diff:+.3g} {unit} ({score:+.3g})")
     return ", ".join(parts)
 
 

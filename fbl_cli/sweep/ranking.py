@@ -2,8 +2,9 @@
 
 Ranking (weights in the study's ``sweep.ranking``, defaults in ``schema.RankingWeights``): for
 each objective, a configuration's distance from the best value seen, divided by the largest
-value seen (a magnitude that does not vanish with the spread: a 2 nm spread of sub-nanometre
-vibrations weighs 2 nm against the largest vibration, not as much as a 3.5x torque difference);
+value seen (``scale``; residual vibration and drift by at least the largest peak deflection: a
+magnitude that does not vanish with the spread, so a 2 nm spread of vibrations beside 30 um of
+deflection weighs nothing, not as much as a 3.5x torque difference as min-max scaling made it);
 a distance below the objective's resolution (``RESOLUTION``: 1 g of mass, 0.1 % of the largest
 torque or energy, 1 nm of deflection, 1 ms) is a tie and scores 0; a nan (e.g. a settling time
 never reached) scores 1, the worst. The score is the weighted mean of these, lowest best; ties
@@ -90,8 +91,23 @@ def resolution(name: str, values: np.ndarray) -> float:
     return size * float(finite.max()) if kind == "rel" and finite.size else size
 
 
-def normalise(values: np.ndarray, tie_below: float = 0.0) -> np.ndarray:
-    """Distance from the smallest value over the largest |value|, in [0, 1] (0 best); below ``tie_below`` -> 0; nan -> 1.
+# deflection-like objectives judged against how far the links deflect at all: a 2 nm vibration beside a
+# 30 um peak deflection is nothing, however small the other configurations' vibrations are
+SCALED_BY_DEFLECTION = ("residual_vibration", "quasi_static_drift")
+
+
+def scale(name: str, table: pd.DataFrame) -> float:
+    """The magnitude objective ``name``'s distances are divided by: its largest |value| over ``table``, and for
+    residual vibration and drift at least the largest peak deflection (a magnitude that does not vanish)."""
+    columns = [OBJECTIVES[name]] + (["peak_deflection [m]"] if name in SCALED_BY_DEFLECTION else [])
+    values = np.abs(np.concatenate([table[c].to_numpy(float) for c in columns if c in table.columns]))
+    values = values[np.isfinite(values)]
+    return float(values.max()) if values.size else 0.0
+
+
+def normalise(values: np.ndarray, tie_below: float = 0.0, magnitude: float | None = None) -> np.ndarray:
+    """Distance from the smallest value over ``magnitude`` (default the largest |value|), 0 best; a distance
+    below ``tie_below`` -> 0; nan -> 1 (the worst).
 
     Examples
     --------
@@ -105,9 +121,9 @@ def normalise(values: np.ndarray, tie_below: float = 0.0) -> np.ndarray:
     ok = np.isfinite(v)
     if ok.any():
         distance = v[ok] - v[ok].min()
-        scale = float(np.abs(v[ok]).max())
-        out[ok] = np.where(distance < tie_below, 0.0, distance / scale if scale > 0 else 0.0)
-    return out
+        size = float(np.abs(v[ok]).max()) if magnitude is None else max(magnitude, float(np.abs(v[ok]).max()))
+        out[ok] = np.where(distance < tie_below, 0.0, distance / size if size > 0 else 0.0)
+    return np.minimum(out, 1.0)
 
 
 def active_objectives(weights: RankingWeights) -> dict[str, float]:
@@ -123,18 +139,23 @@ def contributions(table: pd.DataFrame, weights: RankingWeights) -> pd.DataFrame:
     columns = {}
     for name, w in active.items():
         values = table[OBJECTIVES[name]].to_numpy(float)
-        columns[name] = w / total * normalise(values, resolution(name, values))
+        columns[name] = w / total * normalise(values, resolution(name, values), scale(name, table))
     return pd.DataFrame(columns, index=table.index)
 
 
-def pareto_mask(points: np.ndarray) -> np.ndarray:
-    """True for the rows of ``points`` (n, k), all minimised, that no other row dominates; nan counts as worst."""
+def pareto_mask(points: np.ndarray, tie_below: np.ndarray | None = None) -> np.ndarray:
+    """True for the rows of ``points`` (n, k), all minimised, that no other row dominates; nan counts as worst.
+
+    A row dominates another when it is no worse on every column and better on one by at least that
+    column's ``tie_below`` (default 0): a difference under the resolution is a tie, as in the ranking.
+    """
     p = np.where(np.isfinite(points), points, np.inf)
+    tie = np.zeros(p.shape[1]) if tie_below is None else np.asarray(tie_below, float)
     n = len(p)
     mask = np.ones(n, bool)
     for i in range(n):
-        no_worse = np.all(p <= p[i], axis=1)
-        better = np.any(p < p[i], axis=1)
+        no_worse = np.all(p <= p[i] + tie, axis=1)
+        better = np.any(p < p[i] - tie, axis=1)
         if np.any(no_worse & better):
             mask[i] = False
     return mask
@@ -179,8 +200,9 @@ def rank(table: pd.DataFrame, weights: RankingWeights) -> Ranking:
     order = np.lexsort((np.arange(len(score)), score))
     ranks = np.empty(len(score), int)
     ranks[order] = np.arange(1, len(score) + 1)
-    cols = [OBJECTIVES[name] for name in active_objectives(weights)]
-    pareto = pareto_mask(table[cols].to_numpy(float))
+    names = list(active_objectives(weights))
+    points = table[[OBJECTIVES[name] for name in names]].to_numpy(float)
+    pareto = pareto_mask(points, [resolution(name, points[:, k]) for k, name in enumerate(names)])
     skipped = f"; {len(excluded)} infeasible, not ranked" if len(excluded) else ""
     return Ranking(True, f"{len(score)} configurations ranked on {', '.join(active_objectives(weights))}{skipped}",
                    table.index, score, ranks, pareto, contrib, excluded)
