@@ -1,5 +1,5 @@
 # Thesis study: flexible-link Stephenson six-bar, quarter-turn of the motor and back.
-# Numbers resolved from /work/shared/thesis/MECHANISM.md (thesis Table 5.1 vs appendix code).
+# Numbers resolved in docs/thesis.md (thesis Table 5.1 vs appendix code).
 # Units are SI: m, kg, s, rad, N, Pa.
 name: thesis_curved
 description: >-
@@ -12,7 +12,7 @@ pattern: FFR-RR
 
 links:
   # Lengths are pin-to-pin from the appendix kinematic synthesis.
-  # a = c are given to 11 digits on purpose: MECHANISM.md's rounded 0.213454 leaves a 2.6e-7 m
+  # a = c are given to 11 digits on purpose (docs/thesis.md#geometry-table-51-vs-appendix): the rounded 0.213454 leaves a 2.6e-7 m
   # closure gap at the home (toggle) pose, which the stiff r1 spring turns into a ~2.7 N preload.
   # Ambiguity: Table 5.1 gives a = c = 0.231 (close to the arc length of the curved
   # crank variant) and swaps r/r1 (0.135/0.068). This file takes the appendix synthesis:
@@ -88,7 +88,7 @@ lpm_damping: 2.5781e-5
 # The mechanism stands vertically; gravity along -y.
 gravity: [0.0, -9.81]
 
-# Table 5.2 / appendix (MECHANISM.md section 6).
+# Table 5.2 / appendix (docs/thesis.md#motor-and-gearbox-table-52).
 # Rotor inertia: the appendix code uses 1e-6 kg m^2; its comment says 5.55 g cm^2, which is
 # 5.55e-7 kg m^2 (1 g cm^2 = 1e-7 kg m^2). This file takes the code's 1e-6, the value the thesis
 # simulated with (as it takes the code's Ra = 1 ohm and La = 1.2e-5 H). The 5.55e-7 belongs to the
@@ -103,7 +103,7 @@ gravity: [0.0, -9.81]
 # 0.45 N m at the output shaft, is `torque_limit_at: output`; `fbl sweep` shows the torque over
 # the limit under both readings (torque_over_limit_output_reading / _shaft_reading).
 # Gear efficiency: not given; 1.0 (no losses) is taken. Supply voltage: the thesis states none (PWM
-# through an H-bridge); 24 V is taken, MECHANISM.md section 6's reading of the 24 W motor
+# through an H-bridge); 24 V is taken, docs/thesis.md#motor-and-gearbox-table-52's reading of the 24 W motor
 # (520 rpm/V x 24 V = 12480 rpm no-load, inside the 18000 rpm maximum).
 motor:
   torque_constant: 18.4e-3

@@ -1,5 +1,5 @@
 # Thesis study: flexible-link Stephenson six-bar, quarter-turn of the motor and back.
-# Numbers resolved from /work/shared/thesis/MECHANISM.md (thesis Table 5.1 vs appendix code).
+# Numbers resolved in docs/thesis.md (thesis Table 5.1 vs appendix code).
 # Units are SI: m, kg, s, rad, N, Pa.
 name: thesis_soft
 description: >-
@@ -84,7 +84,7 @@ lpm_damping: 2.5781e-5
 # The mechanism stands vertically; gravity along -y.
 gravity: [0.0, -9.81]
 
-# Table 5.2 / appendix (MECHANISM.md section 6).
+# Table 5.2 / appendix (docs/thesis.md#motor-and-gearbox-table-52).
 # Rotor inertia: the appendix code uses 1e-6 kg m^2; its comment says 5.55 g cm^2, which is
 # 5.55e-7 kg m^2 (1 g cm^2 = 1e-7 kg m^2). This file takes the code's 1e-6, the value the thesis
 # simulated with (as it takes the code's Ra = 1 ohm and La = 1.2e-5 H). The 5.55e-7 belongs to the
@@ -99,7 +99,7 @@ gravity: [0.0, -9.81]
 # 0.45 N m at the output shaft, is `torque_limit_at: output`; `fbl sweep` shows the torque over
 # the limit under both readings (torque_over_limit_output_reading / _shaft_reading).
 # Gear efficiency: not given; 1.0 (no losses) is taken. Supply voltage: the thesis states none (PWM
-# through an H-bridge); 24 V is taken, MECHANISM.md section 6's reading of the 24 W motor
+# through an H-bridge); 24 V is taken, docs/thesis.md#motor-and-gearbox-table-52's reading of the 24 W motor
 # (520 rpm/V x 24 V = 12480 rpm no-load, inside the 18000 rpm maximum).
 motor:
   torque_constant: 18.4e-3

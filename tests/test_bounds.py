@@ -119,7 +119,7 @@ def test_rigid_table_matches_the_virtual_work_reference(thesis, table, reference
 
 @pytest.mark.parametrize("torque_limit", [0.45, 9.45])
 def test_sixbar_minimum_time_quarter_turn(thesis, table, reference, torque_limit):
-    """0 -> 1.57 rad and back, rotor 1e-6 kg m^2 through 21:1; MECHANISM.md section 9 gives 0.18 s
+    """0 -> 1.57 rad and back, rotor 1e-6 kg m^2 through 21:1; docs/thesis.md#what-closed-loop-control-meets-on-this-model gives 0.18 s
     (rise 0.09 s) at 0.45 N m and 0.04 s at 9.45 N m, to the digits it states."""
     assert (thesis.motor.rotor_inertia, thesis.motor.gear_ratio) == (1e-6, 21.0)
     up = minimum_time_move(thesis, 0.0, QUARTER, torque_limit, table=table)

@@ -10,7 +10,7 @@ from click.testing import CliRunner
 
 from fbl_cli.control.run import BRANCH_TOLERANCE, THESIS_TARGETS, run_control
 
-# The thesis's stated closed-loop result (ch. 6; MECHANISM.md, 'Headline results'): written here, not imported
+# The thesis's stated closed-loop result (sec. 5.0.3, ch. 6; docs/thesis.md#headline-results-figs-56-57): written here, not imported
 THESIS_RISE, THESIS_SETTLING, THESIS_SUPPRESSION = 0.1, 0.2, 0.06  # [s]
 NO_OVERSHOOT = 2.0  # [%]: 'no overshoot', read as within the 2 % settling band
 from fbl_cli.cli.main import main
@@ -56,7 +56,7 @@ def test_designed_controller_meets_the_thesis_targets(result):
 def test_designed_rise_is_never_faster_than_the_bang_bang_bound(result):
     """A physics check on the simulation: no controller under the limit beats the time-optimal move."""
     bound = result.bounds["minimum_time_rise_motor_shaft_reading [s]"]
-    assert 0.015 < bound < 0.025  # MECHANISM.md section 9: about 0.04 s arrival at 9.45 N m
+    assert 0.015 < bound < 0.025  # docs/thesis.md#what-closed-loop-control-meets-on-this-model: about 0.04 s arrival at 9.45 N m
     for r in result.runs:
         if r.metrics.get("step1_risen [-]"):
             assert r.metrics["step1_rise_time [s]"] >= bound, r.name

@@ -146,7 +146,7 @@ class Lead:
 
 
 class Designed:
-    """This tool's controller (MECHANISM.md section 9 says why each part is there).
+    """This tool's controller (docs/thesis.md#what-closed-loop-control-meets-on-this-model says why each part is there).
 
     - Reference: each step becomes a quintic move (no overshoot in the reference itself), as short as
       ``target_rise_time`` asks, never shorter than the torque limit allows for the rigid feedforward.

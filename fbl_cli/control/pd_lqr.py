@@ -1,5 +1,5 @@
 """The thesis's PD-LQR: PD outer loop for tracking, LQR inner loop on a balanced-reduced linear model
-with a Kalman estimator for vibration (thesis ch. 4-5, MECHANISM.md sections 7 and 9).
+with a Kalman estimator for vibration (thesis ch. 4-5; docs/thesis.md#pd-lqr-kalman-estimator-balanced-reduction-sec-503).
 
 Design: trim at ``operating_angle``, release the motor (torque input, rotor J N^2 included),
 linearise to the chosen outputs (deflections in micrometres), balanced truncation with the unstable

@@ -26,7 +26,7 @@ from fbl_cli.control.controllers import PD, Designed, step_reference
 from fbl_cli.control.plant import Actuator, PoseTables, build_plant, pose_tables
 from fbl_cli.control.response import saturation_time, step_metrics, torque_within_limit, vibration_suppression_time
 
-# the thesis's stated closed-loop result (MECHANISM.md section 7)
+# the thesis's stated closed-loop result (docs/thesis.md#headline-results-figs-56-57)
 THESIS_TARGETS = {"rise_time [s]": 0.1, "settling_time [s]": 0.2, "overshoot [%]": 2.0,
                   "vibration_suppression_time [s]": 0.06}
 RUNAWAY = 2 * math.pi  # rad: a motor angle beyond a turn either way ends the run as unstable
