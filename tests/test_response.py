@@ -73,6 +73,7 @@ def test_never_settling_signal_is_reported_not_settled():
     assert m.overshoot == pytest.approx(10.0, rel=1e-3)
     never = step_metrics(t, 0.5 * np.ones_like(t), 0.0, 0.0, 1.0, 1.0)
     assert not never.risen and np.isnan(never.rise_time) and not never.settled
+    assert np.isnan(never.overshoot)  # half-way and held: no overshoot to judge, not 0 %
     assert never.steady_state_error == pytest.approx(0.5)
 
 

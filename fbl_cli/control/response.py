@@ -58,7 +58,7 @@ class StepMetrics:
     rise_time: float  # 10 % to 90 % of the step [s]; nan when not risen
     settled: bool  # inside the band at the end of the window
     settling_time: float  # from the step to the last entry into the band [s]; nan when not settled
-    overshoot: float  # largest excursion past the target in the step's direction, % of the step
+    overshoot: float  # largest excursion past the target in the step's direction, % of the step; nan when not risen
     peak_time: float  # from the step to the largest excursion in the step's direction [s]
     peak: float  # the response's value there
     steady_state_error: float  # target - mean response over the last 10 % of the window
@@ -126,7 +126,9 @@ def step_metrics(t: np.ndarray, y: np.ndarray, t_step: float, y0: float, y1: flo
         step_time=float(t_step), end_time=float(t_end), start=float(y0), target=float(y1), band=float(band),
         risen=risen, rise_time=float(t90 - t10) if risen else float("nan"),
         settled=settled, settling_time=entry - t_step if settled else float("nan"),
-        overshoot=100.0 * max(0.0, float(e[k]) - 1.0), peak_time=float(tw[k] - t_step), peak=float(yw[k]),
+        # a response that never reached 90 % of the step has no overshoot to speak of: n/a, not 0
+        overshoot=100.0 * max(0.0, float(e[k]) - 1.0) if risen else float("nan"),
+        peak_time=float(tw[k] - t_step), peak=float(yw[k]),
         steady_state_error=float(y1) - window_mean(tw, yw))
 
 

@@ -129,7 +129,8 @@ def _fmt(v, spec=".3g") -> str:
 
 
 def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) -> str:
-    """Each controller beside the thesis's rise 0.1 s, settling 0.2 s, no overshoot, vibration 0.06 s."""
+    """Each controller beside the thesis's rise 0.1 s, settling 0.2 s, no overshoot (at most 2 %, the settling
+    band), vibration 0.06 s; '-' where a figure does not apply (a step never risen has no overshoot)."""
     head = (f"{'controller':16s} {'rise1/2 [s]':>13s} {'settle1/2 [s]':>15s} {'oversh1/2 [%]':>14s} "
             f"{'peak T [N m]':>12s} {'branch':>6s} {'vib [s]':>8s} {'targets':>7s}")
     lines = [f"pattern {result.pattern}, torque limit {result.torque_limit:.4g} N m at the output "
@@ -148,7 +149,8 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
             f"{_fmt(g('vibration_suppression_time [s]')):>8s} {_fmt(m.get('meets_thesis_targets [-]')):>7s}"
             + ("" if r.success else f"  ({r.message})"))
     lines.append(f"{'thesis':16s} {THESIS_TARGETS['rise_time [s]']:>13g} {THESIS_TARGETS['settling_time [s]']:>15g} "
-                 f"{'0':>14s} {'':>12s} {'':>6s} {THESIS_TARGETS['vibration_suppression_time [s]']:>8g}")
+                 f"{'<= ' + format(THESIS_TARGETS['overshoot [%]'], 'g'):>14s} {'':>12s} {'':>6s} "
+                 f"{THESIS_TARGETS['vibration_suppression_time [s]']:>8g}")
     for name, value in (bounds or {}).items():
         lines.append(f"bound: {name} = {value:.4g}")
     return "\n".join(lines)
