@@ -16,7 +16,7 @@ import argparse
 import time
 from pathlib import Path
 
-import fbl_cli  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+import fbl_cli.cli  # noqa: F401  (the fbl command's environment: single-threaded BLAS, set before numpy loads)
 
 from fbl_cli.control.closed_loop import simulate_closed_loop
 from fbl_cli.control.run import run_control

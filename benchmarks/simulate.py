@@ -14,7 +14,7 @@ import argparse
 import time
 from pathlib import Path
 
-import fbl_cli  # noqa: F401  (sets single-threaded BLAS before numpy loads)
+import fbl_cli.cli  # noqa: F401  (the fbl command's environment: single-threaded BLAS, set before numpy loads)
 import numpy as np
 
 from fbl_cli import multibody as mb

@@ -22,6 +22,7 @@ import psutil
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import fbl_cli.cli  # noqa: E402,F401  (the fbl command's environment: single-threaded BLAS, set before numpy loads)
 from fbl_cli.output import sweep_plots  # noqa: E402
 from fbl_cli.output import sweep_store as sr  # noqa: E402
 from fbl_cli.output import sweep_text  # noqa: E402
