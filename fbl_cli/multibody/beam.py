@@ -1,0 +1,111 @@
+"""A planar co-rotational Euler-Bernoulli beam element: internal force and tangent stiffness of two nodes.
+
+Each node has the coordinates (x, y, theta) of the multibody core's bodies. The element's rigid motion
+is taken out by a frame along its chord (angle beta); what is left are three local deformations, the
+stretch u = l - L0 and the two end rotations from the chord, theta_i - theta_i0 - (beta - beta0). These
+carry the small-strain element's local stiffness (EA/L0, and 4EI/L0, 2EI/L0 for bending), so the element
+is exact for rigid motion of any size and converges to the geometrically exact beam (the elastica) as the
+mesh is refined (Crisfield, Non-linear Finite Element Analysis of Solids and Structures, vol. 1, sec. 7.3;
+Battini & Pacoste 2002).
+
+Pure functions of plain arrays; the core adds the element's force to its residual (a force element
+between two bodies, like a spring) and its tangent to the iteration matrix.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class BeamSection:
+    """The element's undeformed length [m], axial stiffness EA [N] and bending stiffness EI [N m^2]."""
+
+    length: float
+    axial_stiffness: float
+    bending_stiffness: float
+
+    def local_stiffness(self) -> np.ndarray:
+        """The 3x3 stiffness of (stretch, end rotation 1, end rotation 2) -> (N, M1, M2)."""
+        L, EA, EI = self.length, self.axial_stiffness, self.bending_stiffness
+        return np.array([[EA / L, 0.0, 0.0], [0.0, 4 * EI / L, 2 * EI / L], [0.0, 2 * EI / L, 4 * EI / L]])
+
+
+def _wrap(angle: float) -> float:
+    """An angle in (-pi, pi]: end rotations relative to the chord stay small however far the beam turns."""
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def corotational(section: BeamSection, node1: np.ndarray, node2: np.ndarray, rest1: np.ndarray,
+                 rest2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Local deformations, internal force and tangent stiffness of the element at the nodes' current coordinates.
+
+    Parameters
+    ----------
+    section : BeamSection
+        Undeformed length, EA and EI.
+    node1, node2 : array (3,)
+        Current (x, y, theta) of the two nodes [m, m, rad].
+    rest1, rest2 : array (3,)
+        The nodes' coordinates in the undeformed (stress-free) state.
+
+    Returns
+    -------
+    deformation : array (3,)
+        (u, theta1_local, theta2_local): stretch [m] and end rotations from the chord [rad].
+    force : array (6,)
+        The internal force on (x1, y1, theta1, x2, y2, theta2) [N, N, N m, ...]: the element resists
+        with ``-force`` (it enters the residual as an internal force, with the sign of K q).
+    stiffness : array (6, 6)
+        Its derivative with respect to the six coordinates: material part B^T D B and geometric part
+        z z^T N / l + (r z^T + z r^T) (M1 + M2) / l^2 (Crisfield eq. 7.61).
+
+    Examples
+    --------
+    >>> s = BeamSection(1.0, 1e6, 10.0)
+    >>> rest = np.array([0.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    >>> turned = np.array([0.0, 0.0, 1.0]), np.array([math.cos(1.0), math.sin(1.0), 1.0])  # rigid turn
+    >>> d, f, K = corotational(s, *turned, *rest)
+    >>> bool(np.allclose(d, 0.0, atol=1e-12) and np.allclose(f, 0.0, atol=1e-6))
+    True
+    """
+    d0 = rest2[:2] - rest1[:2]
+    d = node2[:2] - node1[:2]
+    length = math.hypot(d[0], d[1])
+    beta0, beta = math.atan2(d0[1], d0[0]), math.atan2(d[1], d[0])
+    turn = _wrap(beta - beta0)
+    deformation = np.array([length - section.length,
+                            _wrap(node1[2] - rest1[2] - turn), _wrap(node2[2] - rest2[2] - turn)])
+    q = section.local_stiffness() @ deformation  # N, M1, M2
+    c, s = d[0] / length, d[1] / length
+    r = np.array([-c, -s, 0.0, c, s, 0.0])  # d(stretch) / d(coordinates)
+    z = np.array([s, -c, 0.0, -s, c, 0.0])  # l * d(beta) / d(coordinates)
+    B = np.vstack([r, -z / length + [0, 0, 1, 0, 0, 0], -z / length + [0, 0, 0, 0, 0, 1]])
+    force = B.T @ q
+    stiffness = (B.T @ section.local_stiffness() @ B + np.outer(z, z) * q[0] / length
+                 + (np.outer(r, z) + np.outer(z, r)) * (q[1] + q[2]) / length ** 2)
+    return deformation, force, stiffness
+
+
+def consistent_mass(section: BeamSection, mass_per_length: float, chord_angle: float = 0.0) -> np.ndarray:
+    """The element's consistent mass matrix on (x1, y1, theta1, x2, y2, theta2), its chord at ``chord_angle``.
+
+    Linear shape functions along the chord (rho A L / 6 [[2, 1], [1, 2]]) and cubic Hermite ones across it
+    (rho A L / 420 [[156, 22L, 54, -13L], ...]), the same interpolation as the stiffness, rotated to the
+    global axes: the mass of the small-strain element about its current chord.
+    """
+    L, m = section.length, mass_per_length * section.length
+    axial = m / 6 * np.array([[2.0, 1.0], [1.0, 2.0]])
+    bending = m / 420 * np.array([[156, 22 * L, 54, -13 * L], [22 * L, 4 * L * L, 13 * L, -3 * L * L],
+                                  [54, 13 * L, 156, -22 * L], [-13 * L, -3 * L * L, -22 * L, 4 * L * L]])
+    local = np.zeros((6, 6))
+    ax, tr = [0, 3], [1, 2, 4, 5]  # local (u1, v1, phi1, u2, v2, phi2)
+    local[np.ix_(ax, ax)] = axial
+    local[np.ix_(tr, tr)] = bending
+    c, s = math.cos(chord_angle), math.sin(chord_angle)
+    R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # global -> local, per node
+    T = np.kron(np.eye(2), R)
+    return T.T @ local @ T
