@@ -159,6 +159,82 @@ class RigidSixBar:
         return out if out.ndim else float(out)
 
 
+@dataclass(frozen=True)
+class SprungSixBar:
+    """Rigid links a, b, c, r with r1 an axial spring (rest length r1, stiffness k): the six-bar at a held
+    motor angle q by its potential energy V(phi, q), phi the crank angle (from +x, CCW).
+
+    No closure check: a and c may differ in length or mass (the spring takes up any misclosure).
+    Its equilibria at q solve dV/dphi = 0; the torque that holds the motor there is dV/dq
+    (virtual work, phi held), positive along q as the model's driver load. Gravity is
+    differentiated by central differences with one Richardson step, the spring exactly as
+    k * ext * d(ext) with d(ext) by central differences, so that the 1e7 N/m spring's large
+    energy does not swamp the gravity terms in round-off.
+    """
+
+    base: float = 0.27
+    a: float = A_EXACT
+    b: float = 0.135
+    c: float = A_EXACT
+    r: float = 0.0675
+    r1: float = 0.135
+    masses: dict = field(default_factory=lambda: dict(THESIS_MASSES))
+    pins: dict = field(default_factory=lambda: dict(THESIS_PINS))
+    stiffness: float = 1.0e7
+    gravity: float = 9.81
+
+    @property
+    def phi0(self):
+        """Crank angle of the home pose of the build: A at (-b/2, r + r1)."""
+        return np.arctan2(self.r + self.r1, (self.base - self.b) / 2)
+
+    def points(self, phi, q):
+        """A, C, M, R at crank angle phi (four-bar branch with the coupler above the base) and motor angle q."""
+        A, C = RigidSixBar._fourbar(self, phi)
+        return A, C, 0.5 * (A + C), self.r * np.array([np.sin(q), np.cos(q)])
+
+    def height_potential(self, phi, q):
+        """g * sum m y over the link centroids (chord midpoints) and the pins."""
+        A, C, M, R = self.points(phi, q)
+        y = {"a": A[1] / 2, "b": M[1], "c": C[1] / 2, "r": R[1] / 2, "r1": (R[1] + M[1]) / 2}
+        V = sum(self.masses[k] * y[k] for k in LINKS)
+        V += self.pins["A"] * A[1] + self.pins["C"] * C[1] + self.pins["M"] * M[1] + self.pins["R"] * R[1]
+        return self.gravity * V
+
+    def extension(self, phi, q):
+        """Stretch of the r1 spring [m]."""
+        _, _, M, R = self.points(phi, q)
+        return np.hypot(*(M - R)) - self.r1
+
+    def _partial(self, fun, phi, q, which, h):
+        def d(s):
+            dp, dq = (s, 0.0) if which == "phi" else (0.0, s)
+            return (fun(phi + dp, q + dq) - fun(phi - dp, q - dq)) / (2 * s)
+        return (4 * d(h / 2) - d(h)) / 3
+
+    def dV(self, phi, q, which):
+        """dV/dphi or dV/dq (which = "phi" or "q")."""
+        spring = self.stiffness * self.extension(phi, q) * self._partial(self.extension, phi, q, which, 1e-4)
+        return self._partial(self.height_potential, phi, q, which, 1e-3) + spring
+
+    def equilibria(self, q, span=0.05, samples=4001):
+        """Every crank angle within phi0 +- span where dV/dphi = 0 at motor angle q (bracketed, then brentq)."""
+        grid = self.phi0 + np.linspace(-span, span, samples)
+        g = np.array([self.dV(p, q, "phi") for p in grid])
+        out = []
+        for k in np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:])):
+            out.append(brentq(lambda p: self.dV(p, q, "phi"), grid[k], grid[k + 1], xtol=1e-14, rtol=1e-15))
+        return out
+
+    def stiffness_phi(self, phi, q, h=1e-6):
+        """d2V/dphi2 at (phi, q): > 0 for a stable equilibrium with the motor held."""
+        return (self.dV(phi + h, q, "phi") - self.dV(phi - h, q, "phi")) / (2 * h)
+
+    def holding_torque(self, phi, q):
+        """dV/dq at (phi, q) [N m]."""
+        return self.dV(phi, q, "q")
+
+
 def quintic(t, q1=np.pi / 2, T=0.5):
     """Quintic rest-to-rest q(t), qd(t), qdd(t) from 0 to q1 in time T."""
     s = np.clip(np.asarray(t, float) / T, 0.0, 1.0)

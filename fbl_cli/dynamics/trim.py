@@ -24,7 +24,8 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
 
     Newton straight from the home pose is tried first; it converges close to home (just off the
     toggle) but can fail further away, where the stiff r1 spring makes the equilibrium path
-    turn sharply. Then the motor is driven there slowly (1 s quintic),
+    turn sharply, or end in an equilibrium off the driven path (r1 stretched beyond the
+    closure tolerance of ``closure_error``), which is not taken. Then the motor is driven there slowly (1 s quintic),
     held while the model's own dampers settle it, and Newton polishes the result after each
     stretch of ``settle`` seconds. Just off the toggle the mechanism mode is slow and barely
     damped, so there the later, longer stretches are what it takes.
@@ -34,7 +35,10 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
     if not home.success or angle == 0.0:
         return home
     direct = mb.equilibrium(model, home.q, t=1.0)  # close to home (just off the toggle) this is enough
-    if direct.success:
+    # ... unless Newton found a far equilibrium the motor never drives into: assembled straight at the
+    # target, the r1 slide can close any pose, and a stretch of centimetres is balanced by kN in the
+    # spring (FFF-FF at pi/2: 229 kN). The driven path keeps r1 within the closure tolerance.
+    if direct.success and closure_error(built, direct.q) is None:
         return direct
     q, t, result = home.q, 0.0, home
     for k, hold in enumerate(settle):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -219,8 +220,36 @@ def _least_squares_multipliers(model: Model, q, t, u, jac) -> np.ndarray:
     return np.linalg.lstsq(G.T, Q, rcond=None)[0]
 
 
-def _converged(r, n, force_tol):
-    return np.max(np.abs(r[:n]), initial=0.0) < force_tol and np.max(np.abs(r[n:]), initial=0.0) < 1e-11
+FORCE_ROUNDOFF = 100.0
+"""Multiple of eps * k * L below which a force residual is round-off and counts as zero.
+
+A spring of stiffness k between points at distance ~L from the origin computes its force from
+positions that carry an error of eps * L, so its force carries eps * k * L whatever the load: the
+thesis six-bar's 1e7 N/m r1 spring with 0.135 m lever arms gives 3e-10 N, and without gravity
+Newton stalls there (3e-11 to 9e-11 N), far above a tolerance relative to a load that is zero.
+"""
+
+_GAUSS3 = ((0.5 - 0.5 * np.sqrt(0.6), 5 / 18), (0.5, 8 / 18), (0.5 + 0.5 * np.sqrt(0.6), 5 / 18))
+
+
+def _lever(model: Model) -> float:
+    """The largest lever arm of the model's points from their body's reference [m] (1 when there are none)."""
+    return float(np.max(np.linalg.norm(model.pt_local, axis=1), initial=0.0)) or 1.0
+
+
+def force_floor(model: Model) -> float:
+    """The round-off level of the static force residual [N]: FORCE_ROUNDOFF * eps * stiffness * length.
+
+    The stiffness is the stiffest spring (a rotational one as k / L^2), the length the model's largest
+    lever arm; it never depends on the loads, so it does not vanish without gravity.
+    """
+    lever = _lever(model)
+    k = max(np.max(np.abs(model.ts_k), initial=0.0), np.max(np.abs(model.rs_k), initial=0.0) / lever ** 2)
+    return FORCE_ROUNDOFF * np.finfo(float).eps * k * lever
+
+
+def _coordinate_name(model: Model, k: int) -> str:
+    return f"{model.bodies[k // 3].name} {('x', 'y', 'rotation')[k % 3]}"
 
 
 @dataclass
@@ -245,81 +274,181 @@ class Equilibrium:
         return -self.lam[model.n_constraints - nd:] if nd else np.zeros(0)
 
 
+def _lowest_reduced_stiffness(K: np.ndarray, G: np.ndarray, M: np.ndarray) -> float:
+    """Lowest eigenvalue of K (symmetric part) over M on the constraint tangent space (inf if it is empty).
+
+    Raises np.linalg.LinAlgError or ValueError when the reduced mass matrix cannot be factorised.
+    """
+    N = la.null_space(G, rcond=1e-10) if G.shape[0] else np.eye(K.shape[0])
+    if not N.shape[1]:
+        return np.inf
+    return float(la.eigh(N.T @ (0.5 * (K + K.T)) @ N, N.T @ M @ N, eigvals_only=True)[0])
+
+
 def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np.ndarray | None = None,
                 tol: float = 1e-6, max_iterations: int = 100) -> Equilibrium:
     """Static equilibrium with the drivers held at their values at time t.
 
-    Newton on [F(q, lam); Phi(q)] = 0 with the central-difference tangent, regularised by mu*M
-    (pseudo-transient continuation) so that it also converges from far away and
-    near singular poses such as a toggle, where the plain Newton matrix is singular.
-    Converged when every force residual is below ``tol`` times the largest load in play
-    (near a toggle the residual cannot go much below 1e-7 of it: the matrix is singular there).
+    Newton on [F(q, lam); Phi(q)] = 0 with the central-difference tangent, first on its own: it
+    converges to the nearest equilibrium, stable or not. A step is kept by the natural monotonicity
+    test (the next simplified Newton correction, in metres with rotations times the largest lever
+    arm, is shorter than this one), not by the force residual: near a toggle a stiff spring turns
+    the step's second-order stretch into a force far above the load, which the next step removes.
+    When Newton cannot go on (no equilibrium near, e.g. a toggle that an unbalanced load pushes
+    through a fold), the solver goes down the potential: pseudo-transient continuation, K + mu*M
+    kept positive definite on the constraint tangent space, each step projected back onto the
+    constraints and kept only if the potential (the work of the loads, 3-point Gauss along the
+    step) does not rise; Newton steps then count only where the reduced tangent is positive
+    definite, so that the descent ends in a stable equilibrium.
+
+    Converged when the constraints hold to 1e-11, every force residual is below ``tol`` times the
+    largest load in play plus the round-off floor ``force_floor`` (stiffness times length: it does
+    not vanish without gravity), and the Newton correction moves no point by more than ``tol``
+    times the largest lever arm (where the tangent is singular, only a residual below the floor
+    counts). The pose test matters near a toggle: in the thesis six-bar with a 1e-6 m longer and
+    a.mass 0.062 kg the crank sits 1.8 mrad from the toggle, and there its unbalanced force is
+    still below 1e-6 of the r1 spring's 5 N preload.
     """
     u = np.zeros(len(model.inputs)) if u is None else np.asarray(u, float)
     q = assemble(model, q, t)
     jac = eq.JacobianAssembler(model)
     drive = eq.driver_values(model, t)
     n, m = model.n_coordinates, model.n_constraints
-    lam = np.zeros(m)
     M = np.diag(model.mass_diagonal)
+    zeros = np.zeros(n)
+    lever = _lever(model)
+    weight = np.ones(n)
+    weight[2::3] = lever  # a rotation as the displacement of the farthest point [m]
+    floor = force_floor(model) + 1e-12
 
     F = force_residual_function(model, t, u)
+    loads = lambda q: eq.applied_forces(model, q, zeros, t, u)  # noqa: E731
 
     def residual(q, lam):
         return np.concatenate([F(q, lam), eq.constraints(model, q, drive)])
 
-    # forces are judged against the largest load in play (gravity, springs, constraint forces)
-    force_scale = lambda: np.max(np.abs(eq.applied_forces(model, q, np.zeros(n), t, u)), initial=0.0) + \
-        np.max(np.abs(jac.transpose_times(jac.values(model, q), lam)), initial=0.0) + 1e-12
-    mu = 0.0
+    def converged(q, lam, r, newton):
+        """newton: the Newton correction from (q, lam), or None where the tangent is singular."""
+        if np.max(np.abs(r[n:]), initial=0.0) >= 1e-11:
+            return False
+        force = np.max(np.abs(r[:n]), initial=0.0)
+        if newton is None:  # singular tangent: only a residual at round-off can be trusted
+            return bool(force < floor)
+        scale = np.max(np.abs(loads(q)), initial=0.0) + \
+            np.max(np.abs(jac.transpose_times(jac.values(model, q), lam)), initial=0.0)
+        return bool(force < tol * scale + floor and np.max(np.abs(weight * newton[:n]), initial=0.0) <= tol * lever)
+
+    def potential_drop(q0, q1, lam):
+        """L(q0) - L(q1) for the Lagrangian L = V + lam . Phi (lam held): the work of the unbalanced
+        force -F along the straight step, and its round-off. The lam . Phi term takes out the
+        constraints' residual (1e-12 m times the joint forces), which would swamp V's change near the end."""
+        d = q1 - q0
+        terms = [-w * (F(q0 + s * d, lam) @ d) for s, w in _GAUSS3]
+        return sum(terms), 64 * np.finfo(float).eps * sum(abs(x) for x in terms)
+
+    def project(q):
+        try:
+            return assemble(model, q, t)
+        except AssemblyError:
+            return None
+
     Z = np.zeros((m, m))
 
-    def newton_step(K, G, shift):
-        try:
-            dx = np.linalg.solve(np.block([[K + shift * M, G.T], [G, Z]]), -r)
-        except np.linalg.LinAlgError:
-            return None
-        # trust region: at most 0.2 rad of body rotation per iteration
-        return dx * min(1.0, 0.2 / max(np.max(np.abs(dx[2:n:3]), initial=0.0), 1e-300))
+    def factor(K, G, shift):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", la.LinAlgWarning)
+            try:
+                lu = la.lu_factor(np.block([[K + shift * M, G.T], [G, Z]]))
+            except (la.LinAlgWarning, ValueError):
+                return None
+        return lu if np.all(np.isfinite(lu[0])) else None
+
+    def trust(dx):  # at most 0.2 rad of body rotation per iteration
+        return min(1.0, 0.2 / max(np.max(np.abs(dx[2:n:3]), initial=0.0), 1e-300))
+
+    def failed(reason, it):
+        return Equilibrium(False, f"no static equilibrium: {reason}", q, lam, t, it)
 
     lam = _least_squares_multipliers(model, q, t, u, jac)
     r = residual(q, lam)
-    if _converged(r, n, tol * force_scale()):
-        return Equilibrium(True, "already in equilibrium", q, lam, t, 0)
-    for it in range(1, max_iterations + 1):
+    mu, descending, lowest, fallen = 0.0, False, -np.inf, 0.0
+    for it in range(max_iterations + 1):
         K = static_tangent(model, q, lam, t, u)
         G = jac.matrix(jac.values(model, q)).toarray()
-        # plain Newton when it contracts well: converges to the nearest equilibrium, stable or not
-        dx = newton_step(K, G, 0.0)
-        if dx is not None:
-            tr = residual(q + dx[:n], lam + dx[n:])
-            if np.linalg.norm(tr) < 0.5 * np.linalg.norm(r):
-                q, lam, r = q + dx[:n], lam + dx[n:], tr
-                if _converged(r, n, tol * force_scale()):
-                    return Equilibrium(True, f"converged in {it} iterations", q, lam, t, it)
-                continue
-        # otherwise pseudo-transient continuation: K + mu*M kept positive definite on the constraint
-        # tangent space, so the step goes down the potential as damped motion would
-        N = la.null_space(G, rcond=1e-10) if m else np.eye(n)
-        if N.shape[1]:
+        lu = factor(K, G, 0.0)
+        newton = la.lu_solve(lu, -r) if lu is not None else None
+        if newton is not None and not np.all(np.isfinite(newton)):
+            lu = newton = None
+        if converged(q, lam, r, newton):
+            if newton is not None:  # the last correction is within tolerance: take it where it still converges
+                tq, tl = q + newton[:n], lam + newton[n:]
+                tr = residual(tq, tl)
+                if np.max(np.abs(tr[:n])) < 0.1 * np.max(np.abs(r[:n])) and np.max(np.abs(tr[n:])) < 1e-11:
+                    q, lam, r = tq, tl, tr
+            return Equilibrium(True, f"converged in {it} iterations" if it else "already in equilibrium",
+                               q, lam, t, it)
+        if it == max_iterations:
+            break
+        if descending:
             try:
-                lowest = la.eigh(N.T @ (0.5 * (K + K.T)) @ N, N.T @ M @ N, eigvals_only=True)[0]
+                lowest = _lowest_reduced_stiffness(K, G, M)
             except (np.linalg.LinAlgError, ValueError) as exc:  # mass matrix not positive definite in float64
-                return Equilibrium(False, f"no static equilibrium: the reduced mass matrix cannot be factorised "
-                                          f"({' '.join(str(exc).split()[:12])})", q, lam, t, it)
-            mu = max(mu, -2.0 * lowest if lowest < 0 else 0.0)
-        dx = newton_step(K, G, mu)
-        if dx is None:
+                return failed(f"the reduced mass matrix cannot be factorised ({' '.join(str(exc).split()[:12])})", it)
+        # Newton: always at first; while descending only where the reduced tangent is positive definite
+        if newton is not None and (not descending or lowest > 0):
+            step = trust(newton)
+            tq, tl = q + step * newton[:n], lam + step * newton[n:]
+            if descending:
+                tq = project(tq)
+            if tq is not None:
+                tr = residual(tq, tl)
+                size = np.linalg.norm(weight * newton[:n])
+                if size > 1e-14 * lever:
+                    simplified = np.linalg.norm(weight * la.lu_solve(lu, -tr)[:n])
+                    ok = bool(np.isfinite(simplified) and simplified < (1 - step / 4) * size)
+                else:  # the pose is right, only the multipliers move
+                    ok = bool(np.linalg.norm(tr) < np.linalg.norm(r))
+                if ok and descending:
+                    drop, noise = potential_drop(q, tq, lam)
+                    ok = drop >= -noise
+                if ok:
+                    q, lam, r = tq, tl, tr
+                    continue
+        if not descending:  # Newton cannot go on from here: go down the potential from now on
+            descending = True
+            q = project(q) if project(q) is not None else q
+            r = residual(q, lam)
+            try:
+                lowest = _lowest_reduced_stiffness(K, G, M)
+            except (np.linalg.LinAlgError, ValueError) as exc:
+                return failed(f"the reduced mass matrix cannot be factorised ({' '.join(str(exc).split()[:12])})", it)
+        # pseudo-transient continuation: the step goes down the potential as damped motion would
+        mu = max(mu, -2.0 * lowest if lowest < 0 else 0.0)
+        lu = factor(K, G, mu)
+        if lu is None:
             mu = 10 * mu + 1e-9
             continue
-        tq, tl = q + dx[:n], lam + dx[n:]
-        tr = residual(tq, tl)
-        if np.linalg.norm(tr) < np.linalg.norm(r):
-            q, lam, r = tq, tl, tr
-            mu = mu / 10
+        dx = la.lu_solve(lu, -r)
+        dx *= trust(dx)
+        if np.max(np.abs(weight * dx[:n]), initial=0.0) < 1e-15 * lever:
+            worst = int(np.argmax(np.abs(r[:n])))
+            return failed(f"stalled after {it} iterations: no step down the potential moves the pose, "
+                          f"with a force residual of {abs(r[worst]):.3g} on {_coordinate_name(model, worst)} "
+                          "(singular tangent or loads without a potential)", it)
+        tq, tl = project(q + dx[:n]), lam + dx[n:]
+        ok = tq is not None
+        if ok:
+            drop, noise = potential_drop(q, tq, lam)
+            ok = drop > -noise
+        if ok:
+            q, lam, r = tq, tl, residual(tq, tl)
+            mu, fallen = mu / 10, fallen + drop
         else:
             mu = 10 * mu + 1e-3 * np.max(np.abs(np.diag(K)), initial=1.0) / np.max(model.mass_diagonal)
-        if _converged(r, n, tol * force_scale()):
-            return Equilibrium(True, f"converged in {it} iterations", q, lam, t, it)
-    return Equilibrium(False, f"no static equilibrium found in {max_iterations} iterations "
-                              f"(force residual {np.max(np.abs(r[:n])):.3g})", q, lam, t, max_iterations)
+    worst = int(np.argmax(np.abs(r[:n])))
+    why = (f"; going down the potential it fell by {fallen:.3g} J and the force is still there: "
+           "if nothing (a spring, gravity, a stop) resists the loads along that motion, no equilibrium exists"
+           if fallen > 0 else "")
+    return Equilibrium(False, f"no static equilibrium found in {max_iterations} iterations: the force residual "
+                              f"{abs(r[worst]):.3g} (on {_coordinate_name(model, worst)}) or the Newton correction "
+                              f"stays above its tolerance{why}", q, lam, t, max_iterations)

@@ -1,0 +1,161 @@
+"""Static equilibrium (trim) of unsymmetric six-bars at the toggle, against the rigid mechanism's virtual work.
+
+At the home pose q = 0, r and r1 are collinear (a toggle). With a = c the four-bar's gravity has
+no arm along the mechanism's remaining motion (the coupler's middle M moving across r1), so the
+toggle is an equilibrium (unstable: gravity tips it, the r1 spring stiffens only with the square
+of the tilt). With a != c it is not: the four-bar leans until the tilted r1 spring takes the
+unbalance, a few mrad of crank angle, and the motor holds a torque. Three equilibria near the
+toggle, or one past the fold when the unbalance is large. ``SprungSixBar`` (rigid links, r1 an
+axial spring, 1-DOF energy in the crank angle; tests/reference_sixbar.py) finds them all by
+bracketing dV/dphi = 0 and gives the holding torque dV/dq: the multibody trim must land on one of
+them, the one nearest the toggle (Newton from the toggle) or the only one, with its torque and
+its stability.
+"""
+
+import numpy as np
+import pytest
+
+from fbl_cli import multibody as mb
+from fbl_cli.dynamics.forward import mechanical_energy
+from fbl_cli.dynamics.trim import trim_at
+from fbl_cli.mechanism import build_sixbar
+from fbl_cli.multibody.equations import JacobianAssembler
+from fbl_cli.multibody.statics import FORCE_ROUNDOFF, force_floor
+from fbl_cli.schema.load import load_study
+from fbl_cli.sweep.grid import apply_values
+
+from reference_sixbar import A_EXACT, THESIS_MASSES, SprungSixBar
+
+R, B, BASE, R1 = 0.0675, 0.135, 0.27, 0.135
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    return load_study("studies/thesis.yaml")
+
+
+def _geometry(length):
+    """a.length, and the c and r1 lengths that close the home pose with it.
+
+    Within 1e-6 m of the synthesis value only a changes: the r1 spring then takes up the
+    misclosure (a +-10 N preload; the build accepts 1e-4 of r1). Further away c = a and r1
+    are changed with it, so that the home pose still closes as a toggle.
+    """
+    if abs(length - A_EXACT) <= 1e-6:
+        return {"a": length, "c": A_EXACT, "r1": R1}
+    return {"a": length, "c": length, "r1": float(np.sqrt(length ** 2 - ((BASE - B) / 2) ** 2)) - R}
+
+
+def _crank_angle(built, eqm):
+    sensor = {s.name: s for s in built.sensors}["crank_angle"]
+    return float(sensor.value(built.model, eqm.q, np.zeros_like(eqm.q), eqm.lam))
+
+
+@pytest.mark.parametrize("length", [A_EXACT - 1e-6, A_EXACT, A_EXACT + 1e-6, 0.20, 0.23])
+@pytest.mark.parametrize("mass", [0.05, 0.06, 0.0615, 0.061852, 0.062, 0.07])
+def test_unsymmetric_sixbar_trims_at_the_toggle_as_virtual_work_says(thesis, mass, length):
+    """Every (a.mass, a.length) trims at q = 0 (rigid links), onto a root of the reference's dV/dphi.
+
+    Tolerances: the crank angle to 1e-7 rad (the solver's pose tolerance, 1e-6 of its largest
+    lever arm, 0.135 m); the torque to 1e-6 relative plus 1e-8 N m: the joints close to ~1e-12 m,
+    which the 1e7 N/m spring turns into 1e-5 N along r1, times r (0.0675 m) and r1's tilt (< 1.2e-2).
+    """
+    geo = _geometry(length)
+    study = apply_values(thesis, [("links.a.mass", mass), ("links.a.length", geo["a"]),
+                                  ("links.c.length", geo["c"]), ("links.r1.length", geo["r1"])])
+    built, eqm = trim_at(study, "RRR-RR", 0.0)
+    assert eqm.success, eqm.message
+    ref = SprungSixBar(a=geo["a"], c=geo["c"], r1=geo["r1"], masses=dict(THESIS_MASSES, a=mass),
+                       stiffness=study.r1_spring.stiffness)
+    roots = ref.equilibria(0.0, span=0.02, samples=801)
+    assert len(roots) in (1, 3)
+    nearest = roots[int(np.argmin(np.abs(np.array(roots) - ref.phi0)))]
+    crank = _crank_angle(built, eqm)
+    assert crank == pytest.approx(nearest, abs=1e-7)
+    torque = float(eqm.driver_loads(built.model)[0])
+    assert torque == pytest.approx(ref.holding_torque(nearest, 0.0), rel=1e-6, abs=1e-8)
+    # stable exactly where the reference's potential is convex in the crank angle
+    assert mb.stability(built.model, eqm).stable == (ref.stiffness_phi(nearest, 0.0) > 0)
+
+
+def test_unsymmetric_sixbar_trims_away_from_the_toggle(thesis):
+    """At q = 0.5 rad the mechanism is no longer singular: the rigid six-bar's V'(q) (r1 rigid)."""
+    from reference_sixbar import RigidSixBar
+
+    study = apply_values(thesis, [("links.a.mass", 0.07)])
+    built, eqm = trim_at(study, "RRR-RR", 0.5)
+    assert eqm.success, eqm.message
+    ref = RigidSixBar(masses=dict(THESIS_MASSES, a=0.07))
+    # r1 stretches by tension / k ~ 1e-7 m: a relative effect of ~1e-6 on the torque
+    assert float(eqm.driver_loads(built.model)[0]) == pytest.approx(ref.dV(0.5), rel=1e-5)
+    assert _crank_angle(built, eqm) == pytest.approx(ref.crank_angle(0.5), abs=1e-5)
+
+
+@pytest.mark.parametrize("mass", [0.06, 0.062, 0.07])
+def test_thesis_pattern_with_an_unsymmetric_crank_trims_in_equilibrium_by_energy(thesis, mass):
+    """The issue's cases: the thesis pattern FFR-RR with a.mass 0.06 / 0.062 / 0.07 (c 0.061852).
+
+    With a and b flexible the rigid reference does not apply: b's bending at M (48 EI / b^3 =
+    4.5e6 N/m) is as soft as the r1 spring, and micrometres of sag move the toggle's equilibrium
+    by mrad. Instead the trim is checked with the model's potential energy (``mechanical_energy``,
+    the energy formula, not the force law the solver balances): at the trimmed pose it is stationary
+    along every direction the held mechanism can move, and its derivative along the motion that
+    turns the motor is the holding torque (virtual work), both by central differences.
+    """
+    study = apply_values(thesis, [("links.a.mass", mass)])
+    held, eqm = trim_at(study, None, 0.0)
+    assert eqm.success, eqm.message
+    torque = float(eqm.driver_loads(held.model)[0])
+    free = build_sixbar(study, with_driver=False)  # the same bodies and joints, motor not held
+    model = free.model
+    jac = JacobianAssembler(model)
+    G = jac.matrix(jac.values(model, eqm.q)).toarray()
+    N = np.linalg.svd(G)[2][G.shape[0]:].T  # admissible motions of the released mechanism
+    k = 3 * model.body_index(free.links["r"].bodies[0]) + 2  # r's rotation: -q (O_r measures ground - r)
+    motor = -N[k]
+    turn = N @ motor / (motor @ motor)  # unit motor rate, no component along motions that hold q
+    held_motions = N - np.outer(turn, motor)  # motions with the motor still
+
+    def energy(q):
+        return float(mechanical_energy(model, q, np.zeros_like(q))[0])
+
+    def slope(direction, h=1e-7):
+        up = mb.assemble(model, eqm.q + h * direction)
+        down = mb.assemble(model, eqm.q - h * direction)
+        return (energy(up) - energy(down)) / (2 * h)
+
+    weight = float(np.sum(model.mass_diagonal[1::3])) * 9.81
+    scale = weight * 0.27  # the largest gravity moment over the model: 0.6 N m
+    for j in range(held_motions.shape[1]):
+        d = held_motions[:, j]
+        assert abs(slope(d / np.max(np.abs(d)))) < 1e-6 * scale
+    assert slope(turn) == pytest.approx(torque, abs=1e-6 * scale)
+
+
+@pytest.mark.parametrize("pattern", ["RRR-RR", "FFR-RR"])
+def test_trim_without_gravity_is_the_unloaded_build_pose(thesis, pattern):
+    """gravity [0, 0]: no load at all, so the assembled build pose (every spring at rest) is the
+    equilibrium and the motor holds nothing. The force test is relative to the loads, which are
+    zero here: it needs the round-off floor (stiffness times length) not to ask for 0 < 1e-18.
+    The pose is compared to the solver's pose tolerance (1e-6 of its 0.135 m lever arm): without
+    gravity the toggle mode has no stiffness at all (the spring's is quartic), so along it the
+    round-off residual leaves the pose free to ~1e-11."""
+    study = apply_values(thesis, [("gravity", [0.0, 0.0])])
+    built, eqm = trim_at(study, pattern, 0.0)
+    assert eqm.success, eqm.message
+    np.testing.assert_allclose(eqm.q, mb.assemble(built.model), rtol=0, atol=1e-6 * 0.135)
+    assert abs(float(eqm.driver_loads(built.model)[0])) < 1e-12
+    assert force_floor(built.model) == pytest.approx(
+        FORCE_ROUNDOFF * np.finfo(float).eps * study.r1_spring.stiffness * 0.135, rel=0.5)
+
+
+def test_no_equilibrium_says_why():
+    """A pinned arm under a constant torque and nothing else: the potential -T theta has no minimum."""
+    m = mb.Model(gravity=(0.0, 0.0))
+    m.add(mb.Body("arm", 1.0, 0.1, (0.5, 0.0), 0.0))
+    m.add(mb.Revolute("pin", mb.GROUND, "arm", (0.0, 0.0)))
+    m.add(mb.Torque("push", "arm", value=1.0))
+    m.compile()
+    eqm = mb.equilibrium(m, max_iterations=30)
+    assert not eqm.success
+    assert "(on arm " in eqm.message and "no equilibrium exists" in eqm.message
