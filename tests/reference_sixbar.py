@@ -56,34 +56,77 @@ class RigidSixBar:
         u = d / L
         return A, A + x * u + np.sqrt(h2) * np.array([-u[1], u[0]])
 
+    def _fourbar_from_rocker(self, psi):
+        """A and C for rocker angle psi, the same assembly seen from O_c (the crank's construction mirrored)."""
+        Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
+        C = Oc + self.c * np.array([np.cos(psi), np.sin(psi)])
+        d = Oa - C
+        L = np.hypot(d[0], d[1])
+        x = (self.b ** 2 - self.a ** 2 + L ** 2) / (2 * L)
+        h2 = self.b ** 2 - x ** 2
+        if h2 < 0:
+            raise ValueError(f"four-bar cannot assemble at psi={psi}")
+        u = d / L
+        return C + x * u + np.sqrt(h2) * np.array([u[1], -u[0]]), C
+
     def _closure(self, phi, q):
         """|M - R|^2 - r1^2 for crank angle phi and motor angle q."""
-        A, C = self._fourbar(phi)
+        return self._closure_of(self._fourbar(phi), q)
+
+    def _closure_of(self, ends, q):
+        A, C = ends
         M = 0.5 * (A + C)
         R = self.r * np.array([np.sin(q), np.cos(q)])
         return (M[0] - R[0]) ** 2 + (M[1] - R[1]) ** 2 - self.r1 ** 2
 
-    def crank_angle(self, q):
-        """Crank angle phi(q) on the branch through the toggle whose coupler angle rises to 90 deg at q=pi/2."""
-        q = float(q)
-        if q == 0.0:
-            return self.phi0
-        # blow-up phi = phi0 + q*u: the two branches crossing at the toggle become simple roots in u
-        # (slow branch u ~ -0.6, the other u ~ -3); g(0) > 0, the first sign change below 0 is the slow one.
-        g = lambda u: self._closure(self.phi0 + q * u, q) / q ** 2
-        u_hi, g_hi = 0.0, g(0.0)
-        for _ in range(40):
-            u_lo = u_hi - 0.05
-            g_lo = g(u_lo)
+    def _branch_root(self, ends, angle0, q):
+        """The link angle angle0 + q*u closing r1 at motor angle q, on the slow branch through the toggle.
+
+        Blow-up angle = angle0 + q*u: the two branches crossing at the toggle become simple roots in u
+        (slow branch u ~ -0.6, the other u ~ -3); g(0) > 0, the first sign change below 0 is the slow
+        one. Steps of 0.05 in u; one that lands where the four-bar cannot assemble (near its own
+        limit) is halved, so the walk closes in on that limit instead of jumping past it.
+        """
+        g = lambda u: self._closure_of(ends(angle0 + q * u), q) / q ** 2
+        u_hi, g_hi, step = 0.0, g(0.0), 0.05
+        for _ in range(200):
+            u_lo = u_hi - step
+            try:
+                g_lo = g(u_lo)
+            except ValueError:
+                step /= 2
+                if step < 1e-13:
+                    break
+                continue
             if np.sign(g_lo) != np.sign(g_hi):
                 u = brentq(g, u_lo, u_hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
-                return self.phi0 + q * u
+                return angle0 + q * u
             u_hi, g_hi = u_lo, g_lo
         raise ValueError(f"no closure root found for q={q}")
 
+    def _ends(self, q):
+        """A and C at motor angle q on the branch through the toggle that the motor drives.
+
+        For q > 0 the crank angle parametrises it; for q < 0 the rocker angle does (there the crank
+        reaches the four-bar's limit, b and c in line, and turns back, while the rocker keeps going):
+        each side is its own root search, nothing is mirrored, so a != c in mass is handled as it is.
+        """
+        q = float(q)
+        if q == 0.0:
+            return self._fourbar(self.phi0)
+        if q > 0:
+            return self._fourbar(self._branch_root(self._fourbar, self.phi0, q))
+        return self._fourbar_from_rocker(self._branch_root(self._fourbar_from_rocker, np.pi - self.phi0, q))
+
+    def crank_angle(self, q):
+        """Crank angle phi(q) (from +x, CCW) on the branch through the toggle whose coupler angle rises to
+        90 deg at q = pi/2."""
+        A, _ = self._ends(q)
+        return float(np.arctan2(A[1], A[0] + self.base / 2))
+
     def pose(self, q):
         """Positions A, C, M, R and link angles a, b, c, r, r1 (rad, from +x, CCW) at motor angle q."""
-        A, C = self._fourbar(self.crank_angle(q))
+        A, C = self._ends(q)
         M = 0.5 * (A + C)
         R = self.r * np.array([np.sin(q), np.cos(q)])
         Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
@@ -111,7 +154,12 @@ class RigidSixBar:
 
     def _velocity_coeffs(self, q, h=1e-3):
         """d(coords)/dq by central differences with one Richardson step (error ~h^4)."""
-        d = lambda s: (self._coords(q + s) - self._coords(q - s)) / (2 * s)
+        angles = np.arange(2, 3 * len(LINKS), 3)
+
+        def d(s):
+            diff = self._coords(q + s) - self._coords(q - s)
+            diff[angles] = (diff[angles] + np.pi) % (2 * np.pi) - np.pi  # an angle across +-pi (r at q = -pi/2)
+            return diff / (2 * s)
         return (4 * d(h / 2) - d(h)) / 3
 
     def _lengths(self):

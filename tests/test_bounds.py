@@ -6,7 +6,8 @@ from numpy.polynomial import Chebyshev
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from fbl_cli.control.bounds import bang_bang, chebyshev_points, minimum_time_move, tabulate_rigid
+from fbl_cli.control.bounds import bang_bang, minimum_time_move
+from fbl_cli.control.rigid import chebyshev_points, tabulate_rigid
 from fbl_cli.dynamics.trim import trim_at
 from fbl_cli.schema.load import load_study
 from reference_sixbar import RigidSixBar
@@ -88,7 +89,7 @@ def thesis():
 
 @pytest.fixture(scope="module")
 def table(thesis):
-    return tabulate_rigid(thesis, 0.0, QUARTER)
+    return tabulate_rigid(thesis, QUARTER)
 
 
 @pytest.fixture(scope="module")
@@ -103,15 +104,19 @@ def reference(thesis):
 
 def test_rigid_table_matches_the_virtual_work_reference(thesis, table, reference):
     """The model's J = v^T M v and V' = -v^T Q against an independent 1-DOF kinematic model."""
-    ref, J, dV, _ = reference
+    ref, J, dV, V = reference
     assert table.success, table.message
+    assert np.any(table.angles < 0) and np.any(table.angles > 0)  # both sides of the toggle, each computed
     exact_J = np.array([ref.generalized_inertia(a) for a in table.angles])
     exact_dV = np.array([ref.dV(a) for a in table.angles])
-    assert np.max(np.abs(table.inertia_values / exact_J - 1)) < 1e-6
-    assert np.max(np.abs(table.holding_torque - exact_dV)) < 1e-8
-    # the fit extended from the first node (0.02 rad) to the toggle
+    assert np.max(np.abs(table.values["inertia"] / exact_J - 1)) < 1e-6
+    assert np.max(np.abs(table.values["gravity_torque"] - exact_dV)) < 1e-8
+    # the two fits joined across the toggle gap (|q| < 0.02 rad)
     assert table.inertia(0.0) == pytest.approx(ref.generalized_inertia(0.0), rel=1e-5)
     assert abs(table.gravity_torque(0.0)) < 1e-7
+    # the potential is the antiderivative of V' from the toggle, against the reference's own V
+    for a in (0.3, 1.2, QUARTER):
+        assert table.potential(a) == pytest.approx(ref.potential(a) - ref.potential(0.0), rel=1e-7)
     # V' by virtual work is the holding torque the tool's trim finds (r1 spring 1e7 N/m)
     built, eqm = trim_at(thesis, "RRR-RR", 0.8)
     assert float(eqm.driver_loads(built.model)[0]) == pytest.approx(float(table.gravity_torque(0.8)), rel=1e-4)

@@ -5,15 +5,19 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg as la
+from numpy.polynomial import Chebyshev
+from scipy.optimize import brentq, minimize_scalar
 
 from fbl_cli.control.controllers import (QUINTIC_RISE, FilteredDerivative, Lead, feedforward_torque,
                                          shaped_reference, shortest_move_time, step_reference)
 from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
 from fbl_cli.control.plant import pose_tables
+from fbl_cli.control.rigid import chebyshev_points
 from fbl_cli.control.response import step_metrics
 from fbl_cli.schema.load import load_study
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import ReferenceMotion, Segment, Step
+from reference_sixbar import RigidSixBar, quintic
 
 
 def _zoh_response(A, B, C, D, u, Ts):
@@ -56,7 +60,22 @@ def test_step_and_shaped_references():
     assert shaped.evaluate(0.1)[0] == pytest.approx(0.75) and shaped.evaluate(0.2)[0] == pytest.approx(1.5)
     t = np.linspace(0, 1, 10001)
     m = step_metrics(t, shaped.evaluate(t)[0], 0.0, 0.0, 1.5, 1.0)
-    assert m.rise_time == pytest.approx(QUINTIC_RISE * 0.2, abs=2e-4) and m.overshoot == 0.0
+    # step_metrics interpolates the 10 % and 90 % crossings linearly on the 1e-4 s grid: error ~1e-7 s
+    assert m.rise_time == pytest.approx(QUINTIC_RISE * 0.2, abs=1e-6) and m.overshoot == 0.0
+
+
+def test_quintic_rise_is_the_closed_form():
+    """10-90 % of 10s^3 - 15s^4 + 6s^5: the real roots in (0, 1) of 6s^5 - 15s^4 + 10s^3 - level
+    (numpy.roots, the companion matrix's eigenvalues), 0.90 minus 0.10; 0.50673 to five digits."""
+    def crossing(level):
+        roots = np.roots([6.0, -15.0, 10.0, 0.0, 0.0, -level])
+        inside = [z.real for z in roots if abs(z.imag) < 1e-9 and 0.0 < z.real < 1.0]
+        assert len(inside) == 1
+        return inside[0]
+
+    closed_form = crossing(0.9) - crossing(0.1)
+    assert QUINTIC_RISE == pytest.approx(closed_form, rel=1e-9)
+    assert QUINTIC_RISE == pytest.approx(0.50673, abs=5e-6)
 
 
 @pytest.fixture(scope="module")
@@ -81,11 +100,38 @@ def test_rigid_feedforward_is_the_inverse_dynamics_away_from_the_toggle(thesis):
 
 
 def test_shortest_move_time_uses_the_limit(thesis):
+    """The shortest quintic quarter turn whose rigid torque peaks at the limit, against one computed
+    without the table or the feedforward: J(q), V'(q) of RigidSixBar (tests/reference_sixbar.py)
+    on 32 Chebyshev points, tau = (J + J_r) q'' + J'/2 q'^2 + V' along the quintic, its peak found
+    by a bounded search around the densest sample, and the duration by Brent on peak(T) = limit.
+
+    Tolerance: shortest_move_time takes the peak over 401 samples a move, which misses a smooth
+    peak by up to |tau''| (ds/2)^2 / 2 / tau ~ 36 (1/800)^2 / 2 = 3e-5 (the inertial term, s the
+    move's fraction); the peak goes as 1/T^2, so T by half that, 1.4e-5: rel 2e-5.
+    """
     tables = pose_tables(thesis)
     steps = (Step(at=0.0, target=1.5707963),)
     rotor = thesis.motor.reflected_inertia()
     T = shortest_move_time(tables, rotor, 0.0, steps, 0.45)
-    grid = np.linspace(0, T, 2001)
-    peak = np.max(np.abs(feedforward_torque(tables, rotor, 0.0, shaped_reference(steps, T), grid)))
-    assert peak == pytest.approx(0.45, rel=1e-6)
+    ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
+                      pins={p: getattr(thesis.pins, p) for p in ("A", "C", "M", "R")})
+    nodes = chebyshev_points(0.0, 1.5707963, 32)
+    J = Chebyshev.fit(nodes, [ref.generalized_inertia(x) for x in nodes], 24, domain=[0.0, 1.5707963])
+    dV = Chebyshev.fit(nodes, [ref.dV(x) for x in nodes], 24, domain=[0.0, 1.5707963])
+    dJ = J.deriv()
+
+    def torque(s, duration):
+        q, qd, qdd = quintic(s * duration, 1.5707963, duration)
+        return (J(q) + rotor) * qdd + 0.5 * dJ(q) * qd ** 2 + dV(q)
+
+    def peak(duration):
+        s = np.linspace(0.0, 1.0, 20001)
+        k = int(np.argmax(np.abs(torque(s, duration))))
+        lo, hi = s[max(k - 1, 0)], s[min(k + 1, len(s) - 1)]
+        best = minimize_scalar(lambda x: -abs(torque(x, duration)), bounds=(lo, hi), method="bounded",
+                               options={"xatol": 1e-12})
+        return -best.fun
+
+    independent = brentq(lambda d: peak(d) - 0.45, 0.05, 2.0, xtol=1e-12)
+    assert T == pytest.approx(independent, rel=2e-5)
     assert math.isinf(shortest_move_time(tables, rotor, 0.0, steps, 0.05))  # below the gravity torque

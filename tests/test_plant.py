@@ -8,6 +8,7 @@ import pytest
 from fbl_cli.control.plant import Actuator, build_plant, pose_tables, thesis_gravity_torque
 from fbl_cli.schema.load import load_study
 from fbl_cli.schema import Motor
+from fbl_cli.sweep.grid import apply_values
 from reference_sixbar import RigidSixBar
 
 
@@ -52,24 +53,50 @@ def test_voltage_command_has_back_emf():
     assert act.saturate(1e3) == m.supply_voltage
 
 
-def test_tables_match_the_independent_rigid_model(thesis, tables):
-    """J(q), the static torque and theta2(q) against a separate 1-DOF virtual-work model of the rigid six-bar."""
-    ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
-                      pins={p: getattr(thesis.pins, p) for p in ("A", "C", "M", "R")})
-    for q in (0.2, 0.6, 1.0, 1.4):  # table nodes are 0.03 rad apart: linear interpolation error ~ 1e-3
-        k = int(np.argmin(np.abs(tables.q - q)))
-        qk = float(tables.q[k])
-        assert tables.inertia[k] == pytest.approx(ref.generalized_inertia(qk), rel=1e-5)
-        assert tables.gravity_torque[k] == pytest.approx(ref.dV(qk), rel=1e-4, abs=1e-7)
-        assert tables.coupler_angle[k] == pytest.approx(ref.coupler_angle(qk), abs=1e-6)
+def _reference(study):
+    return RigidSixBar(masses={k: getattr(study.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
+                       pins={p: getattr(study.pins, p) for p in ("A", "C", "M", "R")})
 
 
-def test_tables_are_mirror_symmetric(tables):
-    """The six-bar is symmetric about the vertical through O_r: odd torque and angles, even inertia."""
-    q = np.array([0.05, 0.4, 1.2])
-    np.testing.assert_allclose(tables.at("gravity_torque", -q), -tables.at("gravity_torque", q), rtol=1e-12)
-    np.testing.assert_allclose(tables.at("coupler_angle", -q), -tables.at("coupler_angle", q), rtol=1e-12)
-    np.testing.assert_allclose(tables.at("inertia", -q), tables.at("inertia", q), rtol=1e-12)
+def _check_against(table, ref, q):
+    """J, V', theta2, theta4 read from the table at q (between its nodes) against the reference.
+
+    Tolerances: 32 Chebyshev points a side fit these smooth functions to ~3e-10 kg m^2 (J),
+    3e-9 N m (V') and 5e-10 rad (theta2) against the reference over [-1.9, 1.9]; the reference
+    differentiates by Richardson-extrapolated central differences (error ~1e-12).
+    """
+    assert table.at("inertia", q) == pytest.approx(ref.generalized_inertia(q), rel=1e-6)
+    assert table.at("gravity_torque", q) == pytest.approx(ref.dV(q), abs=1e-8)
+    assert table.at("coupler_angle", q) == pytest.approx(ref.coupler_angle(q), abs=1e-8)
+    assert table.at("r1_angle", q) == pytest.approx(ref.pose(q)["r1"] - math.pi / 2, abs=1e-8)
+
+
+@pytest.mark.parametrize("q", [-1.8, -1.4, -1.0, -0.6, -0.2, -0.05, 0.05, 0.2, 0.6, 1.0, 1.4, 1.8])
+def test_tables_match_the_independent_rigid_model(thesis, tables, q):
+    """Both sides of the toggle against a separate 1-DOF virtual-work model of the rigid six-bar.
+
+    q < 0 is computed by the table (its own trim and continuation) and by the reference (a root
+    search in the rocker angle: past q = -0.9 the crank turns back at the four-bar's limit), so
+    neither side is the other's mirror image.
+    """
+    _check_against(tables, _reference(thesis), q)
+
+
+@pytest.fixture(scope="module")
+def unsymmetric(thesis):
+    study = apply_values(thesis, [("links.a.mass", 0.07)])
+    return pose_tables(study), _reference(study)
+
+
+@pytest.mark.parametrize("q", [-1.4, -0.6, -0.2, 0.2, 0.6, 1.4])
+def test_tables_of_an_unsymmetric_sixbar(unsymmetric, q):
+    """a heavier than c (0.07 against 0.061852 kg): no mirror symmetry; each side against the reference.
+
+    A mirrored table would be off by |G(q) + G(-q)| > 1e-3 N m here, 1e5 times the tolerance.
+    """
+    table, ref = unsymmetric
+    assert abs(ref.dV(q) + ref.dV(-q)) > 1e-3
+    _check_against(table, ref, q)
 
 
 def test_thesis_gravity_formula_by_hand(thesis):

@@ -17,22 +17,12 @@ from typing import Callable
 
 import numpy as np
 import pandas as pd
-from numpy.polynomial import Chebyshev
-from scipy.interpolate import CubicSpline
 
-from fbl_cli import multibody as mb
-from fbl_cli.multibody import equations as eq
-from fbl_cli.mechanism import BuiltModel, build_sixbar, r1_extension
-from fbl_cli.mechanism.motion import Reference
+from fbl_cli.control.rigid import RigidTable, tabulate_rigid
 from fbl_cli.schema import Study
-from fbl_cli.dynamics.trim import trim_at
 
 Function = Callable[[np.ndarray], np.ndarray]
 _GAUSS = np.polynomial.legendre.leggauss(8)
-# Highest Chebyshev degree fitted to the table: the nodes carry ~1e-7 relative noise, which a
-# higher degree amplifies when the fit is extended past its nodes to the toggle (J(0) off by 2e-5
-# at degree 39, 1e-2 at 59, against tests/reference_sixbar.py; 5e-6 or better up to 24)
-_MAX_DEGREE = 24
 
 
 @dataclass
@@ -170,156 +160,21 @@ def bang_bang(inertia: Function, gravity_torque: Function, potential: Function, 
                           float(rise), float(np.max(np.abs(rate))), t, q, rate, torque)
 
 
-@dataclass
-class RigidTable:
-    """Generalised inertia J(q) and holding torque V'(q) of the rigid six-bar about the motor angle.
-
-    Tabulated on Chebyshev points and fitted by Chebyshev series valid on [lo, hi] (``inertia``,
-    ``gravity_torque``); ``potential`` is the fit's antiderivative (V(lo) = 0).
-    """
-
-    success: bool
-    message: str
-    angles: np.ndarray
-    inertia_values: np.ndarray
-    holding_torque: np.ndarray
-    condition: np.ndarray  # condition number of the rigid velocity system at each angle
-    lo: float
-    hi: float
-    fits: tuple[Chebyshev, Chebyshev, Chebyshev] | None = None  # J, V', V
-
-    def _fit(self, k: int, q):
-        if self.fits is None:
-            raise ValueError(f"no rigid table: {self.message}")
-        return self.fits[k](np.asarray(q, float))
-
-    def inertia(self, q):
-        """J(q) [kg m^2] of the mechanism alone."""
-        return self._fit(0, q)
-
-    def gravity_torque(self, q):
-        """V'(q) [N m], the static holding torque."""
-        return self._fit(1, q)
-
-    def potential(self, q):
-        """V(q) - V(lo) [J]."""
-        return self._fit(2, q)
-
-    def to_frame(self) -> pd.DataFrame:
-        return pd.DataFrame({"motor_angle [rad]": self.angles, "inertia [kg m^2]": self.inertia_values,
-                             "holding_torque [N m]": self.holding_torque, "condition [-]": self.condition})
-
-
-def identity_reference() -> Reference:
-    """A driver reference whose angle equals the time, q_ref(t) = t: one model poses at any angle."""
-    line = np.array([-10.0, 0.0, 10.0])
-    return Reference(-10.0, 10.0, (10.0,), spline=CubicSpline(line, line, bc_type="natural"))
-
-
-def _spring_row(built: BuiltModel, q: np.ndarray, h: float = 1e-7) -> np.ndarray:
-    """Gradient of the r1 spring's length with respect to all coordinates (central differences)."""
-    g = np.empty(len(q))
-    for i in range(len(q)):
-        dq = np.zeros(len(q))
-        dq[i] = h
-        g[i] = (r1_extension(built, q + dq) - r1_extension(built, q - dq)) / (2 * h)
-    return g
-
-
-def rigid_pose(built: BuiltModel, q: np.ndarray, angle: float, iterations: int = 30) -> np.ndarray:
-    """Close the constraints at motor angle ``angle`` with r1 at its rest length (Newton from q)."""
-    model = built.model
-    jac = eq.JacobianAssembler(model)
-    drive = eq.driver_values(model, angle)
-    for _ in range(iterations):
-        res = np.append(eq.constraints(model, q, drive), r1_extension(built, q))
-        if np.max(np.abs(res)) < 1e-13:
-            return q
-        A = np.vstack([jac.matrix(jac.values(model, q)).toarray(), _spring_row(built, q)])
-        q = q - np.linalg.solve(A, res)
-    raise mb.AssemblyError(f"rigid six-bar does not close at q = {angle:.4g} rad (residual {np.max(np.abs(res)):.3g})")
-
-
-def rigid_velocity(built: BuiltModel, q: np.ndarray) -> tuple[np.ndarray, float]:
-    """Rates of all coordinates per unit motor rate with r1 rigid, and the system's condition number.
-
-    Solves [non-driver rows; r1 length row; driver row] v = [0; 0; 1]: the null direction of the
-    joints with r1 locked, scaled so the motor coordinate's rate is 1 (singular at the toggle).
-    """
-    model = built.model
-    jac = eq.JacobianAssembler(model)
-    G = jac.matrix(jac.values(model, q)).toarray()
-    nd = len(model.driver_rows)
-    A = np.vstack([G[:-nd], _spring_row(built, q), G[-nd:]])
-    if A.shape[0] != A.shape[1]:
-        raise ValueError(f"rigid velocity needs one degree of freedom; {A.shape[0]} rows for {A.shape[1]} coordinates")
-    rhs = np.zeros(A.shape[0])
-    rhs[-1] = 1.0
-    return np.linalg.solve(A, rhs), float(np.linalg.cond(A))
-
-
-def chebyshev_points(lo: float, hi: float, count: int) -> np.ndarray:
-    """Chebyshev points of the first kind on [lo, hi], ascending (the end points are not among them)."""
-    k = np.arange(count)
-    return 0.5 * (lo + hi) - 0.5 * (hi - lo) * np.cos((2 * k + 1) * np.pi / (2 * count))
-
-
-def tabulate_rigid(study: Study, lo: float, hi: float, count: int = 32, toggle_guard: float = 0.02) -> RigidTable:
-    """J(q) and V'(q) of the study's six-bar with all links rigid (pattern RRR-RR) on [lo, hi].
-
-    The first pose is trimmed by driving there (``trim_at``, which picks the branch the motor
-    drives into); each next one continues from it with r1 held at its rest length. At each
-    pose v = ``rigid_velocity`` gives J = v^T M v and, by virtual work, the static holding
-    torque V' = -v^T Q (Q: gravity and the other applied forces at rest), which is what trim
-    returns as the r1 spring's stiffness goes to infinity. Angles nearer the toggle q = 0 than
-    ``toggle_guard`` are not sampled (the rigid velocity system is singular there): the
-    Chebyshev fit on [guard, hi] is extended to the end. A table straddling q = 0 is refused.
-    """
-    if study.links is None:
-        raise ValueError("minimum-time moves need a six-bar study (links)")
-    if lo < 0.0 < hi:
-        raise ValueError(f"the table [{lo:.4g}, {hi:.4g}] rad straddles the toggle q = 0; tabulate each side")
-    a = max(lo, toggle_guard) if lo >= 0.0 else lo
-    b = min(hi, -toggle_guard) if hi <= 0.0 else hi
-    angles = chebyshev_points(a, b, count)
-    order = np.argsort(np.abs(angles))  # continue outward from the toggle side
-    nan = np.full(count, np.nan)
-    _, eqm = trim_at(study, "RRR-RR", float(angles[order[0]]))
-    if not eqm.success:
-        return RigidTable(False, f"trim at q = {angles[order[0]]:.4g} rad: {eqm.message}", angles, nan, nan, nan,
-                          lo, hi)
-    built = build_sixbar(study, "RRR-RR", reference=identity_reference())
-    model, q = built.model, eqm.q
-    J, hold, cond = (np.empty(count) for _ in range(3))
-    rest, no_input = np.zeros(model.n_coordinates), np.zeros(len(model.inputs))
-    for i in order:
-        try:
-            q = rigid_pose(built, q, float(angles[i]))
-        except (mb.AssemblyError, np.linalg.LinAlgError) as exc:
-            return RigidTable(False, str(exc), angles, nan, nan, nan, lo, hi)
-        v, cond[i] = rigid_velocity(built, q)
-        J[i] = float(v @ (model.mass_diagonal * v))
-        hold[i] = -float(v @ eq.applied_forces(model, q, rest, float(angles[i]), no_input))
-    degree = min(count - 1, _MAX_DEGREE)  # interpolation, or least squares past the cap
-    fj = Chebyshev.fit(angles, J, degree, domain=[a, b])
-    fv = Chebyshev.fit(angles, hold, degree, domain=[a, b])
-    return RigidTable(True, f"{count} angles on [{a:.4g}, {b:.4g}] rad", angles, J, hold, cond, lo, hi,
-                      (fj, fv, fv.integ(lbnd=lo)))
-
-
 def minimum_time_move(study: Study, q0: float, q1: float, torque_limit: float,
                       table: RigidTable | None = None, count: int = 32) -> BangBangResult:
     """Fastest rest-to-rest motor move q0 -> q1 of the rigid six-bar with |T| <= torque_limit at the output.
 
     The rotor's reflected inertia rotor_inertia * gear_ratio^2 (study.motor) is added to the
-    mechanism's J(q); ``table`` (from ``tabulate_rigid``, covering [q0, q1]) saves re-tabulating.
+    mechanism's J(q); ``table`` (``control.rigid.tabulate_rigid``, covering [q0, q1]) saves
+    tabulating the rigid six-bar again.
     """
-    lo, hi = min(q0, q1), max(q0, q1)
-    table = table or tabulate_rigid(study, lo, hi, count)
+    reach = max(abs(q0), abs(q1))
+    table = table or tabulate_rigid(study, max(reach, 0.1), count)
     if not table.success:
         return BangBangResult(False, table.message, q0, q1, torque_limit)
-    if lo < table.lo - 1e-12 or hi > table.hi + 1e-12:
-        raise ValueError(f"table covers [{table.lo:.4g}, {table.hi:.4g}] rad, the move [{lo:.4g}, {hi:.4g}] rad")
-    rotor = study.motor.rotor_inertia * study.motor.gear_ratio ** 2
+    if reach > table.q_max + 1e-12:
+        raise ValueError(f"table covers [{-table.q_max:.4g}, {table.q_max:.4g}] rad, the move "
+                         f"[{min(q0, q1):.4g}, {max(q0, q1):.4g}] rad")
+    rotor = study.motor.reflected_inertia()
     return bang_bang(lambda q: table.inertia(q) + rotor, table.gravity_torque, table.potential, q0, q1,
                      torque_limit)

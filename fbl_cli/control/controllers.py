@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.optimize import brentq
 
 from fbl_cli.mechanism.motion import Move, Reference, evaluate_moves
 from fbl_cli.schema import DesignedController, PDController, Study
@@ -101,7 +102,21 @@ class PD:
         return self._last
 
 
-QUINTIC_RISE = 0.5062  # 10-90 % rise of the quintic 10s^3 - 15s^4 + 6s^5, as a fraction of its duration
+def quintic_rise() -> float:
+    """10-90 % rise of the quintic 10s^3 - 15s^4 + 6s^5 as a fraction of its duration (0.50673...).
+
+    The two crossings of 0.1 and 0.9 on [0, 1], each by Brent's method to machine precision.
+    """
+    def level(s, value):
+        return s ** 3 * (10 - 15 * s + 6 * s ** 2) - value
+
+    def crossing(value):
+        return brentq(level, 0.0, 1.0, args=(value,), xtol=1e-15, rtol=4 * np.finfo(float).eps)
+
+    return crossing(0.9) - crossing(0.1)
+
+
+QUINTIC_RISE = quintic_rise()
 
 
 def feedforward_torque(tables: PoseTables, rotor: float, rotor_damping: float, reference: Reference,

@@ -5,8 +5,8 @@ reflected inertia J N^2 on link r. The actuator block turns a controller command
 applied over each integration step: saturation, then the motor's first-order low-pass, or an
 armature voltage with the current algebraic (La/R = 12 us is far below any step here).
 The tables (static gravity torque, coupler angle theta2, r1 angle theta4 and the generalised
-inertia J, all along q) come from trims of the rigid pattern: what gravity compensation,
-the coupler reference theta2(q) and the feedforward use.
+inertia J, all along q) are ``control.rigid``'s one rigid table: what gravity compensation,
+the coupler reference theta2(q), the feedforward and the minimum-time bound use.
 """
 
 from __future__ import annotations
@@ -15,77 +15,22 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build_sixbar
-from fbl_cli.multibody import equations as eq
 from fbl_cli.schema import Motor, Study
-from fbl_cli.control.bounds import identity_reference, rigid_pose, rigid_velocity
-from fbl_cli.dynamics.trim import trim_at
+from fbl_cli.control.rigid import RigidTable, identity_reference, tabulate_rigid
 
-RIGID = "RRR-RR"
-
-
-@dataclass
-class PoseTables:
-    """Rigid-mechanism quantities tabulated along the motor angle q (SI, increasing q)."""
-
-    q: np.ndarray
-    gravity_torque: np.ndarray  # static motor torque holding the pose [N m]
-    coupler_angle: np.ndarray  # theta2 from +x [rad]
-    r1_angle: np.ndarray  # theta4, r1 from the vertical [rad]
-    inertia: np.ndarray  # generalised inertia of the mechanism about q, rotor excluded [kg m^2]
-
-    def _spline(self, name: str) -> CubicSpline:
-        splines = self.__dict__.setdefault("_splines", {})
-        if name not in splines:
-            splines[name] = CubicSpline(self.q, getattr(self, name))
-        return splines[name]
-
-    def at(self, name: str, q: float | np.ndarray) -> float | np.ndarray:
-        """Cubic-spline interpolation of a table at q (held at its end values outside the table)."""
-        return self._spline(name)(np.clip(q, self.q[0], self.q[-1]))
-
-    def slope(self, name: str, q: float | np.ndarray) -> float | np.ndarray:
-        """d(table)/dq at q (0 outside the table)."""
-        inside = (np.asarray(q) >= self.q[0]) & (np.asarray(q) <= self.q[-1])
-        return np.where(inside, self._spline(name)(np.clip(q, self.q[0], self.q[-1]), 1), 0.0)
+PoseTables = RigidTable  # the tables the controllers read: control.rigid's one rigid table
 
 
-def pose_tables(study: Study, q_max: float = 1.9, points: int = 64, toggle_guard: float = 0.02) -> PoseTables:
-    """The rigid six-bar (r1 at its rest length) along q in [-q_max, q_max], by continuation from a trim.
-
-    At each pose v = ``rigid_velocity`` (coordinate rates per unit motor rate) gives J = v^T M v and,
-    by virtual work, the static motor torque -v^T Q. The six-bar is mirror-symmetric about the
-    vertical through O_r (O_a, O_c and the links a = c are placed symmetrically, gravity is vertical),
-    so q < 0 is the mirror image: G(-q) = -G(q), theta2(-q) = -theta2(q), theta4(-q) = -theta4(q),
-    J(-q) = J(q). Angles nearer the toggle than ``toggle_guard`` are left out (the rigid velocity
-    system is singular there); interpolation bridges them (G, theta2, theta4 are odd through 0).
-    """
-    built = build_sixbar(study, RIGID, reference=identity_reference())
-    model = built.model
-    grid = np.linspace(toggle_guard, q_max, points)
-    poses = np.empty((points, model.n_coordinates))
-    inertia, torque = np.empty(points), np.empty(points)
-    rest, no_input = np.zeros(model.n_coordinates), np.zeros(len(model.inputs))
-    _, eqm = trim_at(study, RIGID, float(grid[0]))
-    if not eqm.success:
-        raise RuntimeError(f"rigid six-bar trim at q = {grid[0]:.4g} rad: {eqm.message}")
-    x = eqm.q
-    for k, angle in enumerate(grid):
-        x = rigid_pose(built, x, float(angle))
-        v, _ = rigid_velocity(built, x)
-        poses[k], inertia[k] = x, float(v @ (model.mass_diagonal * v))
-        torque[k] = -float(v @ eq.applied_forces(model, x, rest, float(angle), no_input))
-    zeros = np.zeros_like(poses)
-    lam = np.zeros((points, model.n_constraints))
-    theta2 = {s.name: s for s in built.sensors}["coupler_angle"].evaluate(model, poses, zeros, lam)
-    r1 = built.links["r1a"].point(0.0), built.links["r1b"].point(built.links["r1b"].length)
-    theta4 = mb.ChordAngle("r1", "rad", *r1).evaluate(model, poses, zeros, lam) - math.pi / 2
-    mirror = lambda y, sign: np.concatenate([sign * y[::-1], y])  # noqa: E731
-    return PoseTables(mirror(grid, -1), mirror(torque, -1), mirror(theta2, -1), mirror(theta4, -1),
-                      mirror(inertia, 1))
+def pose_tables(study: Study, q_max: float = 1.9, points: int = 32, toggle_guard: float = 0.02) -> RigidTable:
+    """The rigid six-bar's J, V', theta2 and theta4 along q in [-q_max, q_max] (``tabulate_rigid``,
+    ``points`` Chebyshev angles on each side of the toggle, both computed); RuntimeError if it fails."""
+    table = tabulate_rigid(study, q_max, points, toggle_guard)
+    if not table.success:
+        raise RuntimeError(f"rigid six-bar table: {table.message}")
+    return table
 
 
 def thesis_gravity_torque(study: Study, q: float, theta4: float) -> float:

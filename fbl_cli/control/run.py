@@ -16,9 +16,7 @@ import numpy as np
 import pandas as pd
 
 from fbl_cli.schema import LINK_NAMES, Study, flexible_links
-from scipy.interpolate import CubicSpline
-
-from fbl_cli.control.bounds import bang_bang
+from fbl_cli.control.bounds import minimum_time_move
 from fbl_cli.control.closed_loop import simulate_closed_loop
 from fbl_cli.dynamics.inverse import quasi_static_cutoff
 from fbl_cli.dynamics.metrics import quasi_static
@@ -248,16 +246,14 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
 
 
 def move_bounds(study: Study, tables: PoseTables) -> dict[str, float]:
-    """The fastest first move the motor allows (rigid bang-bang, rotor included) under both readings
-    of the torque limit: at the output, and at the motor shaft through the gear."""
+    """The fastest first move the motor allows (rigid bang-bang, ``minimum_time_move``, rotor included)
+    under both readings of the torque limit: at the output, and at the motor shaft through the gear."""
     target = study.control.steps[0].target
     m = study.motor
-    J = CubicSpline(tables.q, tables.inertia + m.reflected_inertia())
-    G = CubicSpline(tables.q, tables.gravity_torque)
-    V = G.antiderivative()
+    table = tables if abs(target) <= tables.q_max else None  # beyond the table: tabulate the move's own
     out = {}
     for reading, limit in (("output", m.torque_limit), ("motor_shaft", m.torque_limit * m.gear_ratio * m.gear_efficiency)):
-        bb = bang_bang(J, G, V, 0.0, target, limit)
-        out[f"minimum_time_arrival_{reading}_reading [s]"] = bb.arrival_time if bb.success else math.inf
-        out[f"minimum_time_rise_{reading}_reading [s]"] = bb.rise_time if bb.success else math.inf
+        bb = minimum_time_move(study, 0.0, target, limit, table=table) if target != 0.0 else None
+        out[f"minimum_time_arrival_{reading}_reading [s]"] = bb.arrival_time if bb and bb.success else math.inf
+        out[f"minimum_time_rise_{reading}_reading [s]"] = bb.rise_time if bb and bb.success else math.inf
     return out
