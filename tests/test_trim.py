@@ -159,3 +159,14 @@ def test_no_equilibrium_says_why():
     eqm = mb.equilibrium(m, max_iterations=30)
     assert not eqm.success
     assert "(on arm " in eqm.message and "no equilibrium exists" in eqm.message
+
+
+def test_a_spring_too_stiff_for_double_precision_is_refused(thesis):
+    """r1 at 1e30 N/m: its force's round-off (eps k L = 3e13 N) swamps the 1 N loads, so no balance can
+    be told from another; refused at once with the reason, not "converged" on a vacuous force test."""
+    study = apply_values(thesis, [("r1_spring.stiffness", 1e30)])
+    _, eqm = trim_at(study, "RRR-RR", 0.0)
+    assert not eqm.success
+    assert "too stiff to be resolved" in eqm.message and "1e+30 N/m" in eqm.message
+    _, fine = trim_at(apply_values(thesis, [("r1_spring.stiffness", 1e10)]), "RRR-RR", 0.0)
+    assert fine.success, fine.message

@@ -297,9 +297,9 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     When Newton cannot go on (no equilibrium near, e.g. a toggle that an unbalanced load pushes
     through a fold), the solver goes down the potential: pseudo-transient continuation, K + mu*M
     kept positive definite on the constraint tangent space, each step projected back onto the
-    constraints and kept only if the potential (the work of the loads, 3-point Gauss along the
-    step) does not rise; Newton steps then count only where the reduced tangent is positive
-    definite, so that the descent ends in a stable equilibrium.
+    constraints and kept only if the potential does not rise (V + lam . Phi, by the work of the
+    unbalanced force along the step, 3-point Gauss); Newton steps then count only where the
+    reduced tangent is positive definite, so that the descent ends in a stable equilibrium.
 
     Converged when the constraints hold to 1e-11, every force residual is below ``tol`` times the
     largest load in play plus the round-off floor ``force_floor`` (stiffness times length: it does
@@ -371,6 +371,16 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
 
     lam = _least_squares_multipliers(model, q, t, u, jac)
     r = residual(q, lam)
+    loaded = bool(np.any(model.constant_force) or np.any(u) or model.timed_torques or model.timed_forces)
+    roundoff = floor / FORCE_ROUNDOFF
+    balance = tol * (np.max(np.abs(loads(q)), initial=0.0) +
+                     np.max(np.abs(jac.transpose_times(jac.values(model, q), lam)), initial=0.0))
+    if loaded and roundoff > balance:  # e.g. an r1 spring of 1e30 N/m: its force is round-off
+        k = roundoff / (np.finfo(float).eps * lever)
+        return Equilibrium(False, f"no static equilibrium found: the stiffest spring ({k:.3g} N/m) computes its force "
+                                  f"to within {roundoff:.3g} N in double precision ({lever:.3g} m lever arms), more "
+                                  f"than the {balance:.3g} N to which the forces must balance: too stiff to be "
+                                  "resolved against these loads", q, lam, t, 0)
     mu, descending, lowest, fallen = 0.0, False, -np.inf, 0.0
     for it in range(max_iterations + 1):
         K = static_tangent(model, q, lam, t, u)
@@ -416,7 +426,8 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
                     continue
         if not descending:  # Newton cannot go on from here: go down the potential from now on
             descending = True
-            q = project(q) if project(q) is not None else q
+            back = project(q)
+            q = q if back is None else back
             r = residual(q, lam)
             try:
                 lowest = _lowest_reduced_stiffness(K, G, M)
