@@ -56,34 +56,77 @@ class RigidSixBar:
         u = d / L
         return A, A + x * u + np.sqrt(h2) * np.array([-u[1], u[0]])
 
+    def _fourbar_from_rocker(self, psi):
+        """A and C for rocker angle psi, the same assembly seen from O_c (the crank's construction mirrored)."""
+        Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
+        C = Oc + self.c * np.array([np.cos(psi), np.sin(psi)])
+        d = Oa - C
+        L = np.hypot(d[0], d[1])
+        x = (self.b ** 2 - self.a ** 2 + L ** 2) / (2 * L)
+        h2 = self.b ** 2 - x ** 2
+        if h2 < 0:
+            raise ValueError(f"four-bar cannot assemble at psi={psi}")
+        u = d / L
+        return C + x * u + np.sqrt(h2) * np.array([u[1], -u[0]]), C
+
     def _closure(self, phi, q):
         """|M - R|^2 - r1^2 for crank angle phi and motor angle q."""
-        A, C = self._fourbar(phi)
+        return self._closure_of(self._fourbar(phi), q)
+
+    def _closure_of(self, ends, q):
+        A, C = ends
         M = 0.5 * (A + C)
         R = self.r * np.array([np.sin(q), np.cos(q)])
         return (M[0] - R[0]) ** 2 + (M[1] - R[1]) ** 2 - self.r1 ** 2
 
-    def crank_angle(self, q):
-        """Crank angle phi(q) on the branch through the toggle whose coupler angle rises to 90 deg at q=pi/2."""
-        q = float(q)
-        if q == 0.0:
-            return self.phi0
-        # blow-up phi = phi0 + q*u: the two branches crossing at the toggle become simple roots in u
-        # (slow branch u ~ -0.6, the other u ~ -3); g(0) > 0, the first sign change below 0 is the slow one.
-        g = lambda u: self._closure(self.phi0 + q * u, q) / q ** 2
-        u_hi, g_hi = 0.0, g(0.0)
-        for _ in range(40):
-            u_lo = u_hi - 0.05
-            g_lo = g(u_lo)
+    def _branch_root(self, ends, angle0, q):
+        """The link angle angle0 + q*u closing r1 at motor angle q, on the slow branch through the toggle.
+
+        Blow-up angle = angle0 + q*u: the two branches crossing at the toggle become simple roots in u
+        (slow branch u ~ -0.6, the other u ~ -3); g(0) > 0, the first sign change below 0 is the slow
+        one. Steps of 0.05 in u; one that lands where the four-bar cannot assemble (near its own
+        limit) is halved, so the walk closes in on that limit instead of jumping past it.
+        """
+        g = lambda u: self._closure_of(ends(angle0 + q * u), q) / q ** 2
+        u_hi, g_hi, step = 0.0, g(0.0), 0.05
+        for _ in range(200):
+            u_lo = u_hi - step
+            try:
+                g_lo = g(u_lo)
+            except ValueError:
+                step /= 2
+                if step < 1e-13:
+                    break
+                continue
             if np.sign(g_lo) != np.sign(g_hi):
                 u = brentq(g, u_lo, u_hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
-                return self.phi0 + q * u
+                return angle0 + q * u
             u_hi, g_hi = u_lo, g_lo
         raise ValueError(f"no closure root found for q={q}")
 
+    def _ends(self, q):
+        """A and C at motor angle q on the branch through the toggle that the motor drives.
+
+        For q > 0 the crank angle parametrises it; for q < 0 the rocker angle does (there the crank
+        reaches the four-bar's limit, b and c in line, and turns back, while the rocker keeps going):
+        each side is its own root search, nothing is mirrored, so a != c in mass is handled as it is.
+        """
+        q = float(q)
+        if q == 0.0:
+            return self._fourbar(self.phi0)
+        if q > 0:
+            return self._fourbar(self._branch_root(self._fourbar, self.phi0, q))
+        return self._fourbar_from_rocker(self._branch_root(self._fourbar_from_rocker, np.pi - self.phi0, q))
+
+    def crank_angle(self, q):
+        """Crank angle phi(q) (from +x, CCW) on the branch through the toggle whose coupler angle rises to
+        90 deg at q = pi/2."""
+        A, _ = self._ends(q)
+        return float(np.arctan2(A[1], A[0] + self.base / 2))
+
     def pose(self, q):
         """Positions A, C, M, R and link angles a, b, c, r, r1 (rad, from +x, CCW) at motor angle q."""
-        A, C = self._fourbar(self.crank_angle(q))
+        A, C = self._ends(q)
         M = 0.5 * (A + C)
         R = self.r * np.array([np.sin(q), np.cos(q)])
         Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
@@ -111,7 +154,12 @@ class RigidSixBar:
 
     def _velocity_coeffs(self, q, h=1e-3):
         """d(coords)/dq by central differences with one Richardson step (error ~h^4)."""
-        d = lambda s: (self._coords(q + s) - self._coords(q - s)) / (2 * s)
+        angles = np.arange(2, 3 * len(LINKS), 3)
+
+        def d(s):
+            diff = self._coords(q + s) - self._coords(q - s)
+            diff[angles] = (diff[angles] + np.pi) % (2 * np.pi) - np.pi  # an angle across +-pi (r at q = -pi/2)
+            return diff / (2 * s)
         return (4 * d(h / 2) - d(h)) / 3
 
     def _lengths(self):
@@ -157,6 +205,82 @@ class RigidSixBar:
             out[i] = (self.generalized_inertia(q[i]) * qdd[i] + 0.5 * self.dJ(q[i]) * qd[i] ** 2
                       + self.dV(q[i]))
         return out if out.ndim else float(out)
+
+
+@dataclass(frozen=True)
+class SprungSixBar:
+    """Rigid links a, b, c, r with r1 an axial spring (rest length r1, stiffness k): the six-bar at a held
+    motor angle q by its potential energy V(phi, q), phi the crank angle (from +x, CCW).
+
+    No closure check: a and c may differ in length or mass (the spring takes up any misclosure).
+    Its equilibria at q solve dV/dphi = 0; the torque that holds the motor there is dV/dq
+    (virtual work, phi held), positive along q as the model's driver load. Gravity is
+    differentiated by central differences with one Richardson step, the spring exactly as
+    k * ext * d(ext) with d(ext) by central differences, so that the 1e7 N/m spring's large
+    energy does not swamp the gravity terms in round-off.
+    """
+
+    base: float = 0.27
+    a: float = A_EXACT
+    b: float = 0.135
+    c: float = A_EXACT
+    r: float = 0.0675
+    r1: float = 0.135
+    masses: dict = field(default_factory=lambda: dict(THESIS_MASSES))
+    pins: dict = field(default_factory=lambda: dict(THESIS_PINS))
+    stiffness: float = 1.0e7
+    gravity: float = 9.81
+
+    @property
+    def phi0(self):
+        """Crank angle of the home pose of the build: A at (-b/2, r + r1)."""
+        return np.arctan2(self.r + self.r1, (self.base - self.b) / 2)
+
+    def points(self, phi, q):
+        """A, C, M, R at crank angle phi (four-bar branch with the coupler above the base) and motor angle q."""
+        A, C = RigidSixBar._fourbar(self, phi)
+        return A, C, 0.5 * (A + C), self.r * np.array([np.sin(q), np.cos(q)])
+
+    def height_potential(self, phi, q):
+        """g * sum m y over the link centroids (chord midpoints) and the pins."""
+        A, C, M, R = self.points(phi, q)
+        y = {"a": A[1] / 2, "b": M[1], "c": C[1] / 2, "r": R[1] / 2, "r1": (R[1] + M[1]) / 2}
+        V = sum(self.masses[k] * y[k] for k in LINKS)
+        V += self.pins["A"] * A[1] + self.pins["C"] * C[1] + self.pins["M"] * M[1] + self.pins["R"] * R[1]
+        return self.gravity * V
+
+    def extension(self, phi, q):
+        """Stretch of the r1 spring [m]."""
+        _, _, M, R = self.points(phi, q)
+        return np.hypot(*(M - R)) - self.r1
+
+    def _partial(self, fun, phi, q, which, h):
+        def d(s):
+            dp, dq = (s, 0.0) if which == "phi" else (0.0, s)
+            return (fun(phi + dp, q + dq) - fun(phi - dp, q - dq)) / (2 * s)
+        return (4 * d(h / 2) - d(h)) / 3
+
+    def dV(self, phi, q, which):
+        """dV/dphi or dV/dq (which = "phi" or "q")."""
+        spring = self.stiffness * self.extension(phi, q) * self._partial(self.extension, phi, q, which, 1e-4)
+        return self._partial(self.height_potential, phi, q, which, 1e-3) + spring
+
+    def equilibria(self, q, span=0.05, samples=4001):
+        """Every crank angle within phi0 +- span where dV/dphi = 0 at motor angle q (bracketed, then brentq)."""
+        grid = self.phi0 + np.linspace(-span, span, samples)
+        g = np.array([self.dV(p, q, "phi") for p in grid])
+        out = []
+        for k in np.flatnonzero(np.sign(g[:-1]) != np.sign(g[1:])):
+            out.append(brentq(lambda p: self.dV(p, q, "phi"), grid[k], grid[k + 1], xtol=1e-14, rtol=1e-15))
+        return out
+
+    def stiffness_phi(self, phi, q, h=1e-6):
+        """d2V/dphi2 at (phi, q): > 0 for a stable equilibrium with the motor held."""
+        return (self.dV(phi + h, q, "phi") - self.dV(phi - h, q, "phi")) / (2 * h)
+
+    def holding_torque(self, phi, q):
+        """dV/dq at (phi, q) [N m]."""
+        return self.dV(phi, q, "q")
 
 
 def quintic(t, q1=np.pi / 2, T=0.5):
