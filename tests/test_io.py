@@ -168,3 +168,38 @@ def test_discarded_results_leave_the_folder_as_it_was(tmp_path):
     assert fio.discard_staged() == old
     assert [p.name for p in old.iterdir()] == ["timeseries.csv"] and (old / "timeseries.csv").read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old"]  # x/y, made for the failed run, removed
+
+
+# ---------------------------------------------------------------------------------- sizes of a study file
+
+
+def _alias_bomb(levels: int = 9) -> str:
+    """The thesis study with a sweep grid whose axes nest aliases: 9 lines that expand to 9**9 values."""
+    paths = ["links.a.mass", "links.b.mass", "links.c.mass", "links.r.mass", "links.r1.mass", "links.a.length",
+             "links.b.length", "links.c.length", "links.r.length"]
+    lines = ["sweep:", "  patterns: [FFR-RR]", "  grid:", f"    {paths[0]}: &l0 [{', '.join(['1'] * 9)}]"]
+    for k in range(1, levels):
+        lines.append(f"    {paths[k]}: &l{k} [{', '.join([f'*l{k - 1}'] * 9)}]")
+    return THESIS.read_text(encoding="utf-8") + "\n" + "\n".join(lines) + "\n"
+
+
+def test_alias_bomb_refused_before_it_is_built(tmp_path):
+    path = _write(tmp_path, _alias_bomb())
+    with pytest.raises(StudyError, match=r"expands to 4\.\de\+08 values through its aliases .*at most 200,000"):
+        load_study(path)
+
+
+def test_aliases_that_stay_small_are_fine(tmp_path):
+    study = load_study(_write(tmp_path, _alias_bomb(levels=3)))  # 9**3 values: refused by the grid, not the loader
+    assert len(study.sweep.grid["links.a.mass"]) == 9
+
+
+def test_study_file_size_bounded(tmp_path):
+    path = _write(tmp_path, THESIS.read_text(encoding="utf-8") + "#" * 1_000_001 + "\n")
+    with pytest.raises(StudyError, match=r"larger than 1 MB; a study file is a few kB"):
+        load_study(path)
+
+
+def test_a_folder_is_not_a_study(tmp_path):
+    with pytest.raises(StudyError, match="is a folder, not a study file"):
+        load_study(tmp_path)

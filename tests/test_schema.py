@@ -527,3 +527,114 @@ def test_step_check_uses_the_run_length_without_smooth_moves():
     assert step_problem(0.01, jump) is None
     assert "it lasts 0.5 s; give at most 0.01 s (50 steps per run)" in step_problem(0.011, jump)
     assert step_problem(1.0, ReferenceMotion(table="motion.csv")) is None  # known once the table is loaded
+
+
+# ---------------------------------------------------------------- names that become file and folder names
+
+_BAD_NAMES = {"parent": "../../escaped", "absolute": "/abs/path", "backslash": "a\\b", "dot": ".", "dots": "..",
+              "newline": "two\nlines", "tab": "a\tb", "nul": "a\x00b", "long": "x" * 300, "blank": "   "}
+
+
+def _pendulum_data() -> dict:
+    return yaml.safe_load((STUDIES / "pendulum.yaml").read_text())
+
+
+def _set_name(data: dict, where: str, value: str) -> dict:
+    if where == "name":
+        data["name"] = value
+    elif where == "controller":
+        data["control"] = {"controllers": [{"name": value, "type": "pd"}]}
+    elif where == "sensor":
+        data["control"] = {"controllers": [{"name": "lqr", "type": "pd_lqr", "outputs": ["motor_angle", value]}]}
+    elif where == "body":
+        data["mechanism"]["bodies"][0]["name"] = value
+    return data
+
+
+@pytest.mark.parametrize("kind", sorted(_BAD_NAMES))
+@pytest.mark.parametrize("where, field", [("name", "name:"), ("controller", "control.controllers.0.pd.name:"),
+                                          ("sensor", "control.controllers.0.pd_lqr.outputs.1:"),
+                                          ("body", "mechanism.bodies.0.name:")])
+def test_names_that_become_paths_are_one_safe_component(tmp_path, kind, where, field):
+    """A name that becomes a file or folder name is refused at load unless it is one printable component of
+    at most 100 characters; the error names the field and the rule broken."""
+    data = _pendulum_data() if where == "body" else _thesis_data()
+    path = _write(tmp_path, _set_name(data, where, _BAD_NAMES[kind]))
+    with pytest.raises(StudyError) as info:
+        load_study(path)
+    text = str(info.value)
+    assert "\n" not in text and field in text, text
+    rule = {"parent": "path separator", "absolute": "path separator", "backslash": "path separator",
+            "dot": "'..'", "dots": "'..'", "newline": "control character", "tab": "control character",
+            "nul": "control character", "long": "at most 100 characters", "blank": "empty or blank"}[kind]
+    assert rule in text, text
+
+
+def test_printable_unicode_names_are_allowed():
+    data = _thesis_data()
+    data["name"] = "Ünïcødé 研究 (v2)"
+    data["control"] = {"controllers": [{"name": "régulateur", "type": "pd"}]}
+    study = Study.model_validate(data)
+    assert study.name == "Ünïcødé 研究 (v2)" and study.control.controllers[0].name == "régulateur"
+    data["name"] = "研" * 70  # 70 characters but 210 bytes: past what a file name takes with fbl's suffixes
+    with pytest.raises(ValueError, match="200 bytes"):
+        Study.model_validate(data)
+
+
+# ---------------------------------------------------------------- the control block as `fbl control` runs it
+
+def test_sample_time_below_the_integrator_step_refused():
+    data = _thesis_data()
+    data["control"] = {"controllers": [{"name": "fast", "type": "pd", "sample_time": 1e-6}]}
+    with pytest.raises(ValueError) as info:
+        Study.model_validate(data)
+    text = str(info.value)
+    assert "control.controllers.0.sample_time" in text and "shorter than the integrator step (0.0007 s" in text
+    data["control"]["controllers"][0]["sample_time"] = 0.0007  # one step: fine
+    assert Study.model_validate(data).control.controllers[0].sample_time == 0.0007
+
+
+@pytest.mark.parametrize("field, message", [("steps", "control.steps: give at least one step"),
+                                            ("controllers", "control.controllers: give at least one controller")])
+def test_empty_steps_or_controllers_refused(tmp_path, field, message):
+    data = _thesis_data()
+    data["control"] = {field: []}
+    with pytest.raises(StudyError, match=re.escape(message)):
+        load_study(_write(tmp_path, data))
+
+
+@pytest.mark.parametrize("where, value, field", [(("motor", "torque_constant"), True, "motor.torque_constant"),
+                                                 (("links", "a", "lpm_units"), False, "links.a.lpm_units"),
+                                                 (("gravity",), [True, 0.0], "gravity")])
+def test_booleans_are_not_numbers(tmp_path, where, value, field):
+    data = _thesis_data()
+    node = data
+    for key in where[:-1]:
+        node = node[key]
+    node[where[-1]] = value
+    with pytest.raises(StudyError, match=re.escape(f"{field}: must be a number; got ")):
+        load_study(_write(tmp_path, data))
+
+
+# ---------------------------------------------------------------- the sweep block's messages
+
+@pytest.mark.parametrize("axis, message", [
+    (3, "sweep.grid.links.a.mass: an axis is a list of values, e.g. [1e6, 1e7], or a range"),
+    ({"start": 1, "stop": 2}, "sweep.grid.links.a.mass.num: Field required"),
+    ({"start": -1, "stop": 2, "num": 3, "spacing": "log"}, "sweep.grid.links.a.mass: a log range needs start > 0"),
+])
+def test_grid_errors_show_no_schema_internals(tmp_path, axis, message):
+    data = _thesis_data()
+    data["sweep"] = {"grid": {"links.a.mass": axis}}
+    with pytest.raises(StudyError) as info:
+        load_study(_write(tmp_path, data))
+    text = str(info.value)
+    assert message in text and not re.search(r"function-after|tuple\[|SweepRange|\(range\)|\(values\)", text), text
+
+
+@pytest.mark.parametrize("path", ["name", "description", "sweep.combine", "sweep.ranking.energy"])
+def test_grid_axes_over_the_name_or_the_sweep_block_refused(tmp_path, path):
+    data = _thesis_data()
+    data["sweep"] = {"grid": {path: [1, 2]}}
+    with pytest.raises(StudyError, match=re.escape(f"sweep.grid: '{path}' is not a grid axis")):
+        load_study(_write(tmp_path, data))

@@ -5,7 +5,10 @@ from __future__ import annotations
 import itertools
 import re
 
-from pydantic import BaseModel, ConfigDict, field_validator
+from typing import Annotated
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, field_validator, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 LINK_NAMES: tuple[str, ...] = ("a", "b", "c", "r", "r1")
 GROUND = "ground"
@@ -37,10 +40,66 @@ def flexible_links(pattern: str) -> dict[str, bool]:
     return {name: letter == "F" for name, letter in zip(LINK_NAMES, letters)}
 
 
+MAX_NAME_LENGTH = 100
+"""Longest name (characters) that becomes part of a file or folder name (study, controller, body, ...)."""
+
+MAX_NAME_BYTES = 200
+"""Longest such name in UTF-8 bytes: a file name is at most 255 bytes, and fbl adds a suffix to some."""
+
+_SEPARATORS = ("/", "\\")
+
+
+def path_component_problem(value: str) -> str | None:
+    """Why ``value`` cannot be used as one file or folder name, or None.
+
+    A name that becomes a path component (the study's results folder, a controller's time series,
+    a sweep configuration's folder) must stay one component inside the output folder: no path
+    separator, not '.' or '..' (nor containing '..'), no control character (newline, tab, NUL),
+    printable, not blank, at most MAX_NAME_LENGTH characters and MAX_NAME_BYTES bytes in UTF-8.
+    Printable unicode (accents, other scripts) is allowed.
+    """
+    if not isinstance(value, str):
+        return "must be text"
+    if not value.strip():
+        return "must not be empty or blank"
+    sep = next((s for s in _SEPARATORS if s in value), None)
+    if sep is not None:
+        return f"{value!r} contains the path separator {sep!r}: a name is one file or folder name"
+    if ".." in value or value == ".":
+        return f"{value!r} is or contains '..' (or is '.'): a name is one file or folder name inside the output folder"
+    bad = next((c for c in value if not c.isprintable()), None)
+    if bad is not None:
+        return f"{value!r} contains the control character {bad!r}: a name is printable text on one line"
+    if len(value) > MAX_NAME_LENGTH or len(value.encode("utf-8")) > MAX_NAME_BYTES:
+        return (f"is {len(value)} characters ({len(value.encode('utf-8'))} bytes in UTF-8): a name is at most "
+                f"{MAX_NAME_LENGTH} characters and {MAX_NAME_BYTES} bytes")
+    return None
+
+
+def check_path_component(value: str) -> str:
+    """Return ``value`` if it can be one file or folder name; raise ValueError saying why not."""
+    problem = path_component_problem(value)
+    if problem:
+        raise ValueError(problem)
+    return value
+
+
+SafeName = Annotated[str, AfterValidator(check_path_component)]
+"""A name that may become one file or folder name (see ``path_component_problem``)."""
+
+
 MAX_MAGNITUDE = 1e30
 """Largest magnitude of a number in a study, and the inverse of the smallest strictly positive quantity:
 no SI quantity of a planar mechanism comes near, and products and ratios of a few such numbers stay
 finite in float64 (a 1e-300 gear efficiency made the motor current overflow to inf)."""
+
+
+def _numbers_only(annotation) -> bool:
+    """Whether a field holds numbers only (float or int, optionally a tuple of them or None), not booleans."""
+    if annotation in (float, int):
+        return True
+    args = [a for a in getattr(annotation, "__args__", ()) if a is not type(None) and a is not Ellipsis]
+    return bool(args) and all(_numbers_only(a) for a in args)
 
 
 def _floats(value) -> list[float]:
@@ -59,6 +118,21 @@ class _Model(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_bool_numbers(cls, data):
+        """``true`` is not a number: pydantic's lax mode would read it as 1 (a torque constant of 1 N m/A)."""
+        if not isinstance(data, dict):
+            return data
+        for name, value in data.items():
+            field = cls.model_fields.get(name) if isinstance(name, str) else None
+            items = value if isinstance(value, (list, tuple)) else (value,)
+            if field is not None and any(isinstance(x, bool) for x in items) and _numbers_only(field.annotation):
+                error = PydanticCustomError("bool_number", f"must be a number; got {str(value).lower()}")
+                raise ValidationError.from_exception_data(cls.__name__, [InitErrorDetails(
+                    type=error, loc=(name,), input=value)])
+        return data
 
     @field_validator("*", mode="after")
     @classmethod
@@ -81,6 +155,15 @@ def _error_text(e: dict) -> str:
     return e["msg"].removeprefix("Value error, ").replace(chr(10), " ")
 
 
+_INTERNAL = re.compile(r"^\(.*\)$|^(function-\w+|tuple|list|dict|union|nullable|default|model|"
+                       r"lax-or-strict|json-or-python|chain|constrained-\w+)\[")
+"""Location parts that are the schema's internals (a union's branch), not fields: left out of messages."""
+
+
+def _location(loc: tuple) -> str:
+    return ".".join(str(part) for part in loc if not (isinstance(part, str) and _INTERNAL.match(part)))
+
+
 def validation_message(error) -> str:
     """One line 'links.a.length: msg; path: msg' for a pydantic ValidationError."""
     parts = []
@@ -89,7 +172,7 @@ def validation_message(error) -> str:
         if e["type"] == "too_short" and any(len(o["loc"]) > len(e["loc"]) and o["loc"][:len(e["loc"])] == e["loc"]
                                             for o in errors):
             continue  # a list whose only item was refused is not also "too short": its item's error says why
-        loc = ".".join(str(part) for part in e["loc"])
+        loc = _location(e["loc"])
         # a study-level check has no location: its message names the fields itself
         parts.append(f"{loc}: {_error_text(e)}" if loc else _error_text(e))
     return "; ".join(parts)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from fbl_cli.schema.base import _Model
+from fbl_cli.schema.base import SafeName, _Model
 
 
 class Step(_Model):
@@ -26,7 +26,10 @@ def _finite(value: float, what: str) -> float:
 class _Controller(_Model):
     """Fields every controller has."""
 
-    name: str = Field(..., min_length=1, description="Name used in outputs and on the command line [-]")
+    name: SafeName = Field(..., min_length=1, description="Name used in outputs (its time series file "
+                                                          "<name>_timeseries.csv; one file name: "
+                                                          "printable, no / \\ or '..', at most 100 characters) "
+                                                          "and on the command line [-]")
     sample_time: Optional[float] = Field(
         None, gt=0, description="Controller sample time (zero-order hold on its output); None: the integrator "
                                 "step, so the controller acts every step [s]")
@@ -64,7 +67,7 @@ class PDLQRController(PDController):
 
     type: Literal["pd_lqr"] = Field("pd_lqr", description="Controller kind [-]")
     operating_angle: float = Field(0.7854, description="Motor angle of the trim the plant is linearised at [rad]")
-    outputs: tuple[str, ...] = Field(
+    outputs: tuple[SafeName, ...] = Field(
         ("motor_angle", "coupler_angle", "b_horizontal_deflection"),
         description="Sensors the estimator measures (deflections in um inside the design) [-]")
     order: Optional[int] = Field(4, ge=1, description="Reduced order (stable + unstable states); "
@@ -137,6 +140,15 @@ class Control(_Model):
     seed: int = Field(0, description="Seed of the measurement noise [-]")
     controllers: tuple[ControllerSpec, ...] = Field(
         default_factory=_thesis_controllers, description="Controllers compared (units per controller kind)")
+
+    @field_validator("steps", "controllers")
+    @classmethod
+    def _not_empty(cls, value: tuple, info: ValidationInfo) -> tuple:
+        if not value:
+            what = ("step (an empty list leaves nothing to track)" if info.field_name == "steps" else
+                    "controller (leave `controllers:` out for the thesis's five)")
+            raise ValueError(f"give at least one {what}")
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> "Control":

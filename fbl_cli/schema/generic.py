@@ -7,18 +7,19 @@ from typing import Literal, Optional
 
 from pydantic import ConfigDict, Field, field_validator, model_validator
 
-from fbl_cli.schema.base import GROUND, _Model
+from fbl_cli.schema.base import GROUND, SafeName, _Model
 
 
 def _name_field(what: str):
     """Return a required non-empty name Field."""
-    return Field(..., min_length=1, description=f"Name of the {what} [-]")
+    return Field(..., min_length=1, description=f"Name of the {what}; printable, no / \\ or '..', at most 100 "
+                                                "characters (it names sensors and output columns) [-]")
 
 
 class BodySpec(_Model):
     """A rigid body of a generic planar mechanism."""
 
-    name: str = _name_field("body (not 'ground')")
+    name: SafeName = _name_field("body (not 'ground')")
     mass: float = Field(..., gt=0, description="Mass [kg]")
     inertia: float = Field(..., gt=0, description="Centroidal moment of inertia [kg m^2]")
     position: tuple[float, float] = Field(
@@ -38,7 +39,7 @@ class BodySpec(_Model):
 class JointSpec(_Model):
     """A lower pair between two bodies (either may be 'ground')."""
 
-    name: str = _name_field("joint")
+    name: SafeName = _name_field("joint")
     type: Literal["revolute", "prismatic"] = Field(..., description="Joint kind [-]")
     body_i: str = Field(..., min_length=1, description="First body name or 'ground' [-]")
     body_j: str = Field(..., min_length=1, description="Second body name or 'ground' [-]")
@@ -73,7 +74,7 @@ class JointSpec(_Model):
 class SpringSpec(_Model):
     """A linear spring-damper: on a revolute joint's angle, or between two body points."""
 
-    name: str = _name_field("spring")
+    name: SafeName = _name_field("spring")
     type: Literal["rotational", "translational"] = Field(..., description="Spring kind [-]")
     joint: Optional[str] = Field(None, description="Revolute joint carrying a rotational spring [-]")
     body_i: Optional[str] = Field(None, description="Translational: first body or 'ground' [-]")
@@ -111,7 +112,7 @@ class SpringSpec(_Model):
 class TorqueSpec(_Model):
     """A constant external torque on one body."""
 
-    name: str = _name_field("torque")
+    name: SafeName = _name_field("torque")
     body: str = Field(..., min_length=1, description="Body receiving the torque [-]")
     value: float = Field(..., description="Torque, counter-clockwise positive [N m]")
 
@@ -119,7 +120,7 @@ class TorqueSpec(_Model):
 class DriverSpec(_Model):
     """Prescribes one joint's coordinate along the study's reference motion."""
 
-    name: str = _name_field("driver")
+    name: SafeName = _name_field("driver")
     joint: str = Field(..., min_length=1, description="Driven joint [-]")
 
 

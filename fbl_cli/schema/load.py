@@ -27,12 +27,52 @@ def format_validation_error(source: PathLike, error: ValidationError) -> str:
     return f"{source}: {validation_message(error)}"
 
 
+MAX_STUDY_BYTES = 1_000_000
+"""Largest study file read: the thesis study is 6 kB; a 50 MB file took 53 s to validate."""
+
+MAX_YAML_NODES = 200_000
+"""Most values (scalars, lists, mappings) a study may hold once its aliases are expanded: every alias
+refers to its anchor's whole subtree, so a few lines of nested aliases (a "billion laughs") expand
+to more values than memory holds."""
+
+
+def _expanded_size(root: yaml.Node) -> int:
+    """Values in the document under ``root`` with every alias expanded, counted without expanding (memoised)."""
+    sizes: dict[int, int] = {}
+    order, stack = [], [root]
+    while stack:  # iterative: a deep document must not exhaust the Python stack
+        node = stack.pop()
+        if id(node) in sizes:
+            continue
+        sizes[id(node)] = -1  # seen; counted below, children first
+        order.append(node)
+        children = (node.value if isinstance(node, yaml.SequenceNode) else
+                    [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else [])
+        stack.extend(c for c in children if id(c) not in sizes)
+    for node in reversed(order):
+        children = (node.value if isinstance(node, yaml.SequenceNode) else
+                    [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else [])
+        sizes[id(node)] = 1 + sum(max(sizes.get(id(c), 1), 1) for c in children)
+    return sizes[id(root)]
+
+
 class _StudyLoader(yaml.SafeLoader):
     """The safe loader (no tags that build Python objects), refusing a key given twice in one mapping.
 
     PyYAML keeps the last of two equal keys silently; a study with ``pattern:`` twice would run
     the second. Keys brought in by a merge (``<<: *anchor``) may still be overridden, as YAML intends.
     """
+
+    def get_single_data(self):
+        """The document, refused before it is built if its aliases expand it beyond MAX_YAML_NODES."""
+        node = self.get_single_node()
+        if node is None:
+            return None
+        size = _expanded_size(node)
+        if size > MAX_YAML_NODES:
+            raise yaml.YAMLError(f"the document expands to {size:.3g} values through its aliases (*name); a study "
+                                 f"has at most {MAX_YAML_NODES:,} (an alias bomb?)")
+        return self.construct_document(node)
 
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
@@ -78,10 +118,17 @@ def yaml_error_message(exc: yaml.MarkedYAMLError) -> str:
 
 def _read_yaml(path: Path) -> object:
     """Parse a YAML file with the safe loader, refusing duplicate keys, turning any failure into StudyError."""
+    if path.is_dir():
+        raise StudyError(f"{path}: is a folder, not a study file")
     try:
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as handle:
+            data = handle.read(MAX_STUDY_BYTES + 1)
+        text = data.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise StudyError(f"{path}: cannot read file: {exc}") from exc
+    if len(data) > MAX_STUDY_BYTES:
+        raise StudyError(f"{path}: the file is larger than {MAX_STUDY_BYTES / 1e6:g} MB; a study file is a few kB "
+                         "(motion tables go in a CSV file, reference.table)")
     try:
         return yaml.load(text, Loader=_StudyLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.MarkedYAMLError as exc:

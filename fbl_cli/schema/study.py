@@ -7,7 +7,7 @@ from typing import Optional
 from pydantic import Field, ValidationError, ValidationInfo, field_validator, model_serializer, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from fbl_cli.schema.base import LINK_NAMES, _Model, parse_pattern
+from fbl_cli.schema.base import LINK_NAMES, SafeName, _Model, parse_pattern
 from fbl_cli.schema.control import Control
 from fbl_cli.schema.generic import GenericMechanism, InitialConditions, check_initial
 from fbl_cli.schema.sixbar import (AxialSpring, Base, Integrator, Links, Motor, PinMasses, ReferenceMotion,
@@ -22,7 +22,9 @@ SIXBAR_ONLY = ("pattern", "base", "pins", "r1_spring", "lpm_damping", "motor", "
 class Study(_Model):
     """A complete simulation study: six-bar (`links`) or generic (`mechanism`) plus settings."""
 
-    name: str = Field(..., min_length=1, description="Study name [-]")
+    name: SafeName = Field(..., min_length=1, description="Study name; names its results folder "
+                                                          "results/<name>/ (one file name: printable, no / \\ "
+                                                          "or '..', at most 100 characters) [-]")
     description: str = Field("", description="Free text [-]")
     pattern: str = Field("FFR-RR", description="Flexibility pattern of a,b,c-r,r1, R/F letters [-]")
     links: Optional[Links] = Field(None, description="Six-bar links (units per Link fields)")
@@ -134,6 +136,21 @@ class Study(_Model):
             error = PydanticCustomError("coarse_step", problem)
             raise ValidationError.from_exception_data(
                 "Study", [InitErrorDetails(type=error, loc=("integrator", "step"), input=self.integrator.step)])
+        return self
+
+    @model_validator(mode="after")
+    def _sample_times_resolved(self) -> "Study":
+        """A controller cannot sample faster than the integrator steps (a 1e-6 s sample on a 2e-3 s step ran for
+        minutes); the error names the controller's sample_time."""
+        step = self.integrator.step
+        for k, c in enumerate(self.control.controllers):
+            if c.sample_time is not None and c.sample_time < step * (1 - 1e-9):
+                error = PydanticCustomError(
+                    "fast_sample", f"{c.sample_time:g} s is shorter than the integrator step ({step:g} s, "
+                                   "integrator.step): the controller acts at most once a step; leave sample_time "
+                                   f"out (every step) or give at least {step:g} s")
+                raise ValidationError.from_exception_data("Study", [InitErrorDetails(
+                    type=error, loc=("control", "controllers", k, "sample_time"), input=c.sample_time)])
         return self
 
     @model_validator(mode="after")

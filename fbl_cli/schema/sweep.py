@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from fbl_cli.schema.base import _Model, parse_pattern
 
@@ -25,6 +25,37 @@ class SweepRange(_Model):
         if self.spacing == "log" and (self.start <= 0 or self.stop <= 0):
             raise ValueError("a log range needs start > 0 and stop > 0")
         return self
+
+
+def _axis_kind(value: object) -> str | None:
+    if isinstance(value, (dict, SweepRange)):
+        return "(range)"
+    if isinstance(value, (list, tuple)):
+        return "(values)"
+    return None
+
+
+GridAxis = Annotated[
+    Union[Annotated[SweepRange, Tag("(range)")], Annotated[tuple[Any, ...], Tag("(values)")]],
+    Discriminator(_axis_kind, custom_error_type="grid_axis",
+                  custom_error_message="an axis is a list of values, e.g. [1e6, 1e7], or a range "
+                                       "{start: .., stop: .., num: ..}")]
+"""One axis of `sweep.grid`: a range (a mapping) or a list of values; the tags never show in messages."""
+
+NOT_AXES = ("name", "description", "sweep", "pattern")
+"""Study fields no sweep axis may set: the name and description (not inputs of a configuration), the sweep
+block itself, and the pattern (set by sweep.patterns or --patterns)."""
+
+
+def axis_path_problem(path: str) -> str | None:
+    """Why ``path`` cannot be a sweep axis, or None (its existence is checked when the grid is applied)."""
+    head = path.split(".", 1)[0]
+    if head == "pattern":
+        return "'pattern' is not a grid axis: use sweep.patterns (or --patterns)"
+    if head in NOT_AXES:
+        return (f"'{path}' is not a grid axis: a sweep varies the mechanism and its run, not the study's "
+                f"{'sweep block' if head == 'sweep' else head}")
+    return None
 
 
 class RankingWeights(_Model):
@@ -71,7 +102,7 @@ class Sweep(_Model):
     patterns: Union[Literal["all"], tuple[str, ...]] = Field(
         "all", description="Patterns to run: 'all' (the 32) or a list such as [FFR-RR, FRF-RR] [-]"
     )
-    grid: dict[str, Union[SweepRange, tuple[Any, ...]]] = Field(
+    grid: dict[str, GridAxis] = Field(
         default_factory=dict, description="Axis path -> list of values or a range (units of the field)"
     )
     combine: Literal["product", "zip"] = Field(
@@ -94,8 +125,9 @@ class Sweep(_Model):
     def _check_axes(cls, value: dict) -> dict:
         """Axis lists must not be empty; 'pattern' is set by `patterns`, not by the grid."""
         for path, values in value.items():
-            if path == "pattern":
-                raise ValueError("'pattern' is not a grid axis: use sweep.patterns")
+            problem = axis_path_problem(path)
+            if problem:
+                raise ValueError(problem)
             if isinstance(values, tuple) and not values:
                 raise ValueError(f"axis '{path}' has no values")
         return value
