@@ -351,7 +351,7 @@ def test_each_definition_has_its_own_folder_and_records_its_settings(tiny_path, 
     written = f"wrote {folder_b.relative_to(tmp_path)}/summary.csv, manifest.json, configs/ (no plots: no configuration"
     assert written in second.output
     assert not list(folder_b.glob("*.png")) and not list(folder_b.glob("*.svg"))
-    third = _run_cli(tiny_path, *failing, "--out", folder_a)  # the same folder: its old figures go
+    third = _run_cli(tiny_path, *failing, "--out", folder_a, "--force")  # replace the other definition: figures go
     assert third.exit_code == 1 and not list(folder_a.glob("*.png")) and not list(folder_a.glob("*.svg"))
 
 

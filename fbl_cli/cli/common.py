@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -11,7 +12,7 @@ from pydantic import ValidationError
 from fbl_cli.dynamics.trim import geometry_problem
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.multibody import AssemblyError, SimulationError
-from fbl_cli.output.files import discard_staged, output_folder_problem
+from fbl_cli.output.files import OutputError, discard_staged, output_folder_problem, run_lock
 from fbl_cli.schema import parse_pattern
 from fbl_cli.schema.load import StudyError, load_motion_table, load_study
 from fbl_cli.schema.size import run_problem
@@ -55,6 +56,13 @@ def _output_folder(option: str | None, default: Path) -> Path:
     return out
 
 
+def _lock(out: Path) -> Path:
+    """Hold the output folder's lock until the command ends; refused (exit 2, naming the holder) if another run has it."""
+    ctx = click.get_current_context()
+    ctx.with_resource(run_lock(out, ctx.command_path))
+    return out
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -70,8 +78,15 @@ class _Guarded(click.Group):
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)
-        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort, SystemExit,
-                KeyboardInterrupt):
+        except click.exceptions.UsageError as exc:  # a bad option or argument: one line, as every error
+            discard_staged()
+            click.echo(f"error: {usage_line(exc)}", err=True)
+            ctx.exit(exc.exit_code)
+        except KeyboardInterrupt:  # Ctrl-C outside a sweep (which says what it kept): nothing is published
+            out = discard_staged()
+            click.echo(f"\ninterrupted{f'; nothing was written into {out}' if out is not None else ''}", err=True)
+            ctx.exit(EXIT_INTERRUPTED)
+        except (click.exceptions.ClickException, click.exceptions.Exit, click.exceptions.Abort, SystemExit):
             discard_staged()
             raise
         except Exception as exc:
@@ -85,7 +100,7 @@ class _Guarded(click.Group):
                 code = EXIT_BAD_INPUT
             elif isinstance(exc, OSError) and exc.filename:
                 line, code = f"{exc.filename}: {exc.strerror or _one_line(exc)}", EXIT_BAD_INPUT
-            elif isinstance(exc, (StudyError, SweepError, ValidationError, AssemblyError)):
+            elif isinstance(exc, (StudyError, SweepError, ValidationError, AssemblyError, OutputError)):
                 line, code = _one_line(exc), EXIT_BAD_INPUT
             elif isinstance(exc, SimulationError):
                 line, code = f"fbl {name} failed: {_one_line(exc)}", EXIT_FAILED
@@ -97,6 +112,25 @@ class _Guarded(click.Group):
                 code = EXIT_FAILED
             click.echo(f"error: {line}", err=True)
             ctx.exit(code)
+
+
+_PATH_TYPE = re.compile(r"^(?:File|Directory|Path) '(.*)' is a (directory|file)$")
+
+
+def usage_line(exc: click.exceptions.UsageError) -> str:
+    """click's usage error as one line: the option or argument, what is wrong, where the usage is shown."""
+    command = exc.ctx.command_path if exc.ctx is not None else "fbl"
+    if (isinstance(exc, click.exceptions.BadParameter) and not isinstance(exc, click.exceptions.MissingParameter)
+            and exc.param is not None):
+        param = exc.param
+        name = "/".join(param.opts) if isinstance(param, click.Option) else param.human_readable_name
+        message = exc.message.rstrip(".")
+        path = _PATH_TYPE.match(message)
+        if path:  # click.Path: "File 'x' is a directory."
+            wrong = "folder" if path.group(2) == "directory" else "file"
+            message = f"{path.group(1)} is a {wrong}, not a {'file' if wrong == 'folder' else 'folder'}"
+        return f"{name}: {message}"
+    return f"{exc.format_message().rstrip('.')} (`{command} -h` shows the usage)"
 
 
 def _pattern(ctx, param, value):

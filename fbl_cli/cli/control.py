@@ -12,6 +12,7 @@ from fbl_cli.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_FAILED,
     _closed,
+    _lock,
     _output_folder,
     _sixbar_only,
     _study,
@@ -54,6 +55,7 @@ def control(study, pattern, controllers, out, quiet):
     pat = pattern or st.pattern
     _closed(st, pat, study)
     out = _output_folder(out, Path("results") / st.name / pat / "control")
+    _lock(out)
 
     tty, last = sys.stderr.isatty(), [0.0]
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import EXIT_FAILED, _closed, _finite, _output_folder, _sixbar_only, _study, pattern_option
+from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_folder, _sixbar_only, _study,
+                                pattern_option)
 from fbl_cli.dynamics.modes import run_modes
 from fbl_cli.output.files import publish, stage_folder
 
@@ -37,6 +38,7 @@ def modes(study, pattern, angle, count, out):
     _sixbar_only(st, study)
     out = _output_folder(out, Path("results") / st.name / (pattern or st.pattern) / "modes")
     _closed(st, pattern, study)
+    _lock(out)
     result = run_modes(st, pattern, angle, count)
     if not result.success:
         click.echo(f"error: {report.modes_summary(result)}", err=True)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import EXIT_FAILED, _closed, _output_folder, _reference, _study, pattern_option
+from fbl_cli.cli.common import EXIT_FAILED, _closed, _lock, _output_folder, _reference, _study, pattern_option
 from fbl_cli.dynamics.forward import run_forward_dynamics
 from fbl_cli.dynamics.inverse import run_inverse_dynamics
 from fbl_cli.dynamics.motor_sizing import size_motor_run
@@ -48,6 +48,7 @@ def simulate(study, pattern, out, quiet):
     pat = (pattern or st.pattern) if st.links is not None else "generic"
     out = _output_folder(out, Path("results") / st.name / pat / "simulate")
     _closed(st, pat, study, ref)
+    _lock(out)
     built = build(st, pat, reference=ref)
     forward = st.mechanism is not None and built.driver is None
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)

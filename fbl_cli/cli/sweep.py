@@ -9,10 +9,12 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, _study, _sweep_options
+from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, _lock, _output_folder, _study,
+                                _sweep_options)
 from fbl_cli.dynamics.trim import geometry_problem
 from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
-from fbl_cli.sweep.grid import SweepError, apply_values, define_sweep, parse_axis, parse_setting
+from fbl_cli.sweep.grid import (MAX_CONFIGURATIONS, SweepError, apply_settings, define_sweep, parse_axis,
+                                parse_setting)
 from fbl_cli.sweep.ranking import rigid_mass_note
 from fbl_cli.sweep.run import SweepInterrupted, run_sweep
 from fbl_cli.sweep.executors import open_runner
@@ -40,10 +42,15 @@ from fbl_cli.sweep.executors import open_runner
               help="Run folder. Default: results/<study name>/sweep-<hash of the patterns, grid and --set values>")
 @click.option("--resume/--no-resume", default=True, show_default=True,
               help="Skip configurations already stored in the run folder with the same inputs.")
+@click.option("--force", is_flag=True,
+              help="Replace the results of another sweep definition in --out (without it such a folder is refused).")
+@click.option("--max-configurations", type=click.IntRange(min=1), default=MAX_CONFIGURATIONS, show_default=True,
+              metavar="N", help="Refuse, before anything is prepared, a sweep of more configurations.")
 @click.option("--control", "controller", default=None, metavar="NAME",
               help="Also run this controller of the study's `control.controllers` closed loop on every "
                    "configuration; its metrics become control_* columns (and objectives in sweep.ranking).")
-def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, out, resume, controller):
+def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, out, resume, force,
+          max_configurations, controller):
     """Inverse dynamics of every configuration (pattern x grid axes), ranked, in parallel and resumable.
 
     Each configuration's result is stored as it finishes under <out>/configs/; an interrupted
@@ -62,12 +69,17 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     if st.links is None:
         click.echo(f"error: {study}: fbl sweep needs a six-bar study (`links:`)", err=True)
         sys.exit(EXIT_BAD_INPUT)
+    cores = os.cpu_count() or 1
+    if jobs is not None and jobs > cores and scheduler is None:
+        click.echo(f"note: --jobs {jobs} is more than this machine's {cores} cores; running {cores}", err=True)
+        jobs = cores
+    jobs = jobs or cores
     try:
         values = [parse_setting(s) for s in settings]
-        path = apply_values(st, values).reference.table  # a --set may name another motion table
+        path = apply_settings(st, values).reference.table  # a --set may name another motion table
         table = load_motion_table(path) if path is not None else None
         definition = define_sweep(st, patterns, values, [parse_axis(g) for g in grids], combine, table,
-                                  controller)
+                                  controller, max_configurations, jobs)
     except (SweepError, StudyError) as exc:
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -75,8 +87,17 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     if problem:
         click.echo(f"error: {study}: geometry: {problem}", err=True)
         sys.exit(EXIT_BAD_INPUT)
-    jobs = jobs or os.cpu_count() or 1
-    out = Path(out) if out else Path("results") / st.name / definition.folder_name
+    given = out
+    out = _lock(_output_folder(out, Path("results") / st.name / definition.folder_name))
+    clash = sr.definition_clash(out, definition)
+    if clash and not force:
+        keep = "give another --out, or leave --out out (each definition has its own folder under results/)"
+        click.echo(f"error: {'-o ' if given else 'run folder '}{out}: {clash}; to keep both, {keep}; to replace "
+                   "it, add --force", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    if clash:
+        click.echo(f"note: --force: {out}: {clash}; replacing it", err=True)
+        sr.clear_sweep(out)
     tasks, pats = definition.tasks, definition.patterns
     click.echo(f"sweep of {len(tasks)} configurations ({len(pats)} patterns x {len(tasks) // len(pats)} grid "
                f"points) on {executor}, {jobs} jobs, into {out}", err=True)

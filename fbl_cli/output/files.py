@@ -6,6 +6,7 @@ Every file fbl writes goes through ``atomic_path``: a crash leaves the old file 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import shutil
@@ -17,6 +18,115 @@ import numpy as np
 import pandas as pd
 
 from fbl_cli.schema.load import PathLike
+
+
+class OutputError(Exception):
+    """Results cannot be written where asked (bad input, exit 2); the message is one line naming the folder."""
+
+
+class OutsideOutput(OutputError):
+    """A write that would land outside the output folder of the running command (refused, nothing written)."""
+
+
+class FolderBusy(OutputError):
+    """Another fbl run holds the run folder's lock."""
+
+
+_ROOTS: list[Path] = []  # resolved output folders of the running command: every write lands inside one
+
+
+def inside(root: PathLike, path: PathLike) -> Path:
+    """``path`` resolved (symbolic links and '..' followed), refused with OutsideOutput unless inside ``root``."""
+    base, target = Path(root).resolve(), Path(path).resolve()
+    if not target.is_relative_to(base):
+        raise OutsideOutput(f"{path}: resolves to {target}, outside the output folder {base}; refused, "
+                            "nothing was written there")
+    return target
+
+
+def _check_inside_roots(path: PathLike) -> None:
+    """Refuse a write outside every active output folder (none active: any path, e.g. `fbl report --out`)."""
+    if not _ROOTS:
+        return
+    target = Path(path).resolve()
+    if not any(target.is_relative_to(root) for root in _ROOTS):
+        inside(_ROOTS[-1], path)  # raises, naming the innermost output folder
+
+
+@contextlib.contextmanager
+def writing_into(root: PathLike) -> Iterator[Path]:
+    """While inside, every atomic write must land inside ``root`` (or another active output folder)."""
+    resolved = Path(root).resolve()
+    _ROOTS.append(resolved)
+    try:
+        yield Path(root)
+    finally:
+        _ROOTS.remove(resolved)
+
+
+LOCK_FILE = ".fbl-lock"
+"""The lock file of a run folder, held (flock, exclusive) for the life of the run; removed when it ends."""
+
+
+def _lock_holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
+    except OSError:
+        text = ""
+    pid, _, command = text.partition("\n")
+    if not pid:
+        return "an fbl run that has not recorded its pid yet"
+    return f"pid {pid}" + (f": {command}" if command else "")
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for folder in folders:  # deepest first, and only while left empty
+        try:
+            folder.rmdir()
+        except OSError:
+            break
+
+
+@contextlib.contextmanager
+def run_lock(folder: PathLike, command: str = "") -> Iterator[Path]:
+    """Hold ``folder``'s lock for the life of a run (created if missing), refusing (FolderBusy) if another run holds it.
+
+    The lock is an exclusive ``flock`` on ``folder/.fbl-lock``, which records the holder's pid and
+    command; the kernel drops it however the holder ends (kill -9 included). While held, every
+    atomic write must land inside ``folder``. On the way out the lock file is removed, and the
+    folders made for it if the run left them empty.
+    """
+    folder = Path(folder)
+    created = [p for p in (folder, *folder.parents) if not p.exists()]
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / LOCK_FILE
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _lock_holder(fd)
+            os.close(fd)
+            raise FolderBusy(f"{folder}: another fbl run is writing into this folder ({holder}); wait for it to "
+                             "end, or write elsewhere (-o)") from None
+        try:  # the holder may have removed the file between our open and our lock: lock the new one
+            same = os.fstat(fd).st_ino == os.stat(path).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n{command}\n".encode("utf-8"), 0)
+        with writing_into(folder):
+            yield folder
+    finally:
+        _discard_inside(folder)  # a failed run's unpublished results go before the lock does
+        with contextlib.suppress(OSError):
+            os.unlink(path)
+        os.close(fd)  # releases the lock
+        _remove_empty(created)
 
 
 MIN_FREE_BYTES = 16e6
@@ -66,6 +176,7 @@ def stage_folder(out: PathLike) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=out, prefix=".fbl-writing-"))
     _STAGED.append((stage, out, created))
+    _ROOTS.append(stage.resolve())  # until published: the command writes into the stage only
     return stage
 
 
@@ -73,16 +184,32 @@ def publish(stage: Path) -> None:
     """Move every file written in ``stage`` into its output folder (renames on one disk) and drop ``stage``."""
     entry = next(e for e in _STAGED if e[0] == stage)
     for item in sorted(stage.iterdir()):
-        os.replace(item, entry[1] / item.name)
+        os.replace(item, inside(entry[1], entry[1] / item.name))
     stage.rmdir()
     _STAGED.remove(entry)
+    _ROOTS.remove(stage.resolve())
+
+
+_DISCARDED: list[Path] = []  # output folders whose staged results a lock's release removed (for discard_staged)
+
+
+def _discard_inside(folder: Path) -> None:
+    for entry in [e for e in _STAGED if e[1] == folder]:
+        _DISCARDED.append(entry[1])
+        _STAGED.remove(entry)
+        with contextlib.suppress(ValueError):
+            _ROOTS.remove(entry[0].resolve())
+        shutil.rmtree(entry[0], ignore_errors=True)
 
 
 def discard_staged() -> Path | None:
     """Remove unpublished staging folders and the folders created for them; returns the last output folder."""
-    out = None
+    out = _DISCARDED[-1] if _DISCARDED else None
+    _DISCARDED.clear()
     while _STAGED:
         stage, out, created = _STAGED.pop()
+        with contextlib.suppress(ValueError):
+            _ROOTS.remove(stage.resolve())
         shutil.rmtree(stage, ignore_errors=True)
         for folder in created:  # deepest first, and only while this run left it empty
             try:
@@ -100,6 +227,7 @@ def atomic_path(path: PathLike) -> Iterator[Path]:
     the file is flushed to disk before the rename, so a crash leaves the old file or the new one.
     """
     target = Path(path)
+    _check_inside_roots(target)
     fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=target.suffix)
     os.close(fd)
     tmp = Path(tmp_name)

@@ -17,6 +17,7 @@ import io as _io
 import json
 import math
 import platform
+import shutil
 import time
 from importlib import metadata
 from pathlib import Path
@@ -26,12 +27,12 @@ import numpy as np
 import pandas as pd
 
 from fbl_cli.sweep.ranking import Ranking, rank
-from fbl_cli.sweep.grid import SweepTask
+from fbl_cli.sweep.grid import SweepDefinition, SweepTask
 from fbl_cli.sweep.worker import ConfigurationResult
 from fbl_cli.sweep.run import SweepResult, results_frame
 from fbl_cli.output.files import atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
-from fbl_cli.output.sweep_plots import write_plots
+from fbl_cli.output.sweep_plots import FIGURES, write_plots
 from fbl_cli.schema import RankingWeights
 
 FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
@@ -122,6 +123,33 @@ class SweepFolder:
 
     def save(self, result: ConfigurationResult) -> None:
         write_result(self.out, result)
+
+
+# ---------------------------------------------------------------- a folder reused by another definition
+
+def definition_clash(out: Path, definition: SweepDefinition) -> str | None:
+    """Why ``out`` holds the results of another sweep definition (its manifest says so, or cannot be read), or None."""
+    path = out / "manifest.json"
+    if not path.exists():
+        return None
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        old = doc["definition"]
+        digest = old["hash"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return f"its manifest.json is unreadable ({' '.join(str(exc).split()) or type(exc).__name__})"
+    if digest == definition.hash:
+        return None
+    axes = ", ".join(f"{p} ({len(v)} values)" for p, v in (old.get("axes") or {}).items()) or "no grid axes"
+    return (f"it holds the sweep of another definition ({len(old.get('patterns') or [])} patterns, {axes}, "
+            f"settings {old.get('settings') or {}}; definition {str(digest)[:10]}, this one {definition.hash[:10]})")
+
+
+def clear_sweep(out: Path) -> None:
+    """Remove what a sweep wrote into ``out`` (configs/, summary.csv, manifest.json, its figures); nothing else."""
+    shutil.rmtree(out / "configs", ignore_errors=True)
+    for name in ("summary.csv", "manifest.json", *(f"{f}.{ext}" for f in FIGURES for ext in ("png", "svg"))):
+        (out / name).unlink(missing_ok=True)
 
 
 # ---------------------------------------------------------------- summary table

@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import re
 from dataclasses import dataclass, replace
 from typing import Iterable, Sequence
@@ -19,6 +20,8 @@ from pydantic import BaseModel, ValidationError
 
 from fbl_cli import __version__
 from fbl_cli.schema import ALL_PATTERNS, RankingWeights, Study, Sweep, SweepRange, parse_pattern, validation_message
+from fbl_cli.schema.size import STEP_SECONDS_PER_BODY, _human_seconds
+from fbl_cli.schema.sweep import axis_path_problem
 
 METRICS_VERSION = 2  # bump when a metric's definition changes: it invalidates stored results
 Table = tuple[np.ndarray, np.ndarray] | None
@@ -28,12 +31,35 @@ class SweepError(ValueError):
     """Bad sweep input; the message names the offending path or value."""
 
 
+MAX_CONFIGURATIONS = 10_000
+"""Most configurations a sweep runs unless `--max-configurations` says more: each is validated and hashed
+before anything runs (~2 ms a grid point), then simulated (seconds to minutes each)."""
+
+PREPARE_SECONDS_PER_POINT = 2e-3
+"""Wall time to apply and validate one grid point (measured ~1.9 ms on the thesis study, 2 shared cores)."""
+
+PREPARE_SECONDS_PER_CONFIGURATION = 3e-4
+"""Wall time to hash one configuration (measured ~0.3 ms)."""
+
+
 @dataclass(frozen=True)
 class Axis:
-    """One sweep axis: a dotted study path and its values."""
+    """One sweep axis: a dotted study path and its values, given (``given``) or a range (``span``) made on demand.
+
+    A range's values are made only when asked for, so the grid's size is known (and bounded) first.
+    """
 
     path: str
-    values: tuple
+    given: tuple = ()
+    span: tuple[float, float, int, str] | None = None  # (start, stop, num, spacing)
+
+    @property
+    def size(self) -> int:
+        return self.span[2] if self.span is not None else len(self.given)
+
+    @property
+    def values(self) -> tuple:
+        return range_values(*self.span) if self.span is not None else self.given
 
 
 # ---------------------------------------------------------------- parsing axes and settings
@@ -49,10 +75,15 @@ def parse_value(text: str) -> object:
         raise SweepError(f"cannot read value {text!r}: {' '.join(str(exc).split())}") from exc
 
 
+_FORMS = {"--set": "--set PATH=VALUE, e.g. --set links.a.lpm_units=4",
+          "--grid": "--grid PATH=VALUE, VALUE a list V1,V2,.. or a range START:STOP:N, e.g. "
+                    "--grid r1_spring.stiffness=1e6:1e8:3"}
+
+
 def _split_assignment(text: str, option: str) -> tuple[str, str]:
     path, sep, rhs = text.partition("=")
     if not sep or not path.strip() or not rhs.strip():
-        raise SweepError(f"{option} {text!r}: expected PATH=VALUE")
+        raise SweepError(f"{option} {text!r}: expected {_FORMS[option]}")
     return path.strip(), rhs.strip()
 
 
@@ -74,16 +105,21 @@ def parse_axis(text: str) -> Axis:
     path, rhs = _split_assignment(text, "--grid")
     if path == "pattern":
         raise SweepError("--grid pattern: use --patterns")
+    problem = axis_path_problem(path)
+    if problem:
+        raise SweepError(f"--grid {path}: {problem}")
     match = _RANGE_RE.match(rhs)
     if match:
         start, stop = (parse_value(g) for g in match.groups()[:2])
         try:
-            values = range_values(float(start), float(stop), int(match.group(3)))
+            start, stop, num = float(start), float(stop), int(match.group(3))
         except (TypeError, ValueError) as exc:
             raise SweepError(f"--grid {path}: range needs START:STOP:N numbers; got {rhs!r}") from exc
-        if not values:
+        if not (np.isfinite(start) and np.isfinite(stop)):
+            raise SweepError(f"--grid {path}: a range needs finite START and STOP; got {rhs!r}")
+        if num < 1:
             raise SweepError(f"--grid {path}: a range needs N >= 1")
-        return Axis(path, values)
+        return Axis(path, span=(start, stop, num, "linear"))
     values = parse_value(f"[{rhs}]")
     return Axis(path, tuple(values))
 
@@ -95,8 +131,9 @@ def axes_from_spec(spec: Sweep | None) -> list[Axis]:
     out = []
     for path, values in spec.grid.items():
         if isinstance(values, SweepRange):
-            values = range_values(values.start, values.stop, values.num, values.spacing)
-        out.append(Axis(path, tuple(values)))
+            out.append(Axis(path, span=(values.start, values.stop, values.num, values.spacing)))
+        else:
+            out.append(Axis(path, tuple(values)))
     return out
 
 
@@ -194,6 +231,25 @@ def apply_values(study: Study, values: Iterable[tuple[str, object]]) -> Study:
         raise SweepError(validation_message(exc)) from None
 
 
+def apply_settings(study: Study, settings: Sequence[tuple[str, object]]) -> Study:
+    """The study with the ``--set`` values applied; an error names the --set PATH=VALUE it comes from."""
+    try:
+        return apply_values(study, settings)
+    except SweepError as exc:
+        text = str(exc)
+        for path, value in settings:
+            if text.startswith(f"{path}:") or text.startswith(f"{path!r}:"):
+                reason = text.split(":", 1)[1].strip()
+                raise SweepError(f"--set {path}={_shown(value)}: {reason}") from None
+        shown = " ".join(f"--set {p}={_shown(v)}" for p, v in settings)
+        raise SweepError(f"{shown}: {text}") from None
+
+
+def _shown(value: object) -> str:
+    """A value as it would be typed after --set PATH=."""
+    return json.dumps(value) if not isinstance(value, str) else value
+
+
 def field_unit(path: str) -> str:
     """The unit of a study field from its schema description ('[Pa]'), or '' when it has none."""
     model: type[BaseModel] | None = Study
@@ -257,14 +313,43 @@ def configuration_hash(study: Study, pattern: str, table: Table) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
+def grid_points(axes: Sequence[Axis], mode: str) -> int:
+    """How many grid points the axes combine to, from their lengths alone (nothing is expanded)."""
+    if mode == "zip" and axes:
+        lengths = {a.path: a.size for a in axes}
+        if len(set(lengths.values())) != 1:
+            raise SweepError(f"zipped axes need equal lengths; got {lengths}")
+        return axes[0].size
+    if mode not in ("product", "zip"):
+        raise SweepError(f"combine must be 'product' or 'zip'; got {mode!r}")
+    return math.prod(a.size for a in axes)
+
+
+def size_problem(study: Study, patterns: Sequence[str], axes: Sequence[Axis], mode: str,
+                 maximum: int = MAX_CONFIGURATIONS, jobs: int = 1) -> str | None:
+    """Why a sweep is too large to run (more than ``maximum`` configurations), with its estimated cost, or None."""
+    points = grid_points(axes, mode)
+    total = points * len(patterns)
+    if total <= maximum:
+        return None
+    sizes = " x ".join(f"{a.size:,}" for a in axes) or "1"
+    prepare = points * PREPARE_SECONDS_PER_POINT + total * PREPARE_SECONDS_PER_CONFIGURATION
+    run = ""
+    if study.reference.segments:
+        end = sum(seg.duration + seg.hold for seg in study.reference.segments)
+        per = STEP_SECONDS_PER_BODY * study.model_bodies() * end / study.integrator.step
+        run = f", then up to {_human_seconds(total * per / max(1, jobs))} to run on {max(1, jobs)} jobs"
+    return (f"the sweep has {total:,} configurations ({len(patterns)} patterns x {points:,} grid points, axes "
+            f"{sizes}{', zipped' if mode == 'zip' and axes else ''}): about {_human_seconds(prepare)} to prepare"
+            f"{run}; fbl runs at most {maximum:,} (--max-configurations N raises the bound)")
+
+
 def combine(axes: Sequence[Axis], mode: str) -> list[tuple[tuple[str, object], ...]]:
     """Axis value combinations: full factorial ('product') or element-wise ('zip', equal lengths)."""
     if not axes:
         return [()]
     if mode == "zip":
-        lengths = {a.path: len(a.values) for a in axes}
-        if len(set(lengths.values())) != 1:
-            raise SweepError(f"zipped axes need equal lengths; got {lengths}")
+        grid_points(axes, mode)  # equal lengths
         rows = zip(*(a.values for a in axes))
     elif mode == "product":
         rows = itertools.product(*(a.values for a in axes))
@@ -355,15 +440,17 @@ def definition_hash(patterns: Iterable[str], points: Iterable[tuple[tuple[str, o
 def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
                  settings: Sequence[tuple[str, object]] = (), axes: Sequence[Axis] = (),
                  combine: str | None = None, table: Table = None,
-                 controller: str | None = None) -> SweepDefinition:
+                 controller: str | None = None, max_configurations: int = MAX_CONFIGURATIONS,
+                 jobs: int = 1) -> SweepDefinition:
     """The sweep of ``study``: its `sweep:` block, with ``patterns``, ``axes`` and ``combine`` overriding it.
 
     ``settings`` (path, value) are set on the study for every configuration; a path that is also
     an axis is refused, since the axis would override the setting everywhere. ``controller`` names
     a controller of the study's `control.controllers` that every configuration also runs closed
-    loop (it is part of the configurations' and the definition's hashes).
+    loop (it is part of the configurations' and the definition's hashes). A sweep of more than
+    ``max_configurations`` is refused before any is made (SweepError with the estimated cost).
     """
-    resolved = apply_values(study, settings)  # first, so --set may change sweep.* too
+    resolved = apply_settings(study, settings)  # first, so --set may change sweep.* too
     spec = resolved.sweep or Sweep()
     all_axes = merge_axes(axes_from_spec(spec), axes)
     clash = sorted({p for p, _ in settings} & {a.path for a in all_axes})
@@ -373,6 +460,9 @@ def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
     canonical = tuple((p, get_path(dumped, p)) for p in dict(settings))
     pats = resolve_patterns(patterns if patterns is not None else spec.patterns)
     mode = combine or spec.combine
+    problem = size_problem(resolved, pats, all_axes, mode, max_configurations, jobs)
+    if problem:
+        raise SweepError(problem)
     tasks = tuple(expand(resolved, pats, all_axes, mode, table))
     if controller is not None:
         names = [c.name for c in resolved.control.controllers]
