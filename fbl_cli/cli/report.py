@@ -35,13 +35,18 @@ def report(run_dirs, study, out):
     from fbl_cli.output import html as html_report
     from fbl_cli.output import markdown as markdown_report
     from fbl_cli.dynamics.study_facts import study_facts
-    from fbl_cli.output.run_folders import MARKERS, find_runs
+    from fbl_cli.output.run_folders import MARKERS, find_runs, hash_mismatches
 
     for d in run_dirs:
         if not Path(d).is_dir():
             click.echo(f"error: RUN_DIR: not a folder: {d}", err=True)
             sys.exit(EXIT_BAD_INPUT)
     runs = find_runs([Path(d) for d in run_dirs])
+    if not runs.folders and runs.problems:  # the files are there: say which cannot be read, and why
+        more = f" (and {len(runs.problems) - 1} more)" if len(runs.problems) > 1 else ""
+        click.echo(f"error: RUN_DIR: no readable run folder in {', '.join(run_dirs)}: {runs.problems[0]}{more}",
+                   err=True)
+        sys.exit(EXIT_BAD_INPUT)
     if not runs.folders:
         click.echo(f"error: RUN_DIR: no run folder in {', '.join(run_dirs)} (looked for {MARKERS})", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -52,6 +57,8 @@ def report(run_dirs, study, out):
         ref = _reference(st, study)
         _closed(st, st.pattern, study, ref)
         facts = study_facts(st, Path(study), ref)
+        for line in hash_mismatches(runs, facts.hash):  # also in the report's provenance; said here too
+            click.echo(f"warning: {line}", err=True)
     command = shlex.join(["fbl", "report", *run_dirs, *(["--study", study] if study else []),
                           *(["--out", out] if out else [])])
     out = Path(out) if out else Path(os.path.relpath(os.path.commonpath([os.path.abspath(d) for d in run_dirs]))) \

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from fbl_cli.dynamics.modes import ModalResult
 from fbl_cli.dynamics.history import (ModeShapes, MotionHistory, body_points, drawing, history_kind,
                                       magnified_points, point_displacement, size)
 from fbl_cli.output.files import atomic_path
+from fbl_cli.schema.base import path_component_problem
 import matplotlib.pyplot as plt
 from fbl_cli.output.dynamics_report import MODE_SHARE, mode_label
 
@@ -86,6 +88,9 @@ def _sweep_history(run_dir: Path, pattern: str | None) -> Path:
                 f"{len(keys)} configurations of the sweep match ({listed}); give the key" if keys else
                 f"no successful configuration of {run_dir} has this pattern or key"))
         key = keys[0]
+    problem = path_component_problem(key) if isinstance(key, str) else "is not text"
+    if problem:  # a key becomes a folder name: a manifest naming another folder is not fbl's
+        raise AnimateError(f"{run_dir / 'manifest.json'}: configuration key {key!r}: {problem}")
     path = run_dir / "configs" / key / HISTORY_FILE
     if not path.is_file():
         raise AnimateError(f"{path}: not found (a sweep written before fbl stored coordinates: re-run it "
@@ -102,8 +107,9 @@ def load(path: Path) -> MotionHistory | ModeShapes:
                 return MotionHistory.from_arrays(data)
             if kind == "modes":
                 return ModeShapes.from_arrays(data)
-    except (OSError, ValueError, KeyError) as exc:
-        raise AnimateError(f"{path}: cannot read: {exc}") from None
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise AnimateError(f"{path}: unreadable: {' '.join(str(exc).split()) or type(exc).__name__} "
+                           "(a truncated or foreign file: run the command that wrote it again)") from None
     raise AnimateError(f"{path}: not an fbl coordinate history ({kind})")
 
 

@@ -17,6 +17,7 @@ from typing import Sequence
 import pandas as pd
 
 from fbl_cli.sweep.ranking import Ranking, infeasible_reasons, rank, rigid_mass_note
+from fbl_cli.sweep.worker import metric_columns
 from fbl_cli.schema import RankingWeights, Study
 
 FIGURE_ORDER = {"sweep": ("torque", "deflection_heatmap", "pareto", "ranking"),
@@ -24,6 +25,8 @@ FIGURE_ORDER = {"sweep": ("torque", "deflection_heatmap", "pareto", "ranking"),
                 "modes": ("mode_shapes",),
                 "control": ("tracking", "torque", "deflection")}
 MARKERS = "summary.csv + manifest.json, metrics.json, modes.csv or control_summary.csv"
+MODES_COLUMNS = ("kind", "natural_frequency [Hz]")
+CONTROL_COLUMNS = ("controller", "type", "status", "message")
 
 
 @dataclass
@@ -77,6 +80,14 @@ def _figures(folder: Path, kind: str) -> list[Path]:
     return [stems[s] for s in sorted(stems, key=lambda s: (order.index(s) if s in order else len(order), s))]
 
 
+class Unreadable(ValueError):
+    """A run folder's file is there but cannot be used; the message names the file and why."""
+
+
+SUMMARY_COLUMNS = ("config", "pattern", "status", "score [-]", "rank [-]", "pareto [-]", "message")
+"""Columns every summary.csv has (besides the axes and the metrics of ``metric_columns``)."""
+
+
 def _read_json(path: Path) -> dict:
     doc = json.loads(path.read_text(encoding="utf-8"))
     if not isinstance(doc, dict):
@@ -84,10 +95,32 @@ def _read_json(path: Path) -> dict:
     return doc
 
 
+def _whole(path: Path) -> None:
+    """Refuse a file that does not end its last line (fbl writes every CSV with one): cut short."""
+    with path.open("rb") as handle:
+        handle.seek(0, os.SEEK_END)
+        if handle.tell() == 0:
+            raise ValueError("the file is empty")
+        handle.seek(-1, os.SEEK_END)
+        if handle.read(1) != b"\n":
+            raise ValueError("its last line is cut short (a truncated file)")
+
+
+def _read_csv(path: Path, needed: Sequence[str], **kwargs) -> pd.DataFrame:
+    _whole(path)
+    table = pd.read_csv(path, **kwargs)
+    missing = [c for c in needed if c not in table.columns]
+    if missing:
+        raise ValueError(f"no column {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''} "
+                         "(a truncated or foreign file)")
+    return table
+
+
 def read_summary(path: Path) -> pd.DataFrame:
     """summary.csv as `sweep_store.summary_table` built it: text keys, integer rank, boolean Pareto."""
-    table = pd.read_csv(path, dtype={"config": str, "pattern": str, "status": str, "message": str,
-                                     "infeasible_reason [-]": str}, keep_default_na=False, na_values=[""])
+    table = _read_csv(path, SUMMARY_COLUMNS + tuple(metric_columns()),
+                      dtype={"config": str, "pattern": str, "status": str, "message": str,
+                             "infeasible_reason [-]": str}, keep_default_na=False, na_values=[""])
     for col in ("message", "infeasible_reason [-]"):
         if col in table.columns:
             table[col] = table[col].fillna("")
@@ -98,18 +131,35 @@ def read_summary(path: Path) -> pd.DataFrame:
     return table
 
 
+def _read(path: Path, reader):
+    """``reader(path)``, its failure an Unreadable naming the file and why."""
+    try:
+        return reader(path)
+    except (OSError, ValueError, pd.errors.ParserError) as exc:
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else " ".join(str(exc).split())
+        raise Unreadable(f"{path}: unreadable: {why or type(exc).__name__}") from None
+
+
+def _read_manifest(path: Path) -> dict:
+    doc = _read_json(path)
+    if not isinstance(doc.get("configurations", []), list):
+        raise ValueError("'configurations' is not a list")
+    return doc
+
+
 def _read_folder(folder: Path, files: set[str]) -> list[FoundRun]:
     found = []
     if {"summary.csv", "manifest.json"} <= files:
-        found.append(FoundRun("sweep", folder, read_summary(folder / "summary.csv"),
-                               _read_json(folder / "manifest.json")))
+        found.append(FoundRun("sweep", folder, _read(folder / "summary.csv", read_summary),
+                               _read(folder / "manifest.json", _read_manifest)))
     if "metrics.json" in files:
-        found.append(FoundRun("simulate", folder, doc=_read_json(folder / "metrics.json")))
+        found.append(FoundRun("simulate", folder, doc=_read(folder / "metrics.json", _read_json)))
     if "modes.csv" in files:
-        found.append(FoundRun("modes", folder, pd.read_csv(folder / "modes.csv")))
+        found.append(FoundRun("modes", folder, _read(folder / "modes.csv", lambda p: _read_csv(p, MODES_COLUMNS))))
     if "control_summary.csv" in files:
-        doc = _read_json(folder / "control.json") if "control.json" in files else {}
-        found.append(FoundRun("control", folder, pd.read_csv(folder / "control_summary.csv"), doc))
+        doc = _read(folder / "control.json", _read_json) if "control.json" in files else {}
+        found.append(FoundRun("control", folder, _read(folder / "control_summary.csv",
+                                                       lambda p: _read_csv(p, CONTROL_COLUMNS)), doc))
     for f in found:
         f.figures = _figures(folder, f.kind)
         f.animations = sorted(folder.glob("*animation*.html")) if f.kind == "simulate" else []
@@ -128,9 +178,16 @@ def find_runs(paths: Sequence[Path]) -> RunSet:
             seen.add(here.resolve())
             try:
                 runs.folders += _read_folder(here, set(files))
-            except (OSError, ValueError, pd.errors.ParserError) as exc:
-                runs.problems.append(f"{here}: cannot read: {' '.join(str(exc).split())}")
+            except Unreadable as exc:
+                runs.problems.append(str(exc))
     return runs
+
+
+def hash_mismatches(runs: RunSet, study_hash: str) -> list[str]:
+    """A line per sweep folder whose manifest records another study than the one given (its hash differs)."""
+    return [f"{run.path}: the sweep was run from another study (or with --set values): its manifest's study hash "
+            f"{str(run.doc.get('study_hash'))[:12]} is not --study's {study_hash[:12]}"
+            for run in runs.of("sweep") if run.doc.get("study_hash") not in (None, study_hash)]
 
 
 # ---------------------------------------------------------------- the sweep's recommendation
