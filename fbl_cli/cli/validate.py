@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from fbl_cli.cli.common import EXIT_FAILED, _closed, _reference, _study, pattern_option
+from fbl_cli.cli.common import EXIT_FAILED, _closed, _reference, _refuse, _study, pattern_option
 from fbl_cli.dynamics.modes import run_modes
 from fbl_cli.mechanism import build
 
@@ -14,17 +14,31 @@ from fbl_cli.mechanism import build
 @click.command()
 @click.argument("study", type=click.Path(dir_okay=False))
 @pattern_option
-def validate(study, pattern):
+@click.option("--max-configurations", type=click.IntRange(min=1), default=None, metavar="N",
+              help="The largest sweep the study's `sweep:` block may define, as `fbl sweep --max-configurations`.")
+def validate(study, pattern, max_configurations):
     """Check a study file and print the resolved model, or the errors.
 
-    Prints the bodies, coordinates and masses the file resolves to, and with the motor held at
-    the reference's start angle the first natural frequencies (oscillatory modes) and whether
-    the pose is stable, with its unstable poles. Exit 2 if the study is refused (one line naming
-    the field; redundant joints are named with the real degrees of freedom), 1 if the trim fails.
+    Prints the bodies, coordinates and masses the file resolves to, the size of its sweep and its
+    controllers, and with the motor held at the reference's start angle the first natural frequencies
+    (oscillatory modes) and whether the pose is stable, with its unstable poles. The `sweep:` and
+    `control:` blocks are checked as `fbl sweep` and `fbl control` check them before running. Exit 2
+    if the study is refused (one line naming the field; redundant joints are named with the real
+    degrees of freedom), 1 if the trim fails.
     """
+    from fbl_cli.control.run import ControlError, check_control
+    from fbl_cli.sweep.grid import MAX_CONFIGURATIONS, SweepError, check_grid
+
     st = _study(study, pattern)
     ref = _reference(st, study)
     _closed(st, pattern, study, ref)
+    sweep_size = None
+    if st.links is not None:  # the sweep and control blocks, as `fbl sweep` and `fbl control` check them
+        try:
+            sweep_size = check_grid(st, max_configurations or MAX_CONFIGURATIONS)
+            check_control(st, pattern)
+        except (SweepError, ControlError) as exc:
+            _refuse(f"{study}: {exc}")
     built = build(st, pattern, reference=ref)
     m = built.model
     res = run_modes(st, pattern, ref.start, count=None) if st.links is not None else None
@@ -41,6 +55,14 @@ def validate(study, pattern):
     click.echo(f"bodies {m.n_bodies}, coordinates {m.n_coordinates}, constraints {m.n_constraints}, "
                f"degrees of freedom with the motor held {m.n_coordinates - m.n_constraints}")
     click.echo(f"moving mass {built.moving_mass:.6g} kg (links and pin hardware)")
+    if sweep_size is not None:
+        configs, points = sweep_size
+        control = st.control
+        click.echo(f"sweep: {configs:,} configuration{'s' if configs != 1 else ''} ({configs // points} patterns x "
+                   f"{points:,} grid point{'s' if points != 1 else ''}); control: {len(control.controllers)} "
+                   f"controller{'s' if len(control.controllers) != 1 else ''} ("
+                   f"{', '.join(c.name for c in control.controllers)}), {len(control.steps)} "
+                   f"step{'s' if len(control.steps) != 1 else ''} over {control.duration:g} s")
     if res is not None:
         if res.success:
             f = ", ".join(f"{x:.1f}" for x in res.modes.oscillatory_frequencies()[:3])

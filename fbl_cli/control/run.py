@@ -172,10 +172,14 @@ def meets_targets(m: dict[str, object], steps: int) -> bool:
     return bool(ok and m["vibration_suppression_time [s]"] <= THESIS_TARGETS["vibration_suppression_time [s]"])
 
 
-def check_controllers(study: Study, specs, plant) -> None:
-    """Refuse, before anything runs, what a controller names that the plant does not have (ControlError)."""
-    names = {s.name for s in plant.built.sensors}
-    model = plant.built.model
+def check_controllers(study: Study, specs, built) -> None:
+    """Refuse, before anything runs, what a controller names that the plant does not have (ControlError).
+
+    ``built``: the released plant's mechanism (``Plant.built``, or ``build_sixbar(.., with_driver=False,
+    motor_input=True)``, which ``check_control`` builds without a trim).
+    """
+    names = {s.name for s in built.sensors}
+    model = built.model
     states = 2 * (model.n_coordinates - model.n_constraints)  # the released plant's linear model
     for k, spec in enumerate(study.control.controllers):
         if spec not in specs or spec.type != "pd_lqr":
@@ -184,12 +188,22 @@ def check_controllers(study: Study, specs, plant) -> None:
         unknown = [o for o in spec.outputs if o not in names]
         if unknown:
             raise ControlError(f"{where}.outputs: no sensor {', '.join(unknown)} in pattern "
-                               f"{plant.built.pattern}; it has {', '.join(sorted(names))}")
+                               f"{built.pattern}; it has {', '.join(sorted(names))}")
         if spec.order is not None and spec.order > states:
             raise ControlError(f"{where}.order: {spec.order} is above the linear model's {states} states")
         tracked = "coupler_angle" if spec.feedback == "coupler" else "motor_angle"
         if spec.form == "deviation" and tracked not in spec.outputs:
             raise ControlError(f"{where}.outputs: the deviation form needs the fed-back angle {tracked}")
+
+
+def check_control(study: Study, pattern: str | None = None) -> None:
+    """What `fbl control` refuses of the study's control block before it runs, without a trim (ControlError)."""
+    from fbl_cli.mechanism.sixbar import build_sixbar
+
+    if study.links is None:
+        return
+    free = build_sixbar(study, pattern or study.pattern, with_driver=False, motor_input=True)
+    check_controllers(study, study.control.controllers, free)
 
 
 def run_control(study: Study, pattern: str | None = None, names: list[str] | None = None,
@@ -207,7 +221,7 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
                                f"it has {', '.join(sorted(known))}")
         specs = [c for c in specs if c.name in names]
     plant = build_plant(study, pattern)
-    check_controllers(study, specs, plant)
+    check_controllers(study, specs, plant.built)
     tables = pose_tables(study)
     cfg = study.control
     runs, designs = [], {}

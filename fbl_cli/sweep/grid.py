@@ -338,7 +338,8 @@ def size_problem(study: Study, patterns: Sequence[str], axes: Sequence[Axis], mo
     if study.reference.segments:
         end = sum(seg.duration + seg.hold for seg in study.reference.segments)
         per = STEP_SECONDS_PER_BODY * study.model_bodies() * end / study.integrator.step
-        run = f", then up to {_human_seconds(total * per / max(1, jobs))} to run on {max(1, jobs)} jobs"
+        jobs = max(1, jobs)
+        run = f", then up to {_human_seconds(total * per / jobs)} to run on {jobs} job{'s' if jobs != 1 else ''}"
     return (f"the sweep has {total:,} configurations ({len(patterns)} patterns x {points:,} grid points, axes "
             f"{sizes}{', zipped' if mode == 'zip' and axes else ''}): about {_human_seconds(prepare)} to prepare"
             f"{run}; fbl runs at most {maximum:,} (--max-configurations N raises the bound)")
@@ -377,6 +378,37 @@ def expand(study: Study, patterns: Sequence[str], axes: Sequence[Axis], mode: st
             tasks.append(SweepTask(f"{pattern}-{digest[:12]}", 0, pattern, canonical, st, digest, table))
     tasks.sort(key=lambda t: ALL_PATTERNS.index(t.pattern))  # stable: grid order within a pattern
     return [SweepTask(t.key, k, t.pattern, t.values, t.study, t.hash, t.table) for k, t in enumerate(tasks)]
+
+
+FULL_CHECK_POINTS = 200
+"""`check_grid` applies every grid point up to this many (~0.4 s); beyond, each axis value on its own."""
+
+
+def check_grid(study: Study, max_configurations: int = MAX_CONFIGURATIONS) -> tuple[int, int]:
+    """What `fbl sweep` refuses of the study's `sweep:` block before it runs (SweepError): its size, every
+    axis path and value; (configurations, grid points).
+
+    Up to FULL_CHECK_POINTS grid points each is applied as the sweep would; beyond, each listed value
+    and each range's ends on their own (the sweep still checks every point before it runs any).
+    """
+    spec = study.sweep or Sweep()
+    axes, pats = axes_from_spec(spec), resolve_patterns(spec.patterns)
+    problem = size_problem(study, pats, axes, spec.combine, max_configurations)
+    if problem:
+        raise SweepError(f"sweep: {problem}")
+    points = grid_points(axes, spec.combine)
+    base = study.model_copy(update={"sweep": None})
+    if points <= FULL_CHECK_POINTS:
+        combos = combine(axes, spec.combine)
+    else:
+        combos = [((a.path, v),) for a in axes for v in (a.given if a.span is None else a.span[:2])]
+    for combo in combos:
+        try:
+            apply_values(base, combo)
+        except SweepError as exc:
+            shown = ", ".join(f"{p}={v!r}" for p, v in combo)
+            raise SweepError(f"sweep.grid: {exc} (grid point {shown})") from None
+    return points * len(pats), points
 
 
 # ---------------------------------------------------------------- a sweep's definition
