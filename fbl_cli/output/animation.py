@@ -24,6 +24,7 @@ from fbl_cli.dynamics.modes import ModalResult
 from fbl_cli.dynamics.history import (ModeShapes, MotionHistory, body_points, drawing, history_kind,
                                       magnified_points, point_displacement, size)
 from fbl_cli.output.files import atomic_path
+from fbl_cli.output.glyphs import make_drawable
 from fbl_cli.schema.base import path_component_problem
 import matplotlib.pyplot as plt
 from fbl_cli.output.dynamics_report import MODE_SHARE, mode_label
@@ -344,6 +345,7 @@ def write_animation(anim, out: Path, title: str) -> list[Path]:
     out.parent.mkdir(parents=True, exist_ok=True)
     html = out.with_suffix(".html")
     fig = anim._fig
+    make_drawable(fig)
     tee = _PageAndFrames(fps=FPS, embed_frames=True, default_mode="loop", embed_limit=200)
     with atomic_path(html) as tmp:
         anim.save(str(tmp), writer=tee, dpi=fig.dpi)

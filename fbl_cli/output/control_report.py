@@ -10,11 +10,18 @@ import numpy as np
 from fbl_cli.control.run import THESIS_TARGETS, ControlResult
 import matplotlib.pyplot as plt
 from fbl_cli.output.files import save_figure, write_csv, write_json
+from fbl_cli.output.glyphs import drawable
 
 
 def _series(run, name: str) -> np.ndarray | None:
     col = next((c for c in run.frame.columns if c.split(" [")[0] == name), None)
     return None if col is None else run.frame[col].to_numpy(float)
+
+
+def _legend(ax, **kwargs) -> None:
+    """A legend if anything is labelled (no controller ran far enough to be drawn: none, and no warning)."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(**kwargs)
 
 
 def plot_tracking(result: ControlResult):
@@ -29,15 +36,15 @@ def plot_tracking(result: ControlResult):
         if run.frame.empty:
             continue
         t = _series(run, "time")
-        ax_q.plot(t, _series(run, "motor_angle"), lw=1.2, label=run.name)
-        ax_c.plot(t, _series(run, "coupler_angle"), lw=1.2, label=run.name)
+        ax_q.plot(t, _series(run, "motor_angle"), lw=1.2, label=drawable(run.name))
+        ax_c.plot(t, _series(run, "coupler_angle"), lw=1.2, label=drawable(run.name))
     ax_q.set_ylabel("motor angle q [rad]")
     ax_c.set_ylabel("coupler angle θ2 [rad]")
     ax_c.set_xlabel("time [s]")
     for ax in (ax_q, ax_c):
         ax.grid(alpha=0.3)
         ax.set_ylim(-1.2, 3.2)
-    ax_q.legend(fontsize=8, loc="upper right", ncol=2)
+    _legend(ax_q, fontsize=8, loc="upper right", ncol=2)
     ax_q.set_title(f"{result.pattern}: closed-loop tracking (limit {result.torque_limit:.3g} N m at the output, "
                    f"read at the {result.torque_limit_at.replace('_', ' ')})", fontsize=9)
     fig.tight_layout()
@@ -49,7 +56,7 @@ def plot_torque(result: ControlResult):
     fig, ax = plt.subplots(figsize=(8, 3.8))
     for run in result.runs:
         if not run.frame.empty:
-            ax.plot(_series(run, "time"), _series(run, "applied_torque"), lw=1, label=run.name)
+            ax.plot(_series(run, "time"), _series(run, "applied_torque"), lw=1, label=drawable(run.name))
     for sign in (1, -1):
         ax.axhline(sign * result.torque_limit, color="r", ls=":", lw=1)
     ax.text(0.99, 0.98, f"limit ±{result.torque_limit:.3g} N m", color="r", transform=ax.transAxes,
@@ -58,7 +65,7 @@ def plot_torque(result: ControlResult):
     ax.set_ylabel("torque at the output [N m]")
     ax.set_ylim(-1.1 * result.torque_limit, 1.1 * result.torque_limit)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right", ncol=2)
+    _legend(ax, fontsize=8, loc="lower right", ncol=2)
     fig.tight_layout()
     return fig
 
@@ -70,10 +77,10 @@ def plot_deflections(result: ControlResult, links: list[str]):
         for run in result.runs:
             d = None if run.frame.empty else _series(run, f"{link}_horizontal_deflection")
             if d is not None:
-                ax.plot(_series(run, "time"), d * 1e6, lw=0.9, label=run.name)
+                ax.plot(_series(run, "time"), d * 1e6, lw=0.9, label=drawable(run.name))
         ax.set_ylabel(f"{link} midpoint [µm]")
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8, loc="upper right", ncol=2)
+    _legend(axes[0, 0], fontsize=8, loc="upper right", ncol=2)
     axes[-1, 0].set_xlabel("time [s]")
     fig.tight_layout()
     return fig
@@ -112,7 +119,7 @@ def plot_design(run):
     ax_p.legend(fontsize=7)
     for ax in (ax_h, ax_b, ax_s, ax_p):
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{run.name}: balanced reduction ({d['full_order']} -> {d['reduced_order']} states, "
+    fig.suptitle(f"{drawable(run.name)}: balanced reduction ({d['full_order']} -> {d['reduced_order']} states, "
                  f"bound {d['error_bound']:.2g}) and the linear design", fontsize=10)
     fig.tight_layout()
     return fig

@@ -274,6 +274,9 @@ def write_npz(arrays: dict[str, np.ndarray], path: Path) -> Path:
 
 def save_figure(fig, path_stem: Path) -> list[Path]:
     """Save a figure as PNG and SVG next to each other."""
+    from fbl_cli.output.glyphs import make_drawable  # matplotlib: only once a figure exists
+
+    make_drawable(fig)
     out = []
     for ext in ("png", "svg"):
         path = path_stem.with_suffix(f".{ext}")
