@@ -770,3 +770,182 @@ def test_thesis_with_a_step_longer_than_its_moves_is_refused(tmp_path, monkeypat
     result = invoke("sweep", good, "--patterns", "RRR-RR", "--set", "integrator.step=5.0", "-o", out)
     assert_one_line_error(result, "integrator.step")
     assert not out.exists()
+
+
+# ------------------------------------------------------------- names, folders and files (issue 12)
+
+
+def _files_under(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "/abs/path/escaped"])
+def test_controller_name_cannot_write_outside_the_output_folder(name, tmp_path, monkeypatch):
+    """Issue 12.1 and 12.11: a controller named '../../escaped' or '/abs/path' wrote its time series there;
+    it is refused when the study loads (validate too), naming the field, before anything runs."""
+    monkeypatch.chdir(tmp_path)
+    data = small_study_dict()
+    data["control"] = {"controllers": [{"name": name, "type": "pd"}]}
+    study = write_study(tmp_path / "studies", data)
+    before = _files_under(tmp_path)
+    for args in (["control", study, "-o", tmp_path / "out" / "x", "-q"], ["validate", study]):
+        line = assert_one_line_error(invoke(*args), "control.controllers.0.pd.name:", "path separator")
+        assert ".fbl-writing" not in line  # not an internal staging path
+    assert _files_under(tmp_path) == before and not Path("/abs").exists()
+
+
+@pytest.mark.parametrize("name", ["../../../x", "/abs/x", "two\nlines", "x" * 300])
+def test_study_name_cannot_leave_results(name, tmp_path, monkeypatch):
+    """Issue 12.2: `name: ../../../x` made `fbl modes` (default output) write outside results/."""
+    work = tmp_path / "base" / "work"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    data = small_study_dict()
+    data["name"] = name
+    study = write_study(work, data)
+    assert_one_line_error(invoke("modes", study), "name:")
+    assert _files_under(tmp_path / "base") == ["work", "work/study.yaml"]
+
+
+def test_unicode_name_runs_without_library_warnings(tmp_path, monkeypatch):
+    """Issue 12.15: a unicode study name is a fine folder name and draws without missing-glyph warnings."""
+    monkeypatch.chdir(tmp_path)
+    data = small_study_dict()
+    data["name"] = "研究 Ünï"
+    result = invoke("simulate", write_study(tmp_path, data), "-q")
+    assert result.exit_code == 0, _stderr(result)
+    assert "Warning" not in _stderr(result) and "Glyph" not in _stderr(result), _stderr(result)
+    assert (tmp_path / "results" / "研究 Ünï" / "FFR-RR" / "simulate" / "torque.png").is_file()
+
+
+@pytest.mark.parametrize("command", ["simulate", "modes", "control", "sweep"])
+def test_a_folder_in_use_by_another_run_is_refused_naming_its_pid(command, small, tmp_path):
+    """Issue 12.3: two runs into one folder mixed their results; the second is refused (exit 2) while the
+    first holds the folder's lock, naming the holder's pid, and writes nothing."""
+    from fbl_cli.output.files import LOCK_FILE, run_lock
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("first run's\n")
+    extra = {"simulate": ["-q"], "modes": [], "control": ["-q"], "sweep": ["--patterns", "RRR-RR"]}[command]
+    with run_lock(out, "fbl sweep (the first)"):
+        result = invoke(command, small, "-o", out, *extra)
+        assert_one_line_error(result, f"{out}: another fbl run is writing into this folder (pid {os.getpid()}: "
+                                      "fbl sweep (the first))")
+        assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE, "keep.txt"]
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]  # the lock file goes with its run
+
+
+def test_a_run_folder_of_another_sweep_definition_is_refused_unless_forced(small, tmp_path):
+    """Issue 12.4: `-o` reused by another definition silently replaced its summary and orphaned its configs."""
+    out = tmp_path / "run"
+    (out / "configs" / "RRR-RR-000000000000").mkdir(parents=True)
+    manifest = {"definition": {"hash": "f" * 64, "patterns": ["RRR-RR", "FFR-RR"], "axes": {}, "settings": {}}}
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    (out / "summary.csv").write_text("config\n")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    result = invoke("sweep", small, "--patterns", "RRR-RR", "-o", out)
+    line = assert_one_line_error(result, f"-o {out}: it holds the sweep of another definition (2 patterns",
+                                 "to keep both, give another --out", "to replace it, add --force")
+    assert "sweep of" not in _stderr(result).replace(line, "")  # refused before it started
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+@pytest.mark.parametrize("args, count", [
+    (["--grid", "r1_spring.stiffness=1e6:1e8:1000000000"], "32,000,000,000 configurations (32 patterns x "
+                                                           "1,000,000,000 grid points"),
+    (["--patterns", "RRR-RR,FFR-RR", "--grid", "r1_spring.stiffness=1e6:1e8:3", "--max-configurations", "5"],
+     "6 configurations (2 patterns x 3 grid points"),
+])
+def test_grid_size_bounded_before_it_is_expanded(args, count, small, tmp_path):
+    """Issue 12.5: a grid of 1e6 points expanded for hours, 1e9 ran out of memory; refused at once (exit 2)
+    with the count and the estimated cost, overridable with --max-configurations."""
+    result = invoke("sweep", small, *args, "-o", tmp_path / "out")
+    assert_one_line_error(result, count, "to prepare", "to run on", "--max-configurations N raises the bound")
+    assert not (tmp_path / "out").exists()
+
+
+def test_study_grid_of_a_million_points_refused_by_validate_and_sweep(tmp_path):
+    data = small_study_dict()
+    data["sweep"] = {"patterns": ["FFR-RR"], "grid": {"links.a.mass": {"start": 0.05, "stop": 0.07, "num": 10 ** 6}}}
+    study = write_study(tmp_path, data)
+    for args in (["validate", study], ["sweep", study, "-o", tmp_path / "out"]):
+        assert_one_line_error(invoke(*args), "1,000,000 configurations (1 patterns x 1,000,000 grid points")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("block, needle", [
+    ({"sweep": {"grid": {"links.z.mass": [1.0, 2.0]}}}, "sweep.grid: links.z: Extra inputs are not permitted"),
+    ({"sweep": {"grid": {"links.a.mass": ["heavy"]}}}, "sweep.grid: links.a.mass: Input should be a valid number"),
+    ({"control": {"steps": []}}, "control.steps: give at least one step"),
+    ({"control": {"controllers": [{"name": "lqr", "type": "pd_lqr", "outputs": ["motor_angle", "nope"]}]}},
+     "control.controllers[0] (lqr).outputs: no sensor nope"),
+])
+def test_validate_checks_the_sweep_and_control_blocks(block, needle, tmp_path):
+    """Issue 12.12 and 12.7: validate called valid what `fbl sweep` / `fbl control` then refused or crashed on."""
+    data = small_study_dict()
+    data.update(block)
+    study = write_study(tmp_path, data)
+    assert_one_line_error(invoke("validate", study), needle)
+    if "control" in block:  # `fbl control` refuses it too, as bad input, before running
+        assert_one_line_error(invoke("control", study, "-o", tmp_path / "out", "-q"), needle.split(":")[0])
+        assert not (tmp_path / "out").exists()
+
+
+def test_validate_reports_the_sweep_and_the_controllers(small):
+    result = invoke("validate", small)
+    assert result.exit_code == 0, _stderr(result)
+    assert ("sweep: 32 configurations (32 patterns x 1 grid point); control: 5 controllers (pd_actuator, "
+            "pd_coupler, pd_lqr, pd_lqr_literal, designed), 2 steps over 2 s") in result.stdout
+
+
+def test_sample_time_below_the_step_refused_before_running(tmp_path):
+    """Issue 12.6: `sample_time: 1e-6` against a 1e-3 s step ran for minutes."""
+    data = small_study_dict()
+    data["control"] = {"controllers": [{"name": "fast", "type": "pd", "sample_time": 1e-6}]}
+    result = invoke("control", write_study(tmp_path, data), "-o", tmp_path / "out", "-q")
+    assert_one_line_error(result, "control.controllers.0.sample_time: 1e-06 s is shorter than the integrator step")
+    assert not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_during_simulate_exits_130_and_writes_nothing(small, tmp_path, monkeypatch):
+    """Issue 12.9: Ctrl-C during `fbl simulate` printed "Aborted!" and exited 1."""
+    from fbl_cli.cli import simulate as simulate_command
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(simulate_command, "run_inverse_dynamics", interrupted)
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["simulate", str(small), "-o", str(out), "-q"])
+    assert result.exit_code == 130, (result.exit_code, _stderr(result))
+    assert "Aborted" not in _stderr(result) + result.stdout and "interrupted" in _stderr(result)
+    assert not out.exists()
+
+
+def test_set_errors_name_the_option(small, tmp_path):
+    """Issue 12.13: a --set error says which --set PATH=VALUE it comes from."""
+    assert_one_line_error(invoke("sweep", small, "--set", "links.a.mass=heavy", "-o", tmp_path / "o"),
+                          "--set links.a.mass=heavy: Input should be a valid number")
+    assert_one_line_error(invoke("sweep", small, "--set", "links.a.mass", "-o", tmp_path / "o"),
+                          "--set 'links.a.mass': expected --set PATH=VALUE")
+    assert_one_line_error(invoke("sweep", small, "--grid", "name=a,b", "-o", tmp_path / "o"),
+                          "--grid name: 'name' is not a grid axis")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("case", ["study folder", "out file", "jobs 0", "report out folder", "missing study"])
+def test_click_usage_errors_are_one_line(case, small, tmp_path):
+    """Issue 12.14: click's three-line Usage/Try/Error block for a folder as study, -o a file, -j 0."""
+    afile = tmp_path / "afile"
+    afile.write_text("x\n")
+    args, needle = {
+        "study folder": (["simulate", tmp_path], f"STUDY: {tmp_path} is a folder, not a file"),
+        "out file": (["simulate", small, "-o", afile], f"--out/-o: {afile} is a file, not a folder"),
+        "jobs 0": (["sweep", small, "-j", "0"], "--jobs/-j: 0 is not in the range x>=1"),
+        "report out folder": (["report", tmp_path, "--out", tmp_path], f"--out/-o: {tmp_path} is a folder, not a file"),
+        "missing study": (["simulate"], "Missing argument 'STUDY' (`"),  # `fbl simulate -h` (`main ..` here)
+    }[case]
+    result = invoke(*args)
+    assert_one_line_error(result, needle)
+    assert "Usage:" not in _stderr(result) and "Try '" not in _stderr(result)
