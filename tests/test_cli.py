@@ -949,3 +949,86 @@ def test_click_usage_errors_are_one_line(case, small, tmp_path):
     result = invoke(*args)
     assert_one_line_error(result, needle)
     assert "Usage:" not in _stderr(result) and "Try '" not in _stderr(result)
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """One `fbl sweep SMALL --patterns RRR-RR -j 999` run shared by the report and animate checks."""
+    base = tmp_path_factory.mktemp("swept")
+    study = write_study(base, small_study_dict())
+    out = base / "sweep"
+    result = invoke("sweep", study, "--patterns", "RRR-RR", "-j", "999", "-o", out)
+    assert result.exit_code == 0, _stderr(result)
+    return study, out, result
+
+
+def test_jobs_beyond_the_cores_are_capped_with_a_note(swept):
+    """Issue 12.17: -j beyond the machine's cores is capped, with a note."""
+    cores = os.cpu_count() or 1
+    err = _stderr(swept[2])
+    assert f"note: --jobs 999 is more than this machine's {cores} cores; running {cores}" in err
+    assert f"on local, {cores} jobs" in err
+
+
+def _copy(folder: Path, to: Path) -> Path:
+    import shutil
+
+    shutil.copytree(folder, to)
+    return to
+
+
+@pytest.mark.parametrize("fixture, name, damage, why", [
+    ("swept", "summary.csv", "truncate", "its last line is cut short"),
+    ("swept", "summary.csv", "header", "no column"),
+    ("swept", "manifest.json", "truncate", "line "),  # the JSON parser's reason, with its line
+    ("simulated", "metrics.json", "truncate", "line "),
+    ("simulated", "metrics.json", "list", "not a JSON object"),
+    ("control", "control_summary.csv", "header", "no column controller"),
+])
+def test_report_names_an_unreadable_file_and_why(fixture, name, damage, why, swept, simulated, tmp_path):
+    """Issues 12.8 and 12.10: a truncated summary.csv was a KeyError (exit 1); a corrupt metrics.json,
+    control_summary.csv or manifest.json was "no run folder"; now exit 2 naming the file and why."""
+    if fixture == "control":
+        folder = tmp_path / "run" / "control"
+        folder.mkdir(parents=True)
+    else:
+        folder = _copy((swept if fixture == "swept" else simulated)[1], tmp_path / "run" / "folder")
+    path = folder / name
+    text = path.read_text(encoding="utf-8") if path.exists() else "status,rise\nok,0.1\n"
+    path.write_text({"truncate": text[: len(text) // 2], "header": "status,rise\nok,0.1\n", "list": "[1, 2]\n"}[damage],
+                    encoding="utf-8")
+    result = invoke("report", tmp_path / "run")
+    assert_one_line_error(result, f"no readable run folder in {tmp_path / 'run'}: {path}: unreadable: ", why)
+    assert not list((tmp_path / "run").glob("report.*"))
+
+
+def test_animate_a_truncated_coordinates_file(simulated, tmp_path):
+    """Issue 12.8: `fbl animate` on a truncated coordinates.npz was a BadZipFile, exit 1."""
+    folder = _copy(simulated[1], tmp_path / "sim")
+    data = (folder / "coordinates.npz").read_bytes()
+    (folder / "coordinates.npz").write_bytes(data[: len(data) // 3])
+    result = invoke("animate", folder)
+    assert_one_line_error(result, f"{folder / 'coordinates.npz'}: unreadable: ")
+    assert not list(folder.glob("animation.*"))
+
+
+def test_animate_refuses_a_manifest_key_that_leaves_the_sweep(swept, tmp_path):
+    folder = _copy(swept[1], tmp_path / "sweep")
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["recommended"] = "../../escaped"
+    manifest["configurations"][0]["key"] = "../../escaped"
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert_one_line_error(invoke("animate", folder), "configuration key '../../escaped': ", "path separator")
+    assert not (tmp_path / "escaped").exists()
+
+
+def test_report_warns_on_the_terminal_when_the_study_differs(swept, tmp_path):
+    """Issue 12.16: a --study whose hash differs from the sweep's manifest was said inside the report only."""
+    data = small_study_dict()
+    data["links"]["a"]["mass"] = 0.06185  # another study
+    other = write_study(tmp_path, data, "other.yaml")
+    result = invoke("report", swept[1], "--study", other, "--out", tmp_path / "report.html")
+    assert result.exit_code == 0, _stderr(result)
+    warnings = [ln for ln in _stderr(result).splitlines() if ln.startswith("warning:")]
+    assert len(warnings) == 1 and f"{swept[1]}: the sweep was run from another study" in warnings[0]
+    assert "is not --study's" in warnings[0]
