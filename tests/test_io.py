@@ -203,3 +203,75 @@ def test_study_file_size_bounded(tmp_path):
 def test_a_folder_is_not_a_study(tmp_path):
     with pytest.raises(StudyError, match="is a folder, not a study file"):
         load_study(tmp_path)
+
+
+# ---------------------------------------------------------------------------------- writes stay inside their folder
+
+
+def test_a_write_outside_the_output_folder_is_refused(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    with fio.writing_into(out):
+        fio.atomic_write_text(out / "inside.csv", "ok\n")
+        for escape in (out / ".." / "escaped.csv", tmp_path / "escaped.csv", Path("/tmp") / "fbl-escaped.csv"):
+            with pytest.raises(fio.OutsideOutput, match="outside the output folder"):
+                fio.atomic_write_text(escape, "no\n")
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["inside.csv", "out"]
+    assert not Path("/tmp/fbl-escaped.csv").exists()
+    fio.atomic_write_text(tmp_path / "anywhere.csv", "fine\n")  # no run active: `fbl report --out` writes anywhere
+
+
+def test_a_staged_write_named_outside_the_stage_is_refused(tmp_path):
+    """A name that slipped past the schema (a controller '../../escaped') cannot leave the staged folder."""
+    import pandas as pd
+
+    from fbl_cli.control.run import ControllerRun, ControlResult
+    from fbl_cli.output.control_report import write_control
+
+    out = tmp_path / "out" / "x"
+    stage = fio.stage_folder(out)
+    frame = pd.DataFrame({"time [s]": [0.0, 1.0]})
+    result = ControlResult("FFR-RR", 9.45, "output", [ControllerRun("../../escaped", "pd", True, "", frame)])
+    with pytest.raises(fio.OutsideOutput, match=r"escaped_timeseries\.csv: resolves to .*outside the output folder"):
+        write_control(result, stage, [])
+    assert fio.discard_staged() == out
+    assert sorted(p.name for p in tmp_path.rglob("*")) == []
+
+
+# ---------------------------------------------------------------------------------- a run folder's lock
+
+
+def test_the_lock_refuses_a_second_run_naming_the_first_and_goes_with_it(tmp_path):
+    folder = tmp_path / "a" / "run"
+    with fio.run_lock(folder, "fbl sweep study.yaml"):
+        assert (folder / fio.LOCK_FILE).read_text() == f"{os.getpid()}\nfbl sweep study.yaml\n"
+        with pytest.raises(fio.FolderBusy, match=rf"another fbl run is writing into this folder \(pid {os.getpid()}: "
+                                                 r"fbl sweep study\.yaml\); wait for it to end, or write elsewhere"):
+            with fio.run_lock(folder, "fbl sweep other.yaml"):
+                pass
+        assert (folder / fio.LOCK_FILE).is_file()  # the refused run leaves the holder's lock alone
+    assert not (tmp_path / "a").exists()  # made for the run, left empty: removed
+    with fio.run_lock(folder):  # free again
+        (folder / "result.csv").write_text("1\n")
+    assert [p.name for p in folder.iterdir()] == ["result.csv"]
+
+
+def test_the_lock_is_released_when_its_holder_is_killed(tmp_path):
+    """flock: the kernel drops the lock with the process, so a killed run never blocks the folder."""
+    import subprocess
+    import sys
+
+    folder = tmp_path / "run"
+    code = ("import sys, time; from fbl_cli.output.files import run_lock\n"
+            f"with run_lock({str(folder)!r}, 'holder'):\n    print('held', flush=True); time.sleep(60)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "held"
+        with pytest.raises(fio.FolderBusy, match=f"pid {proc.pid}: holder"):
+            with fio.run_lock(folder):
+                pass
+    finally:
+        proc.kill()
+        proc.wait()
+    with fio.run_lock(folder):  # the stale lock file is there, but nobody holds it
+        pass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -21,7 +22,7 @@ from fbl_cli.sweep.worker import failed_result, run_configuration
 from fbl_cli.sweep.run import run_sweep
 from fbl_cli.cli.main import main
 from fbl_cli.schema.load import load_study
-from fbl_cli.schema import RankingWeights
+from fbl_cli.schema import RankingWeights, Sweep
 from fbl_cli.output.sweep_store import SweepFolder, summary_csv, summary_table
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
@@ -480,3 +481,64 @@ def test_sweep_control_names_a_study_controller():
 
     with pytest.raises(SweepError, match="--control nope"):
         define_sweep(load_study("studies/thesis.yaml"), ["RRR-RR"], controller="nope")
+
+
+# ---------------------------------------------------------------- sizes and reused folders (issue 12)
+
+def test_grid_size_is_known_and_bounded_before_anything_is_expanded(tiny):
+    """A range of 1e12 points is never made: the size comes from the lengths, the refusal states the cost."""
+    from fbl_cli.sweep.grid import grid_points, size_problem
+
+    huge = parse_axis("r1_spring.stiffness=1e6:1e8:1000000000000")
+    assert huge.size == 10 ** 12 and huge.span == (1e6, 1e8, 10 ** 12, "linear")
+    axes = [huge, Axis("lpm_damping", (1e-5, 2e-5))]
+    assert grid_points(axes, "product") == 2 * 10 ** 12
+    with pytest.raises(SweepError, match="zipped axes need equal lengths"):
+        grid_points(axes, "zip")
+    problem = size_problem(tiny, PATTERNS, axes, "product", jobs=2)
+    assert problem.startswith("the sweep has 6,000,000,000,000 configurations (3 patterns x 2,000,000,000,000 grid "
+                              "points, axes 1,000,000,000,000 x 2): about ")
+    assert "to run on 2 jobs; fbl runs at most 10,000 (--max-configurations N raises the bound)" in problem
+    with pytest.raises(SweepError, match="6,000,000,000,000 configurations"):
+        define_sweep(tiny, PATTERNS, axes=axes)
+    small = [parse_axis("r1_spring.stiffness=1e6:1e8:3")]
+    assert size_problem(tiny, PATTERNS, small, "product", maximum=9) is None
+    assert "9 configurations" in size_problem(tiny, PATTERNS, small, "product", maximum=8)
+    assert len(define_sweep(tiny, PATTERNS, axes=small, max_configurations=9).tasks) == 9
+
+
+def test_check_grid_applies_the_grid_as_the_sweep_would(tiny):
+    from fbl_cli.sweep.grid import FULL_CHECK_POINTS, check_grid
+
+    def with_grid(grid, **sweep):
+        return tiny.model_copy(update={"sweep": Sweep.model_validate({"patterns": ["RRR-RR"], "grid": grid, **sweep})})
+
+    assert check_grid(with_grid({"links.a.youngs_modulus": [6e10, 7e10]})) == (2, 2)
+    with pytest.raises(SweepError, match=r"sweep.grid: links.z: Extra inputs .*\(grid point links.z.mass=1\.0\)"):
+        check_grid(with_grid({"links.z.mass": [1.0]}))
+    big = {"links.a.youngs_modulus": {"start": 6e10, "stop": 7e10, "num": FULL_CHECK_POINTS + 1},
+           "links.b.mass": [0.03, "heavy"]}
+    with pytest.raises(SweepError, match=r"links.b.mass: Input should be a valid number.*links.b.mass='heavy'"):
+        check_grid(with_grid(big))  # beyond FULL_CHECK_POINTS: each value alone, still every listed one
+    with pytest.raises(SweepError, match="sweep: the sweep has 20,000 configurations"):
+        check_grid(with_grid({"lpm_damping": {"start": 1e-5, "stop": 2e-5, "num": 20_000}}))
+
+
+def test_a_folder_of_another_definition_is_told_apart_and_cleared(tiny, tmp_path):
+    from fbl_cli.output.sweep_store import clear_sweep, definition_clash
+
+    one, two = define_sweep(tiny, ["RRR-RR"]), define_sweep(tiny, ["RRR-RR", "FFR-RR"])
+    out = tmp_path / "run"
+    (out / "configs" / "RRR-RR-0123456789ab").mkdir(parents=True)
+    assert definition_clash(out, one) is None  # no manifest yet: an interrupted run of any definition resumes
+    (out / "manifest.json").write_text(json.dumps({"definition": one.describe()}))
+    assert definition_clash(out, one) is None
+    clash = definition_clash(out, two)
+    assert clash.startswith("it holds the sweep of another definition (1 patterns, no grid axes, settings {}; "
+                            f"definition {one.hash[:10]}, this one {two.hash[:10]})")
+    (out / "manifest.json").write_text("{")
+    assert definition_clash(out, one).startswith("its manifest.json is unreadable (")
+    for name in ("summary.csv", "pareto.png", "ranking.svg", "notes.txt"):
+        (out / name).write_text("x")
+    clear_sweep(out)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # only what a sweep writes goes
