@@ -118,7 +118,8 @@ def _runner() -> CliRunner:
         return CliRunner()
 
 
-def _check(result, command: str, out: Path | None) -> None:
+def _one_line(result) -> None:
+    """No traceback; exit 0, 1 or 2; a refusal or failure is one error line."""
     err = result.stderr
     assert result.exception is None or isinstance(result.exception, SystemExit), repr(result.exception)
     assert "Traceback" not in err + result.stdout, err
@@ -126,6 +127,10 @@ def _check(result, command: str, out: Path | None) -> None:
     if result.exit_code:
         errors = [ln for ln in err.splitlines() if ln.lower().startswith("error")]
         assert len(errors) == 1, err
+
+
+def _check(result, command: str, out: Path | None) -> None:
+    _one_line(result)
     if result.exit_code == 2 and out is not None:
         assert not out.exists() or not any(out.iterdir()), sorted(p.name for p in out.iterdir())
     if result.exit_code == 0:
@@ -151,3 +156,241 @@ def test_mutated_studies_are_refused_in_one_line_or_computed(mutant):
         if "links" not in BASES[name]:  # generic studies are cheap to simulate
             out = Path(tmp) / "out"
             _check(runner.invoke(main, ["simulate", str(path), "-q", "-o", str(out)]), "simulate", out)
+
+
+# ---------------------------------------------------------------- names as paths (issue 12)
+
+NAME_CHARS = ["a", "b", "-", "_", " ", ".", "/", "\\", "\n", "\t", "\x00", "\x7f", "é", "研", "\u200b"]
+
+
+@st.composite
+def names(draw) -> str:
+    """A name from letters, dots, separators, control characters and unicode; now and then a long one."""
+    text = "".join(draw(st.lists(st.sampled_from(NAME_CHARS), min_size=0, max_size=12)))
+    return text * draw(st.sampled_from([1, 1, 1, 30]))
+
+
+def _tree(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(names())
+def test_any_name_stays_one_folder_inside_results(name):
+    """Whatever the study's name: refused at load (exit 2, nothing written anywhere) exactly when it is not
+    one safe path component, else the results land in results/<name>/ and nowhere else."""
+    from fbl_cli.schema.base import path_component_problem
+
+    data = copy.deepcopy(BASES["pendulum"])
+    data["name"] = name
+    runner = _runner()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp) / "base" / "work"
+        work.mkdir(parents=True)
+        (work / "study.yaml").write_text(yaml.safe_dump(data), encoding="utf-8")
+        with _chdir(work):
+            result = runner.invoke(main, ["simulate", "study.yaml", "-q"])
+        _one_line(result)
+        expected = path_component_problem(name)
+        if expected is not None:
+            assert result.exit_code == 2 and "name:" in result.stderr, (name, result.stderr)
+            assert _tree(Path(tmp) / "base") == ["work", "work/study.yaml"]
+        else:
+            assert result.exit_code == 0, (name, result.stderr)
+            assert {p.split("/")[0] for p in _tree(Path(tmp) / "base")} == {"work"}
+            folder = work / "results" / name / "generic" / "simulate"
+            assert (folder / "timeseries.csv").is_file()
+            assert all(p.resolve().is_relative_to(folder.resolve()) for p in (work / "results").rglob("*")
+                       if p.is_file())
+
+
+class _chdir:
+    def __init__(self, folder: Path) -> None:
+        self.folder, self.old = folder, None
+
+    def __enter__(self):
+        import os
+
+        self.old = os.getcwd()
+        os.chdir(self.folder)
+
+    def __exit__(self, *exc):
+        import os
+
+        os.chdir(self.old)
+
+
+# ---------------------------------------------------------------- concurrent runs (issue 12)
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(["simulate", "modes", "control", "sweep"]), st.booleans())
+def test_a_locked_run_folder_is_never_written_by_another_run(command, earlier):
+    """While one run holds a folder's lock, any other writing command refuses it (exit 2, naming the pid),
+    whatever the folder holds, and leaves every byte as it was."""
+    import os
+
+    from fbl_cli.output.files import run_lock
+
+    name = "pendulum" if command == "simulate" else "thesis"
+    extra = {"simulate": ["-q"], "modes": [], "control": ["-q"], "sweep": ["--patterns", "RRR-RR"]}[command]
+    with tempfile.TemporaryDirectory() as tmp:
+        study = Path(tmp) / "study.yaml"
+        study.write_text(yaml.safe_dump(BASES[name]), encoding="utf-8")
+        out = Path(tmp) / "run"
+        out.mkdir()
+        if earlier:
+            (out / "summary.csv").write_text("config,status\nRRR-RR-0,ok\n")
+            (out / "configs").mkdir()
+        before = {p: p.read_bytes() if p.is_file() else None for p in out.rglob("*")}
+        with run_lock(out, "the first run"):
+            result = _runner().invoke(main, [command, str(study), "-o", str(out), *extra])
+            _one_line(result)
+            assert result.exit_code == 2 and f"(pid {os.getpid()}: the first run)" in result.stderr, result.stderr
+        assert {p: p.read_bytes() if p.is_file() else None for p in out.rglob("*")} == before
+
+
+# ---------------------------------------------------------------- grid sizes (issue 12)
+
+GRID_PATHS = ["r1_spring.stiffness", "lpm_damping", "links.a.youngs_modulus"]
+
+
+@st.composite
+def grids(draw) -> tuple[list[str], int, str, int, int | None]:
+    """--grid options (lists and ranges up to 1e12 points), the patterns' count, combine, --max-configurations,
+    and the exact count of configurations (None: zipped axes of unequal lengths)."""
+    options, sizes = [], []
+    for path in draw(st.lists(st.sampled_from(GRID_PATHS), min_size=1, max_size=3, unique=True)):
+        if draw(st.booleans()):
+            n = draw(st.integers(1, 4))
+            options.append(f"{path}=" + ",".join(str(1e6 * (k + 1)) for k in range(n)))
+        else:
+            n = draw(st.sampled_from([1, 3, 50, 10 ** 6, 10 ** 12]))
+            options.append(f"{path}=1e-5:1e-4:{n}" if path == "lpm_damping" else f"{path}=1e6:1e8:{n}")
+        sizes.append(n)
+    patterns = draw(st.integers(1, 32))
+    mode = draw(st.sampled_from(["product", "zip"]))
+    maximum = draw(st.sampled_from([1, 10, 10_000]))
+    points = math.prod(sizes) if mode == "product" else (sizes[0] if len(set(sizes)) == 1 else None)
+    return options, patterns, mode, maximum, None if points is None else points * patterns
+
+
+@settings(max_examples=40, deadline=None)
+@given(grids())
+def test_grid_sizes_are_counted_without_expanding_and_bounded(grid):
+    """The count comes from the axes' lengths and is exact; a sweep beyond --max-configurations is refused at
+    once (exit 2, the count in the line, nothing written), however large (1e12 points would never end)."""
+    from fbl_cli.schema import ALL_PATTERNS
+    from fbl_cli.sweep.grid import SweepError, combine, grid_points, parse_axis
+
+    options, count, mode, maximum, total = grid
+    axes = [parse_axis(o) for o in options]
+    if total is None:
+        try:
+            grid_points(axes, mode)
+        except SweepError as exc:
+            assert "zipped axes need equal lengths" in str(exc)
+        else:
+            raise AssertionError("unequal zipped axes were counted")
+        return
+    assert grid_points(axes, mode) * count == total
+    if total <= 5000:
+        assert len(combine(axes, mode)) * count == total
+    if total > maximum:
+        patterns = ",".join(ALL_PATTERNS[:count])
+        with tempfile.TemporaryDirectory() as tmp:
+            study = Path(tmp) / "study.yaml"
+            study.write_text(yaml.safe_dump(BASES["thesis"]), encoding="utf-8")
+            out = Path(tmp) / "out"
+            args = ["sweep", str(study), "--patterns", patterns, "--combine", mode, "--max-configurations",
+                    str(maximum), "-o", str(out)]
+            for option in options:
+                args += ["--grid", option]
+            result = _runner().invoke(main, args)
+            _one_line(result)
+            assert result.exit_code == 2 and f"the sweep has {total:,} configurations" in result.stderr, result.stderr
+            assert not out.exists()
+
+
+# ---------------------------------------------------------------- corrupt run folders (issue 12)
+
+_RUNS: dict[str, Path] = {}
+
+
+def _run_folders() -> Path:
+    """A simulate (pendulum), a modes and a one-pattern sweep folder of the cheap thesis, made once."""
+    if "root" not in _RUNS:
+        root = Path(tempfile.mkdtemp(prefix="fbl-fuzz-runs-"))
+        for stem in ("pendulum", "thesis"):
+            (root / f"{stem}.yaml").write_text(yaml.safe_dump(BASES[stem]), encoding="utf-8")
+        runner = _runner()
+        for args in (["simulate", root / "pendulum.yaml", "-q", "-o", root / "runs" / "simulate"],
+                     ["modes", root / "thesis.yaml", "-o", root / "runs" / "modes"]):
+            result = runner.invoke(main, [str(a) for a in args])
+            assert result.exit_code == 0, result.stderr
+        _sweep_here(root / "thesis.yaml", root / "runs" / "sweep")
+        _RUNS["root"] = root
+    return _RUNS["root"] / "runs"
+
+
+def _sweep_here(study: Path, out: Path) -> None:
+    """The run folder `fbl sweep STUDY --patterns RRR-RR -o OUT` writes, computed in this process (no pool)."""
+    from fbl_cli.output.sweep_store import SweepFolder, write_sweep
+    from fbl_cli.schema.load import load_study, study_hash
+    from fbl_cli.sweep.grid import define_sweep
+    from fbl_cli.sweep.run import run_sweep
+    from fbl_cli.sweep.worker import run_configuration
+
+    definition = define_sweep(load_study(study), ["RRR-RR"])
+    result = run_sweep(definition, SweepFolder(out), lambda tasks, report: [report(run_configuration(t)) for t in tasks])
+    write_sweep(out, result, study_hash(definition.study), "local", 1)
+
+
+@st.composite
+def damages(draw) -> tuple[str, str, float]:
+    runs = _run_folders()
+    files = sorted(str(p.relative_to(runs)) for p in runs.rglob("*") if p.is_file() and p.suffix in
+                   (".csv", ".json", ".npz"))
+    return (draw(st.sampled_from(files)), draw(st.sampled_from(["truncate", "garbage", "empty", "delete", "append"])),
+            draw(st.floats(0.0, 1.0)))
+
+
+def _damage(path: Path, how: str, where: float) -> None:
+    data = path.read_bytes()
+    cut = int(where * len(data))
+    if how == "truncate":
+        path.write_bytes(data[:cut])
+    elif how == "garbage":
+        path.write_bytes(data[:cut] + bytes(range(256)) + data[cut + 256:])
+    elif how == "empty":
+        path.write_bytes(b"")
+    elif how == "delete":
+        path.unlink()
+    else:
+        path.write_bytes(data + b"\x00\xff{not, fbl's")
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(damages())
+def test_a_corrupt_run_folder_is_reported_never_a_traceback(damage):
+    """A run folder with a truncated, garbled, emptied, deleted or extended file: `fbl report` (and `fbl animate`
+    for a motion file) ends in a report (naming what it could not read) or one error line, exit 0 or 2."""
+    import shutil
+
+    name, how, where = damage
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = Path(tmp) / "runs"
+        shutil.copytree(_run_folders(), runs)
+        _damage(runs / name, how, where)
+        result = _runner().invoke(main, ["report", str(runs)])
+        _one_line(result)
+        assert result.exit_code in (0, 2), result.stderr
+        assert (runs / "report.html").is_file() == (result.exit_code == 0)
+        if result.exit_code == 2:
+            assert "unreadable" in result.stderr or "no run folder" in result.stderr, result.stderr
+        if name.endswith(".npz") and how != "append":  # animate reads it (an intact one draws: ~1 s, left out)
+            folder = (runs / name).parent
+            if folder.name.startswith("RRR-RR"):  # a sweep configuration's: animate the sweep
+                folder = folder.parent.parent
+            result = _runner().invoke(main, ["animate", str(folder), "--frames", "2"])
+            _one_line(result)
+            assert result.exit_code in (0, 2), result.stderr
