@@ -953,21 +953,19 @@ def test_click_usage_errors_are_one_line(case, small, tmp_path):
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    """One `fbl sweep SMALL --patterns RRR-RR -j 999` run shared by the report and animate checks."""
-    base = tmp_path_factory.mktemp("swept")
-    study = write_study(base, small_study_dict())
-    out = base / "sweep"
-    result = invoke("sweep", study, "--patterns", "RRR-RR", "-j", "999", "-o", out)
-    assert result.exit_code == 0, _stderr(result)
-    return study, out, result
+    """The session's small sweep folder (tests/report_runs.py): (study file, sweep folder)."""
+    from report_runs import make_runs
+
+    study, results = make_runs(tmp_path_factory.getbasetemp() / "report_runs")
+    return study, results / "sweep"
 
 
-def test_jobs_beyond_the_cores_are_capped_with_a_note(swept):
+def test_jobs_beyond_the_cores_are_capped_with_a_note(small, tmp_path):
     """Issue 12.17: -j beyond the machine's cores is capped, with a note."""
     cores = os.cpu_count() or 1
-    err = _stderr(swept[2])
-    assert f"note: --jobs 999 is more than this machine's {cores} cores; running {cores}" in err
-    assert f"on local, {cores} jobs" in err
+    result = invoke("sweep", small, "-j", "999", "--set", "links.a.mass=heavy", "-o", tmp_path / "o")
+    assert_one_line_error(result, "--set links.a.mass=heavy")
+    assert f"note: --jobs 999 is more than this machine's {cores} cores; running {cores}" in _stderr(result)
 
 
 def _copy(folder: Path, to: Path) -> Path:

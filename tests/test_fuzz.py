@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 import yaml
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
@@ -313,45 +314,15 @@ def test_grid_sizes_are_counted_without_expanding_and_bounded(grid):
 
 # ---------------------------------------------------------------- corrupt run folders (issue 12)
 
-_RUNS: dict[str, Path] = {}
+@pytest.fixture(scope="module")
+def run_folders(tmp_path_factory) -> Path:
+    """The session's small run folders (tests/report_runs.py): simulate, modes, sweep and control."""
+    from report_runs import make_runs
+
+    return make_runs(tmp_path_factory.getbasetemp() / "report_runs")[1]
 
 
-def _run_folders() -> Path:
-    """A simulate (pendulum), a modes and a one-pattern sweep folder of the cheap thesis, made once."""
-    if "root" not in _RUNS:
-        root = Path(tempfile.mkdtemp(prefix="fbl-fuzz-runs-"))
-        for stem in ("pendulum", "thesis"):
-            (root / f"{stem}.yaml").write_text(yaml.safe_dump(BASES[stem]), encoding="utf-8")
-        runner = _runner()
-        for args in (["simulate", root / "pendulum.yaml", "-q", "-o", root / "runs" / "simulate"],
-                     ["modes", root / "thesis.yaml", "-o", root / "runs" / "modes"]):
-            result = runner.invoke(main, [str(a) for a in args])
-            assert result.exit_code == 0, result.stderr
-        _sweep_here(root / "thesis.yaml", root / "runs" / "sweep")
-        _RUNS["root"] = root
-    return _RUNS["root"] / "runs"
-
-
-def _sweep_here(study: Path, out: Path) -> None:
-    """The run folder `fbl sweep STUDY --patterns RRR-RR -o OUT` writes, computed in this process (no pool)."""
-    from fbl_cli.output.sweep_store import SweepFolder, write_sweep
-    from fbl_cli.schema.load import load_study, study_hash
-    from fbl_cli.sweep.grid import define_sweep
-    from fbl_cli.sweep.run import run_sweep
-    from fbl_cli.sweep.worker import run_configuration
-
-    definition = define_sweep(load_study(study), ["RRR-RR"])
-    result = run_sweep(definition, SweepFolder(out), lambda tasks, report: [report(run_configuration(t)) for t in tasks])
-    write_sweep(out, result, study_hash(definition.study), "local", 1)
-
-
-@st.composite
-def damages(draw) -> tuple[str, str, float]:
-    runs = _run_folders()
-    files = sorted(str(p.relative_to(runs)) for p in runs.rglob("*") if p.is_file() and p.suffix in
-                   (".csv", ".json", ".npz"))
-    return (draw(st.sampled_from(files)), draw(st.sampled_from(["truncate", "garbage", "empty", "delete", "append"])),
-            draw(st.floats(0.0, 1.0)))
+DAMAGES = ["truncate", "garbage", "empty", "delete", "append"]
 
 
 def _damage(path: Path, how: str, where: float) -> None:
@@ -369,17 +340,20 @@ def _damage(path: Path, how: str, where: float) -> None:
         path.write_bytes(data + b"\x00\xff{not, fbl's")
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(damages())
-def test_a_corrupt_run_folder_is_reported_never_a_traceback(damage):
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                     HealthCheck.function_scoped_fixture])
+@given(pick=st.integers(0, 10 ** 6), how=st.sampled_from(DAMAGES), where=st.floats(0.0, 1.0))
+def test_a_corrupt_run_folder_is_reported_never_a_traceback(run_folders, pick, how, where):
     """A run folder with a truncated, garbled, emptied, deleted or extended file: `fbl report` (and `fbl animate`
     for a motion file) ends in a report (naming what it could not read) or one error line, exit 0 or 2."""
     import shutil
 
-    name, how, where = damage
+    files = sorted(p.relative_to(run_folders) for p in run_folders.rglob("*") if p.suffix in (".csv", ".json", ".npz"))
+    name = str(files[pick % len(files)])
+    top = Path(*name.split("/")[: 1 if name.startswith("sweep/") else 2])  # the run folder holding it
     with tempfile.TemporaryDirectory() as tmp:
         runs = Path(tmp) / "runs"
-        shutil.copytree(_run_folders(), runs)
+        shutil.copytree(run_folders / top, runs / top)
         _damage(runs / name, how, where)
         result = _runner().invoke(main, ["report", str(runs)])
         _one_line(result)
@@ -389,7 +363,7 @@ def test_a_corrupt_run_folder_is_reported_never_a_traceback(damage):
             assert "unreadable" in result.stderr or "no run folder" in result.stderr, result.stderr
         if name.endswith(".npz") and how != "append":  # animate reads it (an intact one draws: ~1 s, left out)
             folder = (runs / name).parent
-            if folder.name.startswith("RRR-RR"):  # a sweep configuration's: animate the sweep
+            if folder.parent.name == "configs":  # a sweep configuration's: animate the sweep
                 folder = folder.parent.parent
             result = _runner().invoke(main, ["animate", str(folder), "--frames", "2"])
             _one_line(result)

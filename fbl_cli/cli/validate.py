@@ -36,7 +36,7 @@ def validate(study, pattern, max_configurations):
     if st.links is not None:  # the sweep and control blocks, as `fbl sweep` and `fbl control` check them
         try:
             sweep_size = check_grid(st, max_configurations or MAX_CONFIGURATIONS)
-            check_control(st, pattern)
+            check_control(st)  # the study's own pattern, which `fbl control` runs without -p
         except (SweepError, ControlError) as exc:
             _refuse(f"{study}: {exc}")
     built = build(st, pattern, reference=ref)
