@@ -281,7 +281,8 @@ def test_grid_sizes_are_counted_without_expanding_and_bounded(grid):
     """The count comes from the axes' lengths and is exact; a sweep beyond --max-configurations is refused at
     once (exit 2, the count in the line, nothing written), however large (1e12 points would never end)."""
     from fbl_cli.schema import ALL_PATTERNS
-    from fbl_cli.sweep.grid import SweepError, combine, grid_points, parse_axis
+    from fbl_cli.sweep.grid import SweepError, combine, parse_axis
+    from fbl_cli.sweep.size import grid_points
 
     options, count, mode, maximum, total = grid
     axes = [parse_axis(o) for o in options]

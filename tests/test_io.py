@@ -185,7 +185,7 @@ def _alias_bomb(levels: int = 9) -> str:
 
 def test_alias_bomb_refused_before_it_is_built(tmp_path):
     path = _write(tmp_path, _alias_bomb())
-    with pytest.raises(StudyError, match=r"expands to 4\.\de\+08 values through its aliases .*at most 200,000"):
+    with pytest.raises(StudyError, match=r"holds 4\.\de\+08 values once its aliases \(\*name\) are expanded; a study has at most 200,000"):
         load_study(path)
 
 

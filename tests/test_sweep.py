@@ -487,7 +487,7 @@ def test_sweep_control_names_a_study_controller():
 
 def test_grid_size_is_known_and_bounded_before_anything_is_expanded(tiny):
     """A range of 1e12 points is never made: the size comes from the lengths, the refusal states the cost."""
-    from fbl_cli.sweep.grid import grid_points, size_problem
+    from fbl_cli.sweep.size import grid_points, size_problem
 
     huge = parse_axis("r1_spring.stiffness=1e6:1e8:1000000000000")
     assert huge.size == 10 ** 12 and huge.span == (1e6, 1e8, 10 ** 12, "linear")
@@ -508,7 +508,7 @@ def test_grid_size_is_known_and_bounded_before_anything_is_expanded(tiny):
 
 
 def test_check_grid_applies_the_grid_as_the_sweep_would(tiny):
-    from fbl_cli.sweep.grid import FULL_CHECK_POINTS, check_grid
+    from fbl_cli.sweep.size import FULL_CHECK_POINTS, check_grid
 
     def with_grid(grid, **sweep):
         return tiny.model_copy(update={"sweep": Sweep.model_validate({"patterns": ["RRR-RR"], "grid": grid, **sweep})})

@@ -13,8 +13,8 @@ from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, _
                                 _sweep_options)
 from fbl_cli.dynamics.trim import geometry_problem
 from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
-from fbl_cli.sweep.grid import (MAX_CONFIGURATIONS, SweepError, apply_settings, define_sweep, parse_axis,
-                                parse_setting)
+from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
+from fbl_cli.sweep.size import MAX_CONFIGURATIONS
 from fbl_cli.sweep.ranking import rigid_mass_note
 from fbl_cli.sweep.run import SweepInterrupted, run_sweep
 from fbl_cli.sweep.executors import open_runner

@@ -27,7 +27,8 @@ def validate(study, pattern, max_configurations):
     degrees of freedom), 1 if the trim fails.
     """
     from fbl_cli.control.run import ControlError, check_control
-    from fbl_cli.sweep.grid import MAX_CONFIGURATIONS, SweepError, check_grid
+    from fbl_cli.sweep.grid import SweepError
+    from fbl_cli.sweep.size import MAX_CONFIGURATIONS, check_grid
 
     st = _study(study, pattern)
     ref = _reference(st, study)

@@ -70,8 +70,9 @@ class _StudyLoader(yaml.SafeLoader):
             return None
         size = _expanded_size(node)
         if size > MAX_YAML_NODES:
-            raise yaml.YAMLError(f"the document expands to {size:.3g} values through its aliases (*name); a study "
-                                 f"has at most {MAX_YAML_NODES:,} (an alias bomb?)")
+            raise yaml.YAMLError(f"the document holds {size:.3g} values once its aliases (*name) are expanded; a "
+                                 f"study has at most {MAX_YAML_NODES:,} (long lists go in a CSV file, nested "
+                                 "aliases are an alias bomb)")
         return self.construct_document(node)
 
     def construct_mapping(self, node, deep=False):

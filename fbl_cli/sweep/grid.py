@@ -9,7 +9,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import re
 from dataclasses import dataclass, replace
 from typing import Iterable, Sequence
@@ -20,7 +19,6 @@ from pydantic import BaseModel, ValidationError
 
 from fbl_cli import __version__
 from fbl_cli.schema import ALL_PATTERNS, RankingWeights, Study, Sweep, SweepRange, parse_pattern, validation_message
-from fbl_cli.schema.size import STEP_SECONDS_PER_BODY, _human_seconds
 from fbl_cli.schema.sweep import axis_path_problem
 
 METRICS_VERSION = 2  # bump when a metric's definition changes: it invalidates stored results
@@ -29,17 +27,6 @@ Table = tuple[np.ndarray, np.ndarray] | None
 
 class SweepError(ValueError):
     """Bad sweep input; the message names the offending path or value."""
-
-
-MAX_CONFIGURATIONS = 10_000
-"""Most configurations a sweep runs unless `--max-configurations` says more: each is validated and hashed
-before anything runs (~2 ms a grid point), then simulated (seconds to minutes each)."""
-
-PREPARE_SECONDS_PER_POINT = 2e-3
-"""Wall time to apply and validate one grid point (measured ~1.9 ms on the thesis study, 2 shared cores)."""
-
-PREPARE_SECONDS_PER_CONFIGURATION = 3e-4
-"""Wall time to hash one configuration (measured ~0.3 ms)."""
 
 
 @dataclass(frozen=True)
@@ -313,44 +300,14 @@ def configuration_hash(study: Study, pattern: str, table: Table) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def grid_points(axes: Sequence[Axis], mode: str) -> int:
-    """How many grid points the axes combine to, from their lengths alone (nothing is expanded)."""
-    if mode == "zip" and axes:
-        lengths = {a.path: a.size for a in axes}
-        if len(set(lengths.values())) != 1:
-            raise SweepError(f"zipped axes need equal lengths; got {lengths}")
-        return axes[0].size
-    if mode not in ("product", "zip"):
-        raise SweepError(f"combine must be 'product' or 'zip'; got {mode!r}")
-    return math.prod(a.size for a in axes)
-
-
-def size_problem(study: Study, patterns: Sequence[str], axes: Sequence[Axis], mode: str,
-                 maximum: int = MAX_CONFIGURATIONS, jobs: int = 1) -> str | None:
-    """Why a sweep is too large to run (more than ``maximum`` configurations), with its estimated cost, or None."""
-    points = grid_points(axes, mode)
-    total = points * len(patterns)
-    if total <= maximum:
-        return None
-    sizes = " x ".join(f"{a.size:,}" for a in axes) or "1"
-    prepare = points * PREPARE_SECONDS_PER_POINT + total * PREPARE_SECONDS_PER_CONFIGURATION
-    run = ""
-    if study.reference.segments:
-        end = sum(seg.duration + seg.hold for seg in study.reference.segments)
-        per = STEP_SECONDS_PER_BODY * study.model_bodies() * end / study.integrator.step
-        jobs = max(1, jobs)
-        run = f", then up to {_human_seconds(total * per / jobs)} to run on {jobs} job{'s' if jobs != 1 else ''}"
-    return (f"the sweep has {total:,} configurations ({len(patterns)} patterns x {points:,} grid points, axes "
-            f"{sizes}{', zipped' if mode == 'zip' and axes else ''}): about {_human_seconds(prepare)} to prepare"
-            f"{run}; fbl runs at most {maximum:,} (--max-configurations N raises the bound)")
-
-
 def combine(axes: Sequence[Axis], mode: str) -> list[tuple[tuple[str, object], ...]]:
     """Axis value combinations: full factorial ('product') or element-wise ('zip', equal lengths)."""
     if not axes:
         return [()]
     if mode == "zip":
-        grid_points(axes, mode)  # equal lengths
+        lengths = {a.path: a.size for a in axes}
+        if len(set(lengths.values())) != 1:
+            raise SweepError(f"zipped axes need equal lengths; got {lengths}")
         rows = zip(*(a.values for a in axes))
     elif mode == "product":
         rows = itertools.product(*(a.values for a in axes))
@@ -378,37 +335,6 @@ def expand(study: Study, patterns: Sequence[str], axes: Sequence[Axis], mode: st
             tasks.append(SweepTask(f"{pattern}-{digest[:12]}", 0, pattern, canonical, st, digest, table))
     tasks.sort(key=lambda t: ALL_PATTERNS.index(t.pattern))  # stable: grid order within a pattern
     return [SweepTask(t.key, k, t.pattern, t.values, t.study, t.hash, t.table) for k, t in enumerate(tasks)]
-
-
-FULL_CHECK_POINTS = 200
-"""`check_grid` applies every grid point up to this many (~0.4 s); beyond, each axis value on its own."""
-
-
-def check_grid(study: Study, max_configurations: int = MAX_CONFIGURATIONS) -> tuple[int, int]:
-    """What `fbl sweep` refuses of the study's `sweep:` block before it runs (SweepError): its size, every
-    axis path and value; (configurations, grid points).
-
-    Up to FULL_CHECK_POINTS grid points each is applied as the sweep would; beyond, each listed value
-    and each range's ends on their own (the sweep still checks every point before it runs any).
-    """
-    spec = study.sweep or Sweep()
-    axes, pats = axes_from_spec(spec), resolve_patterns(spec.patterns)
-    problem = size_problem(study, pats, axes, spec.combine, max_configurations)
-    if problem:
-        raise SweepError(f"sweep: {problem}")
-    points = grid_points(axes, spec.combine)
-    base = study.model_copy(update={"sweep": None})
-    if points <= FULL_CHECK_POINTS:
-        combos = combine(axes, spec.combine)
-    else:
-        combos = [((a.path, v),) for a in axes for v in (a.given if a.span is None else a.span[:2])]
-    for combo in combos:
-        try:
-            apply_values(base, combo)
-        except SweepError as exc:
-            shown = ", ".join(f"{p}={v!r}" for p, v in combo)
-            raise SweepError(f"sweep.grid: {exc} (grid point {shown})") from None
-    return points * len(pats), points
 
 
 # ---------------------------------------------------------------- a sweep's definition
@@ -472,7 +398,7 @@ def definition_hash(patterns: Iterable[str], points: Iterable[tuple[tuple[str, o
 def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
                  settings: Sequence[tuple[str, object]] = (), axes: Sequence[Axis] = (),
                  combine: str | None = None, table: Table = None,
-                 controller: str | None = None, max_configurations: int = MAX_CONFIGURATIONS,
+                 controller: str | None = None, max_configurations: int | None = None,
                  jobs: int = 1) -> SweepDefinition:
     """The sweep of ``study``: its `sweep:` block, with ``patterns``, ``axes`` and ``combine`` overriding it.
 
@@ -480,8 +406,11 @@ def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
     an axis is refused, since the axis would override the setting everywhere. ``controller`` names
     a controller of the study's `control.controllers` that every configuration also runs closed
     loop (it is part of the configurations' and the definition's hashes). A sweep of more than
-    ``max_configurations`` is refused before any is made (SweepError with the estimated cost).
+    ``max_configurations`` (default ``fbl_cli.sweep.size.MAX_CONFIGURATIONS``) is refused before any is
+    made (SweepError with the estimated cost).
     """
+    from fbl_cli.sweep.size import MAX_CONFIGURATIONS, size_problem
+
     resolved = apply_settings(study, settings)  # first, so --set may change sweep.* too
     spec = resolved.sweep or Sweep()
     all_axes = merge_axes(axes_from_spec(spec), axes)
@@ -492,7 +421,7 @@ def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
     canonical = tuple((p, get_path(dumped, p)) for p in dict(settings))
     pats = resolve_patterns(patterns if patterns is not None else spec.patterns)
     mode = combine or spec.combine
-    problem = size_problem(resolved, pats, all_axes, mode, max_configurations, jobs)
+    problem = size_problem(resolved, pats, all_axes, mode, max_configurations or MAX_CONFIGURATIONS, jobs)
     if problem:
         raise SweepError(problem)
     tasks = tuple(expand(resolved, pats, all_axes, mode, table))
