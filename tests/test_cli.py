@@ -808,13 +808,19 @@ def test_study_name_cannot_leave_results(name, tmp_path, monkeypatch):
 
 
 def test_unicode_name_runs_without_library_warnings(tmp_path, monkeypatch):
-    """Issue 12.15: a unicode study name is a fine folder name and draws without missing-glyph warnings."""
+    """Issue 12.15: a unicode study name is a fine folder name and draws without missing-glyph warnings
+    (matplotlib warns through `warnings`, which pytest records instead of printing: counted here)."""
+    import warnings
+
     monkeypatch.chdir(tmp_path)
     data = small_study_dict()
     data["name"] = "研究 Ünï"
-    result = invoke("simulate", write_study(tmp_path, data), "-q")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = invoke("simulate", write_study(tmp_path, data), "-q")
     assert result.exit_code == 0, _stderr(result)
-    assert "Warning" not in _stderr(result) and "Glyph" not in _stderr(result), _stderr(result)
+    assert [str(w.message) for w in caught if "Glyph" in str(w.message) or "artists" in str(w.message)] == []
+    assert "Warning" not in _stderr(result), _stderr(result)
     assert (tmp_path / "results" / "研究 Ünï" / "FFR-RR" / "simulate" / "torque.png").is_file()
 
 

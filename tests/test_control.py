@@ -136,3 +136,31 @@ def test_cli_writes_the_control_report(tmp_path):
     import pandas as pd
     summary = pd.read_csv(out / "control_summary.csv")
     assert bool(summary.loc[0, "meets_thesis_targets [-]"]) and not math.isnan(summary.loc[0, "step2_rise_time [s]"])
+
+
+def test_control_plots_of_runs_that_drew_nothing_or_unicode_names_warn_nothing():
+    """Issue 12.15: matplotlib's "No artists with labels" (nothing to draw) and missing-glyph warnings (a CJK
+    controller name) no longer reach the terminal; the name is kept, drawn with '?' where the font lacks it."""
+    import warnings
+
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from fbl_cli.control.run import ControllerRun, ControlResult
+    from fbl_cli.output.control_report import plot_deflections, plot_torque, plot_tracking
+
+    frame = pd.DataFrame({"time [s]": [0.0, 0.1], "reference [rad]": [0.0, 0.3], "motor_angle [rad]": [0.0, 0.2],
+                          "coupler_angle [rad]": [0.0, 0.1], "coupler_angle_reference [rad]": [0.0, 0.1],
+                          "applied_torque [N m]": [0.0, 1.0], "a_horizontal_deflection [m]": [0.0, 1e-6]})
+    nothing = ControlResult("FFR-RR", 9.45, "output", [ControllerRun("pd", "pd", False, "design: failed")])
+    unicode = ControlResult("FFR-RR", 9.45, "output", [ControllerRun("制御 é", "pd", True, "", frame)])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for result in (nothing, unicode):
+            figures = [plot_tracking(result), plot_torque(result), plot_deflections(result, ["a"])]
+            for fig in figures:
+                fig.canvas.draw()
+                plt.close(fig)
+    assert [str(w.message) for w in caught] == []
+    labels = plot_torque(unicode).axes[0].get_legend_handles_labels()[1]
+    assert labels == ["?? é"]
