@@ -779,11 +779,13 @@ def _files_under(folder: Path) -> list[str]:
     return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
 
 
-@pytest.mark.parametrize("name", ["../../escaped", "/abs/path/escaped"])
+@pytest.mark.parametrize("name", ["../../escaped", "ABSOLUTE"])
 def test_controller_name_cannot_write_outside_the_output_folder(name, tmp_path, monkeypatch):
     """Issue 12.1 and 12.11: a controller named '../../escaped' or '/abs/path' wrote its time series there;
     it is refused when the study loads (validate too), naming the field, before anything runs."""
     monkeypatch.chdir(tmp_path)
+    absolute = tmp_path.parent / f"{tmp_path.name}-abs" / "escaped"
+    name = str(absolute) if name == "ABSOLUTE" else name
     data = small_study_dict()
     data["control"] = {"controllers": [{"name": name, "type": "pd"}]}
     study = write_study(tmp_path / "studies", data)
@@ -791,7 +793,7 @@ def test_controller_name_cannot_write_outside_the_output_folder(name, tmp_path, 
     for args in (["control", study, "-o", tmp_path / "out" / "x", "-q"], ["validate", study]):
         line = assert_one_line_error(invoke(*args), "control.controllers.0.pd.name:", "path separator")
         assert ".fbl-writing" not in line  # not an internal staging path
-    assert _files_under(tmp_path) == before and not Path("/abs").exists()
+    assert _files_under(tmp_path) == before and not absolute.parent.exists()
 
 
 @pytest.mark.parametrize("name", ["../../../x", "/abs/x", "two\nlines", "x" * 300])

@@ -208,8 +208,8 @@ def test_an_unreadable_file_is_listed_and_the_rest_reported(runs, tmp_path):
     (broken / "metrics.json").write_text("{not json", encoding="utf-8")
     out = tmp_path / "r.html"
     res = invoke(results / "FFR-RR" / "control", broken, "-o", out)
-    assert res.exit_code == 0 and "warning:" in res.output and "cannot read" in res.output
-    assert "broken: cannot read" in out.read_text(encoding="utf-8")
+    assert res.exit_code == 0 and "warning:" in res.output and "metrics.json: unreadable: " in res.output
+    assert "broken/metrics.json: unreadable: " in out.read_text(encoding="utf-8")
 
 
 @pytest.mark.parametrize("make", ["missing", "empty"])

@@ -140,9 +140,13 @@ def definition_clash(out: Path, definition: SweepDefinition) -> str | None:
         return f"its manifest.json is unreadable ({' '.join(str(exc).split()) or type(exc).__name__})"
     if digest == definition.hash:
         return None
-    axes = ", ".join(f"{p} ({len(v)} values)" for p, v in (old.get("axes") or {}).items()) or "no grid axes"
-    return (f"it holds the sweep of another definition ({len(old.get('patterns') or [])} patterns, {axes}, "
-            f"settings {old.get('settings') or {}}; definition {str(digest)[:10]}, this one {definition.hash[:10]})")
+    try:
+        axes = ", ".join(f"{p} ({len(v)} values)" for p, v in (old.get("axes") or {}).items()) or "no grid axes"
+        what = f"{len(old.get('patterns') or [])} patterns, {axes}, settings {old.get('settings') or {}}; "
+    except (AttributeError, TypeError):  # a manifest edited by hand: its hash is enough
+        what = ""
+    return (f"it holds the sweep of another definition ({what}definition {str(digest)[:10]}, this one "
+            f"{definition.hash[:10]})")
 
 
 def clear_sweep(out: Path) -> None:
