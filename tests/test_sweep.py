@@ -525,12 +525,15 @@ def test_check_grid_applies_the_grid_as_the_sweep_would(tiny):
 
 
 def test_a_folder_of_another_definition_is_told_apart_and_cleared(tiny, tmp_path):
-    from fbl_cli.output.sweep_store import clear_sweep, definition_clash
+    from fbl_cli.output.sweep_store import clear_sweep, definition_clash, mark_definition
 
     one, two = define_sweep(tiny, ["RRR-RR"]), define_sweep(tiny, ["RRR-RR", "FFR-RR"])
     out = tmp_path / "run"
     (out / "configs" / "RRR-RR-0123456789ab").mkdir(parents=True)
-    assert definition_clash(out, one) is None  # no manifest yet: an interrupted run of any definition resumes
+    assert definition_clash(out, one) is None  # nothing says which definition: any may resume
+    mark_definition(out, one)  # as a sweep starts: an interrupted one has no manifest
+    assert definition_clash(out, one) is None
+    assert definition_clash(out, two).startswith("it holds the sweep of another definition (1 patterns")
     (out / "manifest.json").write_text(json.dumps({"definition": one.describe()}))
     assert definition_clash(out, one) is None
     clash = definition_clash(out, two)

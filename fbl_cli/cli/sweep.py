@@ -113,6 +113,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
 
     try:
         with open_runner(executor, jobs, scheduler) as runner:
+            sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
             result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
     except SweepError as exc:
         click.echo(f"\nerror: {exc}", err=True)

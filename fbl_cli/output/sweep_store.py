@@ -127,9 +127,23 @@ class SweepFolder:
 
 # ---------------------------------------------------------------- a folder reused by another definition
 
+DEFINITION_FILE = "definition.json"
+"""configs/definition.json: the definition whose configurations configs/ holds, written when a sweep starts (an
+interrupted sweep has no manifest yet)."""
+
+
+def mark_definition(out: Path, definition: SweepDefinition) -> None:
+    """Record, before any configuration is stored, which definition the run folder's configs/ belong to."""
+    (out / "configs").mkdir(parents=True, exist_ok=True)
+    write_json({"definition": definition.describe()}, out / "configs" / DEFINITION_FILE)
+
+
 def definition_clash(out: Path, definition: SweepDefinition) -> str | None:
-    """Why ``out`` holds the results of another sweep definition (its manifest says so, or cannot be read), or None."""
+    """Why ``out`` holds the results of another sweep definition (its manifest, or for an interrupted sweep its
+    configs/definition.json, says so or cannot be read), or None."""
     path = out / "manifest.json"
+    if not path.exists():
+        path = out / "configs" / DEFINITION_FILE
     if not path.exists():
         return None
     try:
@@ -137,7 +151,7 @@ def definition_clash(out: Path, definition: SweepDefinition) -> str | None:
         old = doc["definition"]
         digest = old["hash"]
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        return f"its manifest.json is unreadable ({' '.join(str(exc).split()) or type(exc).__name__})"
+        return f"its {path.relative_to(out)} is unreadable ({' '.join(str(exc).split()) or type(exc).__name__})"
     if digest == definition.hash:
         return None
     try:
