@@ -6,6 +6,11 @@ studies through `fbl simulate` too. Whatever the mutation: no traceback; exit 0,
 or failure is one error line; exit 0 never comes with an empty or non-finite result; exit 2 never
 writes into the output folder. The studies are made cheap first (LPM 2 per link, moves and holds
 of at most 0.05 s) so a hundred-odd runs take well under a minute.
+
+Issue 12's families: names as paths (any study name stays one folder inside results/, or is refused
+with nothing written), concurrent runs (a locked run folder is never written by another command),
+grid sizes (counted exactly from the axes' lengths, refused at once beyond the bound, up to 1e12
+points) and corrupt run folders (a damaged file is reported, never a traceback).
 """
 
 from __future__ import annotations
