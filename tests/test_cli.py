@@ -770,3 +770,271 @@ def test_thesis_with_a_step_longer_than_its_moves_is_refused(tmp_path, monkeypat
     result = invoke("sweep", good, "--patterns", "RRR-RR", "--set", "integrator.step=5.0", "-o", out)
     assert_one_line_error(result, "integrator.step")
     assert not out.exists()
+
+
+# ------------------------------------------------------------- names, folders and files (issue 12)
+
+
+def _files_under(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "ABSOLUTE"])
+def test_controller_name_cannot_write_outside_the_output_folder(name, tmp_path, monkeypatch):
+    """Issue 12.1 and 12.11: a controller named '../../escaped' or '/abs/path' wrote its time series there;
+    it is refused when the study loads (validate too), naming the field, before anything runs."""
+    monkeypatch.chdir(tmp_path)
+    absolute = tmp_path.parent / f"{tmp_path.name}-abs" / "escaped"
+    name = str(absolute) if name == "ABSOLUTE" else name
+    data = small_study_dict()
+    data["control"] = {"controllers": [{"name": name, "type": "pd"}]}
+    study = write_study(tmp_path / "studies", data)
+    before = _files_under(tmp_path)
+    for args in (["control", study, "-o", tmp_path / "out" / "x", "-q"], ["validate", study]):
+        line = assert_one_line_error(invoke(*args), "control.controllers.0.pd.name:", "path separator")
+        assert ".fbl-writing" not in line  # not an internal staging path
+    assert _files_under(tmp_path) == before and not absolute.parent.exists()
+
+
+@pytest.mark.parametrize("name", ["../../../x", "/abs/x", "two\nlines", "x" * 300])
+def test_study_name_cannot_leave_results(name, tmp_path, monkeypatch):
+    """Issue 12.2: `name: ../../../x` made `fbl modes` (default output) write outside results/."""
+    work = tmp_path / "base" / "work"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    data = small_study_dict()
+    data["name"] = name
+    study = write_study(work, data)
+    assert_one_line_error(invoke("modes", study), "name:")
+    assert _files_under(tmp_path / "base") == ["work", "work/study.yaml"]
+
+
+def test_unicode_name_runs_without_library_warnings(tmp_path, monkeypatch):
+    """Issue 12.15: a unicode study name is a fine folder name and draws without missing-glyph warnings
+    (matplotlib warns through `warnings`, which pytest records instead of printing: counted here)."""
+    import warnings
+
+    monkeypatch.chdir(tmp_path)
+    data = small_study_dict()
+    data["name"] = "研究 Ünï"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = invoke("simulate", write_study(tmp_path, data), "-q")
+    assert result.exit_code == 0, _stderr(result)
+    assert [str(w.message) for w in caught if "Glyph" in str(w.message) or "artists" in str(w.message)] == []
+    assert "Warning" not in _stderr(result), _stderr(result)
+    assert (tmp_path / "results" / "研究 Ünï" / "FFR-RR" / "simulate" / "torque.png").is_file()
+
+
+@pytest.mark.parametrize("command", ["simulate", "modes", "control", "sweep"])
+def test_a_folder_in_use_by_another_run_is_refused_naming_its_pid(command, small, tmp_path):
+    """Issue 12.3: two runs into one folder mixed their results; the second is refused (exit 2) while the
+    first holds the folder's lock, naming the holder's pid, and writes nothing."""
+    from fbl_cli.output.files import LOCK_FILE, run_lock
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "keep.txt").write_text("first run's\n")
+    extra = {"simulate": ["-q"], "modes": [], "control": ["-q"], "sweep": ["--patterns", "RRR-RR"]}[command]
+    with run_lock(out, "fbl sweep (the first)"):
+        result = invoke(command, small, "-o", out, *extra)
+        assert_one_line_error(result, f"{out}: another fbl run is writing into this folder (pid {os.getpid()}: "
+                                      "fbl sweep (the first))")
+        assert sorted(p.name for p in out.iterdir()) == [LOCK_FILE, "keep.txt"]
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]  # the lock file goes with its run
+
+
+def test_a_run_folder_of_another_sweep_definition_is_refused_unless_forced(small, tmp_path):
+    """Issue 12.4: `-o` reused by another definition silently replaced its summary and orphaned its configs."""
+    out = tmp_path / "run"
+    (out / "configs" / "RRR-RR-000000000000").mkdir(parents=True)
+    manifest = {"definition": {"hash": "f" * 64, "patterns": ["RRR-RR", "FFR-RR"], "axes": {}, "settings": {}}}
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    (out / "summary.csv").write_text("config\n")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    result = invoke("sweep", small, "--patterns", "RRR-RR", "-o", out)
+    line = assert_one_line_error(result, f"-o {out}: it holds the sweep of another definition (2 patterns",
+                                 "to keep both, give another --out", "to replace it, add --force")
+    assert "sweep of" not in _stderr(result).replace(line, "")  # refused before it started
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+@pytest.mark.parametrize("args, count", [
+    (["--grid", "r1_spring.stiffness=1e6:1e8:1000000000"], "32,000,000,000 configurations (32 patterns x "
+                                                           "1,000,000,000 grid points"),
+    (["--patterns", "RRR-RR,FFR-RR", "--grid", "r1_spring.stiffness=1e6:1e8:3", "--max-configurations", "5"],
+     "6 configurations (2 patterns x 3 grid points"),
+])
+def test_grid_size_bounded_before_it_is_expanded(args, count, small, tmp_path):
+    """Issue 12.5: a grid of 1e6 points expanded for hours, 1e9 ran out of memory; refused at once (exit 2)
+    with the count and the estimated cost, overridable with --max-configurations."""
+    result = invoke("sweep", small, *args, "-o", tmp_path / "out")
+    assert_one_line_error(result, count, "to prepare", "to run on", "--max-configurations N raises the bound")
+    assert not (tmp_path / "out").exists()
+
+
+def test_study_grid_of_a_million_points_refused_by_validate_and_sweep(tmp_path):
+    data = small_study_dict()
+    data["sweep"] = {"patterns": ["FFR-RR"], "grid": {"links.a.mass": {"start": 0.05, "stop": 0.07, "num": 10 ** 6}}}
+    study = write_study(tmp_path, data)
+    for args in (["validate", study], ["sweep", study, "-o", tmp_path / "out"]):
+        assert_one_line_error(invoke(*args), "1,000,000 configurations (1 patterns x 1,000,000 grid points")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("block, needle", [
+    ({"sweep": {"grid": {"links.z.mass": [1.0, 2.0]}}}, "sweep.grid: links.z: Extra inputs are not permitted"),
+    ({"sweep": {"grid": {"links.a.mass": ["heavy"]}}}, "sweep.grid: links.a.mass: Input should be a valid number"),
+    ({"control": {"steps": []}}, "control.steps: give at least one step"),
+    ({"control": {"controllers": [{"name": "lqr", "type": "pd_lqr", "outputs": ["motor_angle", "nope"]}]}},
+     "control.controllers[0] (lqr).outputs: no sensor nope"),
+])
+def test_validate_checks_the_sweep_and_control_blocks(block, needle, tmp_path):
+    """Issue 12.12 and 12.7: validate called valid what `fbl sweep` / `fbl control` then refused or crashed on."""
+    data = small_study_dict()
+    data.update(block)
+    study = write_study(tmp_path, data)
+    assert_one_line_error(invoke("validate", study), needle)
+    if "control" in block:  # `fbl control` refuses it too, as bad input, before running
+        assert_one_line_error(invoke("control", study, "-o", tmp_path / "out", "-q"), needle.split(":")[0])
+        assert not (tmp_path / "out").exists()
+
+
+def test_validate_reports_the_sweep_and_the_controllers(small):
+    result = invoke("validate", small)
+    assert result.exit_code == 0, _stderr(result)
+    assert ("sweep: 32 configurations (32 patterns x 1 grid point); control: 5 controllers (pd_actuator, "
+            "pd_coupler, pd_lqr, pd_lqr_literal, designed), 2 steps over 2 s") in result.stdout
+
+
+def test_sample_time_below_the_step_refused_before_running(tmp_path):
+    """Issue 12.6: `sample_time: 1e-6` against a 1e-3 s step ran for minutes."""
+    data = small_study_dict()
+    data["control"] = {"controllers": [{"name": "fast", "type": "pd", "sample_time": 1e-6}]}
+    result = invoke("control", write_study(tmp_path, data), "-o", tmp_path / "out", "-q")
+    assert_one_line_error(result, "control.controllers.0.sample_time: 1e-06 s is shorter than the integrator step")
+    assert not (tmp_path / "out").exists()
+
+
+def test_ctrl_c_during_simulate_exits_130_and_writes_nothing(small, tmp_path, monkeypatch):
+    """Issue 12.9: Ctrl-C during `fbl simulate` printed "Aborted!" and exited 1."""
+    from fbl_cli.cli import simulate as simulate_command
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(simulate_command, "run_inverse_dynamics", interrupted)
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["simulate", str(small), "-o", str(out), "-q"])
+    assert result.exit_code == 130, (result.exit_code, _stderr(result))
+    assert "Aborted" not in _stderr(result) + result.stdout and "interrupted" in _stderr(result)
+    assert not out.exists()
+
+
+def test_set_errors_name_the_option(small, tmp_path):
+    """Issue 12.13: a --set error says which --set PATH=VALUE it comes from."""
+    assert_one_line_error(invoke("sweep", small, "--set", "links.a.mass=heavy", "-o", tmp_path / "o"),
+                          "--set links.a.mass=heavy: Input should be a valid number")
+    assert_one_line_error(invoke("sweep", small, "--set", "links.a.mass", "-o", tmp_path / "o"),
+                          "--set 'links.a.mass': expected --set PATH=VALUE")
+    assert_one_line_error(invoke("sweep", small, "--grid", "name=a,b", "-o", tmp_path / "o"),
+                          "--grid name: 'name' is not a grid axis")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("case", ["study folder", "out file", "jobs 0", "report out folder", "missing study"])
+def test_click_usage_errors_are_one_line(case, small, tmp_path):
+    """Issue 12.14: click's three-line Usage/Try/Error block for a folder as study, -o a file, -j 0."""
+    afile = tmp_path / "afile"
+    afile.write_text("x\n")
+    args, needle = {
+        "study folder": (["simulate", tmp_path], f"STUDY: {tmp_path} is a folder, not a file"),
+        "out file": (["simulate", small, "-o", afile], f"--out/-o: {afile} is a file, not a folder"),
+        "jobs 0": (["sweep", small, "-j", "0"], "--jobs/-j: 0 is not in the range x>=1"),
+        "report out folder": (["report", tmp_path, "--out", tmp_path], f"--out/-o: {tmp_path} is a folder, not a file"),
+        "missing study": (["simulate"], "Missing argument 'STUDY' (`"),  # `fbl simulate -h` (`main ..` here)
+    }[case]
+    result = invoke(*args)
+    assert_one_line_error(result, needle)
+    assert "Usage:" not in _stderr(result) and "Try '" not in _stderr(result)
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The session's small sweep folder (tests/report_runs.py): (study file, sweep folder)."""
+    from report_runs import make_runs
+
+    study, results = make_runs(tmp_path_factory.getbasetemp() / "report_runs")
+    return study, results / "sweep"
+
+
+def test_jobs_beyond_the_cores_are_capped_with_a_note(small, tmp_path):
+    """Issue 12.17: -j beyond the machine's cores is capped, with a note."""
+    cores = os.cpu_count() or 1
+    result = invoke("sweep", small, "-j", "999", "--set", "links.a.mass=heavy", "-o", tmp_path / "o")
+    assert_one_line_error(result, "--set links.a.mass=heavy")
+    assert f"note: --jobs 999 is more than this machine's {cores} cores; running {cores}" in _stderr(result)
+
+
+def _copy(folder: Path, to: Path) -> Path:
+    import shutil
+
+    shutil.copytree(folder, to)
+    return to
+
+
+@pytest.mark.parametrize("fixture, name, damage, why", [
+    ("swept", "summary.csv", "truncate", "its last line is cut short"),
+    ("swept", "summary.csv", "header", "no column"),
+    ("swept", "manifest.json", "truncate", "line "),  # the JSON parser's reason, with its line
+    ("simulated", "metrics.json", "truncate", "line "),
+    ("simulated", "metrics.json", "list", "not a JSON object"),
+    ("control", "control_summary.csv", "header", "no column controller"),
+])
+def test_report_names_an_unreadable_file_and_why(fixture, name, damage, why, swept, simulated, tmp_path):
+    """Issues 12.8 and 12.10: a truncated summary.csv was a KeyError (exit 1); a corrupt metrics.json,
+    control_summary.csv or manifest.json was "no run folder"; now exit 2 naming the file and why."""
+    if fixture == "control":
+        folder = tmp_path / "run" / "control"
+        folder.mkdir(parents=True)
+    else:
+        folder = _copy((swept if fixture == "swept" else simulated)[1], tmp_path / "run" / "folder")
+    path = folder / name
+    text = path.read_text(encoding="utf-8") if path.exists() else "status,rise\nok,0.1\n"
+    path.write_text({"truncate": text[: len(text) // 2], "header": "status,rise\nok,0.1\n", "list": "[1, 2]\n"}[damage],
+                    encoding="utf-8")
+    result = invoke("report", tmp_path / "run")
+    assert_one_line_error(result, f"no readable run folder in {tmp_path / 'run'}: {path}: unreadable: ", why)
+    assert not list((tmp_path / "run").glob("report.*"))
+
+
+def test_animate_a_truncated_coordinates_file(simulated, tmp_path):
+    """Issue 12.8: `fbl animate` on a truncated coordinates.npz was a BadZipFile, exit 1."""
+    folder = _copy(simulated[1], tmp_path / "sim")
+    data = (folder / "coordinates.npz").read_bytes()
+    (folder / "coordinates.npz").write_bytes(data[: len(data) // 3])
+    result = invoke("animate", folder)
+    assert_one_line_error(result, f"{folder / 'coordinates.npz'}: unreadable: ")
+    assert not list(folder.glob("animation.*"))
+
+
+def test_animate_refuses_a_manifest_key_that_leaves_the_sweep(swept, tmp_path):
+    folder = _copy(swept[1], tmp_path / "sweep")
+    manifest = json.loads((folder / "manifest.json").read_text())
+    manifest["recommended"] = "../../escaped"
+    manifest["configurations"][0]["key"] = "../../escaped"
+    (folder / "manifest.json").write_text(json.dumps(manifest))
+    assert_one_line_error(invoke("animate", folder), "configuration key '../../escaped': ", "path separator")
+    assert not (tmp_path / "escaped").exists()
+
+
+def test_report_warns_on_the_terminal_when_the_study_differs(swept, tmp_path):
+    """Issue 12.16: a --study whose hash differs from the sweep's manifest was said inside the report only."""
+    data = small_study_dict()
+    data["links"]["a"]["mass"] = 0.06185  # another study
+    other = write_study(tmp_path, data, "other.yaml")
+    result = invoke("report", swept[1], "--study", other, "--out", tmp_path / "report.html")
+    assert result.exit_code == 0, _stderr(result)
+    warnings = [ln for ln in _stderr(result).splitlines() if ln.startswith("warning:")]
+    assert len(warnings) == 1 and f"{swept[1]}: the sweep was run from another study" in warnings[0]
+    assert "is not --study's" in warnings[0]
