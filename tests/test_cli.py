@@ -10,6 +10,8 @@ import copy
 import json
 import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -617,12 +619,12 @@ def test_redundant_joint_refused_naming_joints_and_real_dof(kind, joints, comman
 
 
 def test_unexpected_failure_is_one_line_exit_1_and_debug_shows_the_traceback(small, tmp_path, monkeypatch):
-    import fbl_cli.cli.simulate as cli
+    import fbl_cli.dynamics.inverse as inverse  # the command imports it when it runs
 
     def broken(*args, **kwargs):
         raise RuntimeError("Factor is exactly\nsingular")
 
-    monkeypatch.setattr(cli, "run_inverse_dynamics", broken)
+    monkeypatch.setattr(inverse, "run_inverse_dynamics", broken)
     out = tmp_path / "out"
     result = invoke("simulate", small, "-o", out, "-q")
     err = _stderr(result)
@@ -1038,3 +1040,23 @@ def test_report_warns_on_the_terminal_when_the_study_differs(swept, tmp_path):
     warnings = [ln for ln in _stderr(result).splitlines() if ln.startswith("warning:")]
     assert len(warnings) == 1 and f"{swept[1]}: the sweep was run from another study" in warnings[0]
     assert "is not --study's" in warnings[0]
+
+
+HEAVY = ("numpy", "scipy", "scipy.signal", "pandas", "matplotlib", "control", "numba", "pydantic",
+         "fbl_cli.multibody.kernel")
+
+
+@pytest.mark.parametrize("args", [["--version"], ["--help"], ["sweep", "--help"], ["control", "--help"]])
+def test_start_up_loads_nothing_heavy(args):
+    """`fbl --version` and every command's --help load click alone (issue 15: 3.2-3.7 s before, 0.1 s now)."""
+    code = ("import sys\nfrom fbl_cli.cli import main\ntry:\n    main(%r)\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in %r if m in sys.modules))" % (args, HEAVY))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_the_maximum_help_shows_is_the_one_enforced():
+    from fbl_cli.cli.common import MAX_SHOWN
+    from fbl_cli.sweep.size import MAX_CONFIGURATIONS
+
+    assert MAX_SHOWN == f"{MAX_CONFIGURATIONS:,}"

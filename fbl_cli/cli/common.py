@@ -7,20 +7,14 @@ import sys
 from pathlib import Path
 
 import click
-from pydantic import ValidationError
 
-from fbl_cli.dynamics.trim import geometry_problem
-from fbl_cli.mechanism.motion import Reference
-from fbl_cli.multibody import AssemblyError, SimulationError
-from fbl_cli.output.files import OutputError, discard_staged, output_folder_problem, run_lock
-from fbl_cli.schema import parse_pattern
-from fbl_cli.schema.load import StudyError, load_motion_table, load_study
-from fbl_cli.schema.size import run_problem
-from fbl_cli.sweep.grid import SweepError
+# Only click at import: `fbl --version` and `fbl CMD --help` load nothing else. What a helper needs
+# (pydantic, numpy, the model) it imports when it runs.
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
+MAX_SHOWN = "10,000"  # fbl_cli.sweep.size.MAX_CONFIGURATIONS as --help shows it (not imported: start-up; tested)
 
 
 def _refuse(line: str):
@@ -31,6 +25,8 @@ def _refuse(line: str):
 
 def _study(path: str, pattern: str | None = None):
     """Load the study (exit 2 with one line if it is bad); refuse --pattern on a generic study, which has none."""
+    from fbl_cli.schema.load import StudyError, load_study
+
     try:
         st = load_study(path)
     except StudyError as exc:
@@ -49,6 +45,8 @@ def _finite(ctx, param, value):
 
 def _output_folder(option: str | None, default: Path) -> Path:
     """The output folder, refused before any computing if it cannot take the results (exit 2, naming it)."""
+    from fbl_cli.output.files import output_folder_problem
+
     out = Path(option) if option else default
     problem = output_folder_problem(out)
     if problem:
@@ -58,6 +56,8 @@ def _output_folder(option: str | None, default: Path) -> Path:
 
 def _lock(out: Path) -> Path:
     """Hold the output folder's lock until the command ends; refused (exit 2, naming the holder) if another run has it."""
+    from fbl_cli.output.files import run_lock
+
     ctx = click.get_current_context()
     ctx.with_resource(run_lock(out, ctx.command_path))
     return out
@@ -76,6 +76,8 @@ class _Guarded(click.Group):
     """
 
     def invoke(self, ctx):
+        from fbl_cli.output.files import discard_staged  # the staged folders: standard library only
+
         try:
             return super().invoke(ctx)
         except click.exceptions.UsageError as exc:  # a bad option or argument: one line, as every error
@@ -100,9 +102,9 @@ class _Guarded(click.Group):
                 code = EXIT_BAD_INPUT
             elif isinstance(exc, OSError) and exc.filename:
                 line, code = f"{exc.filename}: {exc.strerror or _one_line(exc)}", EXIT_BAD_INPUT
-            elif isinstance(exc, (StudyError, SweepError, ValidationError, AssemblyError, OutputError)):
+            elif _is_one_of(exc, INPUT_ERRORS):
                 line, code = _one_line(exc), EXIT_BAD_INPUT
-            elif isinstance(exc, SimulationError):
+            elif _is_one_of(exc, FAILURES):
                 line, code = f"fbl {name} failed: {_one_line(exc)}", EXIT_FAILED
             elif isinstance(exc, MemoryError):
                 line, code = f"fbl {name}: out of memory", EXIT_FAILED
@@ -112,6 +114,22 @@ class _Guarded(click.Group):
                 code = EXIT_FAILED
             click.echo(f"error: {line}", err=True)
             ctx.exit(code)
+
+
+# "module:class" of the exceptions that mean bad input (exit 2) or a failed computation (exit 1). An
+# exception's class is loaded once it is raised, so looking it up in sys.modules imports nothing.
+INPUT_ERRORS = ("fbl_cli.schema.load:StudyError", "fbl_cli.sweep.grid:SweepError", "pydantic:ValidationError",
+                "fbl_cli.multibody.statics:AssemblyError", "fbl_cli.output.files:OutputError")
+FAILURES = ("fbl_cli.multibody.integrator:SimulationError",)
+
+
+def _is_one_of(exc: BaseException, names: tuple[str, ...]) -> bool:
+    for name in names:
+        module, cls = name.split(":")
+        loaded = sys.modules.get(module)
+        if loaded is not None and isinstance(exc, getattr(loaded, cls)):
+            return True
+    return False
 
 
 _PATH_TYPE = re.compile(r"^(?:File|Directory|Path) '(.*)' is a (directory|file)$")
@@ -134,6 +152,8 @@ def usage_line(exc: click.exceptions.UsageError) -> str:
 
 
 def _pattern(ctx, param, value):
+    from fbl_cli.schema import parse_pattern
+
     if value is None:
         return None
     try:
@@ -144,6 +164,10 @@ def _pattern(ctx, param, value):
 
 
 def _reference(study, path: str):
+    from fbl_cli.mechanism.motion import Reference
+    from fbl_cli.schema.load import StudyError, load_motion_table
+    from fbl_cli.schema.size import run_problem
+
     table = None
     if study.reference.table is not None:
         try:
@@ -161,6 +185,8 @@ def _reference(study, path: str):
 
 def _closed(study, pattern, path, reference=None):
     """Refuse a geometry whose loops cannot close (bad input, exit 2), naming the joint or lengths."""
+    from fbl_cli.dynamics.trim import geometry_problem
+
     problem = geometry_problem(study, pattern, reference)
     if problem:
         click.echo(f"error: {path}: geometry: {problem}", err=True)

@@ -18,8 +18,6 @@ from fbl_cli.cli.common import (
     _study,
     pattern_option,
 )
-from fbl_cli.output.files import publish, stage_folder
-from fbl_cli.schema import flexible_links
 
 
 @click.command()
@@ -49,6 +47,8 @@ def control(study, pattern, controllers, out, quiet):
     """
     from fbl_cli.control.run import ControlError, run_control
     from fbl_cli.output import control_report
+    from fbl_cli.output.files import publish, stage_folder
+    from fbl_cli.schema import flexible_links
 
     st = _study(study)
     _sixbar_only(st, study)

@@ -7,10 +7,16 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_folder, _sixbar_only, _study,
-                                pattern_option)
-from fbl_cli.dynamics.modes import run_modes
-from fbl_cli.output.files import publish, stage_folder
+from fbl_cli.cli.common import (
+    EXIT_FAILED,
+    _closed,
+    _finite,
+    _lock,
+    _output_folder,
+    _sixbar_only,
+    _study,
+    pattern_option,
+)
 
 
 @click.command()
@@ -30,9 +36,11 @@ def modes(study, pattern, angle, count, out):
     (kind, natural and damped frequency, damping ratio, growth rate, unstable), mode-shape plots
     (as many as --count) and mode_shapes.npz (for `fbl animate`).
     """
+    from fbl_cli.dynamics.modes import run_modes
     from fbl_cli.output import dynamics_report as report
     from fbl_cli.output import files
     from fbl_cli.output.animation import mode_shapes
+    from fbl_cli.output.files import publish, stage_folder
 
     st = _study(study)
     _sixbar_only(st, study)

@@ -32,9 +32,9 @@ def report(run_dirs, study, out):
     """
     import shlex
 
+    from fbl_cli.dynamics.study_facts import study_facts
     from fbl_cli.output import html as html_report
     from fbl_cli.output import markdown as markdown_report
-    from fbl_cli.dynamics.study_facts import study_facts
     from fbl_cli.output.run_folders import MARKERS, find_runs, hash_mismatches
 
     for d in run_dirs:

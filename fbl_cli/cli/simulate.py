@@ -8,11 +8,6 @@ from pathlib import Path
 import click
 
 from fbl_cli.cli.common import EXIT_FAILED, _closed, _lock, _output_folder, _reference, _study, pattern_option
-from fbl_cli.dynamics.forward import run_forward_dynamics
-from fbl_cli.dynamics.inverse import run_inverse_dynamics
-from fbl_cli.dynamics.motor_sizing import size_motor_run
-from fbl_cli.mechanism import build
-from fbl_cli.output.files import publish, stage_folder
 
 
 @click.command()
@@ -40,8 +35,13 @@ def simulate(study, pattern, out, quiet):
     loads to the reference's end time; writes timeseries.csv (every joint's coordinate and
     rate, body positions and rotations, mechanical energy), metrics.json and a motion plot.
     """
+    from fbl_cli.dynamics.forward import run_forward_dynamics
+    from fbl_cli.dynamics.inverse import run_inverse_dynamics
+    from fbl_cli.dynamics.motor_sizing import size_motor_run
+    from fbl_cli.mechanism import build
     from fbl_cli.output import dynamics_report as report
     from fbl_cli.output import files
+    from fbl_cli.output.files import publish, stage_folder
 
     st = _study(study, pattern)
     ref = _reference(st, study)

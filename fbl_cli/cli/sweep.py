@@ -9,15 +9,16 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, _lock, _output_folder, _study,
-                                _sweep_options)
-from fbl_cli.dynamics.trim import geometry_problem
-from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
-from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
-from fbl_cli.sweep.size import MAX_CONFIGURATIONS
-from fbl_cli.sweep.ranking import rigid_mass_note
-from fbl_cli.sweep.run import SweepInterrupted, run_sweep
-from fbl_cli.sweep.executors import open_runner
+from fbl_cli.cli.common import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    MAX_SHOWN,
+    _lock,
+    _output_folder,
+    _study,
+    _sweep_options,
+)
 
 
 @click.command()
@@ -44,7 +45,7 @@ from fbl_cli.sweep.executors import open_runner
               help="Skip configurations already stored in the run folder with the same inputs.")
 @click.option("--force", is_flag=True,
               help="Replace the results of another sweep definition in --out (without it such a folder is refused).")
-@click.option("--max-configurations", type=click.IntRange(min=1), default=MAX_CONFIGURATIONS, show_default=True,
+@click.option("--max-configurations", type=click.IntRange(min=1), default=None, show_default=MAX_SHOWN,
               metavar="N", help="Refuse, before anything is prepared, a sweep of more configurations.")
 @click.option("--control", "controller", default=None, metavar="NAME",
               help="Also run this controller of the study's `control.controllers` closed loop on every "
@@ -60,9 +61,15 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     Pareto and ranking plots (PNG and SVG), and prints the recommended configuration next to
     the thesis's FFR-RR. Exit code 1 if any configuration failed, 130 if interrupted.
     """
+    from fbl_cli.dynamics.trim import geometry_problem
     from fbl_cli.output import dynamics_report as report  # noqa: F401  (matplotlib backend before the sweep report)
     from fbl_cli.output import sweep_store as sr
     from fbl_cli.output import sweep_text
+    from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
+    from fbl_cli.sweep.executors import open_runner
+    from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
+    from fbl_cli.sweep.ranking import rigid_mass_note
+    from fbl_cli.sweep.run import SweepInterrupted, run_sweep
 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study)

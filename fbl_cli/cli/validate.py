@@ -7,8 +7,6 @@ import sys
 import click
 
 from fbl_cli.cli.common import EXIT_FAILED, _closed, _reference, _refuse, _study, pattern_option
-from fbl_cli.dynamics.modes import run_modes
-from fbl_cli.mechanism import build
 
 
 @click.command()
@@ -27,6 +25,8 @@ def validate(study, pattern, max_configurations):
     degrees of freedom), 1 if the trim fails.
     """
     from fbl_cli.control.run import ControlError, check_control
+    from fbl_cli.dynamics.modes import run_modes
+    from fbl_cli.mechanism import build
     from fbl_cli.sweep.grid import SweepError
     from fbl_cli.sweep.size import MAX_CONFIGURATIONS, check_grid
 

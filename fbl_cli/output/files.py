@@ -12,12 +12,13 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING, Iterator
 
-import numpy as np
-import pandas as pd
+if TYPE_CHECKING:  # annotations only: numpy and pandas load when a file is written
+    import numpy as np
+    import pandas as pd
 
-from fbl_cli.schema.load import PathLike
+PathLike = str | os.PathLike[str]  # as fbl_cli.schema.load's (not imported: the CLI's start-up needs this module)
 
 
 class OutputError(Exception):
@@ -268,6 +269,8 @@ def write_json(data: dict, path: Path) -> Path:
 def write_npz(arrays: dict[str, np.ndarray], path: Path) -> Path:
     """Arrays as a compressed .npz (e.g. a run's ``MotionHistory.to_arrays()``), atomically."""
     with atomic_path(path) as tmp:
+        import numpy as np
+
         np.savez_compressed(tmp, **arrays)
     return path
 
