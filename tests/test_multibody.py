@@ -317,7 +317,7 @@ def test_compiled_residual_equals_numpy_formulation():
     u = np.array([0.7])
     drive = eq.driver_values(m, 0.4)
     ref_res, ref_phi = eq.dynamic_residual(m, eq.JacobianAssembler(m), q, v, qdd, lam, 0.4, u, drive)
-    res, phi = kernel.residual(q, v, qdd, lam, drive[:, 0].copy(), u, np.zeros(n), *eq.kernel_arrays(m))
+    res, phi = kernel.residual(q, v, qdd, lam, drive[:, 0].copy(), u, np.zeros(n), *m.kernel_arrays)
     assert res == pytest.approx(ref_res, abs=1e-12)
     assert phi == pytest.approx(ref_phi, abs=1e-14)
 

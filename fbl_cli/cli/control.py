@@ -47,6 +47,7 @@ def control(study, pattern, controllers, out, quiet):
     Exit 1 if a controller failed (diverged or ran away); the others still run and are written.
     """
     from fbl_cli.control.run import ControlError, run_control
+    from fbl_cli.multibody import UnknownSensorError
     from fbl_cli.output import control_report
 
     st = _study(study)
@@ -67,7 +68,7 @@ def control(study, pattern, controllers, out, quiet):
 
     try:
         result = run_control(st, pat, list(controllers) or None, progress=progress)
-    except ControlError as exc:
+    except (ControlError, UnknownSensorError) as exc:
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     if not quiet and tty:

@@ -320,6 +320,6 @@ def minimum_time_move(study: Study, q0: float, q1: float, torque_limit: float,
         return BangBangResult(False, table.message, q0, q1, torque_limit)
     if lo < table.lo - 1e-12 or hi > table.hi + 1e-12:
         raise ValueError(f"table covers [{table.lo:.4g}, {table.hi:.4g}] rad, the move [{lo:.4g}, {hi:.4g}] rad")
-    rotor = study.motor.rotor_inertia * study.motor.gear_ratio ** 2
+    rotor = study.motor.reflected_inertia()
     return bang_bang(lambda q: table.inertia(q) + rotor, table.gravity_torque, table.potential, q0, q1,
                      torque_limit)

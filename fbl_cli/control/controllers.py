@@ -163,7 +163,7 @@ class Designed:
         self.spec, self.study, self.tables = spec, study, tables
         m = study.motor
         self.rotor = m.reflected_inertia()
-        self.rotor_damping = m.rotor_damping * m.gear_ratio ** 2
+        self.rotor_damping = m.reflected_damping()
         fastest = shortest_move_time(tables, self.rotor, self.rotor_damping, steps, spec.torque_margin * limit)
         self.move_time = spec.move_time or max(fastest, spec.target_rise_time / QUINTIC_RISE)
         self.reference = shaped_reference(steps, self.move_time)

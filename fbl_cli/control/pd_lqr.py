@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fbl_cli import multibody as mb
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import PDLQRController, Study
 from fbl_cli.control.controllers import PD
@@ -54,11 +55,7 @@ class PDLQR(PD):
         super().__init__(spec, study, tables, reference)
         self.limit = limit
         pattern = plant.built.pattern
-        names = {s.name for s in plant.built.sensors}
-        unknown = [o for o in spec.outputs if o not in names]
-        if unknown:
-            raise ValueError(f"controllers.{spec.name}.outputs: no sensor {', '.join(unknown)} in {pattern}; "
-                             f"available: {', '.join(sorted(names))}")
+        mb.sensors_named(plant.built.sensors, spec.outputs, f"controllers.{spec.name}.outputs ({pattern})")
         key = (spec.operating_angle, spec.outputs, spec.order, spec.hsv_threshold)
         if key not in cache:  # controllers that share a design point share its trim and reduction
             cache[key] = reduced_plant(study, pattern, spec, plant.reflected_inertia)

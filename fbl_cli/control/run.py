@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from fbl_cli.multibody import sensors_named
 from fbl_cli.schema import LINK_NAMES, Study, flexible_links
 from scipy.interpolate import CubicSpline
 
@@ -173,18 +174,15 @@ def meets_targets(m: dict[str, object], steps: int) -> bool:
 
 
 def check_controllers(study: Study, specs, plant) -> None:
-    """Refuse, before anything runs, what a controller names that the plant does not have (ControlError)."""
-    names = {s.name for s in plant.built.sensors}
+    """Refuse, before anything runs, what a controller names that the plant does not have (ControlError;
+    an unknown sensor name UnknownSensorError, the multibody core's one check)."""
     model = plant.built.model
     states = 2 * (model.n_coordinates - model.n_constraints)  # the released plant's linear model
     for k, spec in enumerate(study.control.controllers):
         if spec not in specs or spec.type != "pd_lqr":
             continue
         where = f"control.controllers[{k}] ({spec.name})"
-        unknown = [o for o in spec.outputs if o not in names]
-        if unknown:
-            raise ControlError(f"{where}.outputs: no sensor {', '.join(unknown)} in pattern "
-                               f"{plant.built.pattern}; it has {', '.join(sorted(names))}")
+        sensors_named(plant.built.sensors, spec.outputs, f"{where}.outputs (pattern {plant.built.pattern})")
         if spec.order is not None and spec.order > states:
             raise ControlError(f"{where}.order: {spec.order} is above the linear model's {states} states")
         tracked = "coupler_angle" if spec.feedback == "coupler" else "motor_angle"

@@ -19,6 +19,7 @@ from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build_generic
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.multibody import equations as eq
+from fbl_cli.multibody.springs import elastic_energy
 from fbl_cli.schema import InitialConditions, Study
 from fbl_cli.dynamics.history import MotionHistory, motion_history
 
@@ -208,11 +209,11 @@ def mechanical_energy(model: mb.Model, Q: np.ndarray, V: np.ndarray) -> np.ndarr
     gravity = -(m[0::3] * (g[0] * Q[:, 0::3] + g[1] * Q[:, 1::3])).sum(axis=1)
     theta = np.column_stack([Q[:, 2::3], np.zeros(len(Q))])  # ground's angle last, as its index
     phi = theta[:, model.rs_j] - theta[:, model.rs_i] - model.rs_rest
-    springs = 0.5 * (model.rs_k * phi ** 2).sum(axis=1)
+    springs = elastic_energy(model.rs_k, phi).sum(axis=1)
     for k, s in enumerate(model.translational_springs):
         ends = [np.column_stack([mb.PointCoordinate("", body=b, at=p, axis=a).evaluate(model, Q, V, None)
                                  for a in (0, 1)]) for b, p in ((s.body_i, s.point_i), (s.body_j, s.point_j))]
-        springs = springs + 0.5 * s.stiffness * (np.linalg.norm(ends[1] - ends[0], axis=1) - model.ts_rest[k]) ** 2
+        springs = springs + elastic_energy(s.stiffness, np.linalg.norm(ends[1] - ends[0], axis=1) - model.ts_rest[k])
     torques = np.zeros(len(Q))
     for tq in model.torques:
         if tq.body != mb.GROUND:

@@ -38,9 +38,8 @@ MOTOR_COLUMNS: tuple[str, ...] = (
 
 def output_torque_with_rotor(torque: np.ndarray, rate: np.ndarray, accel: np.ndarray, motor: Motor) -> np.ndarray:
     """Torque at the output [N m] with the rotor: T + J N^2 a + B N^2 w."""
-    n2 = motor.gear_ratio ** 2
-    return np.asarray(torque, float) + n2 * (motor.rotor_inertia * np.asarray(accel, float)
-                                             + motor.rotor_damping * np.asarray(rate, float))
+    return (np.asarray(torque, float) + motor.reflected_inertia() * np.asarray(accel, float)
+            + motor.reflected_damping() * np.asarray(rate, float))
 
 
 def shaft_torque(output_torque: np.ndarray, motor: Motor) -> np.ndarray:
@@ -93,16 +92,14 @@ class MotorSizing:
     def rms_motor_torque(self) -> float:
         return rms(self.time, self.shaft_torque)
 
-    def _read(self, reading: str) -> Motor:
-        return self.motor.model_copy(update={"torque_limit_at": reading})
-
     def over_limit(self, reading: str) -> float:
         """How far the peak output torque (rotor included) exceeds the output limit under a reading [N m]."""
-        return max(0.0, self.peak_torque_with_rotor - self._read(reading).output_torque_limit())
+        return max(0.0, self.peak_torque_with_rotor - self.motor.output_torque_limit(reading))
 
     def reasons_under(self, reading: str) -> tuple[str, ...]:
         """The hard limits broken if ``torque_limit`` were read at ``reading`` ('motor_shaft' or 'output')."""
-        return tuple(_limit_checks(self._read(reading), self.peak_torque_with_rotor, peak(self.speed),
+        return tuple(_limit_checks(self.motor.model_copy(update={"torque_limit_at": reading}),
+                                   self.peak_torque_with_rotor, peak(self.speed),
                                    peak(self.voltage)))
 
     def to_frame(self) -> pd.DataFrame:

@@ -82,10 +82,7 @@ def operating_point(study: Study, pattern: str | None, angle: float,
     if not eq_free.success:
         return OperatingPoint(False, f"released motor: {eq_free.message}", free, eq_free, hold, None)
     names = outputs or [s.name for s in free.sensors]
-    chosen = [s for s in free.sensors if s.name in names]
-    missing = set(names) - {s.name for s in chosen}
-    if missing:
-        raise ValueError(f"unknown sensors {sorted(missing)}; available: {[s.name for s in free.sensors]}")
+    chosen = list(mb.sensors_named(free.sensors, names).values())
     lin = mb.linearize(free.model, eq_free, outputs=chosen)
     return OperatingPoint(True, eq_free.message, free, eq_free, hold, lin)
 

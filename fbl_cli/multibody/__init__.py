@@ -14,7 +14,7 @@ from fbl_cli.multibody.linear import NEUTRAL_RATE, LinearModel, Modes, linearize
 from fbl_cli.multibody.model import (GROUND, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring,
                                      Torque, TranslationalSpring)
 from fbl_cli.multibody.sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, JointSlide,
-                                       PointCoordinate, Sensor, SpringLoad)
+                                       PointCoordinate, Sensor, SpringLoad, UnknownSensorError, sensors_named)
 from fbl_cli.multibody.simulation import Controller, SimulationResult, simulate
 from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank, Equilibrium,
                                        RedundantConstraintError, assemble, check_redundancy, constraint_joints,
@@ -23,7 +23,7 @@ from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank,
 __all__ = [
     "GROUND", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
     "TranslationalSpring", "ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "JointSlide", "PointCoordinate",
-    "Sensor", "SpringLoad", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
+    "Sensor", "SpringLoad", "UnknownSensorError", "sensors_named", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
     "NEUTRAL_RATE", "LinearModel", "Modes", "linearize", "modes", "stability", "Controller", "SimulationResult", "simulate",
     "AssemblyError", "Equilibrium", "assemble", "constraint_labels", "equilibrium", "static_tangent",
     "RANK_RTOL", "ConstraintRank", "RedundantConstraintError", "check_redundancy", "constraint_joints",

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from fbl_cli.multibody import kernel, springs
 from fbl_cli.multibody.model import Model
 
 
@@ -223,9 +224,9 @@ def spring_forces(model: Model, q: np.ndarray, v: np.ndarray, kin: Kinematics | 
     th = k.qe[:, 2]
     ve = np.append(v, np.zeros(3)).reshape(-1, 3)
     phi = th[model.rs_j] - th[model.rs_i] - model.rs_rest
-    torque = -model.rs_k * phi - model.rs_c * (ve[model.rs_j, 2] - ve[model.rs_i, 2])
+    torque = springs.rotational_torque(model.rs_k, model.rs_c, phi, ve[model.rs_j, 2] - ve[model.rs_i, 2])
     ex, ey, length, rate = _spring_kinematics(model, k, v)
-    tension = model.ts_k * (length - model.ts_rest) + model.ts_c * rate
+    tension = springs.translational_tension(model.ts_k, model.ts_c, length - model.ts_rest, rate)
     return torque, tension, (ex, ey)
 
 
@@ -264,17 +265,6 @@ def timed_loads(model: Model, q: np.ndarray, t: float) -> np.ndarray:
     return np.bincount(index, vals, minlength=model.n_coordinates + 3)[:-3]
 
 
-def kernel_arrays(model: Model) -> tuple:
-    """The compiled model's arrays in the order ``kernel.residual`` takes them after (q .. extra)."""
-    inputs = np.array([model.body_index(t.body) for t in model.inputs], np.int64)
-    return (model.mass_diagonal, model.constant_force, model.pt_body, model.pt_local,
-            model.rv_pa, model.rv_pb, model.pr_i, model.pr_j, model.pr_pa, model.pr_pb, model.pr_normal,
-            model.pr_angle, model.dr_i, model.dr_j, model.dr_offset, model.ds_i, model.ds_j, model.ds_pa,
-            model.ds_pb, model.ds_axis, model.ds_offset, model.rs_i, model.rs_j, model.rs_k,
-            model.rs_c, model.rs_rest, model.ts_pa, model.ts_pb, model.ts_k, model.ts_c, model.ts_rest,
-            inputs, model.input_direction)
-
-
 def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u, drive):
     """(M q'' + Phi_q^T lam - Q, Phi): the integrator's hot path, one kinematics pass."""
     k = Kinematics(model, q)
@@ -284,6 +274,25 @@ def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u,
     vals = np.concatenate([data * lam[jac.rows], -_force_terms(model, k, v, t, u)])
     res = model.mass_diagonal * qdd - model.constant_force + np.bincount(idx, vals, minlength=n + 3)[:n]
     return res, constraints(model, q, drive, k)
+
+
+def residual_function(model: Model):
+    """R(q, v, q'', lam, t, u, drive) -> (M q'' + Phi_q^T lam - Q, Phi): the one place that chooses the
+    compiled kernel (numba installed) or the numpy formulation ``dynamic_residual`` (the reference).
+
+    The kernel takes the time-dependent loads as a precomputed generalized force (``timed_loads``),
+    zero when the model has none, and the drivers' values only (``drive[:, 0]``).
+    """
+    model.require_compiled()
+    if kernel.residual is None:
+        jac = JacobianAssembler(model)
+        return lambda q, v, qdd, lam, t, u, drive: dynamic_residual(model, jac, q, v, qdd, lam, t, u, drive)
+    arrays, compiled = model.kernel_arrays, kernel.residual
+    no_load = np.zeros(model.n_coordinates)
+    if model.timed_torques or model.timed_forces:
+        return lambda q, v, qdd, lam, t, u, drive: compiled(q, v, qdd, lam, drive[:, 0].copy(), u,
+                                                            timed_loads(model, q, t), *arrays)
+    return lambda q, v, qdd, lam, t, u, drive: compiled(q, v, qdd, lam, drive[:, 0].copy(), u, no_load, *arrays)
 
 
 def force_tangent_entries(model: Model, q: np.ndarray, v: np.ndarray):
@@ -308,7 +317,7 @@ def force_tangent_entries(model: Model, q: np.ndarray, v: np.ndarray):
         G[:, 0, 5], G[:, 1, 5] = -k.ay[pb], k.ax[pb]
         e = np.stack([ex, ey], 1)
         eG = np.einsum("ni,nij->nj", e, G)
-        tension = model.ts_k * (length - model.ts_rest) + model.ts_c * rate
+        tension = springs.translational_tension(model.ts_k, model.ts_c, length - model.ts_rest, rate)
         P = np.eye(2)[None] - e[:, :, None] * e[:, None, :]
         Kt = model.ts_k[:, None, None] * eG[:, :, None] * eG[:, None, :] + \
             (tension / length)[:, None, None] * np.einsum("nki,nkl,nlj->nij", G, P, G)

@@ -166,9 +166,8 @@ class GeneralizedAlpha:
         self._lu = None
         self._lu_h = None
         self._slot = None  # CSC slots of the iteration matrix entries, built at the first factorisation
-        self._kernel_args = eq.kernel_arrays(model) if kernel.residual is not None else None
-        self._timed = bool(model.timed_torques or model.timed_forces)
-        self._no_load = np.zeros(model.n_coordinates)
+        # (M q'' + Phi_q^T lam - Q, Phi) at (q, v, q'', lam, t, u, drive): compiled when numba is there
+        self.residual = eq.residual_function(model)
         self._scale = coordinate_scales(model, state.q)
         self._zero_q, self._zero_lam = np.zeros(model.n_coordinates), np.zeros(model.n_constraints)
         self._mass_max = float(np.max(model.mass_diagonal))
@@ -184,13 +183,6 @@ class GeneralizedAlpha:
         """
         applied, _ = self.residual(state.q, state.v, self._zero_q, self._zero_lam, state.t, u, self._zero_drive)
         return max(_largest(applied), _largest(self.model.mass_diagonal * state.qdd))
-
-    def residual(self, q, v, qdd, lam, t, u, drive):
-        """(M q'' + Phi_q^T lam - Q, Phi): compiled when numba is there, numpy otherwise."""
-        if self._kernel_args is None:
-            return eq.dynamic_residual(self.model, self.jac, q, v, qdd, lam, t, u, drive)
-        extra = eq.timed_loads(self.model, q, t) if self._timed else self._no_load
-        return kernel.residual(q, v, qdd, lam, drive[:, 0].copy(), u, extra, *self._kernel_args)
 
     @property
     def t(self) -> float:

@@ -4,16 +4,82 @@ The same equations as ``equations.dynamic_residual`` (the reference formulation,
 tests compare this against to round-off), written as loops over the elements and compiled
 with numba: one call per Newton iteration instead of some fifty numpy calls, which is what
 a Python step costs. Without numba the numpy version is used.
+
+The model's arrays the kernel reads are one named structure, ``KernelArrays``, built once by
+``Model.compile``. They reach the kernel unpacked (``*arrays``): numba unboxes 33 arrays as
+arguments in ~2.3 us a call against ~4.5 us as one NamedTuple, on every Newton iteration. So
+that they cannot be matched by position alone, this module checks on import that the kernel's
+parameters after the state carry exactly the structure's field names, in its order.
 """
 
 from __future__ import annotations
 
+import inspect
+from typing import NamedTuple
+
 import numpy as np
+
+from fbl_cli.multibody import springs
 
 try:
     from numba import njit
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps the core usable without it
     njit = None
+
+
+class KernelArrays(NamedTuple):
+    """The compiled model's arrays the residual kernel reads (names as in ``Model``; ground is body n/3)."""
+
+    mass: np.ndarray  # Model.mass_diagonal
+    cforce: np.ndarray  # Model.constant_force
+    pt_body: np.ndarray
+    pt_local: np.ndarray
+    rv_pa: np.ndarray
+    rv_pb: np.ndarray
+    pr_i: np.ndarray
+    pr_j: np.ndarray
+    pr_pa: np.ndarray
+    pr_pb: np.ndarray
+    pr_normal: np.ndarray
+    pr_angle: np.ndarray
+    dr_i: np.ndarray
+    dr_j: np.ndarray
+    dr_offset: np.ndarray
+    ds_i: np.ndarray
+    ds_j: np.ndarray
+    ds_pa: np.ndarray
+    ds_pb: np.ndarray
+    ds_axis: np.ndarray
+    ds_offset: np.ndarray
+    rs_i: np.ndarray
+    rs_j: np.ndarray
+    rs_k: np.ndarray
+    rs_c: np.ndarray
+    rs_rest: np.ndarray
+    ts_pa: np.ndarray
+    ts_pb: np.ndarray
+    ts_k: np.ndarray
+    ts_c: np.ndarray
+    ts_rest: np.ndarray
+    in_body: np.ndarray  # body index of each input torque, in Model.inputs order
+    in_dir: np.ndarray  # Model.input_direction
+
+    @classmethod
+    def of(cls, model) -> "KernelArrays":
+        """The arrays of a compiled ``Model`` (the same objects, not copies)."""
+        inputs = np.array([model.body_index(t.body) for t in model.inputs], np.int64)
+        return cls(model.mass_diagonal, model.constant_force, in_body=inputs, in_dir=model.input_direction,
+                   **{f: getattr(model, f) for f in cls._fields[2:-2]})
+
+
+STATE_ARGUMENTS = ("q", "v", "qdd", "lam", "drive", "u", "extra")
+"""The kernel's leading arguments, before the ``KernelArrays`` fields."""
+
+if njit is not None:
+    _spring_torque = njit(cache=True)(springs.rotational_torque)
+    _spring_tension = njit(cache=True)(springs.translational_tension)
+else:  # pragma: no cover
+    _spring_torque, _spring_tension = springs.rotational_torque, springs.translational_tension
 
 
 def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
@@ -93,7 +159,7 @@ def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
         res[3 * j + 2] += ls * (uy * ax[b] - ux * ay[b])
     for k in range(rs_i.shape[0]):
         i, j = rs_i[k], rs_j[k]
-        torque = -rs_k[k] * (th[j] - th[i] - rs_rest[k]) - rs_c[k] * (w[j] - w[i])
+        torque = _spring_torque(rs_k[k], rs_c[k], th[j] - th[i] - rs_rest[k], w[j] - w[i])
         res[3 * j + 2] -= torque
         res[3 * i + 2] += torque
     for k in range(ts_pa.shape[0]):
@@ -104,7 +170,7 @@ def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
         length = np.sqrt(dx * dx + dy * dy)
         ex, ey = dx / length, dy / length
         rate = ex * (vx[j] - ay[b] * w[j] - vx[i] + ay[a] * w[i]) + ey * (vy[j] + ax[b] * w[j] - vy[i] - ax[a] * w[i])
-        f = ts_k[k] * (length - ts_rest[k]) + ts_c[k] * rate
+        f = _spring_tension(ts_k[k], ts_c[k], length - ts_rest[k], rate)
         fx, fy = ex * f, ey * f  # on body i's point, toward j
         res[3 * i] -= fx
         res[3 * i + 1] -= fy
@@ -116,6 +182,9 @@ def _residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local,
         res[3 * in_body[k] + 2] -= in_dir[k] * u[k]
     return res[:n], phi
 
+
+if tuple(inspect.signature(_residual).parameters) != STATE_ARGUMENTS + KernelArrays._fields:
+    raise ImportError("kernel._residual's parameters do not match STATE_ARGUMENTS + KernelArrays fields")
 
 residual = njit(cache=True)(_residual) if njit is not None else None
 

@@ -18,6 +18,8 @@ from typing import Callable
 
 import numpy as np
 
+from fbl_cli.multibody.kernel import KernelArrays
+
 GROUND = "ground"
 
 Motion = Callable[[float], tuple[float, float, float]]
@@ -316,5 +318,6 @@ class Model:
         ]).astype(int)
         self.pt_body = np.array(pt_body, int)
         self.pt_local = np.array(pt_local, float).reshape(-1, 2)
+        self.kernel_arrays = KernelArrays.of(self)  # what the compiled residual reads, by name
         self._compiled = True
         return self

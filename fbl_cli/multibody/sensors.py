@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fbl_cli.multibody import springs
 from fbl_cli.multibody.model import GROUND, Model, perp
 
 
@@ -43,6 +44,24 @@ def _point_at(model: Model, q: np.ndarray, body: str, at) -> tuple[float, float]
 
 def _angle(model: Model, X: np.ndarray, body: str) -> np.ndarray:
     return np.zeros(X.shape[0]) if body == GROUND else X[:, 3 * model.body_index(body) + 2]
+
+
+class UnknownSensorError(ValueError):
+    """A sensor name the model's sensor list does not have (bad input, not a failed run)."""
+
+
+def sensors_named(sensors, names, where: str = "") -> dict[str, "Sensor"]:
+    """The sensors called ``names`` (in that order), by name: the one check of sensor names.
+
+    Raises UnknownSensorError naming what is missing (prefixed by ``where``, e.g. the study field)
+    and what there is, so every command refuses a misspelt name with the same exception and text.
+    """
+    by_name = {s.name: s for s in sensors}
+    missing = [n for n in names if n not in by_name]
+    if missing:
+        raise UnknownSensorError(f"{where + ': ' if where else ''}no sensor {', '.join(missing)}; "
+                                 f"available: {', '.join(sorted(by_name))}")
+    return {n: by_name[n] for n in names}
 
 
 @dataclass
@@ -189,7 +208,7 @@ class SpringLoad(Sensor):
             if sp.name == self.spring:
                 phi = _angle(model, Q, sp.body_j) - _angle(model, Q, sp.body_i) - model.rs_rest[k]
                 rate = _angle(model, V, sp.body_j) - _angle(model, V, sp.body_i)
-                return -sp.stiffness * phi - sp.damping * rate
+                return springs.rotational_torque(sp.stiffness, sp.damping, phi, rate)
         for k, sp in enumerate(model.translational_springs):
             if sp.name == self.spring:
                 pi, vi = _point(model, Q, V, sp.body_i, sp.point_i)
@@ -197,5 +216,5 @@ class SpringLoad(Sensor):
                 d = pj - pi
                 length = np.linalg.norm(d, axis=1)
                 rate = np.einsum("ij,ij->i", d, vj - vi) / length
-                return sp.stiffness * (length - model.ts_rest[k]) + sp.damping * rate
+                return springs.translational_tension(sp.stiffness, sp.damping, length - model.ts_rest[k], rate)
         raise KeyError(f"unknown spring {self.spring!r}")

@@ -10,7 +10,6 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from fbl_cli.multibody import equations as eq
-from fbl_cli.multibody import kernel
 from fbl_cli.multibody.model import Model
 
 
@@ -174,20 +173,10 @@ def load_residual_function(model: Model, t: float):
 
     Zero at static equilibrium (v = 0); its derivatives give the linear model's K, C and B.
     """
-    jac = eq.JacobianAssembler(model)
-    if kernel.residual is None:
-        return lambda q, v, lam, u: (jac.transpose_times(jac.values(model, q), lam)
-                                     - eq.applied_forces(model, q, v, t, u))
-    args = eq.kernel_arrays(model)
-    zeros = np.zeros(model.n_coordinates)
-    drive = eq.driver_values(model, t)[:, 0].copy()
-    timed = bool(model.timed_torques or model.timed_forces)
-
-    def F(q, v, lam, u):  # with q'' = 0 the dynamic residual is Phi_q^T lam - Q
-        extra = eq.timed_loads(model, q, t) if timed else zeros
-        return kernel.residual(q, v, zeros, lam, drive, np.asarray(u, float), extra, *args)[0]
-
-    return F
+    R, zeros = eq.residual_function(model), np.zeros(model.n_coordinates)
+    drive = eq.driver_values(model, t)
+    # with q'' = 0 the dynamic residual is Phi_q^T lam - Q
+    return lambda q, v, lam, u: R(q, v, zeros, lam, t, np.asarray(u, float), drive)[0]
 
 
 def force_residual_function(model: Model, t: float, u: np.ndarray):

@@ -173,7 +173,7 @@ def motor_sizing_summary(sizing) -> str:
         return f"  motor sizing: {sizing.message}"
     m, mo = sizing.metrics(), sizing.motor
     other = "output" if mo.torque_limit_at == "motor_shaft" else "motor_shaft"
-    other_limit = mo.model_copy(update={"torque_limit_at": other}).output_torque_limit()
+    other_limit = mo.output_torque_limit(other)
     reading = lambda r: "motor-shaft" if r == "motor_shaft" else "output"  # noqa: E731
     lines = [f"  peak torque with rotor {m['peak_torque_with_rotor [N m]']:.4f} N m at the output, "
              f"{m['peak_motor_torque [N m]']:.4g} N m at the motor shaft (rotor J N^2 = "

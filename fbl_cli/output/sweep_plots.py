@@ -112,7 +112,7 @@ def torque_limit_lines(motor: Motor) -> dict[str, float]:
     readings = sorted(("motor_shaft", "output"), key=lambda r: r != motor.torque_limit_at)
     out = {}
     for reading in readings:
-        value = motor.model_copy(update={"torque_limit_at": reading}).output_torque_limit()
+        value = motor.output_torque_limit(reading)
         where = "at the motor shaft" if reading == "motor_shaft" else "at the output"
         out[f"motor limit {where}{' (study)' if reading == motor.torque_limit_at else ''}"] = value
     return out

@@ -230,15 +230,22 @@ class Motor(_Model):
         6.07e-3, ge=0, description="Time constant of the first-order torque low-pass filter [s]"
     )
 
-    def output_torque_limit(self) -> float:
-        """Peak torque limit at the output shaft [N m]: limit * N * eta at the motor shaft, else the limit."""
-        if self.torque_limit_at == "motor_shaft":
+    def output_torque_limit(self, at: Literal["motor_shaft", "output"] | None = None) -> float:
+        """Peak torque limit at the output shaft [N m]: limit * N * eta at the motor shaft, else the limit.
+
+        ``at`` reads ``torque_limit`` at that shaft instead of ``torque_limit_at`` (to compare readings).
+        """
+        if (at or self.torque_limit_at) == "motor_shaft":
             return self.torque_limit * self.gear_ratio * self.gear_efficiency
         return self.torque_limit
 
     def reflected_inertia(self) -> float:
         """Rotor inertia seen at the output shaft, rotor_inertia * gear_ratio^2 [kg m^2]."""
         return self.rotor_inertia * self.gear_ratio**2
+
+    def reflected_damping(self) -> float:
+        """Rotor viscous damping seen at the output shaft, rotor_damping * gear_ratio^2 [N m s/rad]."""
+        return self.rotor_damping * self.gear_ratio**2
 
     def back_emf_constant(self) -> float:
         """Back-EMF constant Ke = 1/Kv [V s/rad] (equal to Kt in SI for an ideal motor)."""
