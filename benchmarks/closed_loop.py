@@ -19,6 +19,7 @@ from pathlib import Path
 import fbl_cli  # noqa: F401  (sets single-threaded BLAS before numpy loads)
 
 from fbl_cli.control.closed_loop import simulate_closed_loop
+from fbl_cli.multibody import SolverOptions
 from fbl_cli.control.run import run_control
 from fbl_cli.control.controllers import Designed, step_reference
 from fbl_cli.dynamics.inverse import run_inverse_dynamics
@@ -55,7 +56,7 @@ def main():
     def closed():
         ctl = Designed(spec, study, tables, cfg.steps, actuator.limit, plant.motor_link_inertia())
         res = simulate_closed_loop(plant, ctl, actuator, lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
-                                   study.integrator.step, rho_inf=study.integrator.rho_inf)
+                                   SolverOptions.of(study.integrator))
         assert res.success, res.message
 
     open_loop = best_of(args.repeat, lambda: run_inverse_dynamics(study))

@@ -10,10 +10,11 @@ import pandas as pd
 import pytest
 from scipy.signal import butter, sosfiltfilt
 
-from fbl_cli.dynamics.metrics import (energy_drawn, peak, quasi_static, rms, rms_columns, settling_time, tail_rate,
-                                      time_above, windowed_peak, windowed_range, windowed_settling)
+from fbl_cli.dynamics.metrics import (deflection_size, energy_drawn, load_metrics, overall_deflection, peak,
+                                      quasi_static, rms, rms_columns, settling_time, tail_rate, time_above,
+                                      windowed_peak, windowed_range, windowed_settling)
 from fbl_cli.dynamics.inverse import (COUPLER_RATE_TOL, R1_TENSION_RATE_TOL, dwell_windows, first_bending_frequency,
-                                      mechanism_settling, quasi_static_cutoff)
+                                      mechanism_settling, motion_metrics, quasi_static_cutoff)
 from fbl_cli import multibody as mb
 from fbl_cli.sweep.worker import configuration_metrics
 from fbl_cli.schema.load import load_study
@@ -44,6 +45,37 @@ def test_rms_weights_uneven_steps():
 def test_rms_columns_takes_the_largest_signal():
     y = np.column_stack([np.sin(T), 2.0 * np.cos(T)])
     assert rms_columns(T, y) == pytest.approx(2.0 / math.sqrt(2.0), rel=1e-6)
+
+
+def test_deflection_size_is_the_worst_node_over_time():
+    """Two nodes, sines of amplitude 1 and 2 over whole periods: RMS 2/sqrt(2) (the worst node's), not the
+    pool of both, sqrt((1/2 + 2) / 2); on uneven steps too (time-weighted)."""
+    t = np.concatenate([np.linspace(0.0, 0.5, 2001), np.linspace(0.5, 2.0, 30001)[1:]])
+    d = np.column_stack([np.sin(2 * np.pi * t), 2.0 * np.sin(2 * np.pi * t)])
+    m = deflection_size(t, d, "b")
+    assert m == {"peak_deflection_b [m]": pytest.approx(2.0, rel=1e-9), "rms_deflection_b [m]": pytest.approx(
+        math.sqrt(2.0), rel=1e-6)}
+
+
+def test_load_metrics_of_a_sine():
+    t = np.linspace(0.0, 1.0, 100001)
+    m = load_metrics(t, 3.0 * np.sin(2 * np.pi * t), "applied_torque", "N m")
+    assert m["peak_applied_torque [N m]"] == pytest.approx(3.0, rel=1e-9)
+    assert m["rms_applied_torque [N m]"] == pytest.approx(3.0 / math.sqrt(2.0), rel=1e-9)
+
+
+def test_overall_deflection_takes_the_worst_link_and_keeps_a_never_settling_one():
+    a = {"peak_deflection_a [m]": 1.0, "rms_deflection_a [m]": 0.5, "residual_vibration_a [m]": 0.1,
+         "quasi_static_drift_a [m]": 0.2, "settling_time_a [s]": 0.3}
+    b = {"peak_deflection_b [m]": 2.0, "rms_deflection_b [m]": 0.25, "residual_vibration_b [m]": math.nan,
+         "quasi_static_drift_b [m]": 0.1, "settling_time_b [s]": 0.1}
+    m = overall_deflection({"a": a, "b": b})
+    assert m == {"peak_deflection [m]": 2.0, "rms_deflection [m]": 0.5, "residual_vibration [m]": 0.1,
+                 "quasi_static_drift [m]": 0.2, "settling_time [s]": 0.3}
+    assert math.isnan(overall_deflection({"a": a, "b": {**b, "settling_time_b [s]": math.nan}})["settling_time [s]"])
+    assert overall_deflection({}) == {"peak_deflection [m]": 0.0, "rms_deflection [m]": 0.0,
+                                      "residual_vibration [m]": 0.0, "quasi_static_drift [m]": 0.0,
+                                      "settling_time [s]": 0.0}
 
 
 def test_time_above_a_limit_of_half_the_amplitude():
@@ -246,6 +278,11 @@ def _synthetic_run():
     return frame, ref, sine
 
 
+def _inverse(frame, study, ref):
+    """The run's inverse-dynamics metrics, as the sweep gets them: link a measured at its two nodes."""
+    return motion_metrics(frame, {"a": ["a_deflection_1", "a_deflection_2"]}, 0.25, ref, study)
+
+
 def diagonal_modes(omega_squared) -> mb.Modes:
     """Modes of M = I, K = diag(w^2), no damping: oscillatory at sqrt(w^2) / 2pi, or a real pair +/-sqrt(-w^2)."""
     n = len(omega_squared)
@@ -260,7 +297,7 @@ def test_configuration_metrics_known_answers(tiny_study):
     motor = tiny_study.motor.model_copy(update={"torque_limit_at": "output", "rotor_inertia": 0.0})
     study = tiny_study.model_copy(update={"residual_band": 0.005, "motor": motor})
     home = diagonal_modes([-(5.0 ** 2), (2 * np.pi * 10.0) ** 2, (2 * np.pi * 20.0) ** 2])  # one unstable
-    m = configuration_metrics(frame, study, "FRR-RR", ref, 0.25, {"home": home})
+    m = configuration_metrics(frame, study, "FRR-RR", ref, _inverse(frame, study, ref), {"home": home})
     L = study.links
     assert m["moving_mass [kg]"] == 0.25
     assert m["flexible_mass [kg]"] == pytest.approx(L.a.link_mass())
@@ -308,7 +345,7 @@ def test_configuration_metrics_known_answers(tiny_study):
     assert m["unstable_poles_home [-]"] == 1.0 and m["max_growth_rate_home [1/s]"] == pytest.approx(5.0, rel=1e-12)
     assert all(math.isnan(m[f"{name}_target [{unit}]"]) for name, unit in  # not computed: no modes given
                [("f1", "Hz"), ("unstable_poles", "-"), ("max_growth_rate", "1/s")])
-    stable = configuration_metrics(frame, study, "FRR-RR", ref, 0.25,
+    stable = configuration_metrics(frame, study, "FRR-RR", ref, _inverse(frame, study, ref),
                                    {"target": diagonal_modes([(2 * np.pi * 3.0) ** 2])})
     assert stable["f1_target [Hz]"] == pytest.approx(3.0, rel=1e-12) and math.isnan(stable["f2_target [Hz]"])
     assert stable["unstable_poles_target [-]"] == 0.0 and stable["max_growth_rate_target [1/s]"] == 0.0
@@ -316,7 +353,7 @@ def test_configuration_metrics_known_answers(tiny_study):
 
 def test_unmeasured_flexible_link_is_nan(tiny_study):
     frame, ref, _ = _synthetic_run()
-    m = configuration_metrics(frame, tiny_study, "FRR-RF", ref, 0.25, {})
+    m = configuration_metrics(frame, tiny_study, "FRR-RF", ref, _inverse(frame, tiny_study, ref), {})
     assert math.isnan(m["peak_deflection_r1 [m]"])
     peak_a = frame["a_deflection_1 [m]"].abs().max()
     assert m["peak_deflection [m]"] == m["peak_deflection_a [m]"] == pytest.approx(peak_a)

@@ -152,7 +152,7 @@ def test_motor_limit_under_both_readings_and_infeasible_not_recommended(tiny):
     study = tiny.model_copy(update={"motor": motor})
     for r in runs:
         r.metrics = configuration_metrics(r.frame, study, r.pattern, Reference.from_schema(study.reference),
-                                          r.metrics["moving_mass [kg]"], {})
+                                          r.metrics, {})  # the summary holds the run's inverse metrics
     m0, m1 = (r.metrics for r in runs)
     expected = (1.0, 0.0) if peaks[0] < peaks[1] else (0.0, 1.0)
     assert (m0["feasible [-]"], m1["feasible [-]"]) == expected

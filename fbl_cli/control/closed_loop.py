@@ -7,7 +7,6 @@ names they measure (``measures``) and ``internals()`` (their named internal sign
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -53,73 +52,76 @@ class ClosedLoopResult:
         return frame
 
 
+class _Loop:
+    """The controller, the zero-order hold and the actuator as the stepping loop's sampled hook.
+
+    At each sample: the true sensor values, the bounds check, the measurements (with noise), the
+    controller's command, its saturation, and the recorded signals; between samples the held
+    command's torque through the actuator's filter, advanced step by step.
+    """
+
+    def __init__(self, plant: Plant, controller: SampledController, actuator: Actuator,
+                 reference: Callable[[float], float], noise: float, seed: int, bounds: dict[str, float]):
+        self.plant, self.controller, self.actuator, self.reference = plant, controller, actuator, reference
+        self.noise, self.bounds, self.rng = noise, bounds, np.random.default_rng(seed)
+        self.sample_time = controller.sample_time
+        needed = tuple(dict.fromkeys(controller.measures + ("motor_rate",) + tuple(bounds)))
+        self.sensors = mb.sensors_named(plant.built.sensors, needed, "closed loop")
+        self.signals = {k: [] for k in SIGNALS}
+        self.inner: dict[str, list] = {}
+        self.demand, self.stop = 0.0, None
+
+    def start(self, t, q, v):
+        self.controller.reset()
+        self.actuator.reset(self.plant.holding_torque)
+        return np.array([self.plant.holding_torque])
+
+    def sample(self, state):
+        model, ctl, act = self.plant.built.model, self.controller, self.actuator
+        true = {n: s.value(model, state.q, state.v, state.lam) for n, s in self.sensors.items()}
+        out = [n for n, b in self.bounds.items() if abs(true[n]) > b]
+        if out:
+            self.stop = (f"{out[0]} left its bound ±{self.bounds[out[0]]:.4g} at t = {state.t:.4g} s: "
+                         "the closed loop ran away")
+            return self.stop
+        y = {n: true[n] + (self.noise * self.rng.standard_normal() if self.noise and self.sensors[n].unit == "rad"
+                           else 0.0) for n in ctl.measures}
+        command = ctl.update(state.t, y)
+        sat = act.saturate(command)
+        for key, val in ctl.internals().items():
+            self.inner.setdefault(key, []).append(val)
+        for key, val in zip(SIGNALS, (self.reference(state.t), command, sat, act.torque)):
+            self.signals[key].append(val)
+        self.demand = act.demanded_torque(sat, true["motor_rate"])
+        return None
+
+    def input(self, t, h):
+        return np.array([self.actuator.advance(self.demand, h)])
+
+
+SIGNALS = ("reference [rad]", "command [-]", "saturated_command [-]", "applied_torque [N m]")
+
+
 def simulate_closed_loop(plant: Plant, controller: SampledController, actuator: Actuator,
-                         reference: Callable[[float], float], duration: float, max_step: float,
-                         rho_inf: float = 0.8, noise: float = 0.0, seed: int = 0,
-                         bounds: dict[str, float] | None = None,
+                         reference: Callable[[float], float], duration: float, options: mb.SolverOptions,
+                         noise: float = 0.0, seed: int = 0, bounds: dict[str, float] | None = None,
                          progress: Callable[[float], None] | None = None) -> ClosedLoopResult:
     """Run the loop from the plant's static equilibrium at home for ``duration`` seconds.
 
-    Each sample is split into the fewest equal integration steps not longer than ``max_step``.
-    Angle measurements ([rad] sensors) get white noise of standard deviation ``noise``.
-    ``bounds`` (sensor name -> largest |value|) ends the run as failed when a sensor leaves it.
+    ``options``: the study's ``SolverOptions`` (``options.step`` is the largest integration step).
+    Each sample is split into the fewest equal integration steps not longer than it; the run
+    is ``mb.simulate``'s, with the loop as its sampled hook (``_Loop``). Angle measurements
+    ([rad] sensors) get white noise of standard deviation ``noise``. ``bounds`` (sensor name ->
+    largest |value|) ends the run as failed when a sensor leaves it.
     """
-    model = plant.built.model
-    sensors = {s.name: s for s in plant.built.sensors}
-    missing = [n for n in controller.measures if n not in sensors]
-    if missing:
-        raise ValueError(f"no sensor named {', '.join(missing)}; available: {', '.join(sensors)}")
-    Ts = controller.sample_time
-    substeps = max(1, math.ceil(Ts / max_step - 1e-9))
-    h = Ts / substeps
-    rng = np.random.default_rng(seed)
-    controller.reset()
-    actuator.reset(plant.holding_torque)
-    q = mb.assemble(model, plant.q0, 0.0)
-    state = mb.consistent_state(model, 0.0, q, np.zeros_like(q), np.array([plant.holding_torque]))
-    solver = mb.GeneralizedAlpha(model, state, h, rho_inf=rho_inf)
-    samples = int(round(duration / Ts))
-    names = ("reference [rad]", "command [-]", "saturated_command [-]", "applied_torque [N m]")
-    rec = {k: [] for k in names}
-    inner: dict[str, list] = {}
-    T, Q, V, L = [], [], [], []
-    success, message = True, f"the loop reached t = {duration:g} s"
-    needed = tuple(dict.fromkeys(controller.measures + ("motor_rate",) + tuple(bounds or {})))
-    for k in range(samples + 1):
-        t = state.t
-        true = {n: sensors[n].value(model, state.q, state.v, state.lam) for n in needed}
-        out = [n for n, b in (bounds or {}).items() if abs(true[n]) > b]
-        if out:
-            success, message = False, (f"{out[0]} left its bound ±{bounds[out[0]]:.4g} at t = {t:.4g} s: "
-                                       "the closed loop ran away")
-            break
-        y = {n: true[n] + (noise * rng.standard_normal() if noise and sensors[n].unit == "rad" else 0.0)
-             for n in controller.measures}
-        command = controller.update(t, y)
-        sat = actuator.saturate(command)
-        for key, val in controller.internals().items():
-            inner.setdefault(key, []).append(val)
-        T.append(t), Q.append(state.q), V.append(state.v), L.append(state.lam)
-        rec["reference [rad]"].append(reference(t))
-        rec["command [-]"].append(command)
-        rec["saturated_command [-]"].append(sat)
-        rec["applied_torque [N m]"].append(actuator.torque)
-        if k == samples:
-            break
-        demand = actuator.demanded_torque(sat, true["motor_rate"])
-        try:
-            for _ in range(substeps):
-                state = solver.step(np.array([actuator.advance(demand, h)]))
-        except mb.SimulationError as exc:
-            success, message = False, f"{exc} (closed loop)"
-            break
-        if not np.all(np.isfinite(state.q)):
-            success, message = False, f"the closed loop diverged at t = {state.t:.4g} s"
-            break
-        if progress is not None:
-            progress(state.t)
-    signals = {k: np.array(v, float) for k, v in rec.items()}
-    signals.update({k: np.array(v, float) for k, v in inner.items()})
-    trajectory = mb.SimulationResult(success, message, np.array(T), np.array(Q), np.array(V), np.array(L),
-                                     signals["applied_torque [N m]"][:, None], solver.stats)
-    return ClosedLoopResult(trajectory, signals)
+    loop = _Loop(plant, controller, actuator, reference, noise, seed, bounds or {})
+    res = mb.simulate(plant.built.model, duration, q0=plant.q0, options=options, controller=loop,
+                      progress=progress)
+    if res.success:
+        res.message = f"the loop reached t = {duration:g} s"
+    elif res.message != loop.stop:
+        res.message = f"{res.message} (closed loop)"
+    signals = {k: np.array(v, float) for k, v in loop.signals.items()}
+    signals.update({k: np.array(v, float) for k, v in loop.inner.items()})
+    res.u = signals["applied_torque [N m]"][:, None]  # the filtered torque at each sample
+    return ClosedLoopResult(res, signals)

@@ -15,14 +15,14 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from fbl_cli.multibody import sensors_named
+from fbl_cli.multibody import SolverOptions, sensors_named
 from fbl_cli.schema import LINK_NAMES, Study, flexible_links
 from scipy.interpolate import CubicSpline
 
 from fbl_cli.control.bounds import bang_bang
 from fbl_cli.control.closed_loop import simulate_closed_loop
 from fbl_cli.dynamics.inverse import quasi_static_cutoff
-from fbl_cli.dynamics.metrics import quasi_static
+from fbl_cli.dynamics.metrics import deflection_size, load_metrics, quasi_static
 from fbl_cli.control.controllers import PD, Designed, step_reference
 from fbl_cli.control.plant import Actuator, PoseTables, build_plant, pose_tables
 from fbl_cli.control.response import saturation_time, step_metrics, torque_within_limit, vibration_suppression_time
@@ -103,7 +103,13 @@ def reference_step_metrics(t: np.ndarray, y: np.ndarray, steps, start: float = 0
 
 def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTables,
                 limit: float) -> dict[str, object]:
-    """Step metrics of q per step, torque use, the branch check, deflection per flexible link."""
+    """Step metrics of q per step, torque use, the branch check, deflection per flexible link.
+
+    The applied torque's peak and RMS are ``peak_applied_torque`` and ``rms_applied_torque``: the
+    torque the motor applies at the output, which also accelerates the rotor (in the plant), not
+    the mechanism's driving torque that ``peak_torque`` names elsewhere. Deflection size per link as
+    in every command (``metrics.deflection_size``: the worst node's time-weighted RMS).
+    """
     t = frame["time [s]"].to_numpy(float)
     q = frame["motor_angle [rad]"].to_numpy(float)
     u = frame["applied_torque [N m]"].to_numpy(float)
@@ -115,8 +121,7 @@ def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTab
                     if key.split(" [")[0] in ("rise_time", "settling_time", "overshoot", "steady_state_error",
                                               "settled", "risen")})
         windows.append((m.step_time, m.end_time, m.step_time + (m.settling_time if m.settled else 0.0)))
-    out["peak_torque [N m]"] = float(np.max(np.abs(u)))
-    out["rms_torque [N m]"] = float(np.sqrt(np.trapezoid(u * u, t) / (t[-1] - t[0])))
+    out.update(load_metrics(t, u, "applied_torque", "N m"))  # the motor's, rotor included (the plant has it)
     command = frame["saturated_command [-]"].to_numpy(float)
     out["time_saturated [s]"] = saturation_time(t, command, limit) if study.control.command == "torque" else \
         saturation_time(t, command, study.motor.supply_voltage)
@@ -133,8 +138,7 @@ def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTab
         if not flex[link] or not cols:
             continue
         d = frame[cols].to_numpy(float)
-        out[f"peak_deflection_{link} [m]"] = float(np.max(np.abs(d)))
-        out[f"rms_deflection_{link} [m]"] = float(np.sqrt(np.mean(d * d)))
+        out.update(deflection_size(t, d, link))
         # vibration is the oscillatory part, the deflection less its quasi-static part (as in the sweep)
         wobble = d - quasi_static(t, d, quasi_static_cutoff(getattr(study.links, link), t))
         for k, (a, b, moved) in enumerate(windows, start=1):
@@ -223,7 +227,7 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
             continue
         ref = step_reference(cfg.steps)
         res = simulate_closed_loop(plant, ctl, actuator, lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
-                                   study.integrator.step, rho_inf=study.integrator.rho_inf, noise=cfg.noise,
+                                   SolverOptions.of(study.integrator), noise=cfg.noise,
                                    seed=cfg.seed, bounds={"motor_angle": RUNAWAY},
                                    progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)))
         frame = res.to_frame(plant)

@@ -260,13 +260,11 @@ def run_forward_dynamics(study: Study, reference: Reference | None = None,
                                      start, empty)
     ref = reference or Reference.from_schema(study.reference)
     built = build_generic(study, ref)
-    model, opts = built.model, study.integrator
+    model = built.model
     init = initial_state(study, built, ref)
     if not init.success:
         return ForwardDynamicsResult(False, init.message, start, empty)
-    res = mb.simulate(model, ref.end_time, step=opts.step, q0=init.q, v0=init.v, rho_inf=opts.rho_inf,
-                      newton_tol=opts.newton_tol, max_iterations=opts.max_newton_iterations,
-                      adaptive=opts.adaptive, rtol=opts.rtol, atol=opts.atol, output_step=opts.output_step,
+    res = mb.simulate(model, ref.end_time, q0=init.q, v0=init.v, options=mb.SolverOptions.of(study.integrator),
                       progress=progress)
     rates = [_coordinate(built, j.name, rate=True) for j in study.mechanism.joints]
     frame = res.to_frame(model, built.sensors + rates + _rotations(study))

@@ -14,7 +14,8 @@ from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import Link, Study
 from fbl_cli.schema.sixbar import COARSE_STEPS_PER_MOVE
 from fbl_cli.dynamics.history import MotionHistory, motion_history
-from fbl_cli.dynamics.metrics import peak, quasi_static, rms, tail_rate, windowed_peak, windowed_range
+from fbl_cli.dynamics.metrics import (deflection_dwell, deflection_size, load_metrics, overall_deflection,
+                                      quasi_static, tail_rate)
 from fbl_cli.dynamics.trim import trim_at
 
 
@@ -154,32 +155,37 @@ def coarse_step(reference: Reference, largest_step: float) -> str:
 
 
 def inverse_metrics(frame: pd.DataFrame, built: BuiltModel, reference: Reference, study: Study) -> dict[str, float]:
-    """Peak and RMS driving torque; per flexible link its peak deflection and, over the holds, the
-    residual vibration (peak of the oscillatory part) and the quasi-static drift (range of the
-    quasi-static part); for the six-bar, whether each hold has settled as a mechanism."""
+    """``motion_metrics`` of an inverse-dynamics run of ``built`` (its deflection sensors, its moving mass)."""
+    return motion_metrics(frame, built.deflection_sensors, built.moving_mass, reference, study)
+
+
+def motion_metrics(frame: pd.DataFrame, deflection_sensors: dict[str, list[str]], moving_mass: float,
+                   reference: Reference, study: Study) -> dict[str, float]:
+    """The metrics of a driven run, from its time series (``fbl_cli.dynamics.metrics`` defines each).
+
+    Peak and RMS driving torque (or force); per link with deflection sensors its size (peak, RMS of
+    the worst node) and, over the holds (``dwell_windows``), the residual vibration (peak of the
+    oscillatory part), the quasi-static drift (range of the quasi-static part, below
+    ``quasi_static_cutoff``) and the settling time (within ``study.residual_band`` of the link's
+    peak); the worst link of each; for the six-bar, whether each hold has settled as a mechanism.
+    The sweep's summary takes these as they are (``sweep.worker.configuration_metrics``).
+    """
     t = column_values(frame, "time")
-    out = {"moving_mass [kg]": built.moving_mass}
+    out = {"moving_mass [kg]": float(moving_mass)}
     names = {c.split(" [")[0] for c in frame.columns}
     if "driving_torque" in names:
-        tau = column_values(frame, "driving_torque")
-        out.update({"peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau)})
+        out.update(load_metrics(t, column_values(frame, "driving_torque"), "torque", "N m"))
     if "driving_force" in names:  # a generic mechanism driven along a prismatic joint
-        force = column_values(frame, "driving_force")
-        out.update({"peak_force [N]": peak(force), "rms_force [N]": rms(t, force)})
+        out.update(load_metrics(t, column_values(frame, "driving_force"), "force", "N"))
     windows = dwell_windows(reference)
-    overall, residual, drift = 0.0, 0.0, 0.0
-    for link, sensor_names in built.deflection_sensors.items():
+    per_link = {}
+    for link, sensor_names in deflection_sensors.items():
         defl = np.column_stack([column_values(frame, n) for n in sensor_names])
         slow = quasi_static(t, defl, quasi_static_cutoff(getattr(study.links, link), t))
-        out[f"peak_deflection_{link} [m]"] = peak(defl)
-        out[f"residual_vibration_{link} [m]"] = windowed_peak(t, defl - slow, windows)
-        out[f"quasi_static_drift_{link} [m]"] = windowed_range(t, slow, windows)
-        overall = max(overall, out[f"peak_deflection_{link} [m]"])
-        residual = max(residual, out[f"residual_vibration_{link} [m]"])
-        drift = max(drift, out[f"quasi_static_drift_{link} [m]"])
-    out["peak_deflection [m]"] = overall
-    out["residual_vibration [m]"] = residual
-    out["quasi_static_drift [m]"] = drift
+        per_link[link] = {**deflection_size(t, defl, link),
+                          **deflection_dwell(t, defl, slow, windows, study.residual_band, link)}
+        out.update(per_link[link])
+    out.update(overall_deflection(per_link))
     if {"coupler_angle", "r1_spring_tension"} <= names:
         out.update(mechanism_settling(frame, windows))
     return out
@@ -203,7 +209,7 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
     """
     ref = reference or Reference.from_schema(study.reference)
     built = build(study, pattern, reference=ref)
-    model, opts = built.model, study.integrator
+    model = built.model
     pattern = built.pattern
     empty = pd.DataFrame()
     try:
@@ -218,9 +224,7 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
         return InverseDynamicsResult(False, str(exc), pattern, empty)
     if not start.success:
         return InverseDynamicsResult(False, f"initial static equilibrium: {start.message}", pattern, empty)
-    res = mb.simulate(model, ref.end_time, step=opts.step, q0=start.q, rho_inf=opts.rho_inf,
-                      newton_tol=opts.newton_tol, max_iterations=opts.max_newton_iterations,
-                      adaptive=opts.adaptive, rtol=opts.rtol, atol=opts.atol, output_step=opts.output_step,
+    res = mb.simulate(model, ref.end_time, q0=start.q, options=mb.SolverOptions.of(study.integrator),
                       progress=progress)
     frame = res.to_frame(model, built.sensors)
     frame.insert(1, reference_column(built), ref.evaluate(res.t)[0])

@@ -133,3 +133,57 @@ def windowed_settling(t: np.ndarray, y: np.ndarray, windows: list[tuple[float, f
     if not times:
         return 0.0
     return float("nan") if np.any(np.isnan(times)) else float(max(times))
+
+
+# ---------------------------------------------------------------- metric families
+# One function per family, used by every command that reports it (`fbl simulate`'s inverse dynamics,
+# the sweep's summary, `fbl control`), so that one column name is one formula everywhere; a test runs
+# all three on one time series and compares every column they share.
+
+DEFLECTION_SIZE = ("peak_deflection", "rms_deflection")
+DEFLECTION_DWELL = ("residual_vibration", "quasi_static_drift", "settling_time")
+
+
+def load_metrics(t: np.ndarray, y: np.ndarray, quantity: str, unit: str) -> dict[str, float]:
+    """``peak_<quantity>`` (largest |y|) and ``rms_<quantity>`` (RMS over time, trapezoidal) of one load."""
+    return {f"peak_{quantity} [{unit}]": peak(y), f"rms_{quantity} [{unit}]": rms(t, y)}
+
+
+def deflection_size(t: np.ndarray, d: np.ndarray, link: str) -> dict[str, float]:
+    """How large one link's (samples, nodes) deflection is over the run.
+
+    ``peak_deflection_<link>``: the largest |deflection| of any node at any sample;
+    ``rms_deflection_<link>``: the largest over the nodes of each node's RMS over time (trapezoidal,
+    so uneven steps are weighted by their length) -- the worst node's, not a pool of all nodes.
+    """
+    return {f"peak_deflection_{link} [m]": peak(d), f"rms_deflection_{link} [m]": rms_columns(t, d)}
+
+
+def deflection_dwell(t: np.ndarray, d: np.ndarray, slow: np.ndarray, windows: list[tuple[float, float]],
+                     band: float, link: str) -> dict[str, float]:
+    """How one link's deflection behaves in the dwells, from its quasi-static part ``slow`` (``quasi_static``).
+
+    ``residual_vibration_<link>``: the peak of the oscillatory part d - slow in the windows;
+    ``quasi_static_drift_<link>``: the largest range of the quasi-static part within one window;
+    ``settling_time_<link>``: the longest time after a window's start until every node's
+    oscillatory part stays within ``band`` times the link's peak deflection (nan if one never does).
+    """
+    p = peak(d)
+    return {f"residual_vibration_{link} [m]": windowed_peak(t, d - slow, windows),
+            f"quasi_static_drift_{link} [m]": windowed_range(t, slow, windows),
+            f"settling_time_{link} [s]": windowed_settling(t, d - slow, windows, band * p) if p > 0 else 0.0}
+
+
+def overall_deflection(per_link: dict[str, dict[str, float]]) -> dict[str, float]:
+    """The worst link of each deflection metric: ``peak_deflection`` .. ``settling_time`` without a link.
+
+    Each is the largest over the links that have it, nan values left out (0 if none has it);
+    ``settling_time`` is nan if any link's is (a link that never settles), 0 if no link has one.
+    """
+    out = {}
+    for name in DEFLECTION_SIZE + DEFLECTION_DWELL[:2]:
+        values = [m[f"{name}_{link} [m]"] for link, m in per_link.items() if f"{name}_{link} [m]" in m]
+        out[f"{name} [m]"] = float(max((v for v in values if not np.isnan(v)), default=0.0))
+    settle = [m[f"settling_time_{link} [s]"] for link, m in per_link.items() if f"settling_time_{link} [s]" in m]
+    out["settling_time [s]"] = float("nan") if np.any(np.isnan(settle)) else float(max(settle, default=0.0))
+    return out

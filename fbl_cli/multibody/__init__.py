@@ -15,7 +15,8 @@ from fbl_cli.multibody.model import (GROUND, Body, Driver, Force, Model, Prismat
                                      Torque, TranslationalSpring)
 from fbl_cli.multibody.sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, JointSlide,
                                        PointCoordinate, Sensor, SpringLoad, UnknownSensorError, sensors_named)
-from fbl_cli.multibody.simulation import Controller, SimulationResult, simulate
+from fbl_cli.multibody.options import SolverOptions
+from fbl_cli.multibody.simulation import Controller, ControllerHook, EveryStep, SimulationResult, simulate
 from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank, Equilibrium,
                                        RedundantConstraintError, assemble, check_redundancy, constraint_joints,
                                        constraint_labels, constraint_rank, equilibrium, static_tangent)
@@ -24,7 +25,8 @@ __all__ = [
     "GROUND", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
     "TranslationalSpring", "ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "JointSlide", "PointCoordinate",
     "Sensor", "SpringLoad", "UnknownSensorError", "sensors_named", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
-    "NEUTRAL_RATE", "LinearModel", "Modes", "linearize", "modes", "stability", "Controller", "SimulationResult", "simulate",
+    "NEUTRAL_RATE", "LinearModel", "Modes", "linearize", "modes", "stability", "Controller", "ControllerHook", "EveryStep", "SimulationResult", "SolverOptions",
+    "simulate",
     "AssemblyError", "Equilibrium", "assemble", "constraint_labels", "equilibrium", "static_tangent",
     "RANK_RTOL", "ConstraintRank", "RedundantConstraintError", "check_redundancy", "constraint_joints",
     "constraint_rank",

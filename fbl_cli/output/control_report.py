@@ -144,7 +144,7 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
             f"{r.name:16s} {_fmt(g('step1_rise_time [s]'))+'/'+_fmt(g('step2_rise_time [s]')):>13s} "
             f"{_fmt(g('step1_settling_time [s]'))+'/'+_fmt(g('step2_settling_time [s]')):>15s} "
             f"{_fmt(g('step1_overshoot [%]'), '.1f')+'/'+_fmt(g('step2_overshoot [%]'), '.1f'):>14s} "
-            f"{_fmt(g('peak_torque [N m]')):>12s} {_fmt(m.get('right_branch [-]')):>6s} "
+            f"{_fmt(g('peak_applied_torque [N m]')):>12s} {_fmt(m.get('right_branch [-]')):>6s} "
             f"{_fmt(g('vibration_suppression_time [s]')):>8s} {_fmt(m.get('meets_thesis_targets [-]')):>7s}"
             + ("" if r.success else f"  ({r.message})"))
     lines.append(f"{'thesis':16s} {THESIS_TARGETS['rise_time [s]']:>13g} {THESIS_TARGETS['settling_time [s]']:>15g} "

@@ -33,7 +33,7 @@ SWEEP_KEYS = ("status", "rigid_mass [kg]", "peak_torque [N m]", "rms_torque [N m
               "f1_home [Hz]", "unstable_poles_home [-]", "f1_target [Hz]", "unstable_poles_target [-]",
               "score [-]", "rank [-]", "pareto [-]")
 CONTROL_KEYS = ("controller", "status", "step1_rise_time [s]", "step2_rise_time [s]", "step1_settling_time [s]",
-                "step2_settling_time [s]", "step1_overshoot [%]", "step2_overshoot [%]", "peak_torque [N m]",
+                "step2_settling_time [s]", "step1_overshoot [%]", "step2_overshoot [%]", "peak_applied_torque [N m]",
                 "time_saturated [s]", "right_branch [-]", "vibration_suppression_time [s]",
                 "meets_thesis_targets [-]")
 SIMULATE_KEYS = ("peak_torque [N m]", "rms_torque [N m]", "peak_deflection [m]", "residual_vibration [m]",

@@ -7,7 +7,6 @@ saying why, so one configuration cannot stop or corrupt the others (``fbl_cli.sw
 from __future__ import annotations
 
 import math
-import re
 import time
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -20,12 +19,10 @@ from fbl_cli.multibody import Modes
 from fbl_cli.schema import LINK_NAMES, Study, flexible_links
 from fbl_cli.sweep.grid import SweepTask
 from fbl_cli.dynamics.history import MotionHistory
-from fbl_cli.dynamics.inverse import (column_values, dwell_windows, mechanism_settling, quasi_static_cutoff,
-                                      run_inverse_dynamics)
+from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
 from fbl_cli.dynamics.motor_sizing import MOTOR_COLUMNS, size_motor_run
 from fbl_cli.dynamics.trim import geometry_problem
-from fbl_cli.dynamics.metrics import (energy_drawn, peak, quasi_static, rms, rms_columns, time_above, windowed_peak,
-                                      windowed_range, windowed_settling)
+from fbl_cli.dynamics.metrics import DEFLECTION_DWELL, DEFLECTION_SIZE, energy_drawn, time_above
 
 MODE_COUNT = 3
 
@@ -85,35 +82,18 @@ def failed_result(task: SweepTask, message: str) -> ConfigurationResult:
     return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash, False, message)
 
 
-def link_deflections(frame: pd.DataFrame, link: str) -> np.ndarray:
-    """(samples, nodes) transverse node deflections of a link; no columns if it has none."""
-    pattern = re.compile(rf"^{re.escape(link)}_deflection_\d+ \[")
-    cols = [c for c in frame.columns if pattern.match(c)]
-    return frame[cols].to_numpy(float) if cols else np.empty((len(frame), 0))
-
-
-def _deflection_metrics(t: np.ndarray, d: np.ndarray, cutoff: float, windows: list[tuple[float, float]],
-                        band: float) -> tuple[float, float, float, float, float]:
-    """Peak, RMS, residual vibration, quasi-static drift and settling time of one link's (samples, nodes) deflection."""
-    p, slow = peak(d), quasi_static(t, d, cutoff)
-    return (p, rms_columns(t, d), windowed_peak(t, d - slow, windows), windowed_range(t, slow, windows),
-            windowed_settling(t, d - slow, windows, band * p) if p > 0 else 0.0)
-
-
 def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, reference: Reference,
-                          moving_mass: float, frequencies: dict[str, Modes | None]) -> dict[str, float | str]:
+                          inverse: dict[str, float], frequencies: dict[str, Modes | None]) -> dict[str, float | str]:
     """Every summary metric of one inverse-dynamics run (keys and units of ``metric_columns``).
 
-    Masses are of the links as built (a rigid link's `rigid:` build, if given). The torque limit
-    is the study's reading at the output, against the torque with the rotor's reflected inertia
-    (see ``motor_sizing``); ``peak_torque`` and ``rms_torque`` are the mechanism's, without it.
-    Deflection metrics of a rigid link are 0 (a flexible link without sensors, which the six-bar
-    builder never makes, would get nan). Each node's deflection splits into its quasi-static part
-    (below ``inverse.quasi_static_cutoff``) and the oscillatory rest: residual vibration is the
-    peak of the oscillatory part in the dwells, quasi-static drift the range of the quasi-static
-    part in one dwell. Settling: the time after a move's motion ends until the oscillatory part of
-    every node stays within ``study.residual_band`` times the link's peak deflection.
-    Mechanism settling per dwell: see ``inverse.mechanism_settling``.
+    ``inverse`` is the run's own metrics (``inverse.motion_metrics``: moving mass, the driving
+    torque's peak and RMS, each flexible link's deflection metrics and the worst of each, the
+    mechanism's settling): the summary takes those as they are, and adds what the sweep alone
+    reports. Masses are of the links as built (a rigid link's `rigid:` build, if given). The
+    torque limit is the study's reading at the output, against the torque with the rotor's
+    reflected inertia (see ``motor_sizing``); ``peak_torque`` and ``rms_torque`` are the
+    mechanism's, without it. Deflection metrics of a rigid link are 0; a flexible link without
+    sensors (which the six-bar builder never makes) gets nan.
     """
     t, tau, rate = column_values(frame, "time"), column_values(frame, "driving_torque"), column_values(frame, "motor_rate")
     flex = flexible_links(pattern)
@@ -121,37 +101,21 @@ def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, refer
     masses = {n: getattr(built, n).link_mass() for n in LINK_NAMES}
     sizing = size_motor_run(frame, study.motor, reference)
     limit = study.motor.output_torque_limit()
-    out = {"moving_mass [kg]": float(moving_mass),
+    out = {"moving_mass [kg]": inverse["moving_mass [kg]"],
            "rigid_mass [kg]": float(sum(m for n, m in masses.items() if not flex[n])),
            "flexible_mass [kg]": float(sum(m for n, m in masses.items() if flex[n])),
-           "peak_torque [N m]": peak(tau), "rms_torque [N m]": rms(t, tau),
+           "peak_torque [N m]": inverse["peak_torque [N m]"], "rms_torque [N m]": inverse["rms_torque [N m]"],
            "torque_over_limit [N m]": max(0.0, sizing.peak_torque_with_rotor - limit),
            "time_over_limit [s]": time_above(t, sizing.output_torque, limit),
            "energy [J]": energy_drawn(t, tau, rate)}
     out.update(sizing.metrics())
-    windows = dwell_windows(reference)
-    names = ("peak_deflection", "rms_deflection", "residual_vibration", "quasi_static_drift", "settling_time")
-    per_link = {}
+    overall = [f"{name} [{'s' if name == 'settling_time' else 'm'}]" for name in DEFLECTION_SIZE + DEFLECTION_DWELL]
+    out.update({k: inverse[k] for k in overall})
     for link in LINK_NAMES:
-        d = link_deflections(frame, link)
-        if not flex[link]:
-            vals = (0.0,) * 5
-        elif d.shape[1] == 0:
-            vals = (math.nan,) * 5
-        else:
-            vals = _deflection_metrics(t, d, quasi_static_cutoff(getattr(study.links, link), t), windows,
-                                       study.residual_band)
-        per_link[link] = vals
-    for k, name in enumerate(names[:4]):
-        out[f"{name} [m]"] = float(max((v[k] for v in per_link.values() if not math.isnan(v[k])), default=0.0))
-    settle = [v[4] for link, v in per_link.items() if flex[link] and not math.isnan(v[0])]
-    out["settling_time [s]"] = float(max(settle)) if settle and not np.any(np.isnan(settle)) else (
-        math.nan if settle else 0.0)
-    for link, vals in per_link.items():
-        for name, v in zip(names, vals):
-            out[f"{name}_{link} [{'s' if name == 'settling_time' else 'm'}]"] = float(v)
-    settling = mechanism_settling(frame, windows)
-    out.update({k: settling[k] for k in ("hold_settled [-]", "coupler_creep_rate [rad/s]", "r1_tension_rate [N/s]")})
+        for name in DEFLECTION_SIZE + DEFLECTION_DWELL:
+            key = f"{name}_{link} [{'s' if name == 'settling_time' else 'm'}]"
+            out[key] = float(inverse.get(key, math.nan if flex[link] else 0.0))
+    out.update({k: inverse[k] for k in ("hold_settled [-]", "coupler_creep_rate [rad/s]", "r1_tension_rate [N/s]")})
     for pose in ("home", "target"):
         out.update(modal_metrics(frequencies.get(pose), pose))
     return out
@@ -186,7 +150,7 @@ def closed_loop_metrics(task: SweepTask) -> dict[str, float | str]:
             "control_meets_thesis_targets [-]": float(bool(m.get("meets_thesis_targets [-]", False))),
             "control_rise_time [s]": worst("rise_time [s]"), "control_settling_time [s]": worst("settling_time [s]"),
             "control_overshoot [%]": worst("overshoot [%]"),
-            "control_peak_torque [N m]": m.get("peak_torque [N m]", math.nan),
+            "control_peak_torque [N m]": m.get("peak_applied_torque [N m]", math.nan),
             "control_right_branch [-]": float(bool(m.get("right_branch [-]", False))),
             "control_vibration_suppression_time [s]": m.get("vibration_suppression_time [s]", math.nan)}
 
@@ -205,8 +169,7 @@ def run_configuration(task: SweepTask) -> ConfigurationResult:
         elif not res.success:
             out = failed_result(task, res.message)
         else:
-            metrics = configuration_metrics(res.frame, task.study, task.pattern, ref,
-                                            res.metrics["moving_mass [kg]"], res.frequencies)
+            metrics = configuration_metrics(res.frame, task.study, task.pattern, ref, res.metrics, res.frequencies)
             bad = [k for k in ("peak_torque [N m]", "peak_deflection [m]") if not math.isfinite(metrics[k])]
             if task.controller and not bad:
                 metrics.update(closed_loop_metrics(task))
