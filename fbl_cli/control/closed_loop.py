@@ -1,5 +1,6 @@
 """Sampled closed loop: a controller reads measured outputs every sample time, its command is held
-(zero-order hold) and passes the actuator block into the plant, integrated by generalized-alpha.
+(zero-order hold) and passes the actuator block into the plant, integrated by generalized-alpha in
+the one stepping loop (``mb.simulate``, this loop its sampled hook) with the study's ``SolverOptions``.
 
 Controllers are objects with ``reset()``, ``update(t, y) -> command``, ``sample_time``, the sensor
 names they measure (``measures``) and ``internals()`` (their named internal signals, recorded).
