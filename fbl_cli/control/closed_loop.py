@@ -56,7 +56,7 @@ class ClosedLoopResult:
 class _Loop:
     """The controller, the zero-order hold and the actuator as the stepping loop's sampled hook.
 
-    At each sample: the true sensor values, the bounds check, the measurements (with noise), the
+    At each sample: a divergence check (non-finite coordinates), the true sensor values, the bounds check, the measurements (with noise), the
     controller's command, its saturation, and the recorded signals; between samples the held
     command's torque through the actuator's filter, advanced step by step.
     """
@@ -79,6 +79,9 @@ class _Loop:
 
     def sample(self, state):
         model, ctl, act = self.plant.built.model, self.controller, self.actuator
+        if not np.all(np.isfinite(state.q)):
+            self.stop = f"the closed loop diverged at t = {state.t:.4g} s"
+            return self.stop
         true = {n: s.value(model, state.q, state.v, state.lam) for n, s in self.sensors.items()}
         out = [n for n, b in self.bounds.items() if abs(true[n]) > b]
         if out:

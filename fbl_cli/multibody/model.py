@@ -319,5 +319,6 @@ class Model:
         self.pt_body = np.array(pt_body, int)
         self.pt_local = np.array(pt_local, float).reshape(-1, 2)
         self.kernel_arrays = KernelArrays.of(self)  # what the compiled residual reads, by name
+        self.independent_poses: set[bytes] = set()  # poses whose constraint rows ``simulate`` found independent
         self._compiled = True
         return self

@@ -117,8 +117,8 @@ def simulate(model: Model, t_end: float, step: float | None = None, q0: np.ndarr
     ``t_end`` (to round-off), every step of a fixed-step run is sample_time / ceil(sample_time /
     step), and the trajectory is recorded at the samples; ``output_step`` is not used then.
 
-    Failures (loops that cannot close, redundant constraints, a diverging step, a state that
-    becomes non-finite, a hook's stop) come back as ``success=False`` with the trajectory up
+    Failures (loops that cannot close, redundant constraints, a diverging step, a hook's stop)
+    come back as ``success=False`` with the trajectory up
     to the failure.
     """
     if options is None:
@@ -132,7 +132,9 @@ def simulate(model: Model, t_end: float, step: float | None = None, q0: np.ndarr
     v = np.zeros_like(q) if v0 is None else np.asarray(v0, float)
     try:
         q = assemble(model, q, t0)
-        check_redundancy(model, q)  # a repeated row makes the iteration matrix singular
+        if q.tobytes() not in model.independent_poses:  # a repeated row makes the iteration matrix singular
+            check_redundancy(model, q)  # (a dense SVD: once per pose, e.g. for every controller run from home)
+            model.independent_poses.add(q.tobytes())
         u = np.asarray(hook.start(t0, q, v), float)
         state = consistent_state(model, t0, q, v, u)
     except (AssemblyError, SimulationError) as exc:
@@ -171,14 +173,11 @@ def simulate(model: Model, t_end: float, step: float | None = None, q0: np.ndarr
             _retarget(solver, min(t_stop, next_sample) - s.t, step, True, eps)
         u = np.asarray(hook.input(s.t, solver.h), float)
         try:
-            new = solver.step(u)
+            solver.step(u)
         except SimulationError as exc:
             success, message = False, str(exc)
             break
-        if not np.all(np.isfinite(new.q)):
-            success, message = False, f"the state became non-finite at t = {new.t:.4g} s: the run diverged"
-            break
         if progress is not None:
-            progress(new.t)
+            progress(solver.t)
     return SimulationResult(success, message, np.array(rec_t), np.array(rec_q), np.array(rec_v),
                             np.array(rec_l), np.array(rec_u), solver.stats)
