@@ -119,7 +119,8 @@ class _Guarded(click.Group):
 # "module:class" of the exceptions that mean bad input (exit 2) or a failed computation (exit 1). An
 # exception's class is loaded once it is raised, so looking it up in sys.modules imports nothing.
 INPUT_ERRORS = ("fbl_cli.schema.load:StudyError", "fbl_cli.sweep.grid:SweepError", "pydantic:ValidationError",
-                "fbl_cli.multibody.statics:AssemblyError", "fbl_cli.output.files:OutputError")
+                "fbl_cli.multibody.statics:AssemblyError", "fbl_cli.output.files:OutputError",
+                "fbl_cli.multibody.sensors:UnknownSensorError")
 FAILURES = ("fbl_cli.multibody.integrator:SimulationError",)
 
 

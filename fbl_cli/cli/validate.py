@@ -27,6 +27,7 @@ def validate(study, pattern, max_configurations):
     from fbl_cli.control.run import ControlError, check_control
     from fbl_cli.dynamics.modes import run_modes
     from fbl_cli.mechanism import build
+    from fbl_cli.multibody import UnknownSensorError
     from fbl_cli.sweep.grid import SweepError
     from fbl_cli.sweep.size import MAX_CONFIGURATIONS, check_grid
 
@@ -38,7 +39,7 @@ def validate(study, pattern, max_configurations):
         try:
             sweep_size = check_grid(st, max_configurations or MAX_CONFIGURATIONS)
             check_control(st)  # the study's own pattern, which `fbl control` runs without -p
-        except (SweepError, ControlError) as exc:
+        except (SweepError, ControlError, UnknownSensorError) as exc:
             _refuse(f"{study}: {exc}")
     built = build(st, pattern, reference=ref)
     m = built.model

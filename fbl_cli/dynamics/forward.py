@@ -19,6 +19,7 @@ from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build_generic
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.multibody import equations as eq
+from fbl_cli.multibody.springs import elastic_energy
 from fbl_cli.schema import InitialConditions, Study
 from fbl_cli.dynamics.history import MotionHistory, motion_history
 
@@ -208,11 +209,11 @@ def mechanical_energy(model: mb.Model, Q: np.ndarray, V: np.ndarray) -> np.ndarr
     gravity = -(m[0::3] * (g[0] * Q[:, 0::3] + g[1] * Q[:, 1::3])).sum(axis=1)
     theta = np.column_stack([Q[:, 2::3], np.zeros(len(Q))])  # ground's angle last, as its index
     phi = theta[:, model.rs_j] - theta[:, model.rs_i] - model.rs_rest
-    springs = 0.5 * (model.rs_k * phi ** 2).sum(axis=1)
+    springs = elastic_energy(model.rs_k, phi).sum(axis=1)
     for k, s in enumerate(model.translational_springs):
         ends = [np.column_stack([mb.PointCoordinate("", body=b, at=p, axis=a).evaluate(model, Q, V, None)
                                  for a in (0, 1)]) for b, p in ((s.body_i, s.point_i), (s.body_j, s.point_j))]
-        springs = springs + 0.5 * s.stiffness * (np.linalg.norm(ends[1] - ends[0], axis=1) - model.ts_rest[k]) ** 2
+        springs = springs + elastic_energy(s.stiffness, np.linalg.norm(ends[1] - ends[0], axis=1) - model.ts_rest[k])
     torques = np.zeros(len(Q))
     for tq in model.torques:
         if tq.body != mb.GROUND:
@@ -259,13 +260,11 @@ def run_forward_dynamics(study: Study, reference: Reference | None = None,
                                      start, empty)
     ref = reference or Reference.from_schema(study.reference)
     built = build_generic(study, ref)
-    model, opts = built.model, study.integrator
+    model = built.model
     init = initial_state(study, built, ref)
     if not init.success:
         return ForwardDynamicsResult(False, init.message, start, empty)
-    res = mb.simulate(model, ref.end_time, step=opts.step, q0=init.q, v0=init.v, rho_inf=opts.rho_inf,
-                      newton_tol=opts.newton_tol, max_iterations=opts.max_newton_iterations,
-                      adaptive=opts.adaptive, rtol=opts.rtol, atol=opts.atol, output_step=opts.output_step,
+    res = mb.simulate(model, ref.end_time, q0=init.q, v0=init.v, options=mb.SolverOptions.of(study.integrator),
                       progress=progress)
     rates = [_coordinate(built, j.name, rate=True) for j in study.mechanism.joints]
     frame = res.to_frame(model, built.sensors + rates + _rotations(study))
