@@ -889,7 +889,7 @@ def test_study_grid_of_a_million_points_refused_by_validate_and_sweep(tmp_path):
     ({"sweep": {"grid": {"links.a.mass": ["heavy"]}}}, "sweep.grid: links.a.mass: Input should be a valid number"),
     ({"control": {"steps": []}}, "control.steps: give at least one step"),
     ({"control": {"controllers": [{"name": "lqr", "type": "pd_lqr", "outputs": ["motor_angle", "nope"]}]}},
-     "control.controllers[0] (lqr).outputs: no sensor nope"),
+     "control.controllers[0] (lqr).outputs (pattern FFR-RR): no sensor nope"),
 ])
 def test_validate_checks_the_sweep_and_control_blocks(block, needle, tmp_path):
     """Issue 12.12 and 12.7: validate called valid what `fbl sweep` / `fbl control` then refused or crashed on."""
@@ -920,12 +920,12 @@ def test_sample_time_below_the_step_refused_before_running(tmp_path):
 
 def test_ctrl_c_during_simulate_exits_130_and_writes_nothing(small, tmp_path, monkeypatch):
     """Issue 12.9: Ctrl-C during `fbl simulate` printed "Aborted!" and exited 1."""
-    from fbl_cli.cli import simulate as simulate_command
+    import fbl_cli.dynamics.inverse as inverse  # the command imports it when it runs
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(simulate_command, "run_inverse_dynamics", interrupted)
+    monkeypatch.setattr(inverse, "run_inverse_dynamics", interrupted)
     out = tmp_path / "out"
     result = _runner().invoke(main, ["simulate", str(small), "-o", str(out), "-q"])
     assert result.exit_code == 130, (result.exit_code, _stderr(result))
