@@ -19,6 +19,7 @@ import pytest  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
+from matplotlib.transforms import Bbox  # noqa: E402
 
 from fbl_cli.output import sweep_plots as sp  # noqa: E402
 from fbl_cli.output import sweep_store as sr  # noqa: E402
@@ -141,7 +142,7 @@ def test_overlay_of_hundreds_shows_the_marked_strong_and_the_rest_as_a_band(larg
     assert any(lab.startswith("recommended") for lab in labels) and any("thesis" in lab for lab in labels)
     assert any("range of the other" in lab for lab in labels)
     assert any("motor limit" in lab for lab in labels)
-    assert ax.get_xlabel() == "time [s]" and ax.get_ylabel() == "driving torque [N m]"
+    assert ax.get_xlabel() == "time [s]" and ax.get_ylabel().startswith("driving torque [N m]")
     assert not _legend_box(fig).overlaps(ax.get_window_extent())  # the legend never covers a curve
 
 
@@ -161,13 +162,46 @@ def test_overlay_band_spans_the_others(large):
     np.testing.assert_allclose(hi2[inside], ref.max(0), atol=1e-12)
 
 
-def test_overlay_names_a_limit_it_cannot_draw(single):
+def test_overlay_draws_the_study_s_limit_as_a_line_and_names_both_readings(single):
     folder, table, ranking = single
-    limits = sp.torque_limit_lines(Motor())  # thesis reading: 9.45 N m at the output, off a 0.9 N m scale
-    fig = sp.plot_torque_overlay(table, _series(folder, table), limits, sp.roles(table, ranking))
+    limits = sp.torque_limit_lines(Motor())  # thesis reading: 9.45 N m at the output, 10x a 0.9 N m peak
+    series = _series(folder, table)
+    fig = sp.plot_torque_overlay(table, series, limits, sp.roles(table, ranking))
+    ax = fig.axes[0]
+    levels = sorted(round(float(ln.get_ydata()[0]), 6) for ln in ax.lines if len(set(ln.get_ydata())) == 1
+                    and ln.get_linestyle() in ("-", ":") and ln.get_xdata()[0] == 0 and ln.get_xdata()[1] == 1)
+    assert levels == [-9.45, -0.45, 0.45, 9.45]  # both readings drawn, the study's too
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
-    assert any("off scale" in lab and "9.45" in lab for lab in labels)
+    assert any("the study's (0.45 N m at the motor shaft)" in lab and "9.45" in lab for lab in labels)
+    assert any("not the study's" in lab and "\u00b10.45" in lab for lab in labels)
     assert any(lab.startswith("recommended, thesis: FFR-RR") for lab in labels)
+    top = max(float(np.max(np.abs(y))) for _, y in series.values())
+    assert ax.get_yscale() == "symlog" and ax.yaxis.get_transform().linthresh >= top  # every curve linear
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (note,) = [t for t in ax.texts if "9.45" in t.get_text()]
+    box, line_y = note.get_window_extent(renderer), ax.transData.transform((0, 9.45))[1]
+    assert not box.y0 <= line_y <= box.y1 and box.y1 < line_y  # under its line, not on it
+    assert ax.get_window_extent().y1 > line_y  # and the line inside the axes
+
+
+def test_overlay_draws_the_extremes_thin_on_top_of_the_thesis_and_recommended(large):
+    folder, table, ranking = large
+    marked = sp.roles(table, ranking)
+    fig = sp.plot_torque_overlay(table, _series(folder, table), _limits(), marked)
+    by_role = {}
+    for ln in fig.axes[0].lines:
+        for role in sp.COLOURS:
+            if ln.get_label().startswith(role):
+                by_role[role] = ln
+    assert set(by_role) == set(sp.COLOURS)
+    for top in ("highest peak torque", "lowest peak torque"):
+        for under in ("thesis", "recommended"):
+            assert by_role[top].get_zorder() > by_role[under].get_zorder()
+            assert by_role[top].get_linewidth() < by_role[under].get_linewidth()  # the one under shows around it
+        assert by_role[top].get_linestyle() != "-"
+    assert by_role["recommended"].get_zorder() > by_role["thesis"].get_zorder()
+    assert by_role["recommended"].get_linewidth() < by_role["thesis"].get_linewidth()
 
 
 # ---------------------------------------------------------------- heatmaps
@@ -180,7 +214,7 @@ def test_heatmap_of_hundreds_has_units_log_scales_thinned_rows_and_the_thesis_ou
     assert len(panels) == 3 and fig.get_figheight() <= 13.0
     bars = [ax for ax in fig.axes if not ax.get_images()]
     units = [ax.get_xlabel() for ax in bars]
-    assert units == ["[\u00b5m], log colour scale", "[nm], log colour scale", "[\u00b5m], log colour scale"]
+    assert units == ["[nm], log colour scale"] * 3  # one unit on every panel, the smallest values' (nm)
     assert all(isinstance(ax.get_images()[0].norm, LogNorm) for ax in panels)
     ticks = panels[0].get_yticklabels()
     assert 0 < len(ticks) <= 60 and _no_overlaps(_extents(fig, ticks))
@@ -197,7 +231,10 @@ def test_heatmap_cells_show_values_in_the_colour_bar_unit(tmp_path):
     table, ranking = make_sweep(tmp_path, ["FFR-RR", "RRR-RR", "RRF-RR"], [0.0])
     fig = sp.plot_deflection_heatmap(table, sp.roles(table, ranking))
     texts = {(round(t.get_position()[0]), round(t.get_position()[1])): t.get_text() for t in fig.axes[0].texts}
-    assert texts[(1, 0)] == "30"  # FFR-RR link b: 3e-5 m in um
+    assert texts[(1, 0)] == "30000"  # FFR-RR link b: 3e-5 m in nm, the unit of the vibration panel too
+    units = {ax.get_xlabel().split(",")[0] for ax in fig.axes if not ax.get_images()}
+    assert units == {"[nm]"}
+    assert sp.cell_text(1234.5) == "1230" and sp.cell_text(0.0389) == "0.0389" and sp.cell_text(2.5e6) == "2.5e+06"
     assert texts[(2, 0)] == "R" and set(texts[(j, 1)] for j in range(5)) == {"R"}
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert "n/a: not computed" not in legend  # said only when a cell is n/a
@@ -226,8 +263,27 @@ def test_pareto_labels_never_overlap_and_units_follow_the_data(which, request):
         frame = ax.get_window_extent()
         assert all(frame.x0 <= b.x0 and b.x1 <= frame.x1 and frame.y0 <= b.y0 and b.y1 <= frame.y1 for b in boxes)
         assert any(THESIS_CHOICE in t.get_text() for t in notes)  # the thesis is always labelled
+        gx, gy = (0.45 * g * fig.dpi / 72 for g in sp.LABEL_GAP)
+        assert _no_overlaps([Bbox.from_extents(b.x0 - gx, b.y0 - gy, b.x1 + gx, b.y1 + gy) for b in boxes])  # apart:
+        # two labels never read as one
+        markers = np.vstack([ax.transData.transform(c.get_offsets()) for c in ax.collections if len(c.get_offsets())])
+        covered = [t.get_text() for t, b in zip(notes, boxes) if any(b.contains(*p) for p in markers)]
+        assert not covered  # no label over any marker's centre
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert f"thesis {THESIS_CHOICE}" in labels and "recommended" in labels
+
+
+def test_pareto_ring_of_the_recommended_never_hides_the_thesis_star(single):
+    folder, table, ranking = single  # one configuration: the thesis's, recommended
+    fig = sp.plot_pareto(table, sp.roles(table, ranking), 9.45)
+    for ax in fig.axes:
+        (ring,) = [c for c in ax.collections if c.get_label() == "recommended"]
+        (star,) = [c for c in ax.collections if c.get_label() == f"thesis {THESIS_CHOICE}"]
+        assert np.allclose(ring.get_offsets(), star.get_offsets())  # on one spot
+        assert star.get_zorder() > ring.get_zorder()
+        inner = 0.5 * np.sqrt(ring.get_sizes()[0]) - 0.5 * ring.get_linewidths()[0]
+        outer = 0.5 * np.sqrt(star.get_sizes()[0]) + 0.5 * star.get_linewidths()[0]
+        assert outer < inner  # the star inside the ring, not under its line
 
 
 def test_pareto_labels_name_the_grid_value_and_merge_coincident_points(tmp_path):

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.patches import Rectangle
+from matplotlib.ticker import FuncFormatter, MaxNLocator, NullLocator
 from matplotlib.transforms import Bbox
 
 from fbl_cli.sweep.ranking import THESIS_CHOICE, Ranking
@@ -24,6 +25,7 @@ from fbl_cli.output.dynamics_report import si_unit
 from fbl_cli.output.files import save_figure
 from fbl_cli.schema import LINK_NAMES, Motor
 
+LABEL_GAP = (5.0, 1.5)  # pt between two point labels, across and up
 FAINT_LINES = 60  # above this many other configurations the overlay shows their band only
 ANNOTATED_ROWS = 40  # heatmap cells carry their values up to this many configurations
 LISTED_BARS = 40  # ranking: every bar up to this many, else the best, the thesis's and the worst
@@ -108,13 +110,20 @@ def _scale(values: np.ndarray) -> str:
 
 
 def torque_limit_lines(motor: Motor) -> dict[str, float]:
-    """Output torque limit [N m] under each reading of ``torque_limit``, labelled, the study's first."""
+    """Output torque limit [N m] under each reading of ``torque_limit``, labelled, the study's first.
+
+    The study's: 'motor limit, the study's (0.45 N m at the motor shaft)'; the other reading is named
+    as what it is, an if: 'if 0.45 N m were read at the output (not the study's)'.
+    """
     readings = sorted(("motor_shaft", "output"), key=lambda r: r != motor.torque_limit_at)
     out = {}
     for reading in readings:
         value = motor.model_copy(update={"torque_limit_at": reading}).output_torque_limit()
         where = "at the motor shaft" if reading == "motor_shaft" else "at the output"
-        out[f"motor limit {where}{' (study)' if reading == motor.torque_limit_at else ''}"] = value
+        if reading == motor.torque_limit_at:
+            out[f"motor limit, the study's ({motor.torque_limit:.3g} N m {where})"] = value
+        else:
+            out[f"if {motor.torque_limit:.3g} N m were read {where} (not the study's reading)"] = value
     return out
 
 
@@ -131,11 +140,37 @@ def _band(series: Sequence[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, 
     return grid, np.nanmin(stack, 0), np.nanmax(stack, 0)
 
 
+# role -> (line width, style, zorder): the thesis's and the recommended wide underneath, the extremes thin
+# and dashed on top, so a line that coincides with another (the lowest torque with the recommended's) shows
+MARKED_STYLE = {"thesis": (3.0, "-", 3), "recommended": (1.9, "-", 4), "highest peak torque": (1.1, (0, (5, 2)), 5),
+                "lowest peak torque": (1.1, (0, (5, 2)), 6)}
+ROLE_PRIORITY = ("recommended", "thesis", "highest peak torque", "lowest peak torque")  # a line's colour: its first
+
+
+def _top_role(names: Sequence[str]) -> str:
+    return min(names, key=ROLE_PRIORITY.index)
+
+
+def _split_scale(ax, linear: float, outer: float, marks: Sequence[float] = ()) -> None:
+    """y linear within +-``linear`` (three quarters of the height), logarithmic from there to +-``outer``;
+    ticks over the linear part and at +-``marks`` beyond it, the logarithmic part shaded."""
+    decades = max(math.log10(outer / linear), 0.05)
+    ax.set_yscale("symlog", linthresh=linear, linscale=3.0 * decades)
+    ax.set_ylim(-outer, outer)
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+    ticks = [v for v in MaxNLocator(7, symmetric=True).tick_values(-linear, linear) if abs(v) <= linear]
+    ax.set_yticks(ticks + [sign * m for m in marks if m > linear for sign in (1, -1)])
+    ax.yaxis.set_minor_locator(NullLocator())
+    for lo, hi in ((linear, outer), (-outer, -linear)):
+        ax.axhspan(lo, hi, color="0.92", lw=0, zorder=0)
+
+
 def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray, np.ndarray]],
                         limits: dict[str, float], marked: dict[str, list[str]]):
     """Driving torque: the ``marked`` configurations (config -> roles) strong, the rest as a faint band.
 
-    ``limits``: label -> output torque limit [N m]; a limit far above every curve is named, not drawn.
+    ``limits``: label -> output torque limit [N m], each drawn as a line; one far above every curve (more than
+    twice the highest peak) is drawn on a logarithmic part of the y axis beyond the curves.
     """
     fig, ax = plt.subplots(figsize=(10, 5.6), layout="constrained")
     axes = axis_columns(table)
@@ -151,25 +186,29 @@ def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray,
     for k, c in enumerate(thesis_others[:FAINT_LINES]):
         ax.plot(*series[c], color=COLOURS["thesis"], lw=0.7, ls="--", alpha=0.6,
                 label=f"thesis {THESIS_CHOICE}, its other grid points" if k == 0 else None)
-    order = ("lowest peak torque", "highest peak torque", "thesis", "recommended")  # drawn last on top
-    for c in sorted((c for c in marked if c in series), key=lambda c: max(order.index(r) for r in marked[c])):
-        top_role = max(marked[c], key=order.index)
+    for c in sorted((c for c in marked if c in series), key=lambda c: MARKED_STYLE[_top_role(marked[c])][2]):
+        role = _top_role(marked[c])
+        lw, ls, z = MARKED_STYLE[role]
         peak = float(np.max(np.abs(series[c][1]))) if len(series[c][1]) else math.nan
-        ax.plot(*series[c], color=COLOURS[top_role], lw=1.6 if top_role in ("thesis", "recommended") else 1.1,
-                zorder=3 + order.index(top_role),
+        ax.plot(*series[c], color=COLOURS[role], lw=lw, ls=ls, zorder=z,
                 label=f"{_role_text(marked[c])}: {short_label(rows[c], axes)} (peak {peak:.3g} N m)")
     top = max((float(np.max(np.abs(y))) for _, y in series.values() if len(y)), default=0.0)
+    far = bool(top) and any(value > 2.0 * top for value in limits.values())
+    if far:  # a limit far above the curves: linear over them, logarithmic out to the limit, so both read
+        _split_scale(ax, 1.15 * top, 1.3 * max(limits.values()), list(limits.values()))
     for j, (label, value) in enumerate(limits.items()):
-        if top and value > 2.0 * top:
-            ax.plot([], [], ls="none", label=f"{label}: \u00b1{value:.3g} N m (off scale)")
-            continue
         for sign in (1, -1):
-            ax.axhline(sign * value, color="k", ls="--" if j == 0 else ":", lw=0.9,
-                       label=f"{label}: \u00b1{value:.3g} N m" if sign > 0 else None)
+            ax.axhline(sign * value, color="k" if j == 0 else "0.35", ls="-" if j == 0 else ":",
+                       lw=1.1 if j == 0 else 0.9, zorder=2,
+                       label=f"{label}: \u00b1{value:.3g} N m at the output" if sign > 0 else None)
+        if far and value > 1.15 * top:  # on the shaded part, clear of every curve: named where it is drawn
+            ax.annotate(f"{label.split(' (')[0]}: \u00b1{value:.3g} N m", (0.005, value), xycoords=("axes fraction", "data"),
+                        xytext=(0, -2), textcoords="offset points", va="top", fontsize=7.5)
     if not series:
         ax.text(0.5, 0.5, "no successful configuration", ha="center", transform=ax.transAxes)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("driving torque [N m]")
+    ax.set_ylabel("driving torque [N m]" + (f"\n(linear within \u00b1{1.15 * top:.3g}, logarithmic beyond)"
+                                             if far else ""))
     ax.grid(alpha=0.3)
     ax.set_title(f"Driving torque of {len(series)} configuration{'s' if len(series) != 1 else ''} (inverse dynamics; "
                  "the limits apply to the torque with the rotor's J N\u00b2 q\u0308 added)", fontsize=9)
@@ -201,9 +240,23 @@ def _outline(ax, rows: Sequence[int], width: int, colour: str, inset: float = 0.
                                fill=False, ec=colour, lw=1.6, zorder=4))
 
 
+def common_unit(panels: Sequence[np.ndarray]) -> tuple[float, str]:
+    """(factor, unit) shared by every panel: the SI prefix of the panel with the smallest values (so none reads
+    0.00x: nm for the thesis's residual vibration, its 30 um peak deflection then 30000 nm)."""
+    tops = [float(np.nanmax(np.abs(p))) for p in panels if np.any(np.isfinite(p) & (p != 0))]
+    return si_unit([min(tops)]) if tops else (1.0, "m")
+
+
+def cell_text(v: float) -> str:
+    """3 significant digits without an exponent below a million: '30000', '1.35', '0.0389'."""
+    if not math.isfinite(v) or v == 0 or abs(v) < 1000 or abs(v) >= 1e6:
+        return f"{v:.3g}"
+    return f"{round(v, 2 - math.floor(math.log10(abs(v)))):.0f}"
+
+
 def plot_deflection_heatmap(table: pd.DataFrame, marked: dict[str, list[str]] | None = None):
     """Per configuration and link: peak deflection, residual vibration and quasi-static drift, each on its own
-    colour scale (log where the values span decades) and unit; R marks a rigid link."""
+    colour scale (log where the values span decades), all in one unit (``common_unit``); R marks a rigid link."""
     ok = table[table["status"] == "ok"]
     marked = marked or {}
     axes = axis_columns(table)
@@ -213,12 +266,11 @@ def plot_deflection_heatmap(table: pd.DataFrame, marked: dict[str, list[str]] | 
     fig, axs = plt.subplots(1, len(HEATMAP_METRICS), figsize=(13, min(13.0, 1.9 + 0.24 * max(1, n))), sharey=True,
                             squeeze=False, layout="constrained")
     missing = False
-    for ax, (metric, title) in zip(axs[0], HEATMAP_METRICS):
-        data = np.array([[float(row.get(f"{metric}_{link} [m]", math.nan)) for link in LINK_NAMES]
-                         for _, row in ok.iterrows()]).reshape(n, -1)
-        shown = np.where(rigid, np.nan, data)
-        factor, unit = si_unit(shown[np.isfinite(shown)])
-        shown = shown / factor
+    panels = [np.array([[float(row.get(f"{metric}_{link} [m]", math.nan)) for link in LINK_NAMES]
+                        for _, row in ok.iterrows()]).reshape(n, -1) for metric, _ in HEATMAP_METRICS]
+    factor, unit = common_unit([np.where(rigid, np.nan, data) for data in panels])
+    for ax, (metric, title), data in zip(axs[0], HEATMAP_METRICS, panels):
+        shown = np.where(rigid, np.nan, data) / factor
         pos = shown[np.isfinite(shown) & (shown > 0)]
         log = _scale(pos) == "log"
         norm = (LogNorm(pos.min(), pos.max()) if log else Normalize(0.0, pos.max() if pos.size else 1.0))
@@ -234,7 +286,7 @@ def plot_deflection_heatmap(table: pd.DataFrame, marked: dict[str, list[str]] | 
                     text, colour, missing = "n/a", "k", True
                 else:
                     rgb = np.array(cmap(norm(v))[:3]) if v > 0 else np.ones(3)
-                    text, colour = f"{v:.3g}", "w" if rgb @ [0.299, 0.587, 0.114] < 0.5 else "k"
+                    text, colour = cell_text(v), "w" if rgb @ [0.299, 0.587, 0.114] < 0.5 else "k"
                 ax.text(j, i, text, ha="center", va="center", fontsize=6, color=colour)
         ax.set_xticks(range(len(LINK_NAMES)), [f"link {n_}" for n_ in LINK_NAMES], fontsize=8)
         fig.colorbar(im, ax=ax, location="bottom", shrink=0.9, pad=0.01,
@@ -263,7 +315,8 @@ def place_labels(ax, points: np.ndarray, texts: Sequence[str], marks: np.ndarray
     """Label points (data coordinates) in the given order, each at the first offset where it overlaps no
     placed label and no marker (``marks``, data coordinates, ``radii`` [pt]) and stays inside the axes,
     beside the point or farther out with a leader line; a label that fits nowhere is left out. A ``loose``
-    label may cover the small markers (radius under 4 pt: dominated points). Returns how many were left out.
+    label may cover the small markers (radius under 4 pt: dominated points) where no other spot is free.
+    Labels keep LABEL_GAP [pt] apart, so two never read as one. Returns how many were left out.
     The figure must have been drawn (its layout done) before."""
     fig = ax.figure
     renderer = fig.canvas.get_renderer()
@@ -272,34 +325,46 @@ def place_labels(ax, points: np.ndarray, texts: Sequence[str], marks: np.ndarray
     centres, reach = ax.transData.transform(marks), np.asarray(radii, float) * px
     big = np.asarray(radii) >= 4.0
     placed, left_out = [], 0
+    pad_x, pad_y = LABEL_GAP[0] * px, LABEL_GAP[1] * px
     for k, ((x, y), text) in enumerate(zip(points, texts)):
         here = ax.transData.transform((x, y))
         own = float(reach[np.argmin(np.hypot(*(centres - here).T))]) / px if len(centres) else 3.0
-        obstacles = big if loose is not None and loose[k] else np.ones(len(centres), bool)
         probe = ax.annotate(text, (x, y), fontsize=fontsize)
         size = probe.get_window_extent(renderer)
         probe.remove()
         w, h = size.width, size.height
-        for dx, dy, ha, va, lead in _offsets(own + 1.5):
-            x0 = here[0] + dx * px - {"left": 0.0, "center": w / 2, "right": w}[ha]
-            y0 = here[1] + dy * px - {"bottom": 0.0, "center": h / 2, "top": h}[va]
-            box = Bbox.from_bounds(x0, y0, w, h)
-            inside = box.x0 >= frame.x0 and box.x1 <= frame.x1 and box.y0 >= frame.y0 and box.y1 <= frame.y1
-            if not inside or any(box.overlaps(b) for b in placed):
-                continue
-            # nearest point of the box to each marker centre, against the marker's radius
-            nx = np.clip(centres[:, 0], box.x0, box.x1) - centres[:, 0]
-            ny = np.clip(centres[:, 1], box.y0, box.y1) - centres[:, 1]
-            if np.any((np.hypot(nx, ny) < reach) & obstacles):
-                continue
-            ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va, fontsize=fontsize,
-                        zorder=6, arrowprops={"arrowstyle": "-", "color": "0.45", "lw": 0.5, "shrinkB": own}
-                        if lead else None)
-            placed.append(box.expanded(1.02, 1.15))
-            break
-        else:
+        # every marker an obstacle first; a loose label tries again over the small ones
+        passes = [np.ones(len(centres), bool)] + ([big] if loose is not None and loose[k] else [])
+        spot = next((found for obstacles in passes
+                     if (found := _free_spot(here, w, h, own, px, frame, placed, centres, reach, obstacles))), None)
+        if spot is None:
             left_out += 1
+            continue
+        dx, dy, ha, va, lead, box = spot
+        ax.annotate(text, (x, y), xytext=(dx, dy), textcoords="offset points", ha=ha, va=va, fontsize=fontsize,
+                    zorder=6, arrowprops={"arrowstyle": "-", "color": "0.45", "lw": 0.5, "shrinkB": own}
+                    if lead else None)
+        placed.append(Bbox.from_extents(box.x0 - pad_x, box.y0 - pad_y, box.x1 + pad_x, box.y1 + pad_y))
     return left_out
+
+
+def _free_spot(here, w, h, own, px, frame, placed, centres, reach, obstacles):
+    """The first offset (dx, dy, ha, va, leader, box) whose box stays in the frame, clear of the placed labels
+    and of the ``obstacles`` markers; None if there is none."""
+    for dx, dy, ha, va, lead in _offsets(own + 1.5):
+        x0 = here[0] + dx * px - {"left": 0.0, "center": w / 2, "right": w}[ha]
+        y0 = here[1] + dy * px - {"bottom": 0.0, "center": h / 2, "top": h}[va]
+        box = Bbox.from_bounds(x0, y0, w, h)
+        inside = box.x0 >= frame.x0 and box.x1 <= frame.x1 and box.y0 >= frame.y0 and box.y1 <= frame.y1
+        if not inside or any(box.overlaps(b) for b in placed):
+            continue
+        # nearest point of the box to each marker centre, against the marker's radius
+        nx = np.clip(centres[:, 0], box.x0, box.x1) - centres[:, 0]
+        ny = np.clip(centres[:, 1], box.y0, box.y1) - centres[:, 1]
+        if np.any((np.hypot(nx, ny) < reach) & obstacles):
+            continue
+        return dx, dy, ha, va, lead, box
+    return None
 
 
 def _offsets(gap: float) -> list[tuple[float, float, str, str, bool]]:
@@ -328,6 +393,7 @@ def merge_points(ax, x: np.ndarray, y: np.ndarray, pixels: float = 4.0) -> list[
     return [(x[g[0]], y[g[0]], g) for g in groups]
 
 
+STAR_SIZE, RING_SIZE = 150.0, 400.0  # scatter sizes [pt^2]: the star's box 12 pt wide, the ring 20 pt across
 PARETO_PANELS = (("residual_vibration [m]", "residual vibration", "oscillatory part, peak in the holds"),
                  ("quasi_static_drift [m]", "quasi-static drift", "static bending, range within a hold"),
                  ("peak_torque [N m]", "peak driving torque", "inverse dynamics, without the rotor"))
@@ -353,10 +419,11 @@ def _pareto_panel(ax, x: np.ndarray, raw: np.ndarray, panel: tuple[str, str, str
     ax.scatter(x[pareto], y[pareto], s=34, color="C3", marker="D", label="Pareto set", zorder=3)
     if not ranked.all():
         ax.scatter(x[~ranked], y[~ranked], s=26, color="0.3", marker="x", label="infeasible (motor limit)", zorder=3)
-    ax.scatter(x[m["thesis"]], y[m["thesis"]], s=150, marker="*", fc="none", ec=COLOURS["thesis"], lw=1.3,
-               label=f"thesis {THESIS_CHOICE}", zorder=4)
-    ax.scatter(x[m["best"]], y[m["best"]], s=170, marker="o", fc="none", ec=COLOURS["recommended"], lw=1.6,
+    # the ring wider than the star and under it: where the thesis is the recommended, both show
+    ax.scatter(x[m["best"]], y[m["best"]], s=RING_SIZE, marker="o", fc="none", ec=COLOURS["recommended"], lw=1.6,
                label="recommended", zorder=4)
+    ax.scatter(x[m["thesis"]], y[m["thesis"]], s=STAR_SIZE, marker="*", fc="none", ec=COLOURS["thesis"], lw=1.3,
+               label=f"thesis {THESIS_CHOICE}", zorder=5)
     if col == "peak_torque [N m]" and torque_limit and np.nanmax(y, initial=0) * 2 > torque_limit:
         ax.axhline(torque_limit, color="k", ls="--", lw=0.8, label=f"motor limit {torque_limit:.3g} N m (study)")
     ax.set_xlabel("mass of the rigid links [kg]")
@@ -372,7 +439,7 @@ def _label_panel(ax, x: np.ndarray, y: np.ndarray, rows: list[pd.Series], axes: 
                  m: dict[str, np.ndarray]) -> None:
     """Labels by priority (recommended, thesis, Pareto set, other thesis points, the rest if few), coincident
     points as one; says how many points went unlabelled."""
-    radii = np.where(m["best"], 8.0, np.where(m["thesis"], 7.0, np.where(m["pareto"], 4.0, 3.0)))
+    radii = np.where(m["best"], 0.5 * RING_SIZE ** 0.5 + 1.0, np.where(m["thesis"], 7.0, np.where(m["pareto"], 4.0, 3.0)))
     groups = merge_points(ax, x, y)
 
     keys = ("best", "chosen_thesis", "pareto", "thesis")
