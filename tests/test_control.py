@@ -145,3 +145,87 @@ def test_cli_writes_the_control_report(tmp_path):
     import pandas as pd
     summary = pd.read_csv(out / "control_summary.csv")
     assert bool(summary.loc[0, "meets_thesis_targets [-]"]) and not math.isnan(summary.loc[0, "step2_rise_time [s]"])
+
+
+# ---------------------------------------------------------------- the report's figures (issue 16 item 5)
+
+
+def _drawn(fig):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    fig.canvas.draw()
+    return fig.canvas.get_renderer()
+
+
+def test_tracking_draws_the_reference_each_controller_tracks(result):
+    import matplotlib.pyplot as plt
+    from fbl_cli.output.control_report import plot_tracking, tracked_reference
+
+    kinds = {r.name: tracked_reference(r) for r in result.runs}
+    assert kinds == {"pd_actuator": "step", "pd_coupler": "coupler", "pd_lqr": "coupler",
+                     "pd_lqr_literal": "coupler", "designed": "shaped"}
+    fig = plot_tracking(result)
+    ax_q, ax_c = fig.axes
+    by_label = {ln.get_label(): ln for ax in (ax_q, ax_c) for ln in ax.lines}
+    shaped = by_label["shaped move q_s: tracked by designed"]
+    assert shaped in ax_q.lines
+    np.testing.assert_allclose(shaped.get_ydata(), run(result, "designed").frame["shaped_reference [rad]"])
+    assert by_label["step q_ref: tracked by pd_actuator"] in ax_q.lines
+    assert by_label["\u03b82(q_ref): tracked by pd_coupler, pd_lqr, pd_lqr_literal"] in ax_c.lines
+    renderer = _drawn(fig)
+    for ax in (ax_q, ax_c):  # beside the axes: the legend covers no curve
+        assert not ax.get_legend().get_window_extent(renderer).overlaps(ax.get_window_extent(renderer))
+    plt.close(fig)
+
+
+def test_torque_legend_is_off_the_data_and_the_limit_named_above_its_line(result):
+    import matplotlib.pyplot as plt
+    from fbl_cli.output.control_report import plot_torque
+
+    fig = plot_torque(result)
+    ax = fig.axes[0]
+    renderer = _drawn(fig)
+    frame = ax.get_window_extent(renderer)
+    legend = fig.legends[0].get_window_extent(renderer)
+    assert not legend.overlaps(frame)  # PD-LQR's fall to the limit stays in view
+    (note,) = [t for t in ax.texts if t.get_text().startswith("limit")]
+    box = note.get_window_extent(renderer)
+    line_y = ax.transData.transform((0, result.torque_limit))[1]
+    assert line_y < box.y0 and box.y1 <= frame.y1  # above its line, inside the axes
+    peaks = [float(np.max(np.abs(r.frame["applied_torque [N m]"]))) for r in result.runs]
+    lo, hi = ax.get_ylim()
+    assert -lo > max(peaks) and hi > max(peaks)
+    plt.close(fig)
+
+
+def test_design_plot_is_a_readable_grid_with_the_dominant_poles_in_view(result, tmp_path):
+    import matplotlib.pyplot as plt
+    from fbl_cli.output.control_report import dominant_rate, plot_design
+    from fbl_cli.output.files import save_figure
+
+    r = run(result, "pd_lqr")
+    fig = plot_design(r)
+    renderer = _drawn(fig)
+    texts = [t for ax in fig.axes for t in ax.texts + [ax.title, ax.xaxis.label, ax.yaxis.label]
+             + ax.get_xticklabels() + ax.get_yticklabels() if t.get_text()]
+    assert min(t.get_fontsize() for t in texts) >= 7.5
+    ax_p, ax_all = fig.axes[3], fig.axes[4]
+    rate = dominant_rate()
+    assert rate == pytest.approx(200.0)
+    x0, x1 = ax_p.get_xlim()
+    assert -1.1 * rate <= x0 < -rate and x1 > 0  # the dominant region, not out to -1e4
+    poles = np.concatenate([np.asarray(r.design[k], complex) for k in
+                            ("closed_loop_poles_reduced", "closed_loop_poles_full")])
+    slow = poles[poles.real > -rate]
+    y0, y1 = ax_p.get_ylim()
+    assert len(slow) >= 4 and np.all((slow.imag > y0) & (slow.imag < y1) & (slow.real > x0) & (slow.real < x1))
+    assert "faster, not shown here" in ax_p.get_title()
+    a0, a1 = ax_all.get_xlim()
+    b0, b1 = ax_all.get_ylim()
+    assert np.all((poles.real > a0) & (poles.real < a1) & (poles.imag > b0) & (poles.imag < b1))  # every pole
+    for a, b in [(fig.axes[i], fig.axes[j]) for i in range(5) for j in range(i)]:
+        assert not a.get_window_extent(renderer).overlaps(b.get_window_extent(renderer))
+    png = save_figure(fig, tmp_path / "design")[0]
+    height, width = plt.imread(png).shape[:2]
+    assert width <= 1800 and height >= 0.55 * width  # a grid, not a 2197 x 503 strip

@@ -17,49 +17,92 @@ def _series(run, name: str) -> np.ndarray | None:
     return None if col is None else run.frame[col].to_numpy(float)
 
 
+REFERENCES = {  # what a controller tracks -> (panel, column, label); the panel: 0 motor angle q, 1 coupler angle
+    "step": (0, "reference", "step q_ref"),
+    "coupler": (1, "coupler_angle_reference", "\u03b82(q_ref)"),
+    "shaped": (0, "shaped_reference", "shaped move q_s"),
+}
+
+
+def tracked_reference(run) -> str:
+    """Which reference a controller's time series says it tracks: 'shaped' (a shaped_reference column, the
+    designed controller's move), 'coupler' (its error column is theta2(q_ref) - theta2: PD on the coupler
+    angle), else 'step' (the motor-angle steps).
+
+    The series has no column naming its fed-back reference: the PD's is read off its error, whichever of
+    the two errors it matches on most samples (a run-away wraps the angles near its end).
+    """
+    if _series(run, "shaped_reference") is not None:
+        return "shaped"
+    e = _series(run, "error")
+    parts = [_series(run, n) for n in ("reference", "motor_angle", "coupler_angle_reference", "coupler_angle")]
+    if e is None or any(p is None for p in parts) or not len(e):
+        return "step"
+    q_err = np.nanmedian(np.abs(e - (parts[0] - parts[1])))
+    c_err = np.nanmedian(np.abs(e - (parts[2] - parts[3])))
+    return "coupler" if c_err < q_err else "step"
+
+
+def _run_label(run) -> str:
+    return run.name if run.success else f"{run.name} (failed: {run.message.split(':')[-1].strip()})"
+
+
 def plot_tracking(result: ControlResult):
-    """Motor angle q and coupler angle theta2 of every controller against the reference."""
-    fig, (ax_q, ax_c) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    first = result.runs[0] if result.runs else None
-    if first is not None and not first.frame.empty:
-        t = _series(first, "time")
-        ax_q.plot(t, _series(first, "reference"), "k--", lw=1, label="reference")
-        ax_c.plot(t, _series(first, "coupler_angle_reference"), "k--", lw=1, label="θ2(q_ref)")
-    for run in result.runs:
+    """Motor angle q and coupler angle theta2 of every controller, each panel with the references drawn on it
+    and, in the legend, who tracks which: the steps q_ref, theta2(q_ref), the designed controller's shaped move."""
+    fig, (ax_q, ax_c) = plt.subplots(2, 1, figsize=(9.5, 6.4), sharex=True, layout="constrained")
+    axes = (ax_q, ax_c)
+    runs = [r for r in result.runs if not r.frame.empty]
+    kinds = {run.name: tracked_reference(run) for run in runs}
+    for kind in ("step", "coupler"):  # shared by every run: drawn once, from the first that has it
+        panel, column, name = REFERENCES[kind]
+        source = next((run for run in runs if _series(run, column) is not None), None)
+        if source is not None:
+            who = [n for n, k in kinds.items() if k == kind]
+            axes[panel].plot(_series(source, "time"), _series(source, column), "k--", lw=1.1, zorder=3,
+                             label=f"{name}: tracked by {', '.join(who)}" if who else f"{name} (tracked by none)")
+    panel, column, name = REFERENCES["shaped"]
+    for run in runs:  # each designed controller's own move
+        if kinds[run.name] == "shaped":
+            axes[panel].plot(_series(run, "time"), _series(run, column), color="k", ls=(0, (4, 1.5, 1, 1.5)),
+                             lw=1.1, zorder=3, label=f"{name}: tracked by {run.name}")
+    for k, run in enumerate(result.runs):
         if run.frame.empty:
             continue
         t = _series(run, "time")
-        ax_q.plot(t, _series(run, "motor_angle"), lw=1.2, label=run.name)
-        ax_c.plot(t, _series(run, "coupler_angle"), lw=1.2, label=run.name)
+        ax_q.plot(t, _series(run, "motor_angle"), color=f"C{k % 10}", lw=1.2, label=_run_label(run))
+        ax_c.plot(t, _series(run, "coupler_angle"), color=f"C{k % 10}", lw=1.2)
     ax_q.set_ylabel("motor angle q [rad]")
-    ax_c.set_ylabel("coupler angle θ2 [rad]")
+    ax_c.set_ylabel("coupler angle \u03b82 [rad]")
     ax_c.set_xlabel("time [s]")
-    for ax in (ax_q, ax_c):
+    for ax in axes:
         ax.grid(alpha=0.3)
         ax.set_ylim(-1.2, 3.2)
-    ax_q.legend(fontsize=8, loc="upper right", ncol=2)
+        ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside, off the data
     ax_q.set_title(f"{result.pattern}: closed-loop tracking (limit {result.torque_limit:.3g} N m at the output, "
                    f"read at the {result.torque_limit_at.replace('_', ' ')})", fontsize=9)
-    fig.tight_layout()
     return fig
 
 
 def plot_torque(result: ControlResult):
-    """Applied motor torque at the output of every controller, with the limit."""
-    fig, ax = plt.subplots(figsize=(8, 3.8))
-    for run in result.runs:
+    """Applied motor torque at the output of every controller, with the limit, named above its line."""
+    fig, ax = plt.subplots(figsize=(8, 4.2), layout="constrained")
+    for k, run in enumerate(result.runs):
         if not run.frame.empty:
-            ax.plot(_series(run, "time"), _series(run, "applied_torque"), lw=1, label=run.name)
+            ax.plot(_series(run, "time"), _series(run, "applied_torque"), color=f"C{k % 10}", lw=1,
+                    label=_run_label(run))
     for sign in (1, -1):
-        ax.axhline(sign * result.torque_limit, color="r", ls=":", lw=1)
-    ax.text(0.99, 0.98, f"limit ±{result.torque_limit:.3g} N m", color="r", transform=ax.transAxes,
-            ha="right", va="top", fontsize=8)
+        ax.axhline(sign * result.torque_limit, color="r", ls=":", lw=1,
+                   label=f"limit \u00b1{result.torque_limit:.3g} N m at the output" if sign > 0 else None)
+    # the applied torque is saturated at the limit, so above the line there is never a curve
+    ax.annotate(f"limit +{result.torque_limit:.3g} N m", (0.005, result.torque_limit),
+                xycoords=("axes fraction", "data"), xytext=(0, 2), textcoords="offset points", va="bottom",
+                color="r", fontsize=8)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("torque at the output [N m]")
-    ax.set_ylim(-1.1 * result.torque_limit, 1.1 * result.torque_limit)
+    ax.set_ylim(-1.15 * result.torque_limit, 1.2 * result.torque_limit)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right", ncol=2)
-    fig.tight_layout()
+    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)  # below the axes: off the data
     return fig
 
 
@@ -79,16 +122,30 @@ def plot_deflections(result: ControlResult, links: list[str]):
     return fig
 
 
+def dominant_rate() -> float:
+    """|Re s| [1/s] beyond which a closed-loop pole no longer shapes the response: one that decays to 2 % within
+    a tenth of the thesis's settling time (4 / (0.1 * 0.2 s) = 200 1/s)."""
+    return 4.0 / (0.1 * THESIS_TARGETS["settling_time [s]"])
+
+
+POLE_SETS = (("closed_loop_poles_reduced", "x", "C0", "LQR + Kalman on the reduced model"),
+             ("closed_loop_poles_full", ".", "C1", "LQR + Kalman on the full model"))
+
+
 def plot_design(run):
-    """Hankel singular values, full against reduced Bode magnitude and step response, closed-loop poles."""
+    """Hankel singular values, full against reduced Bode magnitude and step response; closed-loop poles in the
+    dominant region (|Re s| < ``dominant_rate``), and every pole on a split (linear, then log) real axis."""
     d = run.design
-    fig, (ax_h, ax_b, ax_s, ax_p) = plt.subplots(1, 4, figsize=(17, 3.9))
+    fig = plt.figure(figsize=(13, 8.2), layout="constrained")
+    grid = fig.add_gridspec(2, 3)
+    ax_h, ax_b, ax_s = (fig.add_subplot(grid[0, k]) for k in range(3))
+    ax_p, ax_all = fig.add_subplot(grid[1, :2]), fig.add_subplot(grid[1, 2])
     hsv = np.asarray(d["hankel_singular_values"])
     ax_h.semilogy(np.arange(1, len(hsv) + 1), hsv, "o", ms=3)
     ax_h.axvline(d["kept_stable_order"] + 0.5, color="r", ls=":", lw=1)
     ax_h.set_xlabel("stable state (balanced) [-]")
     ax_h.set_ylabel("Hankel singular value [-]")
-    ax_h.set_title(f"kept {d['kept_stable_order']} + {d['unstable_order']} unstable (exact)", fontsize=9)
+    ax_h.set_title(f"kept {d['kept_stable_order']} + {d['unstable_order']} unstable (exact)", fontsize=10)
     w, units = np.asarray(d["omega"]), ["µm" if "deflection" in o else "rad" for o in d["outputs"]]
     for k, (name, unit) in enumerate(zip(d["outputs"], units)):
         ax_b.loglog(w, np.asarray(d["full_magnitude"])[k], color=f"C{k}", label=f"{name} [{unit}/(N m)]")
@@ -97,25 +154,51 @@ def plot_design(run):
         ax_s.plot(d["step_time"], np.asarray(d["reduced_step"])[:, k], "--", color=f"C{k}")
     ax_b.set_xlabel("ω [rad/s]")
     ax_b.set_ylabel("|G| (solid full, dashed reduced)")
-    ax_b.legend(fontsize=7)
+    ax_b.legend(fontsize=8)
     ax_s.set_xlabel("time [s]")
     ax_s.set_ylabel("unit torque step response")
-    ax_s.set_title("open loop, unstable: grows like its real pole", fontsize=8)
-    for name, marker in (("closed_loop_poles_reduced", "x"), ("closed_loop_poles_full", ".")):
-        p = np.asarray(d.get(name, []), complex)
-        slow = p[np.abs(p) < 1e4]
-        ax_p.plot(slow.real, slow.imag, marker, label=name.replace("closed_loop_poles_", "LQR + Kalman on the "))
-    ax_p.axvline(0, color="k", lw=0.5)
-    ax_p.set_xlabel("Re s [1/s]")
-    ax_p.set_ylabel("Im s [rad/s]")
-    ax_p.set_title("closed-loop poles with |s| < 1e4 (sampled, s = ln z / Ts)", fontsize=8)
-    ax_p.legend(fontsize=7)
-    for ax in (ax_h, ax_b, ax_s, ax_p):
+    ax_s.set_title("open loop, unstable: grows like its real pole", fontsize=10)
+    _pole_maps(ax_p, ax_all, d)
+    for ax in (ax_h, ax_b, ax_s, ax_p, ax_all):
         ax.grid(alpha=0.3)
     fig.suptitle(f"{run.name}: balanced reduction ({d['full_order']} -> {d['reduced_order']} states, "
-                 f"bound {d['error_bound']:.2g}) and the linear design", fontsize=10)
-    fig.tight_layout()
+                 f"bound {d['error_bound']:.2g}) and the linear design", fontsize=11)
     return fig
+
+
+def _pole_maps(ax_p, ax_all, d) -> None:
+    """The dominant region on ``ax_p`` (the poles beyond it counted in its title), every pole on ``ax_all``."""
+    rate, settle = dominant_rate(), THESIS_TARGETS["settling_time [s]"]
+    sets = [(np.asarray(d.get(name, []), complex), marker, colour, label) for name, marker, colour, label in POLE_SETS]
+    near = [p[p.real > -rate] for p, *_ in sets]
+    slow = np.concatenate(near) if near else np.array([], complex)
+    right = max(0.1 * rate, 1.2 * float(slow.real.max(initial=0.0)))
+    height = max(0.5 * rate, 1.25 * float(np.abs(slow.imag).max(initial=0.0)))
+    fast = []
+    for (p, marker, colour, label), shown in zip(sets, near):
+        ax_p.plot(shown.real, shown.imag, marker, color=colour, ms=8 if marker == "x" else 9, mew=1.5, label=label)
+        ax_all.plot(p.real, p.imag, marker, color=colour, ms=6, mew=1.2)
+        if len(p) > len(shown):
+            fast.append(f"{len(p) - len(shown)} of {len(p)} {label.split(' on the ')[1].split(' ')[0]}")
+    ax_p.axvline(0, color="k", lw=0.6)
+    ax_p.axvline(-4.0 / settle, color="0.4", ls="--", lw=0.9,
+                 label=f"Re s = -{4.0 / settle:g} 1/s: right of it, slower than the {settle:g} s settling (2 %)")
+    ax_p.set_xlim(-1.05 * rate, right)
+    ax_p.set_ylim(-height, height)
+    ax_p.set_xlabel("Re s [1/s]")
+    ax_p.set_ylabel("Im s [rad/s]")
+    ax_p.set_title(f"closed-loop poles (sampled, s = ln z / Ts), dominant region Re s > -{rate:g} 1/s"
+                   + (f"\nfaster, not shown here: {', '.join(fast)} (right panel)" if fast else ""), fontsize=10)
+    ax_p.legend(fontsize=8, loc="upper left")
+    everything = np.concatenate([p for p, *_ in sets]) if sets else np.array([], complex)
+    ax_all.axvspan(-rate, right, color="0.9", lw=0, zorder=0, label="the dominant region (left panel)")
+    ax_all.axvline(0, color="k", lw=0.6)
+    ax_all.set_xscale("symlog", linthresh=rate, linscale=1.0)
+    ax_all.set_xlim(1.3 * float(everything.real.min(initial=-rate)), right)
+    ax_all.set_xlabel(f"Re s [1/s] (linear within \u00b1{rate:g}, log beyond)")
+    ax_all.set_ylabel("Im s [rad/s]")
+    ax_all.set_title(f"all {len(everything)} closed-loop poles", fontsize=10)
+    ax_all.legend(fontsize=8, loc="upper left")
 
 
 def _fmt(v, spec=".3g") -> str:
