@@ -344,27 +344,53 @@ def test_plot_deflections_all_rigid(all_flexible):
 def test_plot_modes(modal):
     fig = report.plot_modes(modal)
     assert isinstance(fig, matplotlib.figure.Figure)
-    assert len(fig.axes) == 3  # min(default 4, modes available)
-    for k, ax in enumerate(fig.axes):
+    kinds = list(modal.modes.kind)
+    assert kinds == ["real", "oscillatory", "oscillatory"] and not modal.modes.unstable.any()
+    assert len(fig.axes) == 2  # the two oscillatory of the 3 modes; the decaying real pole is no vibration
+    for k, ax in zip((1, 2), fig.axes):
         title = ax.get_title()
-        assert title.startswith(f"mode {k + 1}: ")  # stick figures: axes off, titled by the mode's kind
-        kind = modal.modes.kind[k]
-        assert ("Hz" in title) == (kind == "oscillatory") and ("1/s" in title) == (kind == "real")
+        assert title.startswith(f"mode {k + 1}: ") and "Hz" in title and "1/s" not in title
         assert "nan" not in title
         assert len(ax.lines) == 2 * 5 + 2  # held pose and shape of links a, b, c, r, r1; ground pivots; scale bar
         assert [t.get_text() for t in ax.texts] == ["0.1 m"]  # the scale bar of the 0.27 m six-bar
-    assert "q = 0.5 rad" in fig._suptitle.get_text()
-    labels = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "q = 0.5 rad" in fig._suptitle.get_text() and "the 2 oscillatory of the 3 lowest" in fig._suptitle.get_text()
+    legend = fig.legends[0]
+    labels = [t.get_text() for t in legend.get_texts()]
     assert labels[0] == "held pose (undeformed)" and "6% of the size" in labels[1]
-    assert len(report.plot_modes(modal, count=2).axes) == 2
+    note = legend.get_title().get_text()
+    assert "mode 1 -100.3 1/s" in note and "decay" in note  # named, not drawn
+    key = {t.get_text(): h.get_color() for t, h in zip(legend.get_texts(), legend.legend_handles)}
+    ax = fig.axes[0]
+    for c, name in enumerate(("a", "b", "c", "r", "r1")):  # the key's colour is the link's in every panel
+        assert matplotlib.colors.same_color(key[f"link {name}"], ax.lines[2 * c + 1].get_color())
+    assert len(report.plot_modes(modal, count=2).axes) == 1
 
 
-def test_plot_modes_draws_as_many_as_asked(study):
+def test_plot_modes_draws_as_many_as_asked_and_no_empty_panel(study):
     many = run_modes(study, "FFR-RR", 0.5, count=6)
+    assert list(many.modes.kind) == ["real", "oscillatory", "oscillatory", "oscillatory", "real", "real"]
     fig = report.plot_modes(many, count=6)
     titled = [ax for ax in fig.axes if ax.get_title()]
-    assert len(titled) == 6 and len(fig.axes) == 8  # two rows of four, the last two empty
-    assert "the 6 lowest modes" in fig._suptitle.get_text()
+    assert len(titled) == 3 and len(fig.axes) == 3  # one row of three: the oscillatory modes 2-4, nothing empty
+    assert [ax.get_title().split(":")[0] for ax in titled] == ["mode 2", "mode 3", "mode 4"]
+    assert "the 3 oscillatory of the 6 lowest modes" in fig._suptitle.get_text()
+    note = fig.legends[0].get_title().get_text()
+    assert all(f"mode {k}" in note for k in (1, 5, 6))
+    assert report._balanced_grid(5) == (2, 3) and report._balanced_grid(8) == (2, 4) and report._balanced_grid(3) == (1, 3)
+
+
+def test_plot_modes_draws_an_unstable_real_pole_marked_as_no_vibration(modal):
+    md = modal.modes
+    kept = md.growth_rate.copy()
+    md.growth_rate[0] = 5.0  # a growing real pole, the way the mechanism would run off: worth its shape, marked
+    try:
+        fig = report.plot_modes(modal)
+    finally:
+        md.growth_rate[:] = kept
+    assert len(fig.axes) == 3 and fig.legends[0].get_title().get_text() == ""
+    title = fig.axes[0].get_title()
+    assert title.startswith("mode 1: real pole") and "not a vibration" in title
+    assert matplotlib.colors.same_color(fig.axes[0].title.get_color(), "C3")
 
 
 def test_plot_modes_moves_the_nodes_by_the_shape(modal):
@@ -372,14 +398,15 @@ def test_plot_modes_moves_the_nodes_by_the_shape(modal):
     pose, independent of the plot's derivative), scaled so the largest is 6 % of the mechanism's size."""
     from fbl_cli.dynamics.history import body_points, drawing, size
 
-    fig = report.plot_modes(modal, count=1)
+    fig = report.plot_modes(modal, count=2)  # mode 2, the first oscillatory one
     drw = drawing(modal.built)
     order = np.concatenate(drw.chains())
     base = body_points(drw, modal.q)[order]
     h = 1e-7
-    shape = modal.modes.shapes[:, 0]
+    shape = modal.modes.shapes[:, 1]
     linear = (body_points(drw, modal.q + h * shape) - body_points(drw, modal.q - h * shape))[order] / (2 * h)
     ax = fig.axes[0]
+    assert ax.get_title().startswith("mode 2: ")
     moved = np.vstack([np.column_stack(ln.get_data()) for ln in ax.lines[1:10:2]])  # the coloured lines
     scale = report.MODE_SHARE * size(drw, modal.q) / np.max(np.abs(linear))
     np.testing.assert_allclose(moved - base, scale * linear, atol=1e-6 * scale * np.max(np.abs(linear)))

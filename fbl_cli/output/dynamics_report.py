@@ -209,40 +209,74 @@ def _hold_lines(m: dict[str, float]) -> list[str]:
 MODE_SHARE = 0.06  # a mode shape's largest displacement, drawn, as a share of the mechanism's size
 
 
+def drawn_modes(md, count: int) -> tuple[list[int], list[int]]:
+    """(drawn, listed) of the ``count`` lowest modes: the shapes worth drawing (oscillatory modes, and a real
+    pole that does not decay: its shape is the way the mechanism runs off) and the decaying real poles, which
+    are no vibration (-3.9e4 1/s: the LPM damping of a unit), named only."""
+    drawn = [k for k in range(count) if md.kind[k] != "real" or bool(md.unstable[k])]
+    return drawn, [k for k in range(count) if k not in drawn]
+
+
+def _balanced_grid(n: int, most: int = 4) -> tuple[int, int]:
+    """(rows, cols) holding n panels, at most ``most`` a row, the rows as even as can be (5: 3 + 2, 6: 3 + 3)."""
+    rows = max(1, -(-n // most))
+    return rows, max(1, -(-n // rows))
+
+
 def plot_modes(result: ModalResult, count: int = 4):
-    """Mode shapes (links pin to pin through their LPM nodes) over the held pose, up to 4 a row.
+    """Shapes of the oscillatory modes among the ``count`` lowest (links pin to pin through their LPM nodes) over
+    the held pose, as even rows of up to 4; a decaying real pole is not a vibration: named below, not drawn.
 
     Each point moves by its linear displacement under the shape (``history.point_displacement``),
-    the largest MODE_SHARE of the mechanism's size; a scale bar gives the size.
+    the largest MODE_SHARE of the mechanism's size; a scale bar gives the size; a key names the link colours.
     """
     drw, q0, md = drawing(result.built), result.q, result.modes
     count = min(count, md.shapes.shape[1])
-    cols = max(1, min(count, 4))
-    rows = max(1, -(-count // cols))
-    fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols, 3.2 * rows + 0.9), squeeze=False, layout="constrained")
+    drawn, listed = drawn_modes(md, count)
+    rows, cols = _balanced_grid(len(drawn))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.3 * cols + (1.5 if cols == 1 else 0), 3.2 * rows + 1.1),
+                             squeeze=False, layout="constrained")
+    for ax in axes.ravel()[len(drawn):] if drawn else ():
+        fig.delaxes(ax)  # no empty panels
     base = body_points(drw, q0)
     extent = size(drw, q0)
     bar = 10.0 ** np.floor(np.log10(0.4 * extent))
-    for k, ax in enumerate(axes.ravel()):
+    colours = [f"C{c % 10}" for c in range(len(drw.chain_names))]
+    for ax, k in zip(axes.ravel(), drawn):
         ax.set_aspect("equal")
         ax.axis("off")
-        if k >= count:
-            continue
         disp = point_displacement(drw, q0, md.shapes[:, k].real)
         moved = base + MODE_SHARE * extent / (np.max(np.abs(disp)) or 1.0) * disp
         for c, idx in enumerate(drw.chains()):
             ax.plot(base[idx, 0], base[idx, 1], color="0.78", lw=3, solid_capstyle="round")
-            ax.plot(moved[idx, 0], moved[idx, 1], color=f"C{c % 10}", lw=1.5)
+            ax.plot(moved[idx, 0], moved[idx, 1], color=colours[c], lw=1.5)
         ax.plot(drw.ground[:, 0], drw.ground[:, 1], ls="none", marker="^", ms=7, color="0.3")
         lo = np.vstack([base, moved]).min(0)
         ax.plot([lo[0], lo[0] + bar], [lo[1] - 0.08 * extent] * 2, color="k", lw=1.5)
         ax.text(lo[0] + bar / 2, lo[1] - 0.1 * extent, f"{bar:g} m", ha="center", va="top", fontsize=7)
-        ax.set_title(f"mode {k + 1}: {mode_label(md, k)}", fontsize=9)
+        vibration = md.kind[k] == "oscillatory"
+        ax.set_title(f"mode {k + 1}: {mode_label(md, k)}" + ("" if vibration else "\nnot a vibration"), fontsize=9,
+                     color="k" if vibration else "C3")
+    if not drawn:
+        ax = axes[0, 0]
+        ax.axis("off")
+        ax.text(0.5, 0.5, f"no oscillatory mode among the {count} lowest", ha="center", va="center",
+                transform=ax.transAxes, fontsize=9)
     handles = [Line2D([], [], color="0.78", lw=3, label="held pose (undeformed)"),
-               Line2D([], [], color="C0", lw=1.5, label=f"mode shape, largest displacement {MODE_SHARE:.0%} of "
-                                                        f"the size ({extent:.3g} m); links coloured")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8, frameon=False)
-    fig.suptitle(f"Pattern {result.pattern}, motor held at q = {result.angle:.4g} rad: the {count} lowest modes "
+               Line2D([], [], color="k", lw=1.5, label=f"mode shape, largest displacement {MODE_SHARE:.0%} of "
+                                                       f"the size ({extent:.3g} m)")]
+    if len(drw.chain_names) <= 10:  # the key of the link colours
+        six = bool(result.pattern)
+        handles += [Line2D([], [], color=colours[c], lw=1.5, label=f"link {n}" if six else n)
+                    for c, n in enumerate(drw.chain_names)]
+    note = None
+    if listed:
+        note = ("not drawn, real poles that decay without oscillating (no vibration to draw): "
+                + "; ".join(f"mode {k + 1} {md.growth_rate[k]:.4g} 1/s" for k in listed) + " (all in modes.csv)")
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4), fontsize=8, frameon=False,
+               title=note, title_fontsize=8)
+    what = f"the {len(drawn)} oscillatory of the {count} lowest modes" if listed else f"the {count} lowest modes"
+    fig.suptitle(f"Pattern {result.pattern}, motor held at q = {result.angle:.4g} rad: {what} "
                  "(linear shapes, amplitude arbitrary)", fontsize=10)
     return fig
 
