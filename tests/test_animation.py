@@ -168,6 +168,16 @@ def test_cli_animates_a_simulate_run(study_path, tmp_path):
     assert icons and all(f".fa-{name}::before" in text for name in icons), icons
 
 
+def test_the_key_counts_lpm_units_as_the_study_does(run):
+    from fbl_cli.dynamics.history import drawing
+
+    assert an.link_key(run.history.drawing) == {n: f"link {n}: 4 LPM units" for n in ("a", "b", "c", "r")} | {
+        "r1": "link r1: 4 LPM units, 5 nodes"}  # small study: lpm_units 4; r1's halves meet at a node
+    thesis = drawing(build(load_study("studies/thesis.yaml"), "FFR-RF"))
+    assert an.link_key(thesis) == {"a": "link a: 20 LPM units", "b": "link b: 16 LPM units", "c": "link c: rigid",
+                                   "r": "link r: rigid", "r1": "link r1: 10 LPM units, 11 nodes"}
+
+
 @pytest.mark.filterwarnings("ignore:Animation was deleted without rendering")
 def test_the_title_states_the_factor_time_and_torque(run):
     h = run.history

@@ -161,15 +161,31 @@ def _limits(ax, clouds: list[np.ndarray], ground: np.ndarray) -> None:
     ax.set_aspect("equal")
 
 
+def link_key(drw) -> dict[str, str]:
+    """Six-bar chain -> its key: 'link a: 20 LPM units', 'link r1: 10 LPM units, 11 nodes' (r1's two halves
+    meet at a node of their own), 'link r: rigid'; as the study's ``lpm_units`` counts them.
+
+    A link of N units is N + 1 bodies with N nodes between; r1 is two such halves of N/2 units.
+    """
+    out = {}
+    for c, name in enumerate(drw.chain_names):
+        mine = drw.point_chain == c
+        nodes = int(np.sum((drw.point_node >= 0) & mine))
+        units = len(np.unique(drw.point_body[mine])) - (2 if name == "r1" else 1)
+        if not nodes or units < 1:
+            out[name] = f"link {name}: rigid"
+        else:
+            out[name] = f"link {name}: {units} LPM units" + (f", {nodes} nodes" if nodes != units else "")
+    return out
+
+
 def _legend(fig, drw, colours) -> None:
-    counts = {n: int(np.sum((drw.point_node >= 0) & (drw.point_chain == c))) for c, n in enumerate(drw.chain_names)}
     names = list(colours)
     if len(names) > 10:
         return
     six = len(set(drw.chain_names)) == len(drw.chain_names) and bool(np.any(drw.point_node >= 0) or len(names) == 5)
-    handles = [Line2D([], [], color=colours[n], lw=2,
-                      label=(f"link {n}: " + (f"{counts[n]} LPM nodes" if counts[n] else "rigid")) if six else n)
-               for n in names]
+    key = link_key(drw) if six else {n: n for n in names}
+    handles = [Line2D([], [], color=colours[n], lw=2, label=key[n]) for n in names]
     handles += [Line2D([], [], ls="none", marker="o", ms=5, mfc="w", mec="k", label="pin"),
                 Line2D([], [], ls="none", marker="^", ms=8, color="0.3", label="ground pivot")]
     if np.any(drw.point_node >= 0):
