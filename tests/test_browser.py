@@ -114,6 +114,19 @@ def test_clicking_a_header_sorts_the_summary(loaded):
     assert patterns == sorted(patterns, key=str.lower) and len(set(patterns)) > 1
 
 
+def test_the_summary_opens_in_rank_order_with_the_rank_in_view_at_1280_px(browser, page_path):
+    browser.get(page_path.as_uri())  # as loaded, before any click sorted it
+    assert browser.execute_script("return window.innerWidth") <= 1280
+    k, ranks = _column(browser, "rank [-]")
+    numbers = [float(v) for v in ranks if v != ""]
+    assert k == 0 and numbers == sorted(numbers) and numbers[0] == 1.0
+    assert all(v == "" for v in ranks[len(numbers):])
+    box = browser.execute_script(
+        "var r = document.querySelector('#sweep-summary thead th').getBoundingClientRect();"
+        "return [r.left, r.right, window.innerWidth];")
+    assert 0 <= box[0] and box[1] <= box[2]  # on screen without scrolling the table sideways
+
+
 def test_screenshot_is_not_blank(loaded, tmp_path):
     path = Path(os.environ.get("FBL_SCREENSHOT") or tmp_path / "report.png")
     loaded.execute_script("window.scrollTo(0, 0)")

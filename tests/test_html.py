@@ -13,6 +13,7 @@ import re
 from html.parser import HTMLParser
 from pathlib import Path
 
+import pandas as pd
 import pytest
 import yaml
 from click.testing import CliRunner
@@ -125,6 +126,22 @@ def test_every_section_figure_and_table_row_is_in_the_page(runs, report):
     assert page.rows["control-summary"] == csv_rows(results / "FFR-RR" / "control" / "control_summary.csv") + 1
     assert len(page.iframes) == 1 and "anim-slider" in page.iframes[0]  # the animation, inline
     assert "wrote" in printed and out.with_suffix(".md").is_file()
+
+
+def test_the_sweep_summary_opens_in_rank_order_with_the_rank_first(runs, report):
+    _, results, _ = runs
+    _, text, _, _ = report
+    table = re.search(r'<table class="sortable" id="sweep-summary">(.*?)</table>', text, re.S).group(1)
+    heads = re.findall(r"<th(\s[^>]*)?>(.*?)</th>", table)
+    assert [h.replace("<wbr>", "") for _, h in heads[:3]] == ["rank [-]", "score [-]", "config"]
+    assert 'aria-sort="ascending"' in heads[0][0]  # the header says how the rows stand (a click: descending)
+    rows = re.findall(r"<tr( class=\"highlight\")?>(.*?)</tr>", table.split("<tbody>")[1])
+    first = [re.match(r'<td[^>]*data-value="([^"]*)"', cells).group(1) for _, cells in rows]
+    ranks = [float(v) for v in first if v != ""]
+    assert ranks == sorted(ranks) and ranks[0] == 1.0 and first[len(ranks):] == [""] * (len(first) - len(ranks))
+    summary = pd.read_csv(results / "sweep" / "summary.csv")
+    assert len(ranks) == summary["rank [-]"].notna().sum() and len(first) == len(summary) and len(ranks) < len(first)
+    assert [mark for mark, _ in rows].index(' class="highlight"') == 0  # the recommended, rank 1, first
 
 
 def test_nothing_is_fetched_from_the_network(report):

@@ -33,6 +33,17 @@ SWEEP_KEYS = ("status", "rigid_mass [kg]", "peak_torque [N m]", "rms_torque [N m
               "peak_torque_with_rotor [N m]", "continuous_torque_ratio [-]", "feasible [-]",
               "f1_home [Hz]", "unstable_poles_home [-]", "f1_target [Hz]", "unstable_poles_target [-]",
               "score [-]", "rank [-]", "pareto [-]")
+SWEEP_LEAD = ("rank [-]", "score [-]")  # the summary's first columns
+
+
+def rank_order(table: pd.DataFrame) -> pd.DataFrame:
+    """The summary's rows by rank, 1 first; the unranked (infeasible, failed) after them in sweep order."""
+    if "rank [-]" not in table.columns:
+        return table
+    rank = pd.to_numeric(table["rank [-]"], errors="coerce").astype(float)
+    return table.assign(_rank=rank).sort_values("_rank", na_position="last", kind="stable").drop(columns="_rank")
+
+
 CONTROL_KEYS = ("controller", "status", "step1_rise_time [s]", "step2_rise_time [s]", "step1_settling_time [s]",
                 "step2_settling_time [s]", "step1_overshoot [%]", "step2_overshoot [%]", "peak_torque [N m]",
                 "time_saturated [s]", "right_branch [-]", "vibration_suppression_time [s]",
@@ -127,11 +138,14 @@ def _sort_value(value) -> str | None:
     return None
 
 
-def table_html(frame: pd.DataFrame, sortable: bool = True, highlight: Sequence[int] = (), table_id: str = "") -> str:
-    """A frame as an HTML table; numeric cells carry their full value in data-value for sorting."""
+def table_html(frame: pd.DataFrame, sortable: bool = True, highlight: Sequence[int] = (), table_id: str = "",
+               sorted_by: str | None = None) -> str:
+    """A frame as an HTML table; numeric cells carry their full value in data-value for sorting; ``sorted_by``:
+    the column the rows already ascend by (its header says so, and a click sorts it the other way)."""
     numeric = [all(_sort_value(v) is not None or v == "" for v in frame[c]) for c in frame.columns]
     names = [esc(c).replace("_", "_<wbr>") for c in frame.columns]  # long names may wrap at an underscore
-    head = "".join(f"<th>{n}</th>" if num else f'<th class="text">{n}</th>' for n, num in zip(names, numeric))
+    head = "".join("<th" + ("" if num else ' class="text"') + (' aria-sort="ascending"' if c == sorted_by else "")
+                   + f">{n}</th>" for c, n, num in zip(frame.columns, names, numeric))
     rows = []
     for k, row in enumerate(frame.itertuples(index=False)):
         cells = []
@@ -239,10 +253,15 @@ def sweep_body(run: FoundRun, facts: StudyFacts | None, k: int = 0) -> list[str]
     body = [f"<h3>{esc(run.path)}</h3>",
             _note(f"{len(t)} configurations, {ok} ok; {m.get('executor', NA)} executor, {m.get('jobs', NA)} jobs, "
                   f"{m.get('wall_time [s]', NA)} s wall; recommended {m.get('recommended') or 'none'}.")]
-    keys = ["config", "pattern"] + sweep_text.axis_columns(t) + [c for c in SWEEP_KEYS if c in t.columns]
-    rec = [k for k, c in enumerate(t["config"]) if c == m.get("recommended")]
+    lead = [c for c in SWEEP_LEAD if c in t.columns]  # the rank first: in view on a 1280 px screen
+    keys = lead + ["config", "pattern"] + sweep_text.axis_columns(t) + [c for c in SWEEP_KEYS
+                                                                         if c in t.columns and c not in lead]
+    ordered = rank_order(t)
+    rec = [k for k, c in enumerate(ordered["config"]) if c == m.get("recommended")]
     table_id = "sweep-summary" + (f"-{k}" if k else "")
-    body += ["<h4>Summary (click a column to sort)</h4>", table_html(t[keys], highlight=rec, table_id=table_id),
+    body += ["<h4>Summary in rank order (click a column to sort)</h4>",
+             table_html(ordered[keys], highlight=rec, table_id=table_id,
+                        sorted_by="rank [-]" if "rank [-]" in t.columns else None),
              f"<details><summary>all {len(t.columns)} columns of summary.csv</summary>{table_html(t)}</details>"]
     weights = _weights(facts)
     ranking, same = sweep_ranking(t, weights)
