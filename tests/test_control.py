@@ -170,7 +170,10 @@ def test_tracking_draws_the_reference_each_controller_tracks(result):
     by_label = {ln.get_label(): ln for ax in (ax_q, ax_c) for ln in ax.lines}
     shaped = by_label["shaped move q_s: tracked by designed"]
     assert shaped in ax_q.lines
-    np.testing.assert_allclose(shaped.get_ydata(), run(result, "designed").frame["shaped_reference [rad]"])
+    designed = run(result, "designed").frame
+    t = designed["time [s]"].to_numpy()
+    np.testing.assert_allclose(np.interp(t, *shaped.get_data()), designed["shaped_reference [rad]"], atol=1e-12)
+    assert len(shaped.get_xdata()) < len(t) / 2  # the holds drawn from their ends
     assert by_label["step q_ref: tracked by pd_actuator"] in ax_q.lines
     assert by_label["\u03b82(q_ref): tracked by pd_coupler, pd_lqr, pd_lqr_literal"] in ax_c.lines
     renderer = _drawn(fig)
@@ -187,7 +190,7 @@ def test_torque_legend_is_off_the_data_and_the_limit_named_above_its_line(result
     ax = fig.axes[0]
     renderer = _drawn(fig)
     frame = ax.get_window_extent(renderer)
-    legend = fig.legends[0].get_window_extent(renderer)
+    legend = ax.get_legend().get_window_extent(renderer)
     assert not legend.overlaps(frame)  # PD-LQR's fall to the limit stays in view
     (note,) = [t for t in ax.texts if t.get_text().startswith("limit")]
     box = note.get_window_extent(renderer)

@@ -168,21 +168,28 @@ def test_overlay_draws_the_study_s_limit_as_a_line_and_names_both_readings(singl
     series = _series(folder, table)
     fig = sp.plot_torque_overlay(table, series, limits, sp.roles(table, ranking))
     ax = fig.axes[0]
-    levels = sorted(round(float(ln.get_ydata()[0]), 6) for ln in ax.lines if len(set(ln.get_ydata())) == 1
-                    and ln.get_linestyle() in ("-", ":") and ln.get_xdata()[0] == 0 and ln.get_xdata()[1] == 1)
-    assert levels == [-9.45, -0.45, 0.45, 9.45]  # both readings drawn, the study's too
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    ticks = {t.get_text(): y for t, y in zip(ax.get_yticklabels(), ax.get_yticks())}
+    drawn = {round(float(ln.get_ydata()[0]), 9) for ln in ax.lines if ln.get_label() != "_nolegend_"
+             and len(ln.get_ydata()) == 2 and ln.get_ydata()[0] == ln.get_ydata()[1]
+             and tuple(ln.get_xdata()) == (0, 1)}
+    for text in ("9.45", "-9.45"):  # the study's limit: a line where the axis reads 9.45 (past its break)
+        assert round(float(ticks[text]), 9) in drawn
+    assert 0.45 in drawn and -0.45 in drawn  # the other reading to scale
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
     assert any("the study's (0.45 N m at the motor shaft)" in lab and "9.45" in lab for lab in labels)
     assert any("not the study's" in lab and "\u00b10.45" in lab for lab in labels)
     assert any(lab.startswith("recommended, thesis: FFR-RR") for lab in labels)
     top = max(float(np.max(np.abs(y))) for _, y in series.values())
-    assert ax.get_yscale() == "symlog" and ax.yaxis.get_transform().linthresh >= top  # every curve linear
-    fig.canvas.draw()
-    renderer = fig.canvas.get_renderer()
+    assert ax.get_yscale() == "linear"  # the curves on an affine axis: no slower to draw
+    assert all(float(ticks[t]) == pytest.approx(float(t)) for t in ticks if abs(float(t)) <= top)  # to scale
+    cut = [ln for ln in ax.lines if ln.get_marker() not in ("None", None, "")]
+    assert len(cut) == 2  # the break, marked on both spines above and below
     (note,) = [t for t in ax.texts if "9.45" in t.get_text()]
-    box, line_y = note.get_window_extent(renderer), ax.transData.transform((0, 9.45))[1]
-    assert not box.y0 <= line_y <= box.y1 and box.y1 < line_y  # under its line, not on it
-    assert ax.get_window_extent().y1 > line_y  # and the line inside the axes
+    box, line_y = note.get_window_extent(renderer), ax.transData.transform((0, ticks["9.45"]))[1]
+    assert line_y < box.y0 and box.y1 <= ax.get_window_extent().y1  # above its line, not on it, in the axes
+    assert ax.get_ylim()[1] > ticks["9.45"] > top
 
 
 def test_overlay_draws_the_extremes_thin_on_top_of_the_thesis_and_recommended(large):

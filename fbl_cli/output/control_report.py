@@ -43,6 +43,15 @@ def tracked_reference(run) -> str:
     return "coupler" if c_err < q_err else "step"
 
 
+def held_points(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) without the points inside a run of equal values: the same line (a step is its corners), drawn
+    from a few points instead of thousands."""
+    keep = np.ones(len(y), bool)
+    if len(y) > 2:
+        keep[1:-1] = (y[1:-1] != y[:-2]) | (y[1:-1] != y[2:])
+    return t[keep], y[keep]
+
+
 def _run_label(run) -> str:
     return run.name if run.success else f"{run.name} (failed: {run.message.split(':')[-1].strip()})"
 
@@ -50,7 +59,8 @@ def _run_label(run) -> str:
 def plot_tracking(result: ControlResult):
     """Motor angle q and coupler angle theta2 of every controller, each panel with the references drawn on it
     and, in the legend, who tracks which: the steps q_ref, theta2(q_ref), the designed controller's shaped move."""
-    fig, (ax_q, ax_c) = plt.subplots(2, 1, figsize=(9.5, 6.4), sharex=True, layout="constrained")
+    fig, (ax_q, ax_c) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.95, hspace=0.08)  # fixed: no layout pass per save
     axes = (ax_q, ax_c)
     runs = [r for r in result.runs if not r.frame.empty]
     kinds = {run.name: tracked_reference(run) for run in runs}
@@ -59,13 +69,15 @@ def plot_tracking(result: ControlResult):
         source = next((run for run in runs if _series(run, column) is not None), None)
         if source is not None:
             who = [n for n, k in kinds.items() if k == kind]
-            axes[panel].plot(_series(source, "time"), _series(source, column), "k--", lw=1.1, zorder=3,
+            line = held_points(_series(source, "time"), _series(source, column))
+            axes[panel].plot(*line, "k--", lw=1.1, zorder=3,
                              label=f"{name}: tracked by {', '.join(who)}" if who else f"{name} (tracked by none)")
     panel, column, name = REFERENCES["shaped"]
     for run in runs:  # each designed controller's own move
         if kinds[run.name] == "shaped":
-            axes[panel].plot(_series(run, "time"), _series(run, column), color="k", ls=(0, (4, 1.5, 1, 1.5)),
-                             lw=1.1, zorder=3, label=f"{name}: tracked by {run.name}")
+            line = held_points(_series(run, "time"), _series(run, column))
+            axes[panel].plot(*line, color="k", ls=(0, (4, 1.5, 1, 1.5)), lw=1.1, zorder=3,
+                             label=f"{name}: tracked by {run.name}")
     for k, run in enumerate(result.runs):
         if run.frame.empty:
             continue
@@ -78,7 +90,9 @@ def plot_tracking(result: ControlResult):
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.set_ylim(-1.2, 3.2)
+        ax.set_yticks(range(-1, 4))  # 1 rad apart: labels enough to read, few to lay out
         ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside, off the data
+        # (past the figure's edge: the saved file's tight box takes it in)
     ax_q.set_title(f"{result.pattern}: closed-loop tracking (limit {result.torque_limit:.3g} N m at the output, "
                    f"read at the {result.torque_limit_at.replace('_', ' ')})", fontsize=9)
     return fig
@@ -86,7 +100,8 @@ def plot_tracking(result: ControlResult):
 
 def plot_torque(result: ControlResult):
     """Applied motor torque at the output of every controller, with the limit, named above its line."""
-    fig, ax = plt.subplots(figsize=(8, 4.2), layout="constrained")
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.13, top=0.97)  # fixed: no layout pass per save
     for k, run in enumerate(result.runs):
         if not run.frame.empty:
             ax.plot(_series(run, "time"), _series(run, "applied_torque"), color=f"C{k % 10}", lw=1,
@@ -102,7 +117,7 @@ def plot_torque(result: ControlResult):
     ax.set_ylabel("torque at the output [N m]")
     ax.set_ylim(-1.15 * result.torque_limit, 1.2 * result.torque_limit)
     ax.grid(alpha=0.3)
-    fig.legend(loc="outside lower center", ncol=3, fontsize=8, frameon=False)  # below the axes: off the data
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, fontsize=8, frameon=False)  # below: off the data
     return fig
 
 
@@ -136,8 +151,8 @@ def plot_design(run):
     """Hankel singular values, full against reduced Bode magnitude and step response; closed-loop poles in the
     dominant region (|Re s| < ``dominant_rate``), and every pole on a split (linear, then log) real axis."""
     d = run.design
-    fig = plt.figure(figsize=(13, 8.2), layout="constrained")
-    grid = fig.add_gridspec(2, 3)
+    fig = plt.figure(figsize=(13, 8.2))
+    grid = fig.add_gridspec(2, 3, left=0.06, right=0.99, bottom=0.07, top=0.91, wspace=0.27, hspace=0.36)  # fixed
     ax_h, ax_b, ax_s = (fig.add_subplot(grid[0, k]) for k in range(3))
     ax_p, ax_all = fig.add_subplot(grid[1, :2]), fig.add_subplot(grid[1, 2])
     hsv = np.asarray(d["hankel_singular_values"])

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.patches import Rectangle
-from matplotlib.ticker import FuncFormatter, MaxNLocator, NullLocator
+from matplotlib.ticker import MaxNLocator
 from matplotlib.transforms import Bbox
 
 from fbl_cli.sweep.ranking import THESIS_CHOICE, Ranking
@@ -151,18 +151,28 @@ def _top_role(names: Sequence[str]) -> str:
     return min(names, key=ROLE_PRIORITY.index)
 
 
-def _split_scale(ax, linear: float, outer: float, marks: Sequence[float] = ()) -> None:
-    """y linear within +-``linear`` (three quarters of the height), logarithmic from there to +-``outer``;
-    ticks over the linear part and at +-``marks`` beyond it, the logarithmic part shaded."""
-    decades = max(math.log10(outer / linear), 0.05)
-    ax.set_yscale("symlog", linthresh=linear, linscale=3.0 * decades)
-    ax.set_ylim(-outer, outer)
-    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+def broken_axis(ax, linear: float, far: Sequence[float]) -> dict[float, float]:
+    """A y axis to scale within +-``linear`` and, past a break (marked on both spines, the rest shaded), a band
+    per value of ``far`` (ascending), each at a drawn height labelled with its value; returns value -> height.
+
+    Every curve stays on the affine linear part: nothing drawn slower than on a plain axis.
+    """
+    step = 0.3 * linear
+    heights = {v: linear + step * (k + 1) for k, v in enumerate(sorted(far))}
+    edge = linear + step * (len(heights) + 0.5)
+    ax.set_ylim(-edge, edge)
     ticks = [v for v in MaxNLocator(7, symmetric=True).tick_values(-linear, linear) if abs(v) <= linear]
-    ax.set_yticks(ticks + [sign * m for m in marks if m > linear for sign in (1, -1)])
-    ax.yaxis.set_minor_locator(NullLocator())
-    for lo, hi in ((linear, outer), (-outer, -linear)):
+    positions = ticks + [sign * h for h in heights.values() for sign in (1, -1)]
+    labels = [f"{v:.3g}" for v in ticks] + [f"{sign * v:.3g}" for v in heights for sign in (1, -1)]
+    ax.set_yticks(positions, labels)
+    cut = linear + 0.5 * step
+    spine = ax.get_yaxis_transform()  # x in axes fraction, y in data
+    for sign in (1, -1):
+        lo, hi = sorted((sign * cut, sign * edge))
         ax.axhspan(lo, hi, color="0.92", lw=0, zorder=0)
+        ax.plot([0, 1], [sign * cut] * 2, transform=spine, ls="none", marker=[(-1, -0.6), (1, 0.6)], ms=9, mew=1.0,
+                color="k", clip_on=False, zorder=5)
+    return heights
 
 
 def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray, np.ndarray]],
@@ -170,7 +180,7 @@ def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray,
     """Driving torque: the ``marked`` configurations (config -> roles) strong, the rest as a faint band.
 
     ``limits``: label -> output torque limit [N m], each drawn as a line; one far above every curve (more than
-    twice the highest peak) is drawn on a logarithmic part of the y axis beyond the curves.
+    twice the highest peak) past a break of the y axis (``broken_axis``), labelled with its value.
     """
     fig, ax = plt.subplots(figsize=(10, 5.6), layout="constrained")
     axes = axis_columns(table)
@@ -193,21 +203,23 @@ def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray,
         ax.plot(*series[c], color=COLOURS[role], lw=lw, ls=ls, zorder=z,
                 label=f"{_role_text(marked[c])}: {short_label(rows[c], axes)} (peak {peak:.3g} N m)")
     top = max((float(np.max(np.abs(y))) for _, y in series.values() if len(y)), default=0.0)
-    far = bool(top) and any(value > 2.0 * top for value in limits.values())
-    if far:  # a limit far above the curves: linear over them, logarithmic out to the limit, so both read
-        _split_scale(ax, 1.15 * top, 1.3 * max(limits.values()), list(limits.values()))
+    linear = 1.15 * top
+    far = [value for value in limits.values() if top and value > 2.0 * top]
+    heights = broken_axis(ax, linear, far) if far else {}  # a limit far above the curves: past a break
     for j, (label, value) in enumerate(limits.items()):
+        at = heights.get(value, value)
         for sign in (1, -1):
-            ax.axhline(sign * value, color="k" if j == 0 else "0.35", ls="-" if j == 0 else ":",
+            ax.axhline(sign * at, color="k" if j == 0 else "0.35", ls="-" if j == 0 else ":",
                        lw=1.1 if j == 0 else 0.9, zorder=2,
                        label=f"{label}: \u00b1{value:.3g} N m at the output" if sign > 0 else None)
-        if far and value > 1.15 * top:  # on the shaded part, clear of every curve: named where it is drawn
-            ax.annotate(f"{label.split(' (')[0]}: \u00b1{value:.3g} N m", (0.005, value), xycoords=("axes fraction", "data"),
-                        xytext=(0, -2), textcoords="offset points", va="top", fontsize=7.5)
+        if value in heights:  # on the shaded band, clear of every curve: named where it is drawn
+            ax.annotate(f"{label.split(' (')[0]}: \u00b1{value:.3g} N m (past the axis break)", (0.005, at),
+                        xycoords=("axes fraction", "data"), xytext=(0, 2), textcoords="offset points", va="bottom",
+                        fontsize=7.5)
     if not series:
         ax.text(0.5, 0.5, "no successful configuration", ha="center", transform=ax.transAxes)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("driving torque [N m]" + (f"\n(linear within \u00b1{1.15 * top:.3g}, logarithmic beyond)"
+    ax.set_ylabel("driving torque [N m]" + (f"\n(to scale within \u00b1{linear:.3g}; the axis broken beyond)"
                                              if far else ""))
     ax.grid(alpha=0.3)
     ax.set_title(f"Driving torque of {len(series)} configuration{'s' if len(series) != 1 else ''} (inverse dynamics; "
@@ -439,7 +451,8 @@ def _label_panel(ax, x: np.ndarray, y: np.ndarray, rows: list[pd.Series], axes: 
                  m: dict[str, np.ndarray]) -> None:
     """Labels by priority (recommended, thesis, Pareto set, other thesis points, the rest if few), coincident
     points as one; says how many points went unlabelled."""
-    radii = np.where(m["best"], 0.5 * RING_SIZE ** 0.5 + 1.0, np.where(m["thesis"], 7.0, np.where(m["pareto"], 4.0, 3.0)))
+    ring = 0.5 * RING_SIZE ** 0.5 + 1.0
+    radii = np.where(m["best"], ring, np.where(m["thesis"], 7.0, np.where(m["pareto"], 4.0, 3.0)))
     groups = merge_points(ax, x, y)
 
     keys = ("best", "chosen_thesis", "pareto", "thesis")
