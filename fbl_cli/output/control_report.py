@@ -76,7 +76,7 @@ def plot_tracking(result: ControlResult):
         panel, column, name = REFERENCES[kind]
         source = next((run for run in runs if _series(run, column) is not None), None)
         if source is not None:
-            who = [n for n, k in kinds.items() if k == kind]
+            who = [drawable(n) for n, k in kinds.items() if k == kind]
             line = held_points(_series(source, "time"), _series(source, column))
             axes[panel].plot(*line, "k--", lw=1.1, zorder=3,
                              label=f"{name}: tracked by {', '.join(who)}" if who else f"{name} (tracked by none)")
@@ -85,7 +85,7 @@ def plot_tracking(result: ControlResult):
         if kinds[run.name] == "shaped":
             line = held_points(_series(run, "time"), _series(run, column))
             axes[panel].plot(*line, color="k", ls=(0, (4, 1.5, 1, 1.5)), lw=1.1, zorder=3,
-                             label=f"{name}: tracked by {run.name}")
+                             label=f"{name}: tracked by {drawable(run.name)}")
     for k, run in enumerate(result.runs):
         if run.frame.empty:
             continue
