@@ -1060,3 +1060,25 @@ def test_the_maximum_help_shows_is_the_one_enforced():
     from fbl_cli.sweep.size import MAX_CONFIGURATIONS
 
     assert MAX_SHOWN == f"{MAX_CONFIGURATIONS:,}"
+
+
+def test_run_folders_record_their_provenance(simulated, small, tmp_path):
+    """Issue 16.4: each folder's JSON says the command line, start, finish, compute time and the packages; a
+    resumed sweep's manifest keeps what the results cost (the configurations' own times), not the resume's."""
+    study, out, result = simulated
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["command"] == f"fbl simulate {study} -o {out} -q"
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d[+-]\d{4}", doc["started"]) and doc["finished"] >= doc["started"]
+    assert 0 < doc["compute_time [s]"] == doc["wall_time [s]"] and doc["versions"]["numpy"] == np.__version__
+    modes = tmp_path / "modes"
+    assert invoke("modes", small, "-a", "0.5", "-o", modes).exit_code == 0
+    assert json.loads((modes / "modes.json").read_text())["command"] == f"fbl modes {small} -a 0.5 -o {modes}"
+    sweep = tmp_path / "sweep"
+    args = ("sweep", small, "--patterns", "RRR-RR,FRR-RR", "-j", "1", "-o", sweep)
+    assert invoke(*args).exit_code == 0
+    first = json.loads((sweep / "manifest.json").read_text())
+    assert invoke(*args).exit_code == 0  # everything resumed
+    again = json.loads((sweep / "manifest.json").read_text())
+    own = sum(c["wall_time [s]"] for c in first["configurations"])
+    assert first["compute_time [s]"] == pytest.approx(own, abs=2e-3) == again["compute_time [s]"]
+    assert again["command"] == f"fbl sweep {small} --patterns RRR-RR,FRR-RR -j 1 -o {sweep}"

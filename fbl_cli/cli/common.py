@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import shlex
 import sys
 from pathlib import Path
 
@@ -63,6 +64,12 @@ def _lock(out: Path) -> Path:
     return out
 
 
+def command_line() -> str:
+    """The fbl command line being run ('fbl sweep studies/thesis.yaml -j 2'), as the group's ``main`` saw it."""
+    root = click.get_current_context().find_root().command
+    return getattr(root, "command_line", "fbl " + click.get_current_context().command_path.split(" ", 1)[-1])
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -74,6 +81,11 @@ class _Guarded(click.Group):
     of the computation or a bug, exit 1, with the exception's type and message. ``fbl --debug``
     shows the traceback instead. Results half-written when it happened are removed.
     """
+
+    def main(self, args=None, **kwargs):
+        # the command line as given, for the run folders' provenance (``command_line``)
+        self.command_line = shlex.join(["fbl", *(sys.argv[1:] if args is None else args)])
+        return super().main(args, **kwargs)
 
     def invoke(self, ctx):
         from fbl_cli.output.files import discard_staged  # the staged folders: standard library only

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import click
@@ -15,6 +16,7 @@ from fbl_cli.cli.common import (
     _output_folder,
     _sixbar_only,
     _study,
+    command_line,
     pattern_option,
 )
 
@@ -41,12 +43,15 @@ def modes(study, pattern, angle, count, out):
     from fbl_cli.output import files
     from fbl_cli.output.animation import mode_shapes
     from fbl_cli.output.files import publish, stage_folder
+    from fbl_cli.output.provenance import provenance
+    from fbl_cli.schema.load import study_hash
 
     st = _study(study)
     _sixbar_only(st, study)
     out = _output_folder(out, Path("results") / st.name / (pattern or st.pattern) / "modes")
     _closed(st, pattern, study)
     _lock(out)
+    started = time.time()
     result = run_modes(st, pattern, angle, count)
     if not result.success:
         click.echo(f"error: {report.modes_summary(result)}", err=True)
@@ -56,5 +61,8 @@ def modes(study, pattern, angle, count, out):
     files.write_csv(result.to_frame(), folder / "modes.csv")
     files.save_figure(report.plot_modes(result, count), folder / "mode_shapes")
     files.write_npz(mode_shapes(result, count).to_arrays(), folder / "mode_shapes.npz")  # for `fbl animate`
+    files.write_json({"pattern": result.pattern, "angle [rad]": result.angle, "holding_torque [N m]":
+                      result.holding_torque, "stable": bool(result.modes.stable), "study_hash": study_hash(st),
+                      **provenance(command_line(), started, time.time())}, folder / "modes.json")
     publish(folder)
-    click.echo(f"wrote {out}/modes.csv, mode_shapes.png/svg, mode_shapes.npz")
+    click.echo(f"wrote {out}/modes.csv, modes.json, mode_shapes.png/svg, mode_shapes.npz")

@@ -3,11 +3,21 @@
 from __future__ import annotations
 
 import sys
+import time
 from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import EXIT_FAILED, _closed, _lock, _output_folder, _reference, _study, pattern_option
+from fbl_cli.cli.common import (
+    EXIT_FAILED,
+    _closed,
+    _lock,
+    _output_folder,
+    _reference,
+    _study,
+    command_line,
+    pattern_option,
+)
 
 
 @click.command()
@@ -42,6 +52,8 @@ def simulate(study, pattern, out, quiet):
     from fbl_cli.output import dynamics_report as report
     from fbl_cli.output import files
     from fbl_cli.output.files import publish, stage_folder
+    from fbl_cli.output.provenance import provenance
+    from fbl_cli.schema.load import study_hash
 
     st = _study(study, pattern)
     ref = _reference(st, study)
@@ -49,6 +61,7 @@ def simulate(study, pattern, out, quiet):
     out = _output_folder(out, Path("results") / st.name / pat / "simulate")
     _closed(st, pat, study, ref)
     _lock(out)
+    started = time.time()
     built = build(st, pat, reference=ref)
     forward = st.mechanism is not None and built.driver is None
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
@@ -72,13 +85,14 @@ def simulate(study, pattern, out, quiet):
         for line in result.adjusted:
             click.echo(f"warning: adjusted to close the loops: {line}", err=True)
     folder = stage_folder(out)  # results land in `out` all together, or not at all
+    origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
     sizing = size_motor_run(result.frame, st.motor, ref) if st.links is not None else None
     files.write_csv(result.to_frame(), folder / "timeseries.csv")
     files.write_npz(result.history.to_arrays(), folder / "coordinates.npz")  # for `fbl animate`
     written = ["timeseries.csv", "coordinates.npz", "metrics.json"]
     if forward:
         files.write_json({"analysis": "forward dynamics", "initial": {"from": result.start,
-                           "adjusted": list(result.adjusted)}, "metrics": result.metrics, "solver": result.stats},
+                           "adjusted": list(result.adjusted)}, "metrics": result.metrics, "solver": result.stats, **origin},
                           folder / "metrics.json")
         files.save_figure(report.plot_motion(result), folder / "motion")
         publish(folder)
@@ -86,7 +100,8 @@ def simulate(study, pattern, out, quiet):
         click.echo(f"wrote {out}/" + ", ".join(written + ["motion.png/svg"]))
         return
     files.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats,
-                       **({"motor_sizing": sizing.metrics()} if sizing is not None else {})}, folder / "metrics.json")
+                       **({"motor_sizing": sizing.metrics()} if sizing is not None else {}), **origin},
+                      folder / "metrics.json")
     if built.driver is not None:
         limit = st.motor.output_torque_limit() if st.links is not None else None
         kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"

@@ -18,6 +18,7 @@ from fbl_cli.cli.common import (
     _output_folder,
     _study,
     _sweep_options,
+    command_line,
 )
 
 
@@ -133,7 +134,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         sys.exit(EXIT_INTERRUPTED)
     if tty:
         click.echo("", err=True)
-    table, ranking, written = sr.write_sweep(out, result, study_hash(definition.study), executor, jobs)
+    table, ranking, written = sr.write_sweep(out, result, study_hash(definition.study), executor, jobs,
+                                             command_line())
     for res in result.failed:
         click.echo(f"failed: {res.key}: {res.message}", err=True)
     click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds())))

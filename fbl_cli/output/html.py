@@ -9,7 +9,6 @@ import base64
 import html
 import math
 import re
-from importlib import metadata
 from pathlib import Path
 from typing import Sequence
 
@@ -24,7 +23,7 @@ from fbl_cli.dynamics.study_facts import StudyFacts
 from fbl_cli.output.run_folders import FoundRun, RunSet, infeasible, mass_note, sweep_ranking
 from fbl_cli.schema import LINK_NAMES, RankingWeights
 from fbl_cli.schema.sixbar import Links
-from fbl_cli import __version__
+from fbl_cli.output.provenance import versions
 from fbl_cli.output import sweep_text
 
 NA = "n/a"  # a cell whose value is missing: not computed, not reached, or no such mode
@@ -356,27 +355,17 @@ def control_section(runs: RunSet) -> str:
                     body or [_note("No control run folder (control_summary.csv) given: run fbl control first.")])
 
 
-def versions() -> dict[str, str]:
-    """This process's fbl (the code that ran, installed or not) and the packages it computes with."""
-    out = {"fbl": __version__}
-    for name in ("numpy", "scipy", "pandas", "pydantic", "matplotlib", "control"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed as a package"
-    return out
-
-
 def provenance_rows(runs: RunSet, facts: StudyFacts | None) -> pd.DataFrame:
     rows = []
     for run in runs.folders:
-        m = run.doc if run.kind == "sweep" else {}
+        m = run.doc  # manifest.json, metrics.json, modes.json, control.json: each records its provenance
         hashed = m.get("study_hash")
         same = NA if hashed is None or facts is None else ("same as --study" if hashed == facts.hash else
                                                            "differs from --study (another study file or --set)")
         rows.append({"kind": run.kind, "folder": str(run.path), "written": run.written,
                      "command": run.command or "not recorded by the run",
                      "started": m.get("started", NA), "finished": m.get("finished", NA),
+                     "computed [s]": m.get("compute_time [s]", NA),
                      "study hash": hashed or "not recorded", "hash check": same,
                      "versions": ", ".join(f"{k} {v}" for k, v in m.get("versions", {}).items()) or "not recorded"})
     return pd.DataFrame(rows)

@@ -36,7 +36,7 @@ class FoundRun:
     kind: str  # "sweep", "simulate", "modes", "control"
     path: Path
     table: pd.DataFrame = field(default_factory=pd.DataFrame)  # summary.csv, modes.csv, control_summary.csv
-    doc: dict = field(default_factory=dict)  # manifest.json, metrics.json, control.json
+    doc: dict = field(default_factory=dict)  # manifest.json, metrics.json, modes.json, control.json
     figures: list[Path] = field(default_factory=list)
     animations: list[Path] = field(default_factory=list)
 
@@ -155,7 +155,8 @@ def _read_folder(folder: Path, files: set[str]) -> list[FoundRun]:
     if "metrics.json" in files:
         found.append(FoundRun("simulate", folder, doc=_read(folder / "metrics.json", _read_json)))
     if "modes.csv" in files:
-        found.append(FoundRun("modes", folder, _read(folder / "modes.csv", lambda p: _read_csv(p, MODES_COLUMNS))))
+        doc = _read(folder / "modes.json", _read_json) if "modes.json" in files else {}
+        found.append(FoundRun("modes", folder, _read(folder / "modes.csv", lambda p: _read_csv(p, MODES_COLUMNS)), doc))
     if "control_summary.csv" in files:
         doc = _read(folder / "control.json", _read_json) if "control.json" in files else {}
         found.append(FoundRun("control", folder, _read(folder / "control_summary.csv",

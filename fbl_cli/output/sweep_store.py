@@ -16,10 +16,7 @@ import csv
 import io as _io
 import json
 import math
-import platform
 import shutil
-import time
-from importlib import metadata
 from pathlib import Path
 from typing import Sequence
 
@@ -32,6 +29,7 @@ from fbl_cli.sweep.worker import ConfigurationResult
 from fbl_cli.sweep.run import SweepResult, results_frame
 from fbl_cli.output.files import atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
+from fbl_cli.output.provenance import provenance
 from fbl_cli.output.sweep_plots import FIGURES, write_plots
 from fbl_cli.schema import RankingWeights
 
@@ -224,25 +222,18 @@ def write_summary(table: pd.DataFrame, path: Path) -> Path:
     return path
 
 
-def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for name in ("fbl", "numpy", "scipy", "pandas", "pydantic", "matplotlib", "control", "distributed"):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
-
-
 def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: str, jobs: int,
-                   recommended: str | None) -> Path:
-    """manifest.json: provenance, the sweep's definition (patterns, axes, --set values), times, each configuration."""
-    iso = lambda t: time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(t))  # noqa: E731
+                   recommended: str | None, command: str = "") -> Path:
+    """manifest.json: provenance, the sweep's definition (patterns, axes, --set values), times, each configuration.
+
+    ``wall_time [s]`` is this run's (a resumed sweep's is short); ``compute_time [s]`` sums every
+    configuration's own wall time, whichever run computed it: what the results cost.
+    """
     definition = result.definition
+    compute = sum(r.wall_time for r in result.results)
     doc = {"study": definition.study.name, "study_hash": study_hash, "definition": definition.describe(),
-           "versions": _versions(), "executor": executor,
-           "jobs": jobs, "started": iso(result.started), "finished": iso(result.started + result.wall_time),
-           "wall_time [s]": round(result.wall_time, 3), "recommended": recommended,
+           **provenance(command, result.started, result.started + result.wall_time, compute),
+           "executor": executor, "jobs": jobs, "recommended": recommended,
            "configurations": [{"key": r.key, "pattern": r.pattern, "values": [list(v) for v in r.values],
                                "hash": r.hash, "status": r.status, "message": r.message,
                                "computed_this_run": r.key in result.computed,
@@ -251,14 +242,14 @@ def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: s
     return write_json(doc, path)
 
 
-def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int
+def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = ""
                 ) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, manifest.json and the plots of a finished sweep; the table, ranking and files written."""
     definition = result.definition
     table, ranking = summary_table(result.results, definition.weights, definition.settings)
     written = [write_summary(table, out / "summary.csv")]
     best = table.loc[ranking.best, "config"] if ranking.success else None
-    written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best))
+    written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command))
     written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table))
     return table, ranking, written
 
