@@ -1082,3 +1082,28 @@ def test_run_folders_record_their_provenance(simulated, small, tmp_path):
     own = sum(c["wall_time [s]"] for c in first["configurations"])
     assert first["compute_time [s]"] == pytest.approx(own, abs=2e-3) == again["compute_time [s]"]
     assert again["command"] == f"fbl sweep {small} --patterns RRR-RR,FRR-RR -j 1 -o {sweep}"
+
+
+def test_validate_lists_each_controller_and_its_defaults(small, tmp_path):
+    """Issue 16.6: a `{type: pd}` takes the thesis's gains without saying so; validate now lists them."""
+    data = small_study_dict()
+    data["control"] = {"controllers": [{"name": "mine", "type": "pd"}, {"name": "tuned", "type": "pd", "kp": 5.0}]}
+    result = invoke("validate", write_study(tmp_path, data))
+    assert result.exit_code == 0, _stderr(result)
+    lines = [ln.strip() for ln in result.stdout.splitlines() if ln.strip().startswith("controller ")]
+    assert lines[0].startswith("controller mine (pd; every setting its default (the thesis's") and "kp 2 N m/rad" in lines[0]
+    head, settings = lines[1].split("): ", 1)
+    assert head.startswith("controller tuned (pd; defaults: ") and "kd" in head and "kp" not in head
+    assert "kp 5 N m/rad" in settings
+
+
+def test_an_angle_beyond_a_turn_is_flagged_as_degrees(tmp_path):
+    """Issue 16.6: a target of 90 (degrees meant) validated and simulated to 2083 N m with no hint."""
+    data = small_study_dict()
+    data["reference"]["segments"][0]["target"] = 90.0
+    result = invoke("validate", write_study(tmp_path, data))
+    warnings = [ln for ln in _stderr(result).splitlines() if ln.startswith("warning:")]
+    assert warnings == [f"warning: {tmp_path / 'study.yaml'}: reference.segments[0].target = 90 rad is 14.3 turns: "
+                        "angles are in radians (90 degrees would be 1.571 rad)"]
+    data["reference"]["segments"][0]["target"] = 1.5
+    assert "warning" not in _stderr(invoke("validate", write_study(tmp_path / "ok", data)))

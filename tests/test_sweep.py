@@ -59,6 +59,8 @@ def _run_cli(*args):
 def test_parse_axis_lists_ranges_and_flow_values():
     assert parse_axis("links.a.youngs_modulus=5e10,7e10").values == ("5e10", "7e10")
     assert parse_axis("r1_spring.stiffness=1:3:3").values == (1.0, 2.0, 3.0)
+    with pytest.raises(SweepError, match=r"a range is START:STOP:N .* e\.g\. r1_spring\.stiffness=1e6:1e8:3"):
+        parse_axis("r1_spring.stiffness=1e6:1e8")  # issue 16.6: the count forgotten
     assert parse_axis("gravity=[0, -9.81],[0, 0]").values == ([0, -9.81], [0, 0])
     with pytest.raises(SweepError, match="PATH=VALUE"):
         parse_axis("links.a.length")

@@ -34,6 +34,10 @@ def _study(path: str, pattern: str | None = None):
         _refuse(str(exc))
     if pattern is not None and st.links is None:
         _refuse(f"{path}: --pattern is for a six-bar study (`links:`); this study gives a generic `mechanism:`")
+    from fbl_cli.output.study_text import angle_hints
+
+    for hint in angle_hints(st):
+        click.echo(f"warning: {path}: {hint}", err=True)
     return st
 
 

@@ -27,6 +27,7 @@ def validate(study, pattern, max_configurations):
     from fbl_cli.control.run import ControlError, check_control
     from fbl_cli.dynamics.modes import run_modes
     from fbl_cli.mechanism import build
+    from fbl_cli.output.study_text import controller_lines
     from fbl_cli.multibody import UnknownSensorError
     from fbl_cli.sweep.grid import SweepError
     from fbl_cli.sweep.size import MAX_CONFIGURATIONS, check_grid
@@ -65,6 +66,8 @@ def validate(study, pattern, max_configurations):
                    f"controller{'s' if len(control.controllers) != 1 else ''} ("
                    f"{', '.join(c.name for c in control.controllers)}), {len(control.steps)} "
                    f"step{'s' if len(control.steps) != 1 else ''} over {control.duration:g} s")
+        for line in controller_lines(st):
+            click.echo(f"  {line}")
     if res is not None:
         if res.success:
             f = ", ".join(f"{x:.1f}" for x in res.modes.oscillatory_frequencies()[:3])

@@ -107,6 +107,9 @@ def parse_axis(text: str) -> Axis:
         if num < 1:
             raise SweepError(f"--grid {path}: a range needs N >= 1")
         return Axis(path, span=(start, stop, num, "linear"))
+    if ":" in rhs and "," not in rhs:  # a range missing its count, e.g. 1e6:1e8
+        raise SweepError(f"--grid {path}={rhs}: a range is START:STOP:N (N values, ends included), "
+                         f"e.g. {path}={rhs.rstrip(':')}:3; a list is V1,V2,..")
     values = parse_value(f"[{rhs}]")
     return Axis(path, tuple(values))
 
