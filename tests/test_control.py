@@ -136,8 +136,9 @@ def test_unknown_controller_name_is_refused(tmp_path):
 
 def test_cli_writes_the_control_report(tmp_path):
     out = tmp_path / "out"
-    res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(out), "-q"])
-    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(out), "-q",
+                                    "--check"])
+    assert res.exit_code == 0, res.output  # --check: designed is ok and meets the thesis's targets
     for name in ("designed_timeseries.csv", "control_summary.csv", "control.json", "tracking.png", "torque.png",
                  "deflection.png"):
         assert (out / name).exists(), name
@@ -260,3 +261,88 @@ def test_design_plot_is_a_readable_grid_with_the_dominant_poles_in_view(result, 
     png = save_figure(fig, tmp_path / "design")[0]
     height, width = plt.imread(png).shape[:2]
     assert width <= 1800 and height >= 0.55 * width  # a grid, not a 2197 x 503 strip
+
+
+# ---------------------------------------------------------------- honest status (issue 14 item 4, issue 16 item 2)
+
+
+def test_status_of_the_thesis_controllers_says_how_each_ran(result):
+    """PD on q ends on the other branch and PD-LQR diverges late: neither is ok any more (both read ok before)."""
+    status = {r.name: r.status for r in result.runs}
+    assert status == {"pd_actuator": "degraded", "pd_coupler": "failed", "pd_lqr": "degraded",
+                      "pd_lqr_literal": "degraded", "designed": "ok"}
+    reason = {r.name: r.reason for r in result.runs}
+    assert "branch lost" in reason["pd_actuator"]
+    assert "limit cycle" in reason["pd_lqr"] or "growth" in reason["pd_lqr"]
+    assert "not settled" in reason["pd_lqr_literal"]
+    assert "ran away" in reason["pd_coupler"] and reason["designed"] == ""
+    assert result.success and not result.meets_targets  # every controller ran and was judged
+    frame = result.to_frame()
+    assert list(frame["status"]) == list(status.values())
+
+
+def test_metrics_of_a_run_cut_short_never_crash(thesis, result):
+    """A runaway shortens the record: a step it never reached is n/a (not settled), not a ValueError."""
+    from fbl_cli.control.plant import pose_tables
+    from fbl_cli.control.run import run_metrics
+
+    frame = run(result, "designed").frame
+    short = frame[frame["time [s]"] <= 0.5].reset_index(drop=True)
+    m = run_metrics(short, thesis, "FFR-RR", pose_tables(thesis), result.torque_limit)
+    assert m["step1_settled [-]"] and not m["step2_settled [-]"] and math.isnan(m["step2_rise_time [s]"])
+    assert not m["meets_thesis_targets [-]"]
+    tiny = frame.iloc[:1].reset_index(drop=True)
+    m = run_metrics(tiny, thesis, "FFR-RR", pose_tables(thesis), result.torque_limit)
+    assert not m["step1_settled [-]"] and not m["meets_thesis_targets [-]"]
+
+
+def _frame(t, q, u):
+    import pandas as pd
+
+    return pd.DataFrame({"time [s]": t, "motor_angle [rad]": q, "applied_torque [N m]": u})
+
+
+def test_judge_finds_a_limit_cycle_growth_and_long_saturation():
+    from fbl_cli.control.status import SATURATION_FRACTION, judge
+    from fbl_cli.schema.control import Step
+
+    steps = (Step(at=0.0, target=1.0), Step(at=1.0, target=0.0))
+    t = np.linspace(0, 2, 2001)
+    calm = {"step1_settled [-]": True, "step2_settled [-]": True, "right_branch [-]": True, "time_saturated [s]": 0.0}
+    still = _frame(t, np.where(t < 1, 1.0, 0.0), np.zeros_like(t))
+    assert judge(True, "done", still, calm, steps, 2.0, 9.45) == ("ok", "done")
+    ringing = _frame(t, np.where(t < 1, 1.0, 0.0), 2.0 * np.sin(2 * np.pi * 30 * t))
+    status, why = judge(True, "done", ringing, calm, steps, 2.0, 9.45)
+    assert status == "degraded" and "limit cycle" in why
+    growing = _frame(t, np.where(t < 1, 1.0, 1e-3 * np.exp(8 * (t - 1))), np.zeros_like(t))
+    status, why = judge(True, "done", growing, calm, steps, 2.0, 9.45)
+    assert status == "degraded" and "growth" in why
+    status, why = judge(True, "done", still, {**calm, "time_saturated [s]": 1.01 * SATURATION_FRACTION * 2.0},
+                        steps, 2.0, 9.45)
+    assert status == "degraded" and "saturated" in why
+    assert judge(False, "ran away", still, calm, steps, 2.0, 9.45) == ("failed", "ran away")
+    assert judge(False, "design: x", _frame([], [], []), {}, steps, 2.0, 9.45)[0] == "error"
+
+
+def test_exit_codes_unstable_is_judged_zero_a_design_that_raised_is_one(tmp_path, monkeypatch):
+    """Exit 0 for a controller judged failed (it ran away, and was judged); 1 with --check; 1 for a design
+    that could not be made."""
+    study = _study_with(tmp_path, {"controllers": [{"name": "pd_coupler", "type": "pd", "feedback": "coupler"}]})
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["control", str(study), "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    import pandas as pd
+    assert pd.read_csv(out / "control_summary.csv")["status"].tolist() == ["failed"]
+    res = CliRunner().invoke(main, ["control", str(study), "-o", str(tmp_path / "out2"), "-q", "--check"])
+    assert res.exit_code == 1 and "pd_coupler" in res.output
+
+    import fbl_cli.control.controllers as controllers
+
+    def broken(self, *args, **kwargs):
+        raise RuntimeError("no design")
+
+    monkeypatch.setattr(controllers.Designed, "__init__", broken)
+    res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(tmp_path / "o3"),
+                                    "-q"])
+    assert res.exit_code == 1 and "no design" in res.output
+    assert pd.read_csv(tmp_path / "o3" / "control_summary.csv")["status"].tolist() == ["error"]

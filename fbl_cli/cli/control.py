@@ -27,8 +27,10 @@ from fbl_cli.cli.common import (
               help="Run only this controller of the study's `control.controllers` (repeatable). Default: all.")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Output folder. Default: results/<study>/<pattern>/control.")
+@click.option("--check", is_flag=True,
+              help="Exit 1 unless every controller runs ok and meets the thesis's targets (for CI).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress line.")
-def control(study, pattern, controllers, out, quiet):
+def control(study, pattern, controllers, out, check, quiet):
     """Closed-loop control of the six-bar: the study's controllers on the nonlinear plant with the motor.
 
     The plant is the pattern's flexible six-bar with the motor torque as input, the rotor's
@@ -43,7 +45,15 @@ def control(study, pattern, controllers, out, quiet):
     saturation, the branch check, deflection per link, vibration suppression, meets-targets),
     control.json and tracking/torque/deflection/design plots; prints each controller beside the
     thesis's rise 0.1 s, settling 0.2 s, no overshoot, and the fastest move the motor allows.
-    Exit 1 if a controller failed (diverged or ran away); the others still run and are written.
+    Each controller gets a status (the summary's `status`, the reason in `message`): ok (settled on
+    every step, on the home branch, bounded, no limit cycle or growth in the last hold, saturated at
+    most 10 % of the run), degraded (one of those not met: the reason says which), failed (ran away
+    or diverged; its metrics up to there are kept) or error (could not be run, e.g. a design raised).
+
+    Exit 0 when every controller ran and was judged, whatever the judgement (a degraded or failed,
+    i.e. unstable, controller included); 1 when a controller could not be run (status error), or, with
+    --check, when any controller is not ok or misses the thesis's targets; 2 for bad input (nothing
+    written). The files are written in every case but bad input.
     """
     from fbl_cli.control.run import ControlError, run_control
     from fbl_cli.multibody import UnknownSensorError
@@ -83,4 +93,9 @@ def control(study, pattern, controllers, out, quiet):
     click.echo(f"wrote {out}/" + ", ".join(written))
     if not result.success:
         click.echo(f"error: {result.message}", err=True)
+        sys.exit(EXIT_FAILED)
+    if check and not result.meets_targets:
+        missed = [r.name for r in result.runs
+                  if r.status != "ok" or not r.metrics.get("meets_thesis_targets [-]")]
+        click.echo(f"check: {', '.join(missed)} not ok or missing the thesis's targets", err=True)
         sys.exit(EXIT_FAILED)

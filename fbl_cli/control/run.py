@@ -22,8 +22,9 @@ from fbl_cli.control.closed_loop import simulate_closed_loop
 from fbl_cli.dynamics.inverse import quasi_static_cutoff
 from fbl_cli.dynamics.metrics import deflection_size, load_metrics, quasi_static
 from fbl_cli.control.controllers import PD, Designed, step_reference
+from fbl_cli.control.status import judge
 from fbl_cli.control.plant import Actuator, PoseTables, build_plant, pose_tables
-from fbl_cli.control.response import saturation_time, step_metrics, torque_within_limit, vibration_suppression_time
+from fbl_cli.control.response import StepMetrics, saturation_time, step_metrics, torque_within_limit, vibration_suppression_time
 
 # the thesis's stated closed-loop result (docs/thesis.md#headline-results-figs-56-57)
 THESIS_TARGETS = {"rise_time [s]": 0.1, "settling_time [s]": 0.2, "overshoot [%]": 2.0,
@@ -48,6 +49,12 @@ class ControllerRun:
     metrics: dict[str, object] = field(default_factory=dict)
     design: dict[str, object] = field(default_factory=dict)  # e.g. Hankel values, closed-loop poles
     wall_time: float = 0.0
+    status: str = ""  # ok, degraded, failed or error (control.status); "" before it is judged
+    reason: str = ""  # why it is not ok ("" when ok)
+
+    def __post_init__(self):
+        if not self.status:  # a run built without a judgement: ran bounded or not
+            self.status = "ok" if self.success else ("failed" if not self.frame.empty else "error")
 
     def to_frame(self) -> pd.DataFrame:
         return self.frame
@@ -65,17 +72,24 @@ class ControlResult:
 
     @property
     def success(self) -> bool:
-        return all(r.success for r in self.runs)
+        """Every controller's run was done and judged (ok, degraded or failed); False if one could not be run."""
+        return all(r.status != "error" for r in self.runs)
+
+    @property
+    def meets_targets(self) -> bool:
+        """Every controller ran ok and meets the thesis's targets (what ``fbl control --check`` asks)."""
+        return all(r.status == "ok" and bool(r.metrics.get("meets_thesis_targets [-]")) for r in self.runs)
 
     @property
     def message(self) -> str:
-        bad = [f"{r.name}: {r.message}" for r in self.runs if not r.success]
-        return "; ".join(bad) if bad else f"{len(self.runs)} controllers ran"
+        bad = [f"{r.name}: {r.status}: {r.reason or r.message}" for r in self.runs if r.status != "ok"]
+        return "; ".join(bad) if bad else f"{len(self.runs)} controllers ran ok"
 
     def to_frame(self) -> pd.DataFrame:
-        """control_summary: one row per controller, metrics with units in the column names."""
-        rows = [{"controller": r.name, "type": r.kind, "status": "ok" if r.success else "failed",
-                 "message": r.message, **r.metrics} for r in self.runs]
+        """control_summary: one row per controller, metrics with units in the column names; ``message`` is the
+        reason for a status other than ok."""
+        rows = [{"controller": r.name, "type": r.kind, "status": r.status,
+                 "message": r.reason or r.message, **r.metrics} for r in self.runs]
         return pd.DataFrame(rows)
 
 
@@ -94,7 +108,11 @@ def reference_step_metrics(t: np.ndarray, y: np.ndarray, steps, start: float = 0
     out, y0 = [], start
     for k, s in enumerate(steps):
         end = steps[k + 1].at if k + 1 < len(steps) else float(t[-1])
-        out.append(step_metrics(t, y, s.at, y0, s.target, end))
+        if np.count_nonzero((t >= s.at) & (t <= end)) < 2:  # a run that stopped before this step: n/a
+            nan = float("nan")
+            out.append(StepMetrics(s.at, end, y0, s.target, 0.02, False, nan, False, nan, nan, nan, nan, nan))
+        else:
+            out.append(step_metrics(t, y, s.at, y0, s.target, end))
         y0 = s.target
     return out
 
@@ -141,6 +159,10 @@ def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTab
         wobble = d - quasi_static(t, d, quasi_static_cutoff(getattr(study.links, link), t))
         for k, (a, b, moved) in enumerate(windows, start=1):
             w = (t >= a) & (t <= b)
+            if np.count_nonzero(w) < 2 or np.count_nonzero(t[w] >= moved) < 2:  # the run stopped before
+                out[f"step{k}_vibration_suppression_time_{link} [s]"] = math.nan
+                worst = math.inf
+                continue
             node = np.argmax(np.max(np.abs(wobble[w]), axis=0))  # the node that vibrates most here
             band = study.residual_band * float(np.max(np.abs(d[w])))  # of the move's peak deflection
             s = vibration_suppression_time(t[w], wobble[w, node], moved, band)
@@ -271,7 +293,8 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         except ControlError:
             raise
         except Exception as exc:  # a design that cannot be made is that controller's failure
-            runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}"))
+            runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}", status="error",
+                                      reason=f"design: {exc}"))
             continue
         ref = step_reference(cfg.steps)
         res = simulate_closed_loop(plant, ctl, actuator, lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
@@ -281,18 +304,14 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         frame = res.to_frame(plant)
         frame.insert(2, "coupler_angle_reference [rad]", tables.at("coupler_angle", frame["reference [rad]"]))
         design = getattr(ctl, "design", {})
-        if not res.success:  # the metrics up to the failure still say how it went
-            metrics = run_metrics(frame, study, pattern, tables, actuator.limit) \
-                if len(frame) > 10 else {}
-            runs.append(ControllerRun(spec.name, spec.type, False, res.message, frame, metrics, design,
-                                      time.perf_counter() - wall))
-            continue
+        # a run that ran away still has its metrics up to there (n/a where the record stops short)
         metrics = run_metrics(frame, study, pattern, tables, actuator.limit)
         if hasattr(ctl, "move_time"):
             metrics["shaped_move_time [s]"] = ctl.move_time
         metrics.update(design_metrics(design))
-        runs.append(ControllerRun(spec.name, spec.type, True, res.message, frame, metrics, design,
-                                  time.perf_counter() - wall))
+        status, reason = judge(res.success, res.message, frame, metrics, cfg.steps, cfg.duration, actuator.limit)
+        runs.append(ControllerRun(spec.name, spec.type, res.success, res.message, frame, metrics, design,
+                                  time.perf_counter() - wall, status, "" if status == "ok" else reason))
     return ControlResult(pattern, Actuator(study.motor, cfg.command, cfg.command_filter).limit,
                          study.motor.torque_limit_at, runs, move_bounds(study, tables))
 

@@ -238,13 +238,13 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
     """Each controller beside the thesis's rise 0.1 s, settling 0.2 s, no overshoot (at most 2 %, the settling
     band), vibration 0.06 s; '-' where a figure does not apply (a step never risen has no overshoot)."""
     head = (f"{'controller':16s} {'rise1/2 [s]':>13s} {'settle1/2 [s]':>15s} {'oversh1/2 [%]':>14s} "
-            f"{'peak T [N m]':>12s} {'branch':>6s} {'vib [s]':>8s} {'targets':>7s}")
+            f"{'peak T [N m]':>12s} {'branch':>6s} {'vib [s]':>8s} {'targets':>7s} {'status':>8s}")
     lines = [f"pattern {result.pattern}, torque limit {result.torque_limit:.4g} N m at the output "
              f"({result.torque_limit_at.replace('_', ' ')} reading)", head, "-" * len(head)]
     for r in result.runs:
         m = r.metrics
-        if not r.success and not m:
-            lines.append(f"{r.name:16s} FAILED: {r.message}")
+        if not m:
+            lines.append(f"{r.name:16s} {r.status.upper()}: {r.reason or r.message}")
             continue
         g = lambda key: m.get(key, float("nan"))  # noqa: E731
         lines.append(
@@ -252,11 +252,13 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
             f"{_fmt(g('step1_settling_time [s]'))+'/'+_fmt(g('step2_settling_time [s]')):>15s} "
             f"{_fmt(g('step1_overshoot [%]'), '.1f')+'/'+_fmt(g('step2_overshoot [%]'), '.1f'):>14s} "
             f"{_fmt(g('peak_applied_torque [N m]')):>12s} {_fmt(m.get('right_branch [-]')):>6s} "
-            f"{_fmt(g('vibration_suppression_time [s]')):>8s} {_fmt(m.get('meets_thesis_targets [-]')):>7s}"
-            + ("" if r.success else f"  ({r.message})"))
+            f"{_fmt(g('vibration_suppression_time [s]')):>8s} {_fmt(m.get('meets_thesis_targets [-]')):>7s} {r.status:>8s}")
     lines.append(f"{'thesis':16s} {THESIS_TARGETS['rise_time [s]']:>13g} {THESIS_TARGETS['settling_time [s]']:>15g} "
                  f"{'<= ' + format(THESIS_TARGETS['overshoot [%]'], 'g'):>14s} {'':>12s} {'':>6s} "
                  f"{THESIS_TARGETS['vibration_suppression_time [s]']:>8g}")
+    for r in result.runs:
+        if r.status != "ok" and r.metrics:
+            lines.append(f"{r.name} {r.status}: {r.reason or r.message}")
     for name, value in (bounds or {}).items():
         lines.append(f"bound: {name} = {value:.4g}")
     return "\n".join(lines)

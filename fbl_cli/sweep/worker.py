@@ -139,14 +139,15 @@ CONTROL_COLUMNS = ["control_status [-]", "control_meets_thesis_targets [-]", "co
 def closed_loop_metrics(task: SweepTask) -> dict[str, float | str]:
     """The configuration under ``task.controller`` (``fbl_cli.control.run``): per metric the worse of the
     reference's steps (longest rise and settling, largest overshoot; nan when a step never rises or
-    settles), peak torque, the branch check and the vibration suppression time; status 'ok' or why not."""
+    settles), peak torque, the branch check and the vibration suppression time; status 'ok' or
+    '<degraded|failed|error>: <reason>' (``fbl_cli.control.status``)."""
     from fbl_cli.control.run import run_control  # the closed loop only when a sweep asks for it
 
     run = run_control(task.study, task.pattern, [task.controller]).runs[0]
     m = run.metrics
     steps = range(1, len(task.study.control.steps) + 1)
     worst = lambda key: max((m.get(f"step{k}_{key}", math.nan) for k in steps), key=lambda v: (math.isnan(v), v))  # noqa: E731
-    return {"control_status [-]": "ok" if run.success else f"failed: {run.message}",
+    return {"control_status [-]": "ok" if run.status == "ok" else f"{run.status}: {run.reason or run.message}",
             "control_meets_thesis_targets [-]": float(bool(m.get("meets_thesis_targets [-]", False))),
             "control_rise_time [s]": worst("rise_time [s]"), "control_settling_time [s]": worst("settling_time [s]"),
             "control_overshoot [%]": worst("overshoot [%]"),
