@@ -43,9 +43,12 @@ def test_targets_are_the_thesis_s():
                               "overshoot [%]": NO_OVERSHOOT, "vibration_suppression_time [s]": THESIS_SUPPRESSION}
 
 
-def test_designed_controller_meets_the_thesis_targets(result):
+def test_designed_controller_meets_the_step_targets_not_the_vibration_one(result):
+    """Rise, settling, overshoot and the branch within the thesis's figures; vibration, measured from the step as
+    the thesis does (issue 14 item 5), is suppressed after 0.07 s, not 0.06: the targets are missed."""
     m = run(result, "designed").metrics
-    assert m["meets_thesis_targets [-]"]
+    assert run(result, "designed").status == "ok" and not m["meets_thesis_targets [-]"]
+    assert m["vibration_suppression_time [s]"] > THESIS_SUPPRESSION
     for k in (1, 2):
         assert m[f"step{k}_rise_time [s]"] <= THESIS_RISE
         assert m[f"step{k}_settling_time [s]"] <= THESIS_SETTLING
@@ -136,16 +139,20 @@ def test_unknown_controller_name_is_refused(tmp_path):
 
 def test_cli_writes_the_control_report(tmp_path):
     out = tmp_path / "out"
-    res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(out), "-q",
-                                    "--check"])
-    assert res.exit_code == 0, res.output  # --check: designed is ok and meets the thesis's targets
+    res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
     for name in ("designed_timeseries.csv", "control_summary.csv", "control.json", "tracking.png", "torque.png",
                  "deflection.png"):
         assert (out / name).exists(), name
     assert "thesis" in res.output and "designed" in res.output
     import pandas as pd
     summary = pd.read_csv(out / "control_summary.csv")
-    assert bool(summary.loc[0, "meets_thesis_targets [-]"]) and not math.isnan(summary.loc[0, "step2_rise_time [s]"])
+    assert summary.loc[0, "status"] == "ok" and not math.isnan(summary.loc[0, "step2_rise_time [s]"])
+    # --check: designed runs ok but misses the thesis's vibration target (0.072 s from the step > 0.06 s)
+    res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(tmp_path / "c"),
+                                    "-q", "--check"])
+    assert res.exit_code == 1 and "designed" in res.output.splitlines()[-1]
+    assert (tmp_path / "c" / "control_summary.csv").exists()  # written all the same
 
 
 def test_control_plots_of_runs_that_drew_nothing_or_unicode_names_warn_nothing():
@@ -346,3 +353,187 @@ def test_exit_codes_unstable_is_judged_zero_a_design_that_raised_is_one(tmp_path
                                     "-q"])
     assert res.exit_code == 1 and "no design" in res.output
     assert pd.read_csv(tmp_path / "o3" / "control_summary.csv")["status"].tolist() == ["error"]
+
+
+# ---------------------------------------------------------------- plant != model (issue 14 item 1)
+
+
+def _with_plant(study, **plant):
+    from fbl_cli.schema import PlantPerturbation
+
+    return study.model_copy(update={"control": study.control.model_copy(update={"plant": PlantPerturbation(**plant)})})
+
+
+def test_plant_fields_by_factor_change_the_plant_only(thesis):
+    from fbl_cli.control.perturb import plant_record, plant_study
+
+    st = _with_plant(thesis, fields={"links.b.youngs_modulus": "x0.7", "motor.rotor_inertia": "x1.5",
+                                     "r1_spring.stiffness": 1e5})
+    real = plant_study(st)
+    assert real.links.b.youngs_modulus == pytest.approx(0.7 * thesis.links.b.youngs_modulus, rel=1e-15)
+    assert real.motor.rotor_inertia == pytest.approx(1.5 * thesis.motor.rotor_inertia, rel=1e-15)
+    assert real.r1_spring.stiffness == 1e5 and real.links.a == thesis.links.a
+    rec = plant_record(st)["fields"]
+    assert rec["links.b.youngs_modulus"] == {"nominal": thesis.links.b.youngs_modulus,
+                                             "plant": real.links.b.youngs_modulus}
+    assert plant_study(thesis) is thesis  # nothing to change: the nominal study itself
+
+
+def test_a_payload_adds_its_mass_and_first_moment_to_the_plant(thesis):
+    """50 g at the coupler's middle: the plant's moving mass rises by exactly 50 g, and its first mass moment
+    sum(m_i x_i) by 50 g times the coupler middle M = (0, L_r + L_r1) of the home pose (the geometry)."""
+    from fbl_cli.control.plant import build_plant
+
+    base = build_plant(thesis)
+    loaded = build_plant(thesis, payloads=[("b", 0.5, 0.05)])
+    mass = lambda p: sum(b.mass for b in p.built.model.bodies)  # noqa: E731
+    moment = lambda p: sum(b.mass * np.asarray(b.position, float) for b in p.built.model.bodies)  # noqa: E731
+    assert mass(loaded) - mass(base) == pytest.approx(0.05, rel=1e-12)
+    M = np.array([0.0, thesis.links.r.length + thesis.links.r1.length])
+    np.testing.assert_allclose(moment(loaded) - moment(base), 0.05 * M, rtol=0, atol=1e-12)
+    tip = build_plant(thesis, payloads=[("r", 1.0, 0.05)])  # at the end of r: the joint R
+    np.testing.assert_allclose(moment(tip) - moment(base), 0.05 * np.array([0.0, thesis.links.r.length]),
+                               rtol=0, atol=1e-12)
+
+
+class _OpenLoop:
+    """A sampled 'controller' that ignores what it measures: a torque pulse, the same in every run."""
+
+    measures = ("motor_angle",)
+
+    def __init__(self, ts):
+        self.sample_time = ts
+
+    def reset(self):
+        pass
+
+    def update(self, t, y):
+        return 0.5 if 0.0 <= t < 0.02 else 0.0
+
+    def internals(self):
+        return {}
+
+
+def _open_loop(thesis, **imperfections):
+    from fbl_cli.control.closed_loop import simulate_closed_loop
+    from fbl_cli.control.perturb import LoopImperfections
+    from fbl_cli.control.plant import Actuator, build_plant
+    from fbl_cli.multibody import SolverOptions
+
+    plant = build_plant(thesis)
+    ts = thesis.integrator.step
+    res = simulate_closed_loop(plant, _OpenLoop(ts), Actuator(thesis.motor, "torque", True), lambda t: 0.0, 0.06,
+                               SolverOptions.of(thesis.integrator), imperfections=LoopImperfections(**imperfections))
+    assert res.success, res.message
+    return res.to_frame(plant)
+
+
+def test_a_measurement_delay_shifts_the_measured_signal_by_the_delay(thesis):
+    """Open loop (the plant's motion does not depend on what is measured): the measurement delayed by
+    d = 1.3 samples is the undelayed one at t - d, interpolated, not rounded to a sample."""
+    ts = thesis.integrator.step
+    d = 1.3 * ts
+    ref, late = _open_loop(thesis, encoder_counts=10 ** 9), _open_loop(thesis, measurement_delay=d)
+    t = ref["time [s]"].to_numpy()
+    np.testing.assert_allclose(late["motor_angle [rad]"], ref["motor_angle [rad]"], rtol=0, atol=0)  # same motion
+    q = ref["motor_angle [rad]"].to_numpy()
+    shifted = np.interp(t - d, t, q)
+    np.testing.assert_allclose(late["measured_motor_angle [rad]"], shifted, rtol=0, atol=1e-15)
+    rounded = np.interp(t - ts, t, q)  # what rounding d to one sample would give: measurably different
+    assert np.max(np.abs(late["measured_motor_angle [rad]"] - rounded)) > 1e3 * 1e-15
+
+
+def test_encoder_quantisation_steps_are_two_pi_over_the_counts(thesis):
+    counts = 4096
+    frame = _open_loop(thesis, encoder_counts=counts)
+    y = frame["measured_motor_angle [rad]"].to_numpy()
+    q = frame["motor_angle [rad]"].to_numpy()
+    step = 2 * np.pi / counts
+    np.testing.assert_allclose(y / step, np.round(y / step), rtol=0, atol=1e-9)  # on the grid
+    assert np.max(np.abs(y - q)) <= step / 2 * (1 + 1e-9)  # rounded to the nearest count
+    levels = np.unique(np.round(y / step))
+    assert len(levels) > 3 and np.all(np.diff(levels) >= 1)
+
+
+def test_torque_constant_factor_scales_the_torque_the_plant_gets(thesis):
+    nominal, weak = _open_loop(thesis), _open_loop(thesis, torque_factor=0.83)
+    u0, u1 = nominal["applied_torque [N m]"].to_numpy(), weak["applied_torque [N m]"].to_numpy()
+    np.testing.assert_allclose(u1[:3], 0.83 * u0[:3], rtol=1e-12)  # before the motion differs: the same demand
+
+
+def test_computation_delay_applies_each_command_one_sample_later(thesis):
+    nominal, late = _open_loop(thesis), _open_loop(thesis, computation_delay=True)
+    c0, c1 = nominal["saturated_command [-]"].to_numpy(), late["saturated_command [-]"].to_numpy()
+    np.testing.assert_array_equal(c0, c1)  # the same commands computed
+    u0, u1 = nominal["applied_torque [N m]"].to_numpy(), late["applied_torque [N m]"].to_numpy()
+    hold = u0[0]
+    assert u1[1] == pytest.approx(hold, abs=1e-12)  # one sample of the holding torque before the pulse acts
+    np.testing.assert_allclose(u1[2:6], u0[1:5], rtol=1e-9, atol=1e-12)
+
+
+def _meets_step_targets(m):
+    """The thesis's step targets (rise, settling, overshoot per step), the branch and the torque limit: all of
+    meets_thesis_targets but the vibration target, which the designed controller misses even nominally."""
+    return (m["right_branch [-]"] and m["torque_within_limit [-]"]
+            and all(m[f"step{k}_settled [-]"] and m[f"step{k}_rise_time [s]"] <= THESIS_RISE
+                    and m[f"step{k}_settling_time [s]"] <= THESIS_SETTLING and m[f"step{k}_overshoot [%]"] <= NO_OVERSHOOT
+                    for k in (1, 2)))
+
+
+def test_sensor_delay_at_the_toggle_loses_the_designed_controller(thesis):
+    """Issue 14's measured case, re-measured here: the designed controller still meets the targets with a
+    0.7 ms sensor delay (one sample) and loses the home toggle at 2.1 ms (three samples). "Meets" is the
+    step targets: the vibration target it misses even on the nominal plant (item 5).
+
+    Measured on this model (0.1 ms steps): ok up to 2.0 ms (step 2 overshoot 0.15 / 0.20 / 0.45 / 0.89 % at
+    0.7 / 1.6 / 1.8 / 2.0 ms), a limit cycle (9.3 N m peak-to-peak) and step 2 unsettled at 2.1 ms, a runaway
+    at 1.18 s with 5.6 ms. So 0.7 ms sits 2.9x below the loss; 2.1 ms only ~5 % above it, hence also 2.8 ms
+    (four samples, ~35 % above) is asserted lost."""
+    ok = run_control(_with_plant(thesis, measurement_delay=0.7e-3), names=["designed"]).runs[0]
+    assert ok.status == "ok" and _meets_step_targets(ok.metrics)
+    lost = run_control(_with_plant(thesis, measurement_delay=2.1e-3), names=["designed"])
+    r = lost.runs[0]
+    assert r.status in ("degraded", "failed") and not _meets_step_targets(r.metrics)
+    assert "limit cycle" in r.reason or "growth" in r.reason or "not settled" in r.reason or r.status == "failed"
+    assert lost.plant["measurement_delay [s]"] == 2.1e-3 and lost.plant["perturbed"]
+    beyond = run_control(_with_plant(thesis, measurement_delay=2.8e-3), names=["designed"]).runs[0]
+    assert beyond.status in ("degraded", "failed") and not _meets_step_targets(beyond.metrics)
+    far = run_control(_with_plant(thesis, measurement_delay=5.6e-3), names=["designed"]).runs[0]
+    assert far.status == "failed" and "ran away" in far.reason  # its metrics up to there, not a ValueError
+    assert not far.metrics["meets_thesis_targets [-]"]
+
+
+@pytest.mark.parametrize("plant, needle", [
+    ({"fields": {"links.b.youngs_modulus": "x0"}}, "factor must be a finite number above 0"),
+    ({"fields": {"links.b.youngs_modulus": "x-1"}}, "factor must be a finite number above 0"),
+    ({"fields": {"links.b.nonexistent": 1.0}}, "links.b.nonexistent"),
+    ({"fields": {"lnks.b.youngs_modulus": "x0.7"}}, "lnks"),
+    ({"measurement_delay": -1e-3}, "measurement_delay"),
+    ({"measurement_delay": 5.0}, "measurement_delay"),
+    ({"payloads": [{"link": "b", "at": 0.5, "mass": -0.05}]}, "mass"),
+    ({"torque_constant_factor": 0.0}, "torque_constant_factor"),
+])
+def test_bad_plant_input_is_one_line_exit_2_nothing_written(tmp_path, plant, needle):
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["control", str(_study_with(tmp_path, {"plant": plant})), "-c", "designed",
+                                    "-o", str(out), "-q"])
+    assert res.exit_code == 2, res.output
+    assert needle in res.output and len(res.output.strip().splitlines()) == 1, res.output
+    assert not out.exists()
+
+
+# ---------------------------------------------------------------- vibration from the step (issue 14 item 5)
+
+
+def test_vibration_suppression_is_measured_from_the_step(result):
+    """Measured from the step, as the thesis does (Fig. 5.6), the coupler's vibration of the designed
+    controller lasts through its shaped move: the issue's independent re-measurement gives 0.07-0.16 s
+    (before, the clock started when q had settled and gave 0.6 ms by construction)."""
+    m = run(result, "designed").metrics
+    assert 0.07 <= m["step1_vibration_suppression_time_b [s]"] <= 0.16
+    assert m["vibration_suppression_time [s]"] == max(m["step1_vibration_suppression_time_b [s]"],
+                                                      m["step2_vibration_suppression_time_b [s]"])
+    for r in result.runs:  # never shorter than zero, never past the end of the step's hold
+        for k, hold in ((1, 1.0), (2, 1.0)):
+            v = r.metrics.get(f"step{k}_vibration_suppression_time_b [s]", math.nan)
+            assert math.isnan(v) or 0.0 <= v <= hold, r.name

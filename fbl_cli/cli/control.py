@@ -45,6 +45,12 @@ def control(study, pattern, controllers, out, check, quiet):
     saturation, the branch check, deflection per link, vibration suppression, meets-targets),
     control.json and tracking/torque/deflection/design plots; prints each controller beside the
     thesis's rise 0.1 s, settling 0.2 s, no overshoot, and the fastest move the motor allows.
+    `control.plant` makes the plant differ from the model: study fields by value or factor ("x0.7"),
+    payloads, measurement delay, a one-sample computation delay (off by default), encoder counts per
+    turn and a torque-constant factor; feedforward, gravity tables, gains and the PD-LQR design always
+    come from the nominal study, and control.json records both. Vibration suppression is timed from
+    each step, as the thesis does (the coupler's oscillatory deflection back inside its band).
+
     Each controller gets a status (the summary's `status`, the reason in `message`): ok (settled on
     every step, on the home branch, bounded, no limit cycle or growth in the last hold, saturated at
     most 10 % of the run), degraded (one of those not met: the reason says which), failed (ran away

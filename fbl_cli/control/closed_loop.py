@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from fbl_cli import multibody as mb
+from fbl_cli.control.perturb import LoopImperfections
 from fbl_cli.control.plant import Actuator, Plant
 
 
@@ -56,15 +57,23 @@ class ClosedLoopResult:
 class _Loop:
     """The controller, the zero-order hold and the actuator as the stepping loop's sampled hook.
 
-    At each sample: a divergence check (non-finite coordinates), the true sensor values, the bounds check, the measurements (with noise), the
-    controller's command, its saturation, and the recorded signals; between samples the held
-    command's torque through the actuator's filter, advanced step by step.
+    At each sample: a divergence check (non-finite coordinates), the true sensor values, the bounds check,
+    the measurements (delayed, with noise, quantised), the controller's command, its saturation, and the
+    recorded signals; between samples the held command's torque through the actuator's filter, advanced
+    step by step, times the torque-constant factor. A measurement delay d reads the true values at t - d,
+    linearly interpolated between the samples so far (the rest pose before t = 0); a computation delay
+    applies the command from the next sample on (the holding torque before the first).
     """
 
     def __init__(self, plant: Plant, controller: SampledController, actuator: Actuator,
-                 reference: Callable[[float], float], noise: float, seed: int, bounds: dict[str, float]):
+                 reference: Callable[[float], float], noise: float, seed: int, bounds: dict[str, float],
+                 imperfections: LoopImperfections | None = None):
         self.plant, self.controller, self.actuator, self.reference = plant, controller, actuator, reference
         self.noise, self.bounds, self.rng = noise, bounds, np.random.default_rng(seed)
+        self.imp = imperfections or LoopImperfections()
+        self.history_t: list[float] = []
+        self.history: dict[str, list[float]] = {n: [] for n in controller.measures}
+        self.pending = None  # the command computed at the last sample (computation delay)
         self.sample_time = controller.sample_time
         needed = tuple(dict.fromkeys(controller.measures + ("motor_rate",) + tuple(bounds)))
         self.sensors = mb.sensors_named(plant.built.sensors, needed, "closed loop")
@@ -88,19 +97,46 @@ class _Loop:
             self.stop = (f"{out[0]} left its bound ±{self.bounds[out[0]]:.4g} at t = {state.t:.4g} s: "
                          "the closed loop ran away")
             return self.stop
-        y = {n: true[n] + (self.noise * self.rng.standard_normal() if self.noise and self.sensors[n].unit == "rad"
-                           else 0.0) for n in ctl.measures}
+        y = self.measure(state.t, true)
         command = ctl.update(state.t, y)
         sat = act.saturate(command)
         for key, val in ctl.internals().items():
             self.inner.setdefault(key, []).append(val)
-        for key, val in zip(SIGNALS, (self.reference(state.t), command, sat, act.torque)):
+        applied = self.imp.torque_factor * act.torque
+        for key, val in zip(SIGNALS, (self.reference(state.t), command, sat, applied)):
             self.signals[key].append(val)
-        self.demand = act.demanded_torque(sat, true["motor_rate"])
+        if self.imp.any or self.noise:
+            for n in ctl.measures:
+                self.inner.setdefault(f"measured_{n} [{self.sensors[n].unit}]", []).append(y[n])
+        if self.imp.computation_delay:
+            sat, self.pending = self.pending, sat
+        self.demand = self.plant.holding_torque if sat is None else act.demanded_torque(sat, true["motor_rate"])
         return None
 
+    def measure(self, t: float, true: dict[str, float]) -> dict[str, float]:
+        """What the controller reads at t: the true values (at t - delay), plus noise, quantised."""
+        names = self.controller.measures
+        delay = self.imp.measurement_delay
+        if delay > 0:
+            self.history_t.append(t)
+            for n in names:
+                self.history[n].append(true[n])
+            ts = np.asarray(self.history_t)
+            y = {n: float(np.interp(t - delay, ts, self.history[n])) for n in names}  # before t = 0: the rest pose
+        else:
+            y = {n: true[n] for n in names}
+        step = self.imp.quantum
+        for n in names:
+            if self.sensors[n].unit != "rad":
+                continue
+            if self.noise:
+                y[n] += self.noise * self.rng.standard_normal()
+            if step:
+                y[n] = step * round(y[n] / step)
+        return y
+
     def input(self, t, h):
-        return np.array([self.actuator.advance(self.demand, h)])
+        return np.array([self.imp.torque_factor * self.actuator.advance(self.demand, h)])
 
 
 SIGNALS = ("reference [rad]", "command [-]", "saturated_command [-]", "applied_torque [N m]")
@@ -109,16 +145,18 @@ SIGNALS = ("reference [rad]", "command [-]", "saturated_command [-]", "applied_t
 def simulate_closed_loop(plant: Plant, controller: SampledController, actuator: Actuator,
                          reference: Callable[[float], float], duration: float, options: mb.SolverOptions,
                          noise: float = 0.0, seed: int = 0, bounds: dict[str, float] | None = None,
-                         progress: Callable[[float], None] | None = None) -> ClosedLoopResult:
+                         progress: Callable[[float], None] | None = None,
+                         imperfections: LoopImperfections | None = None) -> ClosedLoopResult:
     """Run the loop from the plant's static equilibrium at home for ``duration`` seconds.
 
     ``options``: the study's ``SolverOptions`` (``options.step`` is the largest integration step).
     Each sample is split into the fewest equal integration steps not longer than it; the run
     is ``mb.simulate``'s, with the loop as its sampled hook (``_Loop``). Angle measurements
     ([rad] sensors) get white noise of standard deviation ``noise``. ``bounds`` (sensor name ->
-    largest |value|) ends the run as failed when a sensor leaves it.
+    largest |value|) ends the run as failed when a sensor leaves it. ``imperfections``: measurement and
+    computation delay, encoder quantisation, torque-constant error (``perturb.LoopImperfections``).
     """
-    loop = _Loop(plant, controller, actuator, reference, noise, seed, bounds or {})
+    loop = _Loop(plant, controller, actuator, reference, noise, seed, bounds or {}, imperfections)
     res = mb.simulate(plant.built.model, duration, q0=plant.q0, options=options, controller=loop,
                       progress=progress)
     if res.success:

@@ -112,13 +112,14 @@ class Plant:
         return body.inertia - self.reflected_inertia + body.mass * float(np.hypot(*body.position)) ** 2
 
 
-def build_plant(study: Study, pattern: str | None = None) -> Plant:
-    """Torque-input six-bar with the rotor's J N^2, in static equilibrium at the home pose."""
+def build_plant(study: Study, pattern: str | None = None, payloads=()) -> Plant:
+    """Torque-input six-bar with the rotor's J N^2, in static equilibrium at the home pose; ``payloads``:
+    (link, fraction of its length, mass [kg]) point masses on it (``build_sixbar``)."""
     jr = study.motor.reflected_inertia()
-    held = build_sixbar(study, pattern, reference=identity_reference(), reflected_inertia=jr)
+    held = build_sixbar(study, pattern, reference=identity_reference(), reflected_inertia=jr, payloads=payloads)
     home = mb.equilibrium(held.model, t=0.0)
     if not home.success:
         raise RuntimeError(f"static equilibrium at the home pose: {home.message}")
     hold = float(home.driver_loads(held.model)[0])
-    free = build_sixbar(study, pattern, with_driver=False, motor_input=True, reflected_inertia=jr)
+    free = build_sixbar(study, pattern, with_driver=False, motor_input=True, reflected_inertia=jr, payloads=payloads)
     return Plant(free, home.q, hold, jr)

@@ -12,12 +12,14 @@ from fbl_cli.schema import Study, flexible_links
 
 def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = True,
                  motor_input: bool = False, reference: Reference | None = None,
-                 reflected_inertia: float = 0.0) -> BuiltModel:
+                 reflected_inertia: float = 0.0, payloads=()) -> BuiltModel:
     """The thesis six-bar for a pattern (default: the study's), home pose q = 0 as the build pose.
 
     With ``with_driver`` the motor angle follows the reference (inverse dynamics);
     with ``motor_input`` a torque input acts at the motor (positive along q).
     ``reflected_inertia`` [kg m^2] (the rotor's J N^2) is added to the body of r at the motor.
+    ``payloads``: (link, fraction of its centre-line length, mass [kg]) point masses carried as the pins'
+    masses are (on the centre line, in the body of the piece that holds that point).
     """
     pattern = pattern or study.pattern
     ref = reference or Reference.from_schema(study.reference)
@@ -31,18 +33,24 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
     M = R + [0.0, L.r1.length]
     A, C = M - [L.b.length / 2, 0.0], M + [L.b.length / 2, 0.0]
 
-    r = add_link(model, "r", L.r, O_r, R - O_r, flex["r"], alpha, point_masses=[(L.r.centre_line_length(), pins.R)])
+    extra = {n: [] for n in ("a", "b", "c", "r", "r1")}
+    for link, at, mass in payloads:
+        extra[link].append((at * getattr(L, link).centre_line_length(), mass))
+    r = add_link(model, "r", L.r, O_r, R - O_r, flex["r"], alpha,
+                 point_masses=[(L.r.centre_line_length(), pins.R)] + extra["r"])
     model.bodies[model.body_index(r.bodies[0])].inertia += reflected_inertia  # spins with r about O_r
     Lb = L.b.centre_line_length()
     b = add_link(model, "b", L.b, A, C - A, flex["b"], alpha,
-                 point_masses=[(0.0, pins.A), (Lb / 2, pins.M), (Lb, pins.C)])
-    a = add_link(model, "a", L.a, O_a, A - O_a, flex["a"], alpha)
-    c = add_link(model, "c", L.c, O_c, C - O_c, flex["c"], alpha)
+                 point_masses=[(0.0, pins.A), (Lb / 2, pins.M), (Lb, pins.C)] + extra["b"])
+    a = add_link(model, "a", L.a, O_a, A - O_a, flex["a"], alpha, point_masses=extra["a"])
+    c = add_link(model, "c", L.c, O_c, C - O_c, flex["c"], alpha, point_masses=extra["c"])
     # r1 is two halves joined by a prismatic joint along its axis with the axial spring-damper
     L1 = L.r1.centre_line_length()
     n1 = max(1, L.r1.lpm_units // 2)
-    r1a = add_link(model, "r1a", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(0.0, L1 / 2))
-    r1b = add_link(model, "r1b", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(L1 / 2, L1))
+    r1a = add_link(model, "r1a", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(0.0, L1 / 2),
+                   point_masses=[(s, m) for s, m in extra["r1"] if s < L1 / 2])
+    r1b = add_link(model, "r1b", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(L1 / 2, L1),
+                   point_masses=[(s, m) for s, m in extra["r1"] if s >= L1 / 2])
     mid = tuple(r1a.centre_line(L1 / 2))
     axis = tuple(r1a.centre_line(L1) - r1a.centre_line(0.0))
     model.add(mb.Prismatic("r1.slide", r1a.bodies[-1], r1b.bodies[0], mid, axis))

@@ -274,7 +274,7 @@ def write_control(result: ControlResult, out: Path, links: list[str]) -> list[st
             written.append(f"{run.name}_timeseries.csv")
     write_csv(result.to_frame(), out / "control_summary.csv")
     write_json({"pattern": result.pattern, "torque_limit [N m]": result.torque_limit,
-                "torque_limit_at": result.torque_limit_at, "bounds": result.bounds,
+                "torque_limit_at": result.torque_limit_at, "bounds": result.bounds, "plant": result.plant,
                 "design": {r.name: {k: v for k, v in r.design.items() if np.ndim(v) == 0}
                            for r in result.runs}}, out / "control.json")
     written += ["control_summary.csv", "control.json"]

@@ -125,6 +125,65 @@ def _thesis_controllers() -> tuple:
             DesignedController(name="designed"))
 
 
+FACTOR_PREFIX = "x"  # a plant field given as "x0.7" is the nominal value times 0.7
+
+
+def parse_factor(value: object) -> float | None:
+    """The factor of a "x<number>" plant value (e.g. "x0.7" -> 0.7), or None for a plain value."""
+    if isinstance(value, str) and value.strip().lower().startswith(FACTOR_PREFIX):
+        try:
+            return float(value.strip()[1:])
+        except ValueError:
+            raise ValueError(f"{value!r} is neither a value nor a factor x<number> (e.g. x0.7)") from None
+    return None
+
+
+class Payload(_Model):
+    """A point mass carried by a link of the plant (as the pins' masses are: on the link's centre line)."""
+
+    link: Literal["a", "b", "c", "r", "r1"] = Field(..., description="Link that carries it [-]")
+    at: float = Field(0.5, ge=0, le=1, description="Where along the link's centre line, a fraction of its length "
+                                                   "from its first end (b: from joint A; r, r1: from the motor "
+                                                   "side; a, c: from the ground) [-]")
+    mass: float = Field(..., gt=0, description="Mass of the payload [kg]")
+
+
+class PlantPerturbation(_Model):
+    """How the plant differs from the model the controllers are designed on (feedforward, gravity tables,
+    gains and the PD-LQR design always come from the nominal study). Default: none."""
+
+    fields: dict[str, Union[float, str, bool]] = Field(
+        default_factory=dict,
+        description="Study fields changed on the plant only, the paths of --set (e.g. links.b.youngs_modulus), "
+                    "each a value in the field's unit or a factor 'x<number>' on the nominal value [field's unit]")
+    payloads: tuple[Payload, ...] = Field((), description="Point masses added on the plant's links (units per Payload)")
+    measurement_delay: float = Field(
+        0.0, ge=0, description="Pure delay of every measurement: the controller reads the value of that long ago, "
+                               "interpolated linearly between the plant's samples (not rounded to a sample) [s]")
+    computation_delay: bool = Field(
+        False, description="One sample of computation delay: the command computed at a sample is applied from the "
+                           "next sample on. Default False: applied at the sample it is computed (no delay) [-]")
+    encoder_counts: Optional[int] = Field(
+        None, ge=1, description="Counts per turn of the angle encoders: every angle measurement rounded to a "
+                                "multiple of 2 pi / counts; None: no quantisation [-]")
+    torque_constant_factor: float = Field(
+        1.0, gt=0, description="Actual over nominal torque constant: the torque the plant receives is this times "
+                               "the torque the actuator model (and the controller) computes [-]")
+
+    @field_validator("fields")
+    @classmethod
+    def _factors(cls, value: dict) -> dict:
+        for path, v in value.items():
+            f = parse_factor(v)
+            if f is not None and not (math.isfinite(f) and f > 0):
+                raise ValueError(f"{path}: a factor must be a finite number above 0; got {v!r}")
+        return value
+
+    @property
+    def perturbed(self) -> bool:
+        return self != PlantPerturbation()
+
+
 class Control(_Model):
     """The closed-loop study: reference steps, run length, actuator command, sensor noise, controllers."""
 
@@ -140,6 +199,10 @@ class Control(_Model):
     seed: int = Field(0, description="Seed of the measurement noise [-]")
     controllers: tuple[ControllerSpec, ...] = Field(
         default_factory=_thesis_controllers, description="Controllers compared (units per controller kind)")
+    plant: PlantPerturbation = Field(
+        default_factory=PlantPerturbation,
+        description="The plant's difference from the nominal study the controllers are built from "
+                    "(units per PlantPerturbation); default: plant = model")
 
     @field_validator("steps", "controllers")
     @classmethod
@@ -159,6 +222,9 @@ class Control(_Model):
         times = [s.at for s in self.steps]
         if times != sorted(times) or any(t >= self.duration for t in times):
             raise ValueError("steps must be in time order and before the end of the run (duration)")
+        if self.plant.measurement_delay >= self.duration:
+            raise ValueError(f"plant.measurement_delay {self.plant.measurement_delay:g} s is not shorter than "
+                             f"the run (duration {self.duration:g} s)")
         for c in self.controllers:
             if c.sample_time is not None and c.sample_time > self.duration / 20:
                 raise ValueError(f"controllers.{c.name}.sample_time {c.sample_time} s cannot resolve a "

@@ -21,7 +21,7 @@ from fbl_cli import __version__
 from fbl_cli.schema import ALL_PATTERNS, RankingWeights, Study, Sweep, SweepRange, parse_pattern, validation_message
 from fbl_cli.schema.sweep import axis_path_problem
 
-METRICS_VERSION = 2  # bump when a metric's definition changes: it invalidates stored results
+METRICS_VERSION = 3  # bump when a metric's definition changes: it invalidates stored results
 Table = tuple[np.ndarray, np.ndarray] | None
 
 
