@@ -116,3 +116,17 @@ def test_plant_starts_in_equilibrium_with_the_rotor(thesis):
     assert plant.reflected_inertia == pytest.approx(thesis.motor.rotor_inertia * thesis.motor.gear_ratio ** 2)
     assert len(plant.built.model.inputs) == 1 and plant.built.driver is None
     assert abs(plant.holding_torque) < 1e-6  # r vertical at the toggle: gravity has no arm
+
+
+def test_voltage_drive_turns_the_controllers_torque_into_volts():
+    """Issue 14 item 9: with command 'voltage' the controllers' torque [N m] is not fed in as volts: the drive
+    asks V = R T / (eta N Kt) + N w / Kv, and the motor gives T back at that rate (inside the supply)."""
+    m = Motor(torque_limit=0.45, torque_limit_at="motor_shaft")
+    act = Actuator(m, "voltage", False)
+    for T, w in ((0.5, 0.0), (2.0, 3.0), (-1.0, -5.0)):
+        V = act.voltage_for(T, w)
+        expected = m.resistance * T / (m.gear_efficiency * m.gear_ratio * m.torque_constant) \
+            + m.gear_ratio * w / m.speed_constant
+        assert V == pytest.approx(expected, rel=1e-12)
+        assert abs(V) < m.supply_voltage and act.demanded_torque(act.saturate(V), w) == pytest.approx(T, rel=1e-12)
+    assert act.voltage_for(0.5, 0.0) > 1.0  # 0.5 N m at the output needs ~1.5 V, not 0.5 V

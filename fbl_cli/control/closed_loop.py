@@ -98,8 +98,9 @@ class _Loop:
                          "the closed loop ran away")
             return self.stop
         y = self.measure(state.t, true)
-        command = ctl.update(state.t, y)
-        sat = act.saturate(command)
+        command = ctl.update(state.t, y)  # an output torque [N m]
+        # a voltage drive: the armature voltage that gives that torque at this rate, saturated in volts
+        sat = act.saturate(act.voltage_for(command, true["motor_rate"]) if act.command == "voltage" else command)
         for key, val in ctl.internals().items():
             self.inner.setdefault(key, []).append(val)
         applied = self.imp.torque_factor * act.torque
@@ -139,6 +140,8 @@ class _Loop:
         return np.array([self.imp.torque_factor * self.actuator.advance(self.demand, h)])
 
 
+# command: the controller's output torque [N m]; saturated_command: the torque after its limit, or with
+# control.command 'voltage' the armature voltage [V] after the supply's
 SIGNALS = ("reference [rad]", "command [-]", "saturated_command [-]", "applied_torque [N m]")
 
 

@@ -54,9 +54,11 @@ class Actuator:
 
     ``command='torque'``: the command is the output torque, saturated at ``limit`` and low-passed
     with time constant ``filter_time`` (exactly, with the step's mean torque applied so the impulse
-    is exact). ``command='voltage'``: the command is the armature voltage, saturated at the supply;
-    torque = eta N Kt (V - Ke N w)/R with the rate at the start of the step, then the same filter and
-    the torque limit.
+    is exact). ``command='voltage'``: the controllers still compute an output torque [N m]; the drive
+    turns it into the armature voltage that gives it at the sample's rate, V = R T/(eta N Kt) + Ke N w
+    (``voltage_for``), which is saturated at the supply [V]; the motor then gives
+    torque = eta N Kt (V - Ke N w)/R with the rate at the start of the step, the same filter and the
+    torque limit.
     """
 
     def __init__(self, motor: Motor, command: str, use_filter: bool):
@@ -68,6 +70,12 @@ class Actuator:
 
     def reset(self, torque: float):
         self.torque = float(torque)
+
+    def voltage_for(self, torque: float, rate: float) -> float:
+        """Armature voltage [V] that gives output torque ``torque`` [N m] at output rate ``rate`` [rad/s]."""
+        m, N = self.motor, self.motor.gear_ratio
+        return float(m.resistance * torque / (m.gear_efficiency * N * m.torque_constant)
+                     + m.back_emf_constant() * N * rate)
 
     def saturate(self, command: float) -> float:
         """The command after its saturation (output torque [N m] or voltage [V])."""
