@@ -537,3 +537,22 @@ def test_vibration_suppression_is_measured_from_the_step(result):
         for k, hold in ((1, 1.0), (2, 1.0)):
             v = r.metrics.get(f"step{k}_vibration_suppression_time_b [s]", math.nan)
             assert math.isnan(v) or 0.0 <= v <= hold, r.name
+
+
+def test_cli_records_nominal_and_plant_in_control_json(tmp_path):
+    import json
+
+    plant = {"fields": {"links.b.youngs_modulus": "x0.7"}, "payloads": [{"link": "b", "at": 0.5, "mass": 0.05}],
+             "measurement_delay": 0.7e-3, "encoder_counts": 4096, "torque_constant_factor": 0.83}
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["control", str(_study_with(tmp_path, {"plant": plant})), "-c", "designed",
+                                    "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    assert "plant != model" in res.output and "payload 0.05 kg on b" in res.output
+    rec = json.loads((out / "control.json").read_text())["plant"]
+    assert rec["perturbed"] and rec["fields"]["links.b.youngs_modulus"] == {"nominal": 7e10, "plant": 0.7 * 7e10}
+    assert rec["payloads"] == [{"link": "b", "at": 0.5, "mass": 0.05}] and rec["measurement_delay [s]"] == 0.7e-3
+    assert rec["encoder_step [rad]"] == pytest.approx(2 * math.pi / 4096, rel=1e-15)
+    import pandas as pd
+    frame = pd.read_csv(out / "designed_timeseries.csv")
+    assert "measured_motor_angle [rad]" in frame.columns

@@ -50,9 +50,9 @@ def plant_values(study: Study) -> list[tuple[str, object, object]]:
     data = _lists(study.model_dump())
     out = []
     for path, value in study.control.plant.fields.items():
-        if path.split(".")[0] in ("control", "name"):
-            raise PlantError(f"control.plant.fields.{path}: the plant block changes the plant, not the control "
-                             "study or its name")
+        if path.split(".")[0] in ("control", "name", "pattern"):
+            raise PlantError(f"control.plant.fields.{path}: the plant block changes the plant's data, not the "
+                             "control study, the study's name or its pattern (use -p)")
         try:
             nominal = get_path(data, path)
         except SweepError as exc:

@@ -234,6 +234,23 @@ def _fmt(v, spec=".3g") -> str:
     return format(v, spec)
 
 
+def plant_line(plant: dict) -> str:
+    """One line on how the plant differs from the model the controllers were built on (control.plant)."""
+    p = plant
+    parts = [f"{k} {v['nominal']:g} -> {v['plant']:g}" if isinstance(v["plant"], (int, float)) else
+             f"{k} {v['nominal']} -> {v['plant']}" for k, v in p.get("fields", {}).items()]
+    parts += [f"payload {x['mass']:g} kg on {x['link']} at {x['at']:g} of its length" for x in p.get("payloads", [])]
+    if p.get("measurement_delay [s]"):
+        parts.append(f"measurement delay {1e3 * p['measurement_delay [s]']:g} ms")
+    if p.get("computation_delay [-]"):
+        parts.append("one-sample computation delay")
+    if p.get("encoder_counts [-]"):
+        parts.append(f"encoder {p['encoder_counts [-]']} counts/turn")
+    if p.get("torque_constant_factor [-]", 1.0) != 1.0:
+        parts.append(f"torque constant x{p['torque_constant_factor [-]']:g}")
+    return "plant != model (controllers from the nominal study): " + ", ".join(parts)
+
+
 def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) -> str:
     """Each controller beside the thesis's rise 0.1 s, settling 0.2 s, no overshoot (at most 2 %, the settling
     band), vibration 0.06 s; '-' where a figure does not apply (a step never risen has no overshoot)."""
@@ -241,6 +258,8 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
             f"{'peak T [N m]':>12s} {'branch':>6s} {'vib [s]':>8s} {'targets':>7s} {'status':>8s}")
     lines = [f"pattern {result.pattern}, torque limit {result.torque_limit:.4g} N m at the output "
              f"({result.torque_limit_at.replace('_', ' ')} reading)", head, "-" * len(head)]
+    if result.plant.get("perturbed"):
+        lines.insert(1, plant_line(result.plant))
     for r in result.runs:
         m = r.metrics
         if not m:
