@@ -289,15 +289,20 @@ def test_status_of_the_thesis_controllers_says_how_each_ran(result):
 
 
 def test_metrics_of_a_run_cut_short_never_crash(thesis, result):
-    """A runaway shortens the record: a step it never reached is n/a (not settled), not a ValueError."""
+    """A runaway shortens the record: a step it never reached is n/a (not settled), not a ValueError, and a
+    hold the record stops short of is not settled either (staying in the band to its end cannot be shown)."""
     from fbl_cli.control.plant import pose_tables
     from fbl_cli.control.run import run_metrics
 
     frame = run(result, "designed").frame
     short = frame[frame["time [s]"] <= 0.5].reset_index(drop=True)
     m = run_metrics(short, thesis, "FFR-RR", pose_tables(thesis), result.torque_limit)
-    assert m["step1_settled [-]"] and not m["step2_settled [-]"] and math.isnan(m["step2_rise_time [s]"])
+    assert not m["step1_settled [-]"] and m["step1_risen [-]"] and m["step1_rise_time [s]"] < 0.1
+    assert not m["step2_settled [-]"] and math.isnan(m["step2_rise_time [s]"])
+    assert math.isnan(m["step1_vibration_suppression_time_b [s]"]) and m["vibration_suppression_time [s]"] == math.inf
     assert not m["meets_thesis_targets [-]"]
+    whole = run_metrics(frame, thesis, "FFR-RR", pose_tables(thesis), result.torque_limit)
+    assert whole["step1_settled [-]"] and whole["step2_settled [-]"]  # the whole run: both holds complete
     tiny = frame.iloc[:1].reset_index(drop=True)
     m = run_metrics(tiny, thesis, "FFR-RR", pose_tables(thesis), result.torque_limit)
     assert not m["step1_settled [-]"] and not m["meets_thesis_targets [-]"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -105,8 +105,12 @@ def _controller(spec, study: Study, tables: PoseTables, plant, limit: float, cac
     return PDLQR(spec, study, tables, ref, plant, limit, cache)
 
 
-def reference_step_metrics(t: np.ndarray, y: np.ndarray, steps, start: float = 0.0) -> list:
-    """StepMetrics of y for each step of the reference (from the previous target), up to the next step."""
+def reference_step_metrics(t: np.ndarray, y: np.ndarray, steps, start: float = 0.0,
+                           duration: float | None = None) -> list:
+    """StepMetrics of y for each step of the reference (from the previous target), up to the next step.
+
+    With ``duration`` (the run's intended length), a hold the record stops short of (a runaway) is not
+    settled: staying in the band to the end of the hold cannot be shown."""
     out, y0 = [], start
     for k, s in enumerate(steps):
         end = steps[k + 1].at if k + 1 < len(steps) else float(t[-1])
@@ -114,7 +118,11 @@ def reference_step_metrics(t: np.ndarray, y: np.ndarray, steps, start: float = 0
             nan = float("nan")
             out.append(StepMetrics(s.at, end, y0, s.target, 0.02, False, nan, False, nan, nan, nan, nan, nan))
         else:
-            out.append(step_metrics(t, y, s.at, y0, s.target, end))
+            m = step_metrics(t, y, s.at, y0, s.target, end)
+            intended = steps[k + 1].at if k + 1 < len(steps) else duration
+            if intended is not None and t[-1] < intended - 1e-9 * max(1.0, abs(intended)):
+                m = replace(m, settled=False, settling_time=float("nan"))
+            out.append(m)
         y0 = s.target
     return out
 
@@ -139,13 +147,15 @@ def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTab
     q = frame["motor_angle [rad]"].to_numpy(float)
     u = frame["applied_torque [N m]"].to_numpy(float)
     out: dict[str, object] = {}
-    steps = reference_step_metrics(t, q, study.control.steps)
+    dt = 1.5 * float(np.max(np.diff(t))) if len(t) > 1 else 0.0  # a whole run ends within a sample of its end
+    steps = reference_step_metrics(t, q, study.control.steps, duration=study.control.duration - dt)
     windows = []
     for k, m in enumerate(steps, start=1):
         out.update({f"step{k}_{key}": val for key, val in m.to_dict("rad").items()
                     if key.split(" [")[0] in ("rise_time", "settling_time", "overshoot", "steady_state_error",
                                               "settled", "risen")})
-        windows.append((m.step_time, m.end_time))
+        intended = study.control.steps[k].at - dt if k < len(steps) else study.control.duration - dt
+        windows.append((m.step_time, m.end_time, t[-1] >= intended - 1e-9))  # False: the record stops short
     out.update(load_metrics(t, u, "applied_torque", "N m"))  # the motor's, rotor included (the plant has it)
     command = frame["saturated_command [-]"].to_numpy(float)
     out["time_saturated [s]"] = saturation_time(t, command, limit) if study.control.command == "torque" else \
@@ -166,9 +176,9 @@ def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTab
         out.update(deflection_size(t, d, link))
         # vibration is the oscillatory part, the deflection less its quasi-static part (as in the sweep)
         wobble = d - quasi_static(t, d, quasi_static_cutoff(getattr(study.links, link), t))
-        for k, (a, b) in enumerate(windows, start=1):
+        for k, (a, b, whole) in enumerate(windows, start=1):
             w = (t >= a) & (t <= b)
-            if np.count_nonzero(w) < 2:  # the run stopped before
+            if np.count_nonzero(w) < 2 or not whole:  # the run stopped before
                 out[f"step{k}_vibration_suppression_time_{link} [s]"] = math.nan
                 worst[link] = math.inf
                 continue
