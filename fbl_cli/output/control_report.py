@@ -234,17 +234,36 @@ def _fmt(v, spec=".3g") -> str:
     return format(v, spec)
 
 
+def plant_line(plant: dict) -> str:
+    """One line on how the plant differs from the model the controllers were built on (control.plant)."""
+    p = plant
+    parts = [f"{k} {v['nominal']:g} -> {v['plant']:g}" if isinstance(v["plant"], (int, float)) else
+             f"{k} {v['nominal']} -> {v['plant']}" for k, v in p.get("fields", {}).items()]
+    parts += [f"payload {x['mass']:g} kg on {x['link']} at {x['at']:g} of its length" for x in p.get("payloads", [])]
+    if p.get("measurement_delay [s]"):
+        parts.append(f"measurement delay {1e3 * p['measurement_delay [s]']:g} ms")
+    if p.get("computation_delay [-]"):
+        parts.append("one-sample computation delay")
+    if p.get("encoder_counts [-]"):
+        parts.append(f"encoder {p['encoder_counts [-]']} counts/turn")
+    if p.get("torque_constant_factor [-]", 1.0) != 1.0:
+        parts.append(f"torque constant x{p['torque_constant_factor [-]']:g}")
+    return "plant != model (controllers from the nominal study): " + ", ".join(parts)
+
+
 def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) -> str:
     """Each controller beside the thesis's rise 0.1 s, settling 0.2 s, no overshoot (at most 2 %, the settling
     band), vibration 0.06 s; '-' where a figure does not apply (a step never risen has no overshoot)."""
     head = (f"{'controller':16s} {'rise1/2 [s]':>13s} {'settle1/2 [s]':>15s} {'oversh1/2 [%]':>14s} "
-            f"{'peak T [N m]':>12s} {'branch':>6s} {'vib [s]':>8s} {'targets':>7s}")
+            f"{'peak T [N m]':>12s} {'branch':>6s} {'vib [s]':>8s} {'targets':>7s} {'status':>8s}")
     lines = [f"pattern {result.pattern}, torque limit {result.torque_limit:.4g} N m at the output "
              f"({result.torque_limit_at.replace('_', ' ')} reading)", head, "-" * len(head)]
+    if result.plant.get("perturbed"):
+        lines.insert(1, plant_line(result.plant))
     for r in result.runs:
         m = r.metrics
-        if not r.success and not m:
-            lines.append(f"{r.name:16s} FAILED: {r.message}")
+        if not m:
+            lines.append(f"{r.name:16s} {r.status.upper()}: {r.reason or r.message}")
             continue
         g = lambda key: m.get(key, float("nan"))  # noqa: E731
         lines.append(
@@ -252,11 +271,13 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
             f"{_fmt(g('step1_settling_time [s]'))+'/'+_fmt(g('step2_settling_time [s]')):>15s} "
             f"{_fmt(g('step1_overshoot [%]'), '.1f')+'/'+_fmt(g('step2_overshoot [%]'), '.1f'):>14s} "
             f"{_fmt(g('peak_applied_torque [N m]')):>12s} {_fmt(m.get('right_branch [-]')):>6s} "
-            f"{_fmt(g('vibration_suppression_time [s]')):>8s} {_fmt(m.get('meets_thesis_targets [-]')):>7s}"
-            + ("" if r.success else f"  ({r.message})"))
+            f"{_fmt(g('vibration_suppression_time [s]')):>8s} {_fmt(m.get('meets_thesis_targets [-]')):>7s} {r.status:>8s}")
     lines.append(f"{'thesis':16s} {THESIS_TARGETS['rise_time [s]']:>13g} {THESIS_TARGETS['settling_time [s]']:>15g} "
                  f"{'<= ' + format(THESIS_TARGETS['overshoot [%]'], 'g'):>14s} {'':>12s} {'':>6s} "
                  f"{THESIS_TARGETS['vibration_suppression_time [s]']:>8g}")
+    for r in result.runs:
+        if r.status != "ok" and r.metrics:
+            lines.append(f"{r.name} {r.status}: {r.reason or r.message}")
     for name, value in (bounds or {}).items():
         lines.append(f"bound: {name} = {value:.4g}")
     return "\n".join(lines)
@@ -272,7 +293,7 @@ def write_control(result: ControlResult, out: Path, links: list[str]) -> list[st
             written.append(f"{run.name}_timeseries.csv")
     write_csv(result.to_frame(), out / "control_summary.csv")
     write_json({"pattern": result.pattern, "torque_limit [N m]": result.torque_limit,
-                "torque_limit_at": result.torque_limit_at, "bounds": result.bounds,
+                "torque_limit_at": result.torque_limit_at, "bounds": result.bounds, "plant": result.plant,
                 "design": {r.name: {k: v for k, v in r.design.items() if np.ndim(v) == 0}
                            for r in result.runs}}, out / "control.json")
     written += ["control_summary.csv", "control.json"]
