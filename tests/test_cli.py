@@ -261,8 +261,8 @@ def test_modes(small, tmp_path):
     assert "nan" not in "".join(lines).lower()
     assert "q = 0.5 rad" in result.stdout
     assert re.search(r"^  stable \(no pole with a real part above", result.stdout, re.M)  # held there: stable
-    assert sorted(p.name for p in out.iterdir()) == ["mode_shapes.npz", "mode_shapes.png", "mode_shapes.svg",
-                                                    "modes.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["mode_shapes.npz", "mode_shapes.png", "mode_shapes.svg", "modes.csv",
+                                                    "modes.json"]
 
 
 def test_modes_count_out_of_range(small, tmp_path):
