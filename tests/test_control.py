@@ -1,6 +1,7 @@
 """Closed-loop control of the thesis six-bar: what the thesis's controllers do on this model, and the
 designed controller against the thesis's stated result, checked against physical bounds."""
 
+import json
 import math
 
 import numpy as np
@@ -148,6 +149,9 @@ def test_cli_writes_the_control_report(tmp_path):
     import pandas as pd
     summary = pd.read_csv(out / "control_summary.csv")
     assert summary.loc[0, "status"] == "ok" and not math.isnan(summary.loc[0, "step2_rise_time [s]"])
+    doc = json.loads((out / "control.json").read_text())  # provenance, as every run folder's (issue 16.4)
+    assert doc["command"] == f"fbl control studies/thesis.yaml -c designed -o {out} -q" and doc["compute_time [s]"] > 0
+    assert len(doc["study_hash"]) == 64 and "numpy" in doc["versions"]
     # --check: designed runs ok but misses the thesis's vibration target (0.072 s from the step > 0.06 s)
     res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(tmp_path / "c"),
                                     "-q", "--check"])

@@ -16,6 +16,7 @@ from fbl_cli.cli.common import (
     _output_folder,
     _sixbar_only,
     _study,
+    command_line,
     pattern_option,
 )
 
@@ -65,7 +66,9 @@ def control(study, pattern, controllers, out, check, quiet):
     from fbl_cli.multibody import UnknownSensorError
     from fbl_cli.output import control_report
     from fbl_cli.output.files import publish, stage_folder
+    from fbl_cli.output.provenance import provenance
     from fbl_cli.schema import flexible_links
+    from fbl_cli.schema.load import study_hash
 
     st = _study(study)
     _sixbar_only(st, study)
@@ -73,6 +76,7 @@ def control(study, pattern, controllers, out, check, quiet):
     _closed(st, pat, study)
     out = _output_folder(out, Path("results") / st.name / pat / "control")
     _lock(out)
+    started = time.time()
 
     tty, last = sys.stderr.isatty(), [0.0]
 
@@ -93,7 +97,8 @@ def control(study, pattern, controllers, out, check, quiet):
         click.echo("", err=True)
     links = [l for l, f in flexible_links(pat).items() if f]
     folder = stage_folder(out)
-    written = control_report.write_control(result, folder, links)
+    origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
+    written = control_report.write_control(result, folder, links, origin)
     publish(folder)
     click.echo(control_report.summary_text(result, result.bounds))
     click.echo(f"wrote {out}/" + ", ".join(written))

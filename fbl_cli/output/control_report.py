@@ -283,8 +283,11 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
     return "\n".join(lines)
 
 
-def write_control(result: ControlResult, out: Path, links: list[str]) -> list[str]:
-    """Every file of a control run into ``out``; returns the names written."""
+def write_control(result: ControlResult, out: Path, links: list[str], origin: dict | None = None) -> list[str]:
+    """Every file of a control run into ``out``; returns the names written.
+
+    ``origin``: the run's provenance and study hash (``output.provenance``), recorded in control.json.
+    """
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for run in result.runs:
@@ -295,7 +298,7 @@ def write_control(result: ControlResult, out: Path, links: list[str]) -> list[st
     write_json({"pattern": result.pattern, "torque_limit [N m]": result.torque_limit,
                 "torque_limit_at": result.torque_limit_at, "bounds": result.bounds, "plant": result.plant,
                 "design": {r.name: {k: v for k, v in r.design.items() if np.ndim(v) == 0}
-                           for r in result.runs}}, out / "control.json")
+                           for r in result.runs}, **(origin or {})}, out / "control.json")
     written += ["control_summary.csv", "control.json"]
     figures = {"tracking": plot_tracking(result), "torque": plot_torque(result)}
     if links:
