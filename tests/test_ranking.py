@@ -138,3 +138,5 @@ def test_recommendation_never_names_an_infeasible_configuration():
     assert text.splitlines()[0].startswith("recommended: FFR-RR  [k2]")
     assert f"FRF-FF  [k0]: {why}" in text and "not ranked, infeasible (1)" in text
     assert "agrees with the thesis" in text and "must be built rigid" in text
+    other = recommendation(table, ranking, RankingWeights(), thesis_study=False)  # issue 16.6: another mechanism
+    assert "agrees with the thesis" not in other and "the thesis chose FFR-RR for its own mechanism" in other

@@ -138,7 +138,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
                                              command_line())
     for res in result.failed:
         click.echo(f"failed: {res.key}: {res.message}", err=True)
-    click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds())))
+    click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds()),
+                                         thesis_study=st.name == "thesis"))
     click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
     if not result.success:
         sys.exit(EXIT_FAILED)

@@ -266,7 +266,8 @@ def sweep_body(run: FoundRun, facts: StudyFacts | None, k: int = 0) -> list[str]
     ranking, same = sweep_ranking(t, weights)
     body.append("<h4>Recommendation</h4>")
     if same:
-        text = sweep_text.recommendation(t, ranking, weights, mass_note(facts.study if facts else None))
+        text = sweep_text.recommendation(t, ranking, weights, mass_note(facts.study if facts else None),
+                                         thesis_study=run.doc.get("study") == "thesis")
         body.append(f"<pre>{esc(text)}</pre>")
     else:
         body.append(_note("The ranks in summary.csv come from other weights than "

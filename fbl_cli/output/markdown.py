@@ -54,7 +54,8 @@ def sweep_md(run: FoundRun, facts: StudyFacts | None, base: Path) -> list[str]:
     weights = _weights(facts)
     ranking, same = sweep_ranking(t, weights)
     if same:
-        lines += ["```", sweep_text.recommendation(t, ranking, weights, mass_note(facts.study if facts else None)), "```", ""]
+        lines += ["```", sweep_text.recommendation(t, ranking, weights, mass_note(facts.study if facts else None),
+                                         thesis_study=run.doc.get("study") == "thesis"), "```", ""]
     else:
         lines += ["The ranks in summary.csv come from other weights; the file's recommendation:", ""]
         lines += md_table(side_by_side(t, run.doc.get("recommended")))

@@ -51,11 +51,14 @@ def _sizing_warning(row: pd.Series, axes: Sequence[str]) -> list[str]:
             f"({_fmt(row['rms_motor_torque [N m]'])} N m at the shaft) if the motion repeats back to back"]
 
 
-def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeights, mass_note: str = "") -> str:
+def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeights, mass_note: str = "",
+                   thesis_study: bool = True) -> str:
     """The recommended configuration, the metrics that decided it, and the thesis's FFR-RR beside it.
 
     Infeasible configurations (a hard motor limit broken) are never recommended: they are
-    listed with their reasons. ``mass_note`` says what the rigid_mass column measures.
+    listed with their reasons. ``mass_note`` says what the rigid_mass column measures. Only the
+    thesis's own study (``thesis_study``: named ``thesis``) is said to agree or disagree with the
+    thesis; beside any other the thesis's FFR-RR is a reference.
     """
     axes = axis_columns(table) if len(table) else []
     if not ranking.success:
@@ -86,7 +89,14 @@ def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeight
     if mass_note:
         lines.append(f"  ({mass_note})")
     lines += _infeasible_lines(table, ranking, axes)
-    lines += _thesis_verdict(table, ranking, weights, best, tb, thesis, axes)
+    verdict = _thesis_verdict(table, ranking, weights, best, tb, thesis, axes)
+    if not thesis_study:  # the thesis chose FFR-RR for its own mechanism: beside another, a reference only
+        verdict = [line.replace("the simulation disagrees with the thesis: ",
+                                f"for comparison (the thesis chose {THESIS_CHOICE} for its own mechanism): ")
+                       .replace("the simulation agrees with the thesis: ",
+                                f"for comparison (the thesis chose {THESIS_CHOICE} for its own mechanism): ")
+                   for line in verdict]
+    lines += verdict
     return "\n".join(lines)
 
 
