@@ -137,3 +137,33 @@ def test_screenshot_is_not_blank(loaded, tmp_path):
     assert pixels.shape[0] > 500 and pixels.shape[1] > 800
     assert pixels.std() > 20.0  # text, tables and figures, not a flat page
     assert np.mean(pixels < 128) > 0.01  # a visible share of dark pixels (text, lines)
+
+
+def test_a_standalone_animation_page_plays_offline(browser, tmp_path):
+    """Issue 16.3: `fbl animate`'s animation.html linked Font Awesome from a CDN (blank buttons offline).
+    The page as fbl writes it (``animation.page``): nothing but the file is requested, every button draws
+    its icon (text in ::before), the first frame is decoded, no console error."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation
+
+    from fbl_cli.output.animation import page
+
+    fig, ax = plt.subplots(figsize=(3, 2))
+    (line,) = ax.plot([0, 1], [0, 0])
+    anim = FuncAnimation(fig, lambda k: line.set_ydata([0, k]), frames=3)
+    path = tmp_path / "animation.html"
+    path.write_text(page(anim.to_jshtml(fps=5), "a test animation"), encoding="utf-8")
+    plt.close(fig)
+    browser.get(path.as_uri())
+    resources = browser.execute_script("return performance.getEntriesByType('resource').map(e => e.name)")
+    assert all(r.startswith(("data:", "file:", "about:")) for r in resources), resources
+    icons = browser.execute_script(
+        "return Array.from(document.querySelectorAll('button i.fa')).map(i => "
+        "[i.className, getComputedStyle(i, '::before').content, i.parentElement.getBoundingClientRect().width])")
+    assert len(icons) >= 6 and all(content not in ("none", "normal", '""') and width > 0
+                                   for _, content, width in icons), icons
+    assert browser.execute_script("return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)")
+    assert [e for e in browser.get_log("browser") if e["level"] == "SEVERE"] == []
