@@ -80,6 +80,9 @@ def test_thesis_gains_do_not_give_the_thesis_result(result):
     assert run(result, "pd_actuator").metrics["step1_overshoot [%]"] > 20.0
     coupler = run(result, "pd_coupler")
     assert not coupler.success and "ran away" in coupler.message
+    # issue 16.7: what the record reached before the runaway is no overshoot of the step (8.5 % was shown)
+    assert math.isnan(coupler.metrics["step2_overshoot [%]"]) and math.isnan(coupler.metrics["step2_steady_state_error [rad]"])
+    assert coupler.metrics["step1_overshoot [%]"] > 20.0  # the first step's record is whole
 
 
 def test_literal_pd_lqr_fights_tracking(result):

@@ -374,3 +374,23 @@ def test_a_corrupt_run_folder_is_reported_never_a_traceback(run_folders, pick, h
             result = _runner().invoke(main, ["animate", str(folder), "--frames", "2"])
             _one_line(result)
             assert result.exit_code in (0, 2), result.stderr
+
+
+# ---------------------------------------------------------------- unsymmetric six-bars (issue 12, items 18-19)
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mass=st.floats(0.04, 0.09), stretch=st.floats(-3e-6, 3e-6), gravity=st.sampled_from([-9.81, 0.0]))
+def test_an_unsymmetric_six_bar_always_trims(mass, stretch, gravity):
+    """Crank a heavier or lighter than rocker c, a few micrometres longer or shorter (the r1 slide takes it up),
+    with or without gravity: the home pose is no longer a torque-free toggle, and `fbl validate` must still
+    find the held equilibrium and its modes (exit 0), never 'no static equilibrium'."""
+    data = yaml.safe_load((Path(__file__).resolve().parents[1] / "studies" / "thesis.yaml").read_text())
+    data["links"]["a"]["mass"] = mass
+    data["links"]["a"]["length"] += stretch
+    data["gravity"] = [0.0, gravity]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "unsymmetric.yaml"
+        path.write_text(yaml.safe_dump(data), encoding="utf-8")
+        result = _runner().invoke(main, ["validate", str(path)])
+    assert result.exit_code == 0, (mass, stretch, gravity, result.output)
+    assert "stability at q = 0 rad (motor held)" in result.output

@@ -38,19 +38,22 @@ def test_the_table_says_what_the_summary_holds():
     assert list(cells) == list(summary["controller"]) + ["thesis"]
     for _, r in summary.iterrows():
         row = cells[r["controller"]]
-        assert row[3] == f"{r['peak_torque [N m]']:.2g}"
-        assert row[5] == ("**yes**" if r["meets_thesis_targets [-]"] else "no")
+        assert row[0].split(":")[0].split(" at ")[0] == r["status"]
+        assert row[4] == f"{r['peak_applied_torque [N m]']:.2g}"
+        assert row[6] == ("**yes**" if r["meets_thesis_targets [-]"] else "no")
         if r["step1_risen [-]"] and r["step2_risen [-]"]:
-            assert row[0] == f"{r['step1_rise_time [s]']:.2g} / {r['step2_rise_time [s]']:.2g}"
-    assert cells["designed"] == ["0.076 / 0.083", "0.17 / 0.16", "0.0 / 0.2", "1.9",
-                                 "yes (theta2 0.0038 rad, 0.0046 rad off the branch)", "**yes**"]
-    assert cells["pd_actuator"][:3] == ["0.026 / 0.021", "0.33 / not settled", "50 / 46"]
-    assert cells["pd_actuator"][4].startswith("no (theta2 -0.83 rad")
-    assert cells["pd_coupler"][4] == "failed at t = 1.133 s: the closed loop ran away"
+            assert row[1] == f"{r['step1_rise_time [s]']:.2g} / {r['step2_rise_time [s]']:.2g}"
+    assert cells["designed"] == ["ok", "0.076 / 0.083", "0.17 / 0.16", "0.0 / 0.2", "1.9",
+                                 "yes (theta2 0.0038 rad, 0.0046 rad off the branch)", "no"]  # vibration: 0.072 s
+    assert cells["pd_actuator"][:4] == ["degraded: step 2 not settled; branch lost", "0.026 / 0.021",
+                                        "0.33 / not settled", "50 / 46"]
+    assert cells["pd_actuator"][5].startswith("no (theta2 -0.83 rad")
+    assert cells["pd_coupler"][0] == "failed at t = 1.133 s: the closed loop ran away"
+    assert cells["pd_coupler"][3] == "53 / n/a" and cells["pd_coupler"][5] == "-"  # no overshoot of a runaway
     literal = summary.set_index("controller").loc["pd_lqr_literal"]
     assert math.isnan(literal["step1_overshoot [%]"])  # never risen: no overshoot (issue 16 item 7)
-    assert cells["pd_lqr_literal"][:3] == ["never reaches 90 % (0.65 / 0.7 rad short)", "not settled", "n/a"]
-    assert cells["thesis"][:3] == ["0.1", "0.2", "at most 2"]
+    assert cells["pd_lqr_literal"][1:4] == ["never reaches 90 % (0.65 / 0.7 rad short)", "not settled", "n/a"]
+    assert cells["thesis"][1:4] == ["0.1", "0.2", "at most 2"]
 
 
 def test_the_block_between_the_markers_is_replaced_and_nothing_else():

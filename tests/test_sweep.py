@@ -369,7 +369,10 @@ def _sweep_process(tiny_path, out, hold: float, *extra, jobs: int = 2):
            "RRR-RR,FRF-RR,FFR-RR,FFF-FF,RFR-RR,RRF-RR,FFF-RR,FRR-RR", "--set", f"reference.segments.0.hold={hold}",
            "--jobs", str(jobs), "--out", str(out), *extra]
     err = open(out.parent / f"{out.name}.err", "w")
-    return subprocess.Popen(cmd, stdout=err, stderr=err, start_new_session=True), out.parent / f"{out.name}.err"
+    # Ctrl-C as a terminal delivers it: the default disposition, whatever this test process had set
+    reset = lambda: signal.signal(signal.SIGINT, signal.SIG_DFL)  # noqa: E731
+    return (subprocess.Popen(cmd, stdout=err, stderr=err, start_new_session=True, preexec_fn=reset),
+            out.parent / f"{out.name}.err")
 
 
 def _descendants_when_busy(proc, err: Path, workers: int, stored_in: Path | None = None) -> list:
@@ -433,7 +436,7 @@ def test_ctrl_c_stops_the_sweep_and_says_what_is_kept(tiny_path, tmp_path):
     procs = _descendants_when_busy(proc, err, 4, stored_in=out)
     signalled = time.time()
     os.killpg(proc.pid, signal.SIGINT)
-    assert proc.wait(timeout=20) == 130
+    assert proc.wait(timeout=20) == 130, err.read_text()[-2000:]
     _gone_within(procs, signalled, 5.0)
     text, kept = err.read_text(), _kept(out)
     assert 1 <= kept < 8
@@ -449,7 +452,7 @@ def test_ctrl_c_on_dask_is_quiet_and_ends_the_cluster(tiny_path, tmp_path):
     procs = _descendants_when_busy(proc, err, 3)  # resource tracker, forkserver, the worker
     signalled = time.time()
     os.killpg(proc.pid, signal.SIGINT)
-    assert proc.wait(timeout=20) == 130
+    assert proc.wait(timeout=20) == 130, err.read_text()[-2000:]
     _gone_within(procs, signalled, 10.0)  # the cluster is closed in order: scheduler, workers
     text, kept = err.read_text(), _kept(out)
     assert kept < 8

@@ -156,6 +156,8 @@ def run_metrics(frame: pd.DataFrame, study: Study, pattern: str, tables: PoseTab
                                               "settled", "risen")})
         intended = study.control.steps[k].at - dt if k < len(steps) else study.control.duration - dt
         windows.append((m.step_time, m.end_time, t[-1] >= intended - 1e-9))  # False: the record stops short
+        if not windows[-1][2]:  # a runaway ends the record: what it reached is no overshoot or error of the step
+            out[f"step{k}_overshoot [%]"] = out[f"step{k}_steady_state_error [rad]"] = math.nan
     out.update(load_metrics(t, u, "applied_torque", "N m"))  # the motor's, rotor included (the plant has it)
     command = frame["saturated_command [-]"].to_numpy(float)
     out["time_saturated [s]"] = saturation_time(t, command, limit) if study.control.command == "torque" else \

@@ -177,8 +177,8 @@ def _quiet(loggers: Sequence[str] = ("distributed", "tornado", "asyncio")) -> It
     finally:
         for name, level in levels.items():
             logging.getLogger(name).setLevel(level)
-        if main and old is not None:
-            signal.signal(signal.SIGINT, old)
+        if main:  # None: the handler was not Python's; Python's own then, never a lasting SIG_IGN
+            signal.signal(signal.SIGINT, old if old is not None else signal.default_int_handler)
 
 
 @contextlib.contextmanager
@@ -190,9 +190,8 @@ def _sigint_ignored() -> Iterator[None]:
     old = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGINT, old)
+    finally:  # None: the handler was not Python's; Python's own then, never a lasting SIG_IGN
+        signal.signal(signal.SIGINT, old if old is not None else signal.default_int_handler)
 
 
 @contextlib.contextmanager
