@@ -1,6 +1,6 @@
 """The study file's field reference, generated from the pydantic schema so it cannot drift.
 
-``python -m fbl_cli.schema_doc`` writes ``docs/study_fields.md``; ``--check`` exits 1 when the
+``python -m fbl_cli.output.schema_doc`` writes ``docs/study_fields.md``; ``--check`` exits 1 when the
 committed file differs from what the schema gives (tests/test_schema_doc.py runs the same check).
 """
 
@@ -168,7 +168,7 @@ def collect(root: type[BaseModel]) -> dict[type[BaseModel], list[str]]:
 def generate(root: type[BaseModel] = Study) -> str:
     """The whole reference as Markdown."""
     lines = ["# Study file fields", "",
-             "Generated from the pydantic schema (`fbl_cli/schema/`) by `python -m fbl_cli.schema_doc`; "
+             "Generated from the pydantic schema (`fbl_cli/schema/`) by `python -m fbl_cli.output.schema_doc`; "
              "do not edit by hand (a test compares this file with the schema). Every quantity is SI; the unit "
              "column is the one the schema's description states. Unknown keys are refused.", ""]
     models = collect(root)
@@ -179,7 +179,7 @@ def generate(root: type[BaseModel] = Study) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fbl_cli.schema_doc", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m fbl_cli.output.schema_doc", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_PATH, help="Markdown file to write")
     parser.add_argument("--check", action="store_true", help="exit 1 if the file differs from the schema")
     args = parser.parse_args(argv)
@@ -187,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         current = args.out.read_text(encoding="utf-8") if args.out.is_file() else ""
         if current != text:
-            print(f"{args.out}: out of date; run python -m fbl_cli.schema_doc", file=sys.stderr)
+            print(f"{args.out}: out of date; run python -m fbl_cli.output.schema_doc", file=sys.stderr)
             return 1
         return 0
     from fbl_cli.output.files import atomic_write_text
