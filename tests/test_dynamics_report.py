@@ -1,4 +1,4 @@
-"""fbl_cli.report: atomic CSV/JSON/figure writing, text summaries and plots.
+"""fbl_cli.output.dynamics_report and output.files: atomic CSV/JSON/figure writing, text summaries and plots.
 
 The plotting and summary tests use one small real inverse-dynamics run (pattern FFF-FF, 4 LPM units
 per link, 0.15 s) and one small modal analysis, shared per module.

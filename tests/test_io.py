@@ -1,4 +1,4 @@
-"""Study loading (duplicate keys, YAML error lines) and the output-folder check of ``fbl_cli.io``."""
+"""Study loading (duplicate keys, YAML error lines) and the output-folder check of ``fbl_cli.schema.load`` and ``fbl_cli.output.files``."""
 
 from __future__ import annotations
 
