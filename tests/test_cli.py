@@ -70,7 +70,7 @@ def simulated(tmp_path_factory):
     base = tmp_path_factory.mktemp("simulated")
     study = write_study(base, small_study_dict())
     out = base / "out"
-    result = invoke("simulate", study, "-o", out, "-q")
+    result = invoke("simulate", study, "-o", out, "-q", "--svg")  # with the SVG figures too
     return study, out, result
 
 
@@ -216,8 +216,8 @@ def test_simulate_default_output_folder(small, tmp_path, monkeypatch):
     assert result.exit_code == 0, _stderr(result)
     folder = tmp_path / "results" / "thesis" / "RRR-RR" / "simulate"
     names = {p.name for p in folder.iterdir()}
-    assert {"timeseries.csv", "metrics.json", "torque.png", "torque.svg"} <= names
-    assert names <= set(SIMULATE_FILES)  # nothing else, in particular no temporary files
+    assert {"timeseries.csv", "metrics.json", "torque.png"} <= names
+    assert names <= set(SIMULATE_FILES) and not any(n.endswith(".svg") for n in names)  # PNG only without --svg
 
 
 @pytest.mark.parametrize("given, expected", [("RRR-RR", "RRR-RR"), ("ffr-rr-", "FFR-RR")])
@@ -248,7 +248,6 @@ def test_modes(small, tmp_path):
     result = invoke("modes", small, "-a", "0.5", "-n", "3", "-o", out)
     assert result.exit_code == 0, _stderr(result)
     assert (out / "mode_shapes.png").stat().st_size > 0
-    assert (out / "mode_shapes.svg").stat().st_size > 0
     lines = (out / "modes.csv").read_text(encoding="utf-8").splitlines()
     assert len(lines) == 1 + 3
     cols = lines[0].split(",")
@@ -261,8 +260,7 @@ def test_modes(small, tmp_path):
     assert "nan" not in "".join(lines).lower()
     assert "q = 0.5 rad" in result.stdout
     assert re.search(r"^  stable \(no pole with a real part above", result.stdout, re.M)  # held there: stable
-    assert sorted(p.name for p in out.iterdir()) == ["mode_shapes.npz", "mode_shapes.png", "mode_shapes.svg", "modes.csv",
-                                                    "modes.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["mode_shapes.npz", "mode_shapes.png", "modes.csv", "modes.json"]
 
 
 def test_modes_count_out_of_range(small, tmp_path):
@@ -467,7 +465,7 @@ def _pendulum_swings_from_the_horizontal(run):
     data = json.loads((out / "metrics.json").read_text())
     assert data["analysis"] == "forward dynamics" and data["initial"] == {"from": "given", "adjusted": []}
     assert "forward dynamics" in stdout and "warning" not in stderr
-    return {"motion.png", "motion.svg"}
+    return {"motion.png"}
 
 
 def _fourbar_turns_its_crank_once(run):
@@ -484,7 +482,7 @@ def _fourbar_turns_its_crank_once(run):
     swing = at_O4(coupler + 0.05) - at_O4(coupler - 0.05)
     assert np.ptp(f["O4_angle [rad]"]) == pytest.approx(swing, abs=1e-4)
     assert f["O4_angle [rad]"].iloc[-1] == pytest.approx(0.0, abs=1e-8)
-    return {"torque.png", "torque.svg"}
+    return {"torque.png"}
 
 
 def _cart_stops_and_the_pendulum_swings_on(run):
@@ -503,7 +501,7 @@ def _cart_stops_and_the_pendulum_swings_on(run):
     k1, k2 = np.searchsorted(t, [0.6, 1.9])
     damper_work = np.trapezoid(c * rate[k1:k2 + 1] ** 2, t[k1:k2 + 1])
     assert energy[k1] - energy[k2] == pytest.approx(damper_work, rel=1e-3)  # measured 4e-5
-    return {"force.png", "force.svg"}
+    return {"force.png"}
 
 
 def _follows_quarter_turn_and_back(out: Path) -> dict:
@@ -519,7 +517,7 @@ def _follows_quarter_turn_and_back(out: Path) -> dict:
 
 def _thesis(run):
     _follows_quarter_turn_and_back(run("thesis")[2])
-    return {"torque.png", "torque.svg", "deflection.png", "deflection.svg"}
+    return {"torque.png", "deflection.png"}
 
 
 def _thesis_soft_deflects_more(run):
@@ -527,7 +525,7 @@ def _thesis_soft_deflects_more(run):
     soft = _follows_quarter_turn_and_back(run("thesis_soft")[2])
     stiff = _follows_quarter_turn_and_back(run("thesis")[2])
     assert soft["peak_deflection_b [m]"] > 10 * stiff["peak_deflection_b [m]"]  # 23x measured
-    return {"torque.png", "torque.svg", "deflection.png", "deflection.svg"}
+    return {"torque.png", "deflection.png"}
 
 
 def _thesis_curved_crank_bends(run):
@@ -536,7 +534,7 @@ def _thesis_curved_crank_bends(run):
     straight = _follows_quarter_turn_and_back(run("thesis")[2])
     assert curved["peak_deflection_a [m]"] > 2 * straight["peak_deflection_a [m]"]  # 6.3x measured
     assert curved["moving_mass [kg]"] > straight["moving_mass [kg]"]  # the arcs are longer than their chords
-    return {"torque.png", "torque.svg", "deflection.png", "deflection.svg"}
+    return {"torque.png", "deflection.png"}
 
 
 def _falls(frame, column: str, level: float) -> np.ndarray:
@@ -1067,7 +1065,7 @@ def test_run_folders_record_their_provenance(simulated, small, tmp_path):
     resumed sweep's manifest keeps what the results cost (the configurations' own times), not the resume's."""
     study, out, result = simulated
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["command"] == f"fbl simulate {study} -o {out} -q"
+    assert doc["command"] == f"fbl simulate {study} -o {out} -q --svg"
     assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d[+-]\d{4}", doc["started"]) and doc["finished"] >= doc["started"]
     assert 0 < doc["compute_time [s]"] == doc["wall_time [s]"] and doc["versions"]["numpy"] == np.__version__
     modes = tmp_path / "modes"

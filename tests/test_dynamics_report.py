@@ -184,7 +184,11 @@ def test_write_json_failure_keeps_previous_file(tmp_path):
 def test_save_figure_png_and_svg(tmp_path):
     fig, ax = plt.subplots()
     ax.plot([0, 1], [0, 1])
-    paths = files.save_figure(fig, tmp_path / "torque")
+    assert [p.name for p in files.save_figure(fig, tmp_path / "png_only")] == ["png_only.png"]  # the default
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    paths = files.save_figure(fig, tmp_path / "torque", svg=True)
+    (tmp_path / "png_only.png").unlink()
     assert [p.name for p in paths] == ["torque.png", "torque.svg"]
     assert folder_names(tmp_path) == ["torque.png", "torque.svg"]
     assert (tmp_path / "torque.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -218,8 +218,7 @@ def test_cli_sweep_end_to_end_resume_and_failure(tiny_path, tmp_path):
             "--jobs", "2", "--out", out]
     result = _run_cli(*args)
     assert result.exit_code == 1, result.output
-    for name in ("summary.csv", "manifest.json", "torque.png", "torque.svg", "deflection_heatmap.svg",
-                 "pareto.png", "ranking.svg"):
+    for name in ("summary.csv", "manifest.json", "torque.png", "deflection_heatmap.png", "pareto.png", "ranking.png"):
         assert (out / name).is_file(), name
     lines = (out / "summary.csv").read_text().splitlines()
     assert len(lines) == 5
@@ -338,7 +337,7 @@ def test_each_definition_has_its_own_folder_and_records_its_settings(tiny_path, 
     assert first.exit_code == 0, first.output
     (folder_a,) = (tmp_path / "results" / "tiny").iterdir()
     summary_a = (folder_a / "summary.csv").read_bytes()
-    assert (folder_a / "pareto.svg").is_file() and "torque, deflection_heatmap, pareto, ranking" in first.output
+    assert (folder_a / "pareto.png").is_file() and "torque, deflection_heatmap, pareto, ranking" in first.output
     failing = ["--patterns", "RRR-RR", "--set", "integrator.max_newton_iterations=1", "--jobs", "1"]
     second = _run_cli(tiny_path, *failing)
     assert second.exit_code == 1, second.output

@@ -349,7 +349,7 @@ def test_ranking_lists_an_infeasible_thesis_below_the_bars(tmp_path):
 
 def test_write_plots_on_a_single_configuration(single):
     folder, table, ranking = single
-    paths = sp.write_plots(folder, table, ranking, Motor(), sr.read_torques(folder, table))
+    paths = sp.write_plots(folder, table, ranking, Motor(), sr.read_torques(folder, table), svg=True)
     assert sorted(p.name for p in paths) == sorted(f"{n}.{e}" for n in ("torque", "deflection_heatmap", "pareto",
                                                                        "ranking") for e in ("png", "svg"))
     for path in paths:  # every figure drawn: a PNG with ink on most rows, an SVG with the same title
@@ -365,7 +365,7 @@ def test_write_plots_on_a_single_configuration(single):
 def test_overlay_of_hundreds_stays_small_on_disk(large, tmp_path):
     folder, table, ranking = large
     fig = sp.plot_torque_overlay(table, _series(folder, table), _limits(), sp.roles(table, ranking))
-    path = sp.save_figure(fig, tmp_path / "torque")[1]
+    path = sp.save_figure(fig, tmp_path / "torque", svg=True)[1]
     assert path.stat().st_size < 1e6  # a band, not 256 curves of 801 points (about 5 MB as SVG)
 
 

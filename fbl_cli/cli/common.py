@@ -225,6 +225,10 @@ def _sweep_options(executor: str, scheduler: str | None, jobs: int | None) -> No
         _refuse("--jobs: sets the workers of a local pool or LocalCluster; a cluster at --scheduler has its own")
 
 
+svg_option = click.option("--svg", is_flag=True,
+                          help="Also write every figure as SVG (vector, for papers; as long again to write). "
+                               "Default: PNG only.")
+
 pattern_option = click.option("--pattern", "-p", callback=_pattern, default=None,
                               help="Rigid/flexible pattern: links a, b, c, then r, r1, e.g. FFR-RR "
                                    "(F = flexible). Default: the study's.")

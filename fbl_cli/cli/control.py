@@ -18,6 +18,7 @@ from fbl_cli.cli.common import (
     _study,
     command_line,
     pattern_option,
+    svg_option,
 )
 
 
@@ -31,7 +32,8 @@ from fbl_cli.cli.common import (
 @click.option("--check", is_flag=True,
               help="Exit 1 unless every controller runs ok and meets the thesis's targets (for CI).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress line.")
-def control(study, pattern, controllers, out, check, quiet):
+@svg_option
+def control(study, pattern, controllers, out, check, quiet, svg):
     """Closed-loop control of the six-bar: the study's controllers on the nonlinear plant with the motor.
 
     The plant is the pattern's flexible six-bar with the motor torque as input, the rotor's
@@ -98,7 +100,7 @@ def control(study, pattern, controllers, out, check, quiet):
     links = [l for l, f in flexible_links(pat).items() if f]
     folder = stage_folder(out)
     origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
-    written = control_report.write_control(result, folder, links, origin)
+    written = control_report.write_control(result, folder, links, origin, svg)
     publish(folder)
     click.echo(control_report.summary_text(result, result.bounds))
     click.echo(f"wrote {out}/" + ", ".join(written))

@@ -18,6 +18,7 @@ from fbl_cli.cli.common import (
     _study,
     command_line,
     pattern_option,
+    svg_option,
 )
 
 
@@ -30,7 +31,8 @@ from fbl_cli.cli.common import (
               help="Number of modes.")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Output folder. Default: results/<study name>/<pattern>/modes")
-def modes(study, pattern, angle, count, out):
+@svg_option
+def modes(study, pattern, angle, count, out, svg):
     """Trim at motor angle --angle, linearize, and print and plot the lowest modes and the stability.
 
     Every mode comes from the eigenvalues: an oscillatory pair (natural and damped frequency,
@@ -59,10 +61,10 @@ def modes(study, pattern, angle, count, out):
     click.echo(report.modes_summary(result))
     folder = stage_folder(out)
     files.write_csv(result.to_frame(), folder / "modes.csv")
-    files.save_figure(report.plot_modes(result, count), folder / "mode_shapes")
+    files.save_figure(report.plot_modes(result, count), folder / "mode_shapes", svg)
     files.write_npz(mode_shapes(result, count).to_arrays(), folder / "mode_shapes.npz")  # for `fbl animate`
     files.write_json({"pattern": result.pattern, "angle [rad]": result.angle, "holding_torque [N m]":
                       result.holding_torque, "stable": bool(result.modes.stable), "study_hash": study_hash(st),
                       **provenance(command_line(), started, time.time())}, folder / "modes.json")
     publish(folder)
-    click.echo(f"wrote {out}/modes.csv, modes.json, mode_shapes.png/svg, mode_shapes.npz")
+    click.echo(f"wrote {out}/modes.csv, modes.json, mode_shapes.{'png/svg' if svg else 'png'}, mode_shapes.npz")

@@ -17,6 +17,7 @@ from fbl_cli.cli.common import (
     _study,
     command_line,
     pattern_option,
+    svg_option,
 )
 
 
@@ -26,14 +27,15 @@ from fbl_cli.cli.common import (
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Output folder. Default: results/<study name>/<pattern>/simulate")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar.")
-def simulate(study, pattern, out, quiet):
+@svg_option
+def simulate(study, pattern, out, quiet, svg):
     """Inverse dynamics of a driven mechanism; forward dynamics of a generic one without drivers.
 
     Six-bar, or generic `mechanism:` with a driver: starts from static equilibrium at the
     reference's start, the motor (driver) follows the reference motion and the driving torque
     (force) is recorded; writes timeseries.csv (time, reference and every sensor, units in the
     header), coordinates.npz (for `fbl animate`), metrics.json, torque (force) and, for the
-    six-bar, deflection plots (PNG and SVG);
+    six-bar, deflection plots (PNG; --svg adds SVG);
     prints peak and RMS torque, peak deflection per link and the residual vibration after each move,
     and for the six-bar the motor sizing (torque with the rotor, speed, current, voltage, RMS against
     the continuous rating, feasible or why not).
@@ -85,6 +87,7 @@ def simulate(study, pattern, out, quiet):
         for line in result.adjusted:
             click.echo(f"warning: adjusted to close the loops: {line}", err=True)
     folder = stage_folder(out)  # results land in `out` all together, or not at all
+    kinds = "png/svg" if svg else "png"
     origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
     sizing = size_motor_run(result.frame, st.motor, ref) if st.links is not None else None
     files.write_csv(result.to_frame(), folder / "timeseries.csv")
@@ -94,10 +97,10 @@ def simulate(study, pattern, out, quiet):
         files.write_json({"analysis": "forward dynamics", "initial": {"from": result.start,
                            "adjusted": list(result.adjusted)}, "metrics": result.metrics, "solver": result.stats, **origin},
                           folder / "metrics.json")
-        files.save_figure(report.plot_motion(result), folder / "motion")
+        files.save_figure(report.plot_motion(result), folder / "motion", svg)
         publish(folder)
         click.echo(report.forward_summary(result))
-        click.echo(f"wrote {out}/" + ", ".join(written + ["motion.png/svg"]))
+        click.echo(f"wrote {out}/" + ", ".join(written + [f"motion.{kinds}"]))
         return
     files.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats,
                        **({"motor_sizing": sizing.metrics()} if sizing is not None else {}), **origin},
@@ -105,11 +108,12 @@ def simulate(study, pattern, out, quiet):
     if built.driver is not None:
         limit = st.motor.output_torque_limit() if st.links is not None else None
         kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"
-        files.save_figure(report.plot_torque(result, limit, st.name), folder / kind)
-        written.append(f"{kind}.png/svg")
+        files.save_figure(report.plot_torque(result, limit, st.name), folder / kind, svg)
+        written.append(f"{kind}.{kinds}")
     if st.links is not None:  # every six-bar run gets one, all-rigid included, so outputs line up
-        files.save_figure(report.plot_deflections(result, built.deflection_sensors, st.name), folder / "deflection")
-        written.append("deflection.png/svg")
+        files.save_figure(report.plot_deflections(result, built.deflection_sensors, st.name), folder / "deflection",
+                          svg)
+        written.append(f"deflection.{kinds}")
     publish(folder)
     click.echo(report.inverse_summary(result))
     if sizing is not None:

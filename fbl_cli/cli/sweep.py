@@ -19,6 +19,7 @@ from fbl_cli.cli.common import (
     _study,
     _sweep_options,
     command_line,
+    svg_option,
 )
 
 
@@ -51,15 +52,16 @@ from fbl_cli.cli.common import (
 @click.option("--control", "controller", default=None, metavar="NAME",
               help="Also run this controller of the study's `control.controllers` closed loop on every "
                    "configuration; its metrics become control_* columns (and objectives in sweep.ranking).")
+@svg_option
 def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, out, resume, force,
-          max_configurations, controller):
+          max_configurations, controller, svg):
     """Inverse dynamics of every configuration (pattern x grid axes), ranked, in parallel and resumable.
 
     Each configuration's result is stored as it finishes under <out>/configs/; an interrupted
     sweep re-run with the same inputs computes only what is missing. Each sweep definition
     (patterns, grid, --set values) has its own default run folder. Writes summary.csv (a row
     per configuration, units in the header), manifest.json and the torque, deflection heatmap,
-    Pareto and ranking plots (PNG and SVG), and prints the recommended configuration next to
+    Pareto and ranking plots (PNG; --svg adds SVG), and prints the recommended configuration next to
     the thesis's FFR-RR. Exit code 1 if any configuration failed, 130 if interrupted.
     """
     from fbl_cli.dynamics.trim import geometry_problem
@@ -135,7 +137,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     if tty:
         click.echo("", err=True)
     table, ranking, written = sr.write_sweep(out, result, study_hash(definition.study), executor, jobs,
-                                             command_line())
+                                             command_line(), svg)
     for res in result.failed:
         click.echo(f"failed: {res.key}: {res.message}", err=True)
     click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds()),

@@ -27,8 +27,8 @@ def validate(study, pattern, max_configurations):
     from fbl_cli.control.run import ControlError, check_control
     from fbl_cli.dynamics.modes import run_modes
     from fbl_cli.mechanism import build
-    from fbl_cli.output.study_text import controller_lines
     from fbl_cli.multibody import UnknownSensorError
+    from fbl_cli.output.study_text import controller_lines
     from fbl_cli.sweep.grid import SweepError
     from fbl_cli.sweep.size import MAX_CONFIGURATIONS, check_grid
 

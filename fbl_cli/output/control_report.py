@@ -283,7 +283,8 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
     return "\n".join(lines)
 
 
-def write_control(result: ControlResult, out: Path, links: list[str], origin: dict | None = None) -> list[str]:
+def write_control(result: ControlResult, out: Path, links: list[str], origin: dict | None = None,
+                  svg: bool = False) -> list[str]:
     """Every file of a control run into ``out``; returns the names written.
 
     ``origin``: the run's provenance and study hash (``output.provenance``), recorded in control.json.
@@ -307,7 +308,7 @@ def write_control(result: ControlResult, out: Path, links: list[str], origin: di
         if "hankel_singular_values" in run.design:
             figures[f"{run.name}_design"] = plot_design(run)
     for name, fig in figures.items():
-        save_figure(fig, out / name)
+        save_figure(fig, out / name, svg)
         plt.close(fig)
-        written.append(f"{name}.png/svg")
+        written.append(f"{name}.png" + ("/svg" if svg else ""))
     return written

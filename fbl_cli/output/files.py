@@ -275,13 +275,13 @@ def write_npz(arrays: dict[str, np.ndarray], path: Path) -> Path:
     return path
 
 
-def save_figure(fig, path_stem: Path) -> list[Path]:
-    """Save a figure as PNG and SVG next to each other."""
+def save_figure(fig, path_stem: Path, svg: bool = False) -> list[Path]:
+    """Save a figure as PNG, and with ``svg`` as SVG beside it (about as long again to write: on request)."""
     from fbl_cli.output.glyphs import make_drawable  # matplotlib: only once a figure exists
 
     make_drawable(fig)
     out = []
-    for ext in ("png", "svg"):
+    for ext in ("png", "svg") if svg else ("png",):
         path = path_stem.with_suffix(f".{ext}")
         with atomic_path(path) as tmp:
             fig.savefig(tmp, format=ext, dpi=130, bbox_inches="tight")

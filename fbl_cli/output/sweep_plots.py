@@ -579,8 +579,8 @@ FIGURES = ("torque", "deflection_heatmap", "pareto", "ranking")
 
 
 def write_plots(out: Path, table: pd.DataFrame, ranking: Ranking, motor: Motor | None,
-                series: dict[str, tuple[np.ndarray, np.ndarray]]) -> list[Path]:
-    """The sweep figures, PNG and SVG, into ``out``; ``series``: config -> (time, driving torque); the torque
+                series: dict[str, tuple[np.ndarray, np.ndarray]], svg: bool = False) -> list[Path]:
+    """The sweep figures, PNG (and with ``svg`` SVG), into ``out``; ``series``: config -> (time, driving torque); the torque
     plot marks ``motor``'s limit under both readings.
 
     Nothing is drawn without a successful configuration; a figure of an earlier run that this
@@ -589,12 +589,12 @@ def write_plots(out: Path, table: pd.DataFrame, ranking: Ranking, motor: Motor |
     ok = table[table["status"] == "ok"]
     marked = roles(table, ranking)
     limits = torque_limit_lines(motor) if motor else {}
-    paths = save_figure(plot_torque_overlay(table, series, limits, marked), out / "torque") if series else []
+    paths = save_figure(plot_torque_overlay(table, series, limits, marked), out / "torque", svg) if series else []
     if len(ok):
-        paths += save_figure(plot_deflection_heatmap(table, marked), out / "deflection_heatmap")
+        paths += save_figure(plot_deflection_heatmap(table, marked), out / "deflection_heatmap", svg)
         paths += save_figure(plot_pareto(table, marked, motor.output_torque_limit() if motor else None),
-                             out / "pareto")
-        paths += save_figure(plot_ranking(table, ranking, marked), out / "ranking")
+                             out / "pareto", svg)
+        paths += save_figure(plot_ranking(table, ranking, marked), out / "ranking", svg)
     for stale in (out / f"{name}.{ext}" for name in FIGURES for ext in ("png", "svg")):
         if stale not in paths:
             stale.unlink(missing_ok=True)

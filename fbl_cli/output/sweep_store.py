@@ -7,7 +7,7 @@ Run folder layout::
                          times, each configuration's status
     configs/<key>/       result.json (status, metrics), timeseries.csv and coordinates.npz of one
                          configuration (``SweepFolder``)
-    torque.png/svg, deflection_heatmap.png/svg, pareto.png/svg, ranking.png/svg (``sweep_plots``)
+    torque.png, deflection_heatmap.png, pareto.png, ranking.png (``sweep_plots``; and .svg with --svg)
 """
 
 from __future__ import annotations
@@ -242,15 +242,15 @@ def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: s
     return write_json(doc, path)
 
 
-def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = ""
-                ) -> tuple[pd.DataFrame, Ranking, list[Path]]:
+def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
+                svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, manifest.json and the plots of a finished sweep; the table, ranking and files written."""
     definition = result.definition
     table, ranking = summary_table(result.results, definition.weights, definition.settings)
     written = [write_summary(table, out / "summary.csv")]
     best = table.loc[ranking.best, "config"] if ranking.success else None
     written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command))
-    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table))
+    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table), svg)
     return table, ranking, written
 
 
@@ -266,4 +266,5 @@ def written_list(out: Path, written: Sequence[Path]) -> str:
     if (out / "configs").is_dir():
         names.insert(min(2, len(names)), "configs/")
     text = ", ".join(names + figures)
-    return text + (" (.png/.svg)" if figures else " (no plots: no configuration succeeded)")
+    kinds = "/".join(sorted({p.suffix for p in written if p.suffix in (".png", ".svg")}, reverse=False))
+    return text + (f" ({kinds})" if figures else " (no plots: no configuration succeeded)")
