@@ -14,6 +14,18 @@ LINKS = ("a", "b", "c", "r", "r1")
 PINS = ("A", "C", "M", "R")
 
 
+def _third_point(P, Q, to_p, to_q, side):
+    """The point at distance to_p from P and to_q from Q, on the ``side`` (+1 left, -1 right) of P -> Q."""
+    d = Q - P
+    L = np.hypot(d[0], d[1])
+    x = (to_p ** 2 - to_q ** 2 + L ** 2) / (2 * L)
+    h2 = to_p ** 2 - x ** 2
+    if h2 < 0:
+        raise ValueError("four-bar cannot assemble")
+    u = d / L
+    return P + x * u + side * np.sqrt(h2) * np.array([-u[1], u[0]])
+
+
 @dataclass(frozen=True)
 class RigidSixBar:
     """All-rigid six-bar; q = angle of r from +y, positive toward +x; tau is the generalized force on q."""
@@ -47,27 +59,19 @@ class RigidSixBar:
         """A and C for crank angle phi on the uncrossed branch with the coupler above the base."""
         Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
         A = Oa + self.a * np.array([np.cos(phi), np.sin(phi)])
-        d = Oc - A
-        L = np.hypot(d[0], d[1])
-        x = (self.b ** 2 - self.c ** 2 + L ** 2) / (2 * L)
-        h2 = self.b ** 2 - x ** 2
-        if h2 < 0:
-            raise ValueError(f"four-bar cannot assemble at phi={phi}")
-        u = d / L
-        return A, A + x * u + np.sqrt(h2) * np.array([-u[1], u[0]])
+        try:
+            return A, _third_point(A, Oc, self.b, self.c, 1.0)
+        except ValueError:
+            raise ValueError(f"four-bar cannot assemble at phi={phi}") from None
 
     def _fourbar_from_rocker(self, psi):
         """A and C for rocker angle psi, the same assembly seen from O_c (the crank's construction mirrored)."""
         Oa, Oc = np.array([-self.base / 2, 0.0]), np.array([self.base / 2, 0.0])
         C = Oc + self.c * np.array([np.cos(psi), np.sin(psi)])
-        d = Oa - C
-        L = np.hypot(d[0], d[1])
-        x = (self.b ** 2 - self.a ** 2 + L ** 2) / (2 * L)
-        h2 = self.b ** 2 - x ** 2
-        if h2 < 0:
-            raise ValueError(f"four-bar cannot assemble at psi={psi}")
-        u = d / L
-        return C + x * u + np.sqrt(h2) * np.array([u[1], -u[0]]), C
+        try:
+            return _third_point(C, Oa, self.b, self.a, -1.0), C
+        except ValueError:
+            raise ValueError(f"four-bar cannot assemble at psi={psi}") from None
 
     def _closure(self, phi, q):
         """|M - R|^2 - r1^2 for crank angle phi and motor angle q."""

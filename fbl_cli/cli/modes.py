@@ -8,18 +8,8 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (
-    EXIT_FAILED,
-    _closed,
-    _finite,
-    _lock,
-    _output_folder,
-    _sixbar_only,
-    _study,
-    command_line,
-    pattern_option,
-    svg_option,
-)
+from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_folder, _sixbar_only, _study,
+                                command_line, pattern_option, svg_option)
 
 
 @click.command()

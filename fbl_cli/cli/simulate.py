@@ -8,17 +8,8 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (
-    EXIT_FAILED,
-    _closed,
-    _lock,
-    _output_folder,
-    _reference,
-    _study,
-    command_line,
-    pattern_option,
-    svg_option,
-)
+from fbl_cli.cli.common import (EXIT_FAILED, _closed, _lock, _output_folder, _reference, _study, command_line,
+                                pattern_option, svg_option)
 
 
 @click.command()

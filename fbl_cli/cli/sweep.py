@@ -9,18 +9,8 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (
-    EXIT_BAD_INPUT,
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    MAX_SHOWN,
-    _lock,
-    _output_folder,
-    _study,
-    _sweep_options,
-    command_line,
-    svg_option,
-)
+from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, MAX_SHOWN, _lock, _output_folder,
+                                _study, _sweep_options, command_line, svg_option)
 
 
 @click.command()

@@ -168,17 +168,14 @@ def run_dask(tasks: Sequence[SweepTask], client, on_result: OnResult, worker: Wo
 def _quiet(loggers: Sequence[str] = ("distributed", "tornado", "asyncio")) -> Iterator[None]:
     """Silence these loggers and Ctrl-C (main thread only) while a cluster is torn down."""
     levels = {name: logging.getLogger(name).level for name in loggers}
-    main = threading.current_thread() is threading.main_thread()
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     for name in loggers:
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     try:
-        yield
+        with _sigint_ignored():
+            yield
     finally:
         for name, level in levels.items():
             logging.getLogger(name).setLevel(level)
-        if main:  # None: the handler was not Python's; Python's own then, never a lasting SIG_IGN
-            signal.signal(signal.SIGINT, old if old is not None else signal.default_int_handler)
 
 
 @contextlib.contextmanager
