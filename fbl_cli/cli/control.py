@@ -22,8 +22,11 @@ from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _ou
 @click.option("--check", is_flag=True,
               help="Exit 1 unless every controller runs ok and meets the thesis's targets (for CI).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress line.")
+@click.option("--margins/--no-margins", default=True, show_default=True,
+              help="Linear analysis of every loop at the poses along the move (loop_margins.csv, loop_bode.csv, "
+                   "loop_margins.png; a few seconds).")
 @svg_option
-def control(study, pattern, controllers, out, check, quiet, svg):
+def control(study, pattern, controllers, out, check, quiet, svg, margins):
     """Closed-loop control of the six-bar: the study's controllers on the nonlinear plant with the motor.
 
     The plant is the pattern's flexible six-bar with the motor torque as input, the rotor's
@@ -81,7 +84,7 @@ def control(study, pattern, controllers, out, check, quiet, svg):
         click.echo(f"\r{line}" if tty else line, nl=not tty, err=True)
 
     try:
-        result = run_control(st, pat, list(controllers) or None, progress=progress)
+        result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
     except (ControlError, UnknownSensorError) as exc:
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)

@@ -11,6 +11,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+from fbl_cli.control import lti
 from fbl_cli.mechanism.motion import Move, Reference, evaluate_moves
 from fbl_cli.schema import DesignedController, PDController, Study
 from fbl_cli.control.plant import PoseTables, thesis_gravity_torque
@@ -54,6 +55,10 @@ class FilteredDerivative:
         self.x = self.a * self.x + (1 - self.a) * e
         return d
 
+    def state_space(self) -> lti.Discrete:
+        """``output`` as a discrete block: x[k+1] = a x + (1 - a) e, d = Kd N (e - x)."""
+        return lti.siso(self.a, 1 - self.a, -self.gain * self.N, self.gain * self.N)
+
 
 def gravity_compensation(kind: str, study: Study, tables: PoseTables, q: float) -> float:
     """Motor torque that holds the pose against gravity at measured q: exact, thesis eq. 4.12, or 0.
@@ -66,6 +71,15 @@ def gravity_compensation(kind: str, study: Study, tables: PoseTables, q: float) 
     if kind == "thesis":
         return -thesis_gravity_torque(study, q, float(tables.at("r1_angle", q)))
     return 0.0
+
+
+def gravity_slope(kind: str, study: Study, tables: PoseTables, q: float, step: float = 1e-5) -> float:
+    """d/dq of ``gravity_compensation`` at q [N m/rad] (central difference of that function): the
+    compensation feeds the measured q back, so the linear loop has this gain in it."""
+    if kind == "none":
+        return 0.0
+    up, down = (gravity_compensation(kind, study, tables, q + s) for s in (step, -step))
+    return (up - down) / (2 * step)
 
 
 class PD:
@@ -100,6 +114,16 @@ class PD:
 
     def internals(self) -> dict[str, float]:
         return self._last
+
+    def linear_form(self, q: float) -> lti.Discrete:
+        """The command's deviation [N m] per deviation of the measurements (``measures``, [rad]) at a pose q
+        held by the reference: Kp e + the filtered derivative of e (or of -m, the same for a held
+        reference), e = -m, plus the gravity compensation's slope on the measured q."""
+        e = -np.eye(len(self.measures))[self.measures.index(
+            "coupler_angle" if self.spec.feedback == "coupler" else "motor_angle")]
+        g = gravity_slope(self.spec.gravity_compensation, self.study, self.tables, q) \
+            * np.eye(len(self.measures))[0]
+        return lti.added(lti.static(self.spec.kp * e + g), lti.fed(self.derivative.state_space(), e))
 
 
 def quintic_rise() -> float:
@@ -158,6 +182,10 @@ class Lead:
         y = self.ratio * u + (1 - self.ratio) * self.x
         self.x = self.a * self.x + (1 - self.a) * u
         return y
+
+    def state_space(self) -> lti.Discrete:
+        """``output`` as a discrete block: x[k+1] = a x + (1 - a) u, y = ratio u + (1 - ratio) x."""
+        return lti.siso(self.a, 1 - self.a, 1 - self.ratio, self.ratio)
 
 
 class Designed:
@@ -220,3 +248,15 @@ class Designed:
 
     def internals(self) -> dict[str, float]:
         return self._last
+
+    def linear_form(self, q: float) -> lti.Discrete:
+        """The command's deviation [N m] per deviation of (q, theta2) [rad] at a pose q held by the reference
+        (the feedforward and the shaped reference are fixed there): the lead on
+        -(Kp q + Kd rate(q) + coupler_gain theta2), minus coupler_damping times the coupler rate, plus the
+        gravity compensation's slope on q."""
+        rate = lti.fed(self.rate.state_space(), [1.0, 0.0])
+        coupler_rate = lti.fed(self.coupler_rate.state_space(), [0.0, 1.0])
+        pd = lti.added(lti.static([-self.kp, -self.spec.coupler_gain]), lti.series(rate, lti.static(-self.kd)))
+        g = gravity_slope(self.spec.gravity_compensation, self.study, self.tables, q)
+        return lti.added(lti.series(pd, self.lead.state_space()),
+                         lti.series(coupler_rate, lti.static(-self.spec.coupler_damping)), lti.static([g, 0.0]))

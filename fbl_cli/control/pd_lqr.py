@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from fbl_cli import multibody as mb
+from fbl_cli.control import lti
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import PDLQRController, Study
 from fbl_cli.control.controllers import PD
@@ -118,3 +119,21 @@ class PDLQR(PD):
         self._last_u = float(np.clip(u, -self.limit, self.limit))
         self._last["lqr [N m]"] = u_lqr
         return u
+
+    def linear_form(self, q: float) -> lti.Discrete:
+        """The command's deviation [N m] per deviation of the measurements (``measures``) at a pose q held by
+        the reference, unsaturated: the PD's form plus the estimator-regulator on the scaled outputs, whose
+        time update uses the last total command u[k-1] (as ``update``). States: the PD's, x_hat[k-1|k-1],
+        u[k-1]; with F = (I - M C) Ad, G = (I - M C) Bd - M D: x_hat[k|k] = F x_hat + G u[k-1] + M S y,
+        u[k] = u_pd - K x_hat[k|k], S the outputs' selection and scale."""
+        pd, reg = super().linear_form(q), self.regulator
+        S = np.zeros((len(self.spec.outputs), len(self.measures)))
+        for i, name in enumerate(self.spec.outputs):
+            S[i, self.measures.index(name)] = self.scale[i]
+        IMC = np.eye(reg.Ad.shape[0]) - reg.M @ reg.C
+        F, G, MS = IMC @ reg.Ad, IMC @ reg.Bd - reg.M @ reg.D, reg.M @ S
+        n_p, n_r = pd.n_states, F.shape[0]
+        C = np.hstack([pd.C, -reg.K @ F, -reg.K @ G])
+        D = pd.D - reg.K @ MS
+        A = np.block([[pd.A, np.zeros((n_p, n_r + 1))], [np.zeros((n_r, n_p)), F, G], [C]])
+        return lti.Discrete(A, np.vstack([pd.B, MS, D]), C, D)

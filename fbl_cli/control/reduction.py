@@ -264,7 +264,7 @@ def frequency_response_comparison(full, reduced, omega: np.ndarray) -> Frequency
     return FrequencyComparison(omega, g, h, float(err))
 
 
-def _zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zoh_matrices(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold Ad = e^(A dt), Bd = int_0^dt e^(A s) ds B, via expm of the augmented
     matrix in the balanced basis (keeps the scaling-and-squaring accurate on stiff models)."""
     n, m = B.shape
@@ -279,7 +279,7 @@ def discretise(sys, dt: float):
     """Exact zero-order-hold discretisation with sample time ``dt`` [s]; same states, inputs and outputs."""
     if not dt > 0:
         raise ValueError(f"dt must be > 0, got {dt}")
-    Ad, Bd = _zoh(np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float), dt)
+    Ad, Bd = zoh_matrices(np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float), dt)
     return _ss(Ad, Bd, sys.C, sys.D, dt)
 
 
@@ -296,7 +296,7 @@ class StepComparison:
 
 def _step(sys, t: np.ndarray) -> np.ndarray:
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    Ad, Bd = _zoh(A, B, t[1] - t[0])
+    Ad, Bd = zoh_matrices(A, B, t[1] - t[0])
     X = np.zeros((len(t), A.shape[0], B.shape[1]))
     for i in range(1, len(t)):  # the step is constant over every sample: ZOH is exact
         X[i] = Ad @ X[i - 1] + Bd

@@ -71,6 +71,7 @@ class ControlResult:
     runs: list[ControllerRun]
     bounds: dict[str, float] = field(default_factory=dict)
     plant: dict[str, object] = field(default_factory=dict)  # control.plant: nominal and plant values (perturb)
+    loop_analysis: object = None  # control.loop_analysis.LoopAnalysis (margins per controller and pose), or None
 
     @property
     def success(self) -> bool:
@@ -254,7 +255,7 @@ def check_control(study: Study, pattern: str | None = None) -> None:
 
 
 def run_control(study: Study, pattern: str | None = None, names: list[str] | None = None,
-                progress: Callable[[str, float], None] | None = None) -> ControlResult:
+                progress: Callable[[str, float], None] | None = None, margins: bool = True) -> ControlResult:
     """Run the study's controllers (all, or those named) closed loop on the pattern's plant, as ``fbl control``.
 
     Each controller is a sampled loop on the nonlinear flexible six-bar with the motor (its
@@ -271,6 +272,8 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         The controllers to run (default: all of the study's, in order).
     progress : callable, optional
         Called with (controller name, simulated time [s]) as each run advances.
+    margins : bool, optional
+        Analyse every loop linearly at the poses along the move (``control.loop_analysis``; default True).
 
     Returns
     -------
@@ -320,7 +323,7 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
     check_controllers(study, specs, nominal.built)
     tables = pose_tables(study)
     cfg = study.control
-    runs, designs = [], {}
+    runs, designs, built, rests = [], {}, {}, {}
     for spec in specs:
         if spec.sample_time is None:
             spec = spec.model_copy(update={"sample_time": study.integrator.step})
@@ -344,6 +347,10 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         frame = res.to_frame(plant)
         frame.insert(2, "coupler_angle_reference [rad]", tables.at("coupler_angle", frame["reference [rad]"]))
         design = getattr(ctl, "design", {})
+        built[spec.name] = ctl
+        if res.success:  # where the loop rests at the end: its return pose for the linear analysis
+            from fbl_cli.control.loop_analysis import Rest
+            rests[spec.name] = Rest(plant.built, res.trajectory.q[-1], float(res.trajectory.u[-1, 0]))
         # a run that ran away still has its metrics up to there (n/a where the record stops short)
         metrics = run_metrics(frame, study, pattern, tables, limit)
         if hasattr(ctl, "move_time"):
@@ -352,8 +359,13 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         status, reason = judge(res.success, res.message, frame, metrics, cfg.steps, cfg.duration, limit)
         runs.append(ControllerRun(spec.name, spec.type, res.success, res.message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason))
+    analysis = None
+    if margins and built:
+        from fbl_cli.control.loop_analysis import analyse_loops
+        analysis = analyse_loops(study, pattern, built, nominal.reflected_inertia, rests=rests, plant_study=real)
     return ControlResult(pattern, Actuator(study.motor, cfg.command, cfg.command_filter).limit,
-                         study.motor.torque_limit_at, runs, move_bounds(study, tables), plant_record(study))
+                         study.motor.torque_limit_at, runs, move_bounds(study, tables), plant_record(study),
+                         analysis)
 
 
 def move_bounds(study: Study, tables: PoseTables) -> dict[str, float]:

@@ -283,6 +283,12 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
     return "\n".join(lines)
 
 
+def loop_json(result: ControlResult) -> dict:
+    """control.json's ``loop_analysis`` (margins per controller and pose), when it was run."""
+    a = result.loop_analysis
+    return {} if a is None else {"loop_analysis": a.to_dict()}
+
+
 def write_control(result: ControlResult, out: Path, links: list[str], origin: dict | None = None,
                   svg: bool = False) -> list[str]:
     """Every file of a control run into ``out``; returns the names written.
@@ -299,14 +305,22 @@ def write_control(result: ControlResult, out: Path, links: list[str], origin: di
     write_json({"pattern": result.pattern, "torque_limit [N m]": result.torque_limit,
                 "torque_limit_at": result.torque_limit_at, "bounds": result.bounds, "plant": result.plant,
                 "design": {r.name: {k: v for k, v in r.design.items() if np.ndim(v) == 0}
-                           for r in result.runs}, **(origin or {})}, out / "control.json")
+                           for r in result.runs}, **loop_json(result), **(origin or {})}, out / "control.json")
     written += ["control_summary.csv", "control.json"]
+    analysis = result.loop_analysis
+    if analysis is not None and analysis.margins:
+        write_csv(analysis.to_frame(), out / "loop_margins.csv")
+        write_csv(analysis.bode_frame(), out / "loop_bode.csv")
+        written += ["loop_margins.csv", "loop_bode.csv"]
     figures = {"tracking": plot_tracking(result), "torque": plot_torque(result)}
     if links:
         figures["deflection"] = plot_deflections(result, links)
     for run in result.runs:
         if "hankel_singular_values" in run.design:
             figures[f"{run.name}_design"] = plot_design(run)
+    if analysis is not None and analysis.margins:
+        from fbl_cli.output.loop_plots import plot_loop_margins
+        figures["loop_margins"] = plot_loop_margins(analysis)
     for name, fig in figures.items():
         save_figure(fig, out / name, svg)
         plt.close(fig)

@@ -1,0 +1,158 @@
+"""control.loop_analysis and the controllers' linear forms (control.controllers, control.pd_lqr, control.lti):
+margins against a closed form, linear forms against the controllers' own update, and the delay margin
+against the nonlinear loop."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fbl_cli import multibody as mb
+from fbl_cli.control import loop_analysis as la
+from fbl_cli.control import lti
+from fbl_cli.control.closed_loop import simulate_closed_loop
+from fbl_cli.control.controllers import step_reference
+from fbl_cli.control.perturb import LoopImperfections
+from fbl_cli.control.plant import Actuator, build_plant, pose_tables
+from fbl_cli.control.run import _controller
+from fbl_cli.schema import Step
+from fbl_cli.schema.load import load_study
+
+STUDY = "studies/thesis.yaml"
+
+
+def _first_order(a=5.0, b=1.0, k=50.0, Ts=1e-3):
+    """P(s) = b/(s - a) under u = -k y with a zero-order hold: L(z) = c/(z - p), p = e^(a Ts),
+    c = k b (p - 1)/a; the closed-loop pole z = p - c."""
+    p = math.exp(a * Ts)
+    c = k * b * (p - 1) / a
+    plant = la.sampled_plant([[a]], [[b]], [[1.0]], Ts)
+    return plant, lti.static([[-k]]), p, c, Ts
+
+
+def test_margins_of_an_unstable_first_order_loop_match_the_closed_form():
+    plant, ctl, p, c, Ts = _first_order()
+    m = la.analyse(plant, ctl, np.array([1.0]))
+    assert m.stable and m.open_loop_unstable == 1
+    assert m.closed_loop_poles[0] == pytest.approx(math.log(p - c) / Ts, rel=1e-9)
+    # the gain can fall to (p - 1)/c (pole at z = 1) and rise to (p + 1)/c (pole at z = -1)
+    assert m.gain_margin_lower == pytest.approx(20 * math.log10((p - 1) / c), rel=1e-9)
+    assert m.gain_margin_upper == pytest.approx(20 * math.log10((p + 1) / c), rel=1e-9)
+    # |e^(j th) - p| = c at the crossover; the phase margin is pi + arg L there
+    th = math.acos((1 + p * p - c * c) / (2 * p))
+    pm = math.pi - np.angle(np.exp(1j * th) - p)
+    assert m.crossover_frequency == pytest.approx(th / Ts, rel=1e-9)
+    assert m.phase_margin == pytest.approx(pm, rel=1e-9)
+    assert m.phase_delay_margin == pytest.approx(pm / (th / Ts), rel=1e-9)
+    # a whole number of samples is z^-n exactly: stable while n th < pm, so the margin lies in that sample
+    n = math.floor(pm / th)
+    assert n * Ts <= m.delay_margin <= (n + 1) * Ts
+    assert m.peak_sensitivity == pytest.approx(np.max(np.abs(1 / (1 + m.L))))
+
+
+def test_an_unstable_loop_is_named_unstable_with_zero_margins():
+    plant = _first_order(k=3.0)[0]  # c < p - 1: the gain is below what holds the pole
+    m = la.analyse(plant, lti.static([[-3.0]]), np.array([1.0]))
+    assert not m.stable and m.spectral_radius > 1
+    assert m.delay_margin == 0.0 and m.gain_margin_upper == 0.0 and math.isinf(m.peak_sensitivity)
+    assert m.row()["stable [-]"] is False
+
+
+def test_delay_weights_are_the_loops_interpolation():
+    """(1 - f) y[k-m] + f y[k-m-1] for d = (m + f) Ts, as closed_loop._Loop.measure interpolates."""
+    Ts = 7e-4
+    w = la.delay_weights(2.3 * Ts, Ts)
+    np.testing.assert_allclose(w, [0, 0, 0.7, 0.3], atol=1e-12)
+    y = np.sin(np.arange(20) * 0.3)
+    k = 10
+    assert w @ y[k - np.arange(len(w))] == pytest.approx(np.interp((k - 2.3) * Ts, np.arange(20) * Ts, y))
+    np.testing.assert_allclose(la.loop_delays(0.0, True, Ts), [0.0, 1.0])
+
+
+def test_torque_filter_and_hold_match_an_augmented_continuous_plant():
+    """The sampled plant with the low-pass equals the exact ZOH samples of x' = A x + B T, T' = (u - T)/tau."""
+    import scipy.linalg as sla
+
+    A, B, C, Ts, tau = np.array([[0.0, 1.0], [4.0, -0.1]]), np.array([[0.0], [2.0]]), np.array([[1.0, 0.0]]), 1e-3, 6e-3
+    sp = la.sampled_plant(A, B, C, Ts, tau, torque_factor=0.8)
+    Aa = np.block([[A, 0.8 * B], [np.zeros((1, 2)), np.array([[-1 / tau]])]])
+    M = sla.expm(np.block([[Aa, np.array([[0], [0], [1 / tau]])], [np.zeros((1, 4))]]) * Ts)
+    np.testing.assert_allclose(sp.plant.A, M[:3, :3], rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(sp.plant.B, M[:3, 3:], rtol=1e-10, atol=1e-14)
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    study = load_study(STUDY)
+    plant, tables = build_plant(study), pose_tables(study)
+    limit = Actuator(study.motor, study.control.command, study.control.command_filter).limit
+    ctls, cache = {}, {}
+    for spec in study.control.controllers:
+        spec = spec.model_copy(update={"sample_time": spec.sample_time or study.integrator.step})
+        ctls[spec.name] = _controller(spec, study, tables, plant, limit, cache)
+    return study, plant, tables, ctls
+
+
+@pytest.mark.parametrize("name", ["pd_actuator", "pd_coupler", "pd_lqr", "designed"])
+def test_linear_form_is_the_controllers_own_update(thesis, name):
+    """Small measurement deviations at a held pose: the controller's update minus its update at the pose
+    equals its linear form's response (gravity compensation to second order, no saturation)."""
+    _, _, tables, ctls = thesis
+    ctl = ctls[name]
+    q = 0.6
+    if hasattr(ctl, "move_time"):
+        t0 = ctl.move_time + 0.05  # the shaped move is over: the reference holds
+        ctl.reference = step_reference((Step(at=0.0, target=q),))
+        ctl._feedforward = np.zeros_like(ctl._feedforward)
+        ctl._coupler = np.full_like(ctl._coupler, float(tables.at("coupler_angle", q)))
+        ctl._coupler_rate = np.zeros_like(ctl._coupler_rate)
+    else:
+        t0 = 0.0
+        ctl.reference = step_reference((Step(at=0.0, target=q),))
+    at = {"motor_angle": q, "coupler_angle": float(tables.at("coupler_angle", q)), "b_horizontal_deflection": 0.0}
+    if hasattr(ctl, "y_op"):
+        at.update({o: v for o, v in zip(ctl.spec.outputs, ctl.y_op) if o == "b_horizontal_deflection"})
+    rng = np.random.default_rng(1)
+    dy = 1e-6 * rng.standard_normal((60, len(ctl.measures)))
+    dy[:, [i for i, n in enumerate(ctl.measures) if n.endswith("deflection")]] *= 1e-3  # metres
+
+    def run(dev):
+        ctl.reset()
+        return np.array([ctl.update(t0 + k * ctl.sample_time, {n: at[n] + d for n, d in zip(ctl.measures, row)})
+                         for k, row in enumerate(dev)])
+
+    nonlinear = run(dy) - run(np.zeros_like(dy))
+    linear = ctl.linear_form(q).simulate(dy)[:, 0]
+    np.testing.assert_allclose(nonlinear, linear, rtol=1e-4, atol=1e-4 * np.max(np.abs(linear)))
+
+
+def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis):
+    """The designed controller rests just off the toggle after the return; the delay margin predicted there
+    (about 2.4 ms) brackets where the nonlinear loop, 0 -> 1.57 rad -> 0, loses stability at the toggle:
+    bounded and quiet at 0.7 of it, a limit cycle or a runaway at 1.25 of it."""
+    study, plant, tables, _ = thesis
+    spec = next(c for c in study.control.controllers if c.name == "designed")
+    spec = spec.model_copy(update={"sample_time": study.integrator.step})
+    actuator = Actuator(study.motor, study.control.command, study.control.command_filter)
+    ref = step_reference(study.control.steps)
+
+    def run(delay):
+        ctl = _controller(spec, study, tables, plant, actuator.limit, {})
+        res = simulate_closed_loop(plant, ctl, actuator, lambda t: float(ref.evaluate(t)[0]), study.control.duration,
+                                   mb.SolverOptions.of(study.integrator), bounds={"motor_angle": 2 * math.pi},
+                                   imperfections=LoopImperfections(measurement_delay=delay))
+        return ctl, res
+
+    ctl, nominal = run(0.0)
+    tr = nominal.trajectory
+    rest = la.Rest(plant.built, tr.q[-1], float(tr.u[-1, 0]))
+    found = la.analyse_loops(study, study.pattern, {"designed": ctl}, plant.reflected_inertia,
+                             poses=[], rests={"designed": rest})
+    m = found.margins[0]
+    assert m.stable and 1e-3 < m.delay_margin < 5e-3, m.row()
+    for factor, stays in ((0.7, True), (1.25, False)):
+        _, res = run(factor * m.delay_margin)
+        t, u = res.trajectory.t, res.trajectory.u[:, 0]
+        last = t > 1.7  # the last 0.3 s of the hold at the toggle
+        quiet = res.success and np.ptp(u[last]) < 0.5
+        assert quiet == stays, (factor, res.message, np.ptp(u[last]) if last.any() else None)
