@@ -4,7 +4,9 @@ For the thesis study's pattern: model size; wall time of (a) the open-loop inver
 thesis motion (`fbl simulate`'s run: 0 -> 1.57 rad -> 0, 2 s), (b) one closed-loop run of the
 designed controller on the two-step reference (2 s), both integration only, measured in this one
 process, and their ratio; then the wall time of `run_control` with every default controller
-(tables, designs, runs, metrics; no plotting).
+(tables, designs, runs, metrics; no plotting); then the linear analysis of every controller's sampled loop
+(``control.loop_analysis``) at the four poses along the move (home, mid-move and target trims, each loop's
+rest at the return), with the model size (target: <= 10 s).
 
     python benchmarks/control.py
     python benchmarks/control.py --repeat 3
@@ -69,10 +71,17 @@ def main():
     print(f"ratio closed / open: {closed_loop / open_loop:.2f}")
     t0 = time.perf_counter()
     result = run_control(study)
-    print(f"run_control, {len(result.runs)} controllers (tables, designs, runs, metrics): "
+    print(f"run_control, {len(result.runs)} controllers (tables, designs, runs, metrics, loop analysis): "
           f"{time.perf_counter() - t0:.1f} s")
     for r in result.runs:
         print(f"  {r.name:16s} {r.wall_time:5.1f} s  {'ok' if r.success else 'failed: ' + r.message}")
+    a = result.loop_analysis
+    poses = len({m.pose for m in a.margins})
+    print(f"linear loop analysis, {len(result.runs)} controllers at {poses} poses ({len(a.margins)} loops), "
+          f"sampled plant {a.model_states} states: {a.wall_time:.1f} s")
+    for m in a.margins:
+        dm = f"{1e3 * m.delay_margin:.2f} ms" if m.stable else "unstable"
+        print(f"  {m.controller:16s} {m.pose:28s} delay margin {dm}")
 
 
 if __name__ == "__main__":

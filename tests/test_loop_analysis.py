@@ -156,3 +156,43 @@ def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis):
         last = t > 1.7  # the last 0.3 s of the hold at the toggle
         quiet = res.success and np.ptp(u[last]) < 0.5
         assert quiet == stays, (factor, res.message, np.ptp(u[last]) if last.any() else None)
+
+
+def test_pd_lqr_design_names_the_channel_its_reduction_does_not_represent(thesis):
+    """control.pd_lqr (issue 14 item 8): the thesis's order-4 reduction keeps the motor and coupler angles (under
+    5 % median error over 0.1-1e5 rad/s, measured 3.1 %) but not the coupler's deflection (18.5 %, its worst at
+    its 1.4 Hz notch), which the estimator measures: a warning says so."""
+    d = thesis[3]["pd_lqr"].design
+    assert d["reduction_median_error_motor_angle [-]"] < 0.05
+    assert d["reduction_median_error_coupler_angle [-]"] < 0.05
+    assert d["reduction_median_error_b_horizontal_deflection [-]"] > 0.1
+    assert 2 * math.pi * 1.2 < d["reduction_max_error_frequency_b_horizontal_deflection [rad/s]"] < 2 * math.pi * 1.6
+    assert len(d["warnings"]) == 1 and "b_horizontal_deflection" in d["warnings"][0]
+
+
+def test_fbl_control_writes_the_loop_analysis(tmp_path):
+    """cli.control / output.control_report / output.loop_plots: loop_margins.csv (a row per pose, the return at
+    the loop's rest), loop_bode.csv, loop_margins.png and control.json's loop_analysis; --no-margins: none."""
+    import json
+
+    import pandas as pd
+    from click.testing import CliRunner
+
+    from fbl_cli.cli.main import main as cli
+
+    out = tmp_path / "m"
+    res = CliRunner().invoke(cli, ["control", STUDY, "-c", "designed", "-o", str(out), "-q"])
+    assert res.exit_code == 0, res.output
+    rows = pd.read_csv(out / "loop_margins.csv")
+    assert list(rows["pose"]) == ["home", "mid-move 1/mid-move 2", "target 1", "return (the loop's rest)"]
+    assert list(rows["stable [-]"]) == [False, True, True, True]
+    assert rows["delay_margin [s]"].iloc[0] == 0.0 and rows["delay_margin [s]"].iloc[1:].gt(1e-3).all()
+    bode = pd.read_csv(out / "loop_bode.csv")
+    assert len(bode) == 4 * la.GRID and (out / "loop_margins.png").stat().st_size > 10_000
+    saved = json.loads((out / "control.json").read_text())["loop_analysis"]["margins"]
+    assert [m["pose"] for m in saved] == list(rows["pose"])
+    bare = tmp_path / "n"
+    res = CliRunner().invoke(cli, ["control", STUDY, "-c", "designed", "-o", str(bare), "-q", "--no-margins"])
+    assert res.exit_code == 0, res.output
+    assert not (bare / "loop_margins.csv").exists() and "loop_analysis" not in json.loads(
+        (bare / "control.json").read_text())

@@ -191,3 +191,25 @@ def test_discretise_is_the_exact_zero_order_hold():
     ref = control.c2d(sys, dt, "zoh")
     np.testing.assert_allclose(rd.discretise(sys, dt).A, ref.A, atol=1e-10)
     np.testing.assert_allclose(rd.discretise(sys, dt).B, ref.B, atol=1e-10 * np.abs(ref.B).max())
+
+
+def test_channel_errors_name_the_channel_the_truncation_drops():
+    """Two outputs: y1 = x1 (the slow mode, kept), y2 = x2 + 1e-3 x1, its own fast weak mode (Hankel value
+    5e-4 against 0.5): truncated to one state, y1 is kept exactly and y2 keeps only its x1 part, whose
+    relative error is |G2 - 1e-3/(s+1)| / |G2| with G2 = 0.05/(s + 50) + 1e-3/(s + 1) (closed form)."""
+    sys = control.ss(np.diag([-1.0, -50.0]), [[1.0], [0.05]], [[1.0, 0.0], [1e-3, 1.0]], 0.0)
+    res = rd.balanced_reduction(sys, order=1)
+    omega = np.logspace(-2, 4, 400)
+    kept, dropped = rd.channel_errors(rd.frequency_response_comparison(sys, res.reduced, omega))
+    s = 1j * omega
+    g2 = 0.05 / (s + 50) + 1e-3 / (s + 1)
+    # the balanced state is x1 up to the small cross-Gramian term: the kept part of y2 is ~1e-3/(s + 1)
+    assert kept.represented and kept.median_error < 1e-3
+    assert not dropped.represented
+    assert dropped.median_error == pytest.approx(np.median(np.abs(0.05 / (s + 50) / g2)), rel=0.05)
+    assert dropped.max_error_frequency == omega[np.argmax(np.abs(0.05 / (s + 50) / g2))] == omega[-1]
+    # the metric itself, evaluated independently through python-control's frequency response
+    full, red = sys(s), res.reduced(s)  # (outputs, inputs, frequencies)
+    rel = np.abs(full[1, 0] - red[1, 0]) / np.abs(full[1, 0])
+    assert dropped.median_error == pytest.approx(np.median(rel), rel=1e-9)
+    assert dropped.max_error == pytest.approx(rel.max(), rel=1e-9)

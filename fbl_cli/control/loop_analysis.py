@@ -42,7 +42,7 @@ from scipy.optimize import brentq
 from fbl_cli.control.lti import Discrete
 
 DELAY_CAP = 0.05  # [s] the delay margin search stops here (reported as at least this)
-BISECTIONS = 14  # inside the first unstable sample: Ts / 2^14 resolution
+BISECTIONS = 12  # inside the first unstable sample: Ts / 2^12 resolution
 GRID = 700  # frequencies of the Bode data, log-spaced from OMEGA_MIN to the Nyquist frequency
 OMEGA_MIN = 0.1  # [rad/s]
 
@@ -192,10 +192,19 @@ class LoopMargins:
                 "slowest_closed_loop_poles [1/s]": " ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in slow)}
 
 
+def frequency_grid(sample_time: float) -> np.ndarray:
+    """The Bode grid [rad/s]: ``GRID`` log-spaced points from ``OMEGA_MIN`` to just below the Nyquist frequency."""
+    nyquist = math.pi / sample_time
+    omega = np.logspace(math.log10(OMEGA_MIN), math.log10(nyquist), GRID)
+    omega[-1] = nyquist * (1 - 1e-9)
+    return omega
+
+
 def analyse(plant: SampledPlant, controller: Discrete, weights: np.ndarray, name: str = "",
-            pose: str = "") -> LoopMargins:
+            pose: str = "", plant_response: np.ndarray | None = None) -> LoopMargins:
     """Margins of one sampled loop (``plant`` with the controller's measured outputs, ``weights`` the
-    loop's own delays as an FIR on the command); see the module's conventions."""
+    loop's own delays as an FIR on the command); see the module's conventions. ``plant_response``: the
+    plant's response on ``frequency_grid`` if already computed (shared by the controllers at a pose)."""
     Ts = plant.sample_time
     P = plant.plant
     Phi = closed_loop_matrix(P, controller, weights)
@@ -206,14 +215,16 @@ def analyse(plant: SampledPlant, controller: Discrete, weights: np.ndarray, name
     poles = np.log(z_cl[order][np.abs(z_cl[order]) > 1e-12].astype(complex)) / Ts
     n_unstable = int(np.sum(np.abs(np.linalg.eigvals(P.A)) > 1)
                      + (np.sum(np.abs(np.linalg.eigvals(controller.A)) > 1) if controller.n_states else 0))
-    nyquist = math.pi / Ts
-    omega = np.concatenate([np.logspace(math.log10(OMEGA_MIN), math.log10(nyquist), GRID)])
-    omega[-1] = nyquist * (1 - 1e-9)
+    omega = frequency_grid(Ts)
 
     def L_at(w):
         return loop_gain(P, controller, weights, np.exp(1j * np.atleast_1d(w) * Ts))
 
-    L = L_at(omega)
+    if plant_response is None:
+        L = L_at(omega)
+    else:
+        z = np.exp(1j * omega * Ts)
+        L = -_fir(weights, z) * (controller.response(z) @ plant_response)[:, 0, 0]
     base = {"controller": name, "pose": pose, "angle": plant.angle, "stable": stable, "spectral_radius": radius,
             "closed_loop_poles": poles, "open_loop_unstable": n_unstable, "omega": omega, "L": L}
     if not stable:
@@ -327,7 +338,7 @@ def _linear_at_rest(rest: Rest, names: tuple[str, ...]):
     from fbl_cli import multibody as mb
 
     model = rest.built.model
-    eq = mb.equilibrium(model, rest.q, u=np.array([rest.torque]))
+    eq = mb.equilibrium(model, rest.q, u=np.array([rest.torque]), max_iterations=30)  # a rest is close to it
     if not eq.success:
         return None, f"no equilibrium near the run's end: {eq.message}"
     sensors = mb.sensors_named(rest.built.sensors, names)
@@ -368,12 +379,16 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
         chosen = [(label.replace("home/return", "home"), q) for label, q in chosen]
     margins, notes, states = [], [], 0
 
-    def one(name, ctl, A, B, C, angle, label, outputs):
+    def one(name, ctl, A, B, C, angle, label, outputs, shared):
         Ts = ctl.sample_time
-        sp = sampled_plant(A, B, C, Ts, tau, imp.torque_factor, outputs, angle)
+        if Ts not in shared:  # the plant and its response on the grid, once per pose and sample time
+            sp = sampled_plant(A, B, C, Ts, tau, imp.torque_factor, outputs, angle)
+            shared[Ts] = sp, sp.plant.response(np.exp(1j * frequency_grid(Ts) * Ts))
+        sp, response = shared[Ts]
+        rows = [outputs.index(n) for n in ctl.measures]
         weights = loop_delays(imp.measurement_delay, imp.computation_delay, Ts)
         margins.append(analyse(SampledPlant(sp.rows(ctl.measures), ctl.measures, Ts, angle, sp.continuous_unstable),
-                               ctl.linear_form(angle), weights, name, label))
+                               ctl.linear_form(angle), weights, name, label, response[:, rows]))
         return sp.plant.n_states
 
     for label, angle in chosen:
@@ -382,15 +397,16 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
             notes.append(f"{label} (q = {angle:.4g} rad): trim failed: {op.message}")
             continue
         A, B, C, _ = op.linear.state_matrices()
+        shared = {}
         for name, ctl in controllers.items():
-            states = one(name, ctl, A, B, C, angle, label, names)
+            states = one(name, ctl, A, B, C, angle, label, names, shared)
     for name, rest in rests.items():
         linear, why = _linear_at_rest(rest, controllers[name].measures)
         if linear is None:
             notes.append(f"{name} return: {why}")
             continue
         A, B, C, angle = linear
-        one(name, controllers[name], A, B, C, angle, "return (the loop's rest)", controllers[name].measures)
+        one(name, controllers[name], A, B, C, angle, "return (the loop's rest)", controllers[name].measures, {})
     bad = [f"{m.controller} unstable at {m.pose}" for m in margins if not m.stable]
     message = "; ".join(notes + bad) or f"{len(margins)} loops analysed, all stable"
     return LoopAnalysis(not notes, message, margins, time.perf_counter() - wall, states)

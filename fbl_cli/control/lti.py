@@ -25,14 +25,31 @@ class Discrete:
         return self.A.shape[0]
 
     def response(self, z: np.ndarray) -> np.ndarray:
-        """Transfer matrix C (z I - A)^-1 B + D at each complex z: (len(z), n_outputs, n_inputs)."""
+        """Transfer matrix C (z I - A)^-1 B + D at each complex z: (len(z), n_outputs, n_inputs).
+
+        In the Hessenberg form A = Q H Q^T (orthogonal, backward stable): one banded solve per z."""
+        import scipy.linalg as sla
+
         z = np.atleast_1d(np.asarray(z, complex))
         n = self.n_states
+        out = np.broadcast_to(self.D.astype(complex), (len(z),) + self.D.shape).copy()
         if not n:
-            return np.broadcast_to(self.D.astype(complex), (len(z),) + self.D.shape).copy()
-        lhs = z[:, None, None] * np.eye(n)[None] - self.A[None]
-        return self.C[None] @ np.linalg.solve(lhs, np.broadcast_to(self.B.astype(complex), (len(z),) + self.B.shape)) \
-            + self.D[None]
+            return out
+        if n <= 4:  # a small controller: one batched dense solve
+            lhs = z[:, None, None] * np.eye(n)[None] - self.A[None]
+            return out + self.C[None] @ np.linalg.solve(lhs, np.broadcast_to(self.B.astype(complex),
+                                                                              (len(z),) + self.B.shape))
+        H, Q = sla.hessenberg(self.A, calc_q=True)
+        QB, CQ = Q.T @ self.B, self.C @ Q
+        band = np.zeros((n + 1, n), complex)  # solve_banded storage of -H with one sub-diagonal
+        for j in range(n):  # column j holds H[0..j+1, j] at rows n-1-j .. n (ab[u + i - j, j] = a[i, j])
+            rows = min(j + 2, n)
+            band[n - 1 - j:n - 1 - j + rows, j] = -H[:rows, j]
+        diagonal = band[n - 1].copy()
+        for k, zk in enumerate(z):
+            band[n - 1] = diagonal + zk
+            out[k] += CQ @ sla.solve_banded((1, n - 1), band, QB, check_finite=False)
+        return out
 
     def simulate(self, y: np.ndarray) -> np.ndarray:
         """Outputs (len(y), n_outputs) from zero state for the input samples y (len(y), n_inputs)."""

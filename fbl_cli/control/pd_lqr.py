@@ -21,7 +21,8 @@ from fbl_cli.schema import PDLQRController, Study
 from fbl_cli.control.controllers import PD
 from fbl_cli.control.estimation import DiscreteEstimatorLQR, lqr_gain, reference_steady_state
 from fbl_cli.control.plant import Plant, PoseTables
-from fbl_cli.control.reduction import balanced_reduction, discretise, frequency_response_comparison, step_comparison
+from fbl_cli.control.reduction import (REPRESENTED, balanced_reduction, channel_errors, discretise,
+                                       frequency_response_comparison, step_comparison)
 from fbl_cli.dynamics.trim import operating_point
 
 MICRO = 1e6  # deflection outputs enter the design in micrometres, angles in radians
@@ -90,6 +91,15 @@ class PDLQR(PD):
         phi_r, _ = reg.closed_loop(reg.Ad, reg.Bd, reg.C, reg.D)
         fd = discretise(full, spec.sample_time)
         phi_f, _ = reg.closed_loop(np.asarray(fd.A), np.asarray(fd.B), np.asarray(fd.C), np.asarray(fd.D))
+        channels = channel_errors(bode)
+        quality = {}
+        for name, c in zip(spec.outputs, channels):
+            quality[f"reduction_median_error_{name} [-]"] = c.median_error
+            quality[f"reduction_max_error_{name} [-]"] = c.max_error
+            quality[f"reduction_max_error_frequency_{name} [rad/s]"] = c.max_error_frequency
+        warnings = [f"the reduced model does not represent {name} (median frequency-response error "
+                    f"{c.median_error:.1%} > {REPRESENTED:.0%}, {c.max_error:.3g} at {c.max_error_frequency:.3g} "
+                    "rad/s), yet the estimator uses it" for name, c in zip(spec.outputs, channels) if not c.represented]
         to_s = lambda z: np.log(z.astype(complex)) / spec.sample_time  # noqa: E731  z = e^(s dt)
         radius = float(np.max(np.abs(np.linalg.eigvals(phi_f))))
         return {"hankel_singular_values": red.hsv, "kept_stable_order": red.stable_order,
@@ -98,6 +108,7 @@ class PDLQR(PD):
                 "full_magnitude": np.abs(bode.full[:, 0, :]), "reduced_magnitude": np.abs(bode.reduced[:, 0, :]),
                 "outputs": list(spec.outputs), "step_time": steps.t, "full_step": steps.full[:, :, 0],
                 "reduced_step": steps.reduced[:, :, 0], "step_message": steps.message, "lqr_gain": K.ravel(),
+                **quality, "channel_median_error": [c.median_error for c in channels], "warnings": warnings,
                 "closed_loop_poles_reduced": to_s(np.linalg.eigvals(phi_r)),
                 "closed_loop_poles_full": to_s(np.linalg.eigvals(phi_f)),
                 "regulator_spectral_radius_full": radius, "regulator_stable_on_full_model": radius < 1.0,

@@ -255,6 +255,37 @@ class FrequencyComparison:
         return pd.concat(rows, ignore_index=True)
 
 
+REPRESENTED = 0.1  # [-] a channel whose median relative error over the grid exceeds this is not represented
+
+
+@dataclass
+class ChannelError:
+    """How well the reduced model represents one output channel (all inputs) on the comparison's grid:
+    the relative error |G - G_r| / |G| per frequency, its median and its largest (and where)."""
+
+    output: int
+    median_error: float  # [-]
+    max_error: float  # [-]
+    max_error_frequency: float  # [rad/s]
+
+    @property
+    def represented(self) -> bool:
+        return self.median_error <= REPRESENTED
+
+
+def channel_errors(cmp: FrequencyComparison) -> list[ChannelError]:
+    """Per output channel of a ``FrequencyComparison``: the relative error of the reduced model's frequency
+    response, |G_i - G_r,i| / |G_i| (2-norm over the inputs) at each frequency; its median over the grid and
+    its largest value, which sits at a notch of G_i (|G_i| small) when the reduction misplaces it."""
+    out = []
+    for i in range(cmp.full.shape[0]):
+        size = np.linalg.norm(cmp.full[i], axis=0)
+        err = np.linalg.norm(cmp.full[i] - cmp.reduced[i], axis=0) / np.maximum(size, np.finfo(float).tiny)
+        k = int(np.argmax(err))
+        out.append(ChannelError(i, float(np.median(err)), float(err[k]), float(cmp.omega[k])))
+    return out
+
+
 def frequency_response_comparison(full, reduced, omega: np.ndarray) -> FrequencyComparison:
     """G(j w) of both models on an explicit grid ``omega`` [rad/s] (the LPM's poles reach ~1e7 rad/s:
     a grid picked automatically would be dominated by them)."""

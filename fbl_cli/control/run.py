@@ -357,7 +357,8 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
             metrics["shaped_move_time [s]"] = ctl.move_time
         metrics.update(design_metrics(design))
         status, reason = judge(res.success, res.message, frame, metrics, cfg.steps, cfg.duration, limit)
-        runs.append(ControllerRun(spec.name, spec.type, res.success, res.message, frame, metrics, design,
+        message = "; ".join([res.message] + list(design.get("warnings", [])))  # e.g. a channel not represented
+        runs.append(ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason))
     analysis = None
     if margins and built:

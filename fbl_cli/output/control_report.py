@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fbl_cli.control.reduction import REPRESENTED
 from fbl_cli.control.run import THESIS_TARGETS, ControlResult
 import matplotlib.pyplot as plt
 from fbl_cli.output.files import save_figure, write_csv, write_json
@@ -170,8 +171,11 @@ def plot_design(run):
     ax_h.set_ylabel("Hankel singular value [-]")
     ax_h.set_title(f"kept {d['kept_stable_order']} + {d['unstable_order']} unstable (exact)", fontsize=10)
     w, units = np.asarray(d["omega"]), ["µm" if "deflection" in o else "rad" for o in d["outputs"]]
+    errors = d.get("channel_median_error", [math.nan] * len(units))
     for k, (name, unit) in enumerate(zip(d["outputs"], units)):
-        ax_b.loglog(w, np.asarray(d["full_magnitude"])[k], color=f"C{k}", label=f"{name} [{unit}/(N m)]")
+        ax_b.loglog(w, np.asarray(d["full_magnitude"])[k], color=f"C{k}",
+                    label=f"{name} [{unit}/(N m)]: median error {errors[k]:.1%}"
+                          + ("" if errors[k] <= REPRESENTED else " (NOT represented)"))
         ax_b.loglog(w, np.asarray(d["reduced_magnitude"])[k], "--", color=f"C{k}")
         ax_s.plot(d["step_time"], np.asarray(d["full_step"])[:, k], color=f"C{k}")
         ax_s.plot(d["step_time"], np.asarray(d["reduced_step"])[:, k], "--", color=f"C{k}")
@@ -278,6 +282,8 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
     for r in result.runs:
         if r.status != "ok" and r.metrics:
             lines.append(f"{r.name} {r.status}: {r.reason or r.message}")
+        for warning in r.design.get("warnings", []):
+            lines.append(f"{r.name} warning: {warning}")
     for name, value in (bounds or {}).items():
         lines.append(f"bound: {name} = {value:.4g}")
     return "\n".join(lines)
@@ -286,7 +292,8 @@ def summary_text(result: ControlResult, bounds: dict[str, float] | None = None) 
 def loop_json(result: ControlResult) -> dict:
     """control.json's ``loop_analysis`` (margins per controller and pose), when it was run."""
     a = result.loop_analysis
-    return {} if a is None else {"loop_analysis": a.to_dict()}
+    warnings = {r.name: r.design["warnings"] for r in result.runs if r.design.get("warnings")}
+    return ({} if a is None else {"loop_analysis": a.to_dict()}) | ({"warnings": warnings} if warnings else {})
 
 
 def write_control(result: ControlResult, out: Path, links: list[str], origin: dict | None = None,

@@ -43,8 +43,9 @@ def plot_loop_margins(analysis):
         ax_m.set_title(drawable(name), fontsize=10)
         ax_m.legend(fontsize=6.5, loc="lower left")
         ax_m.set_ylabel("|L| [dB]")
-        for k in range(-3, 2):
-            ax_p.axhline(-180 + 360 * k, color="0.6", lw=0.5)
+        low, high = ax_p.get_ylim()
+        for k in range(math.ceil((low + 180) / 360), math.floor((high + 180) / 360) + 1):
+            ax_p.axhline(-180 + 360 * k, color="0.6", lw=0.5)  # the critical phases within the plotted range
         ax_p.set_ylabel("arg L [deg]")
         ax_s.set_ylabel("|S| solid, |T| dotted [dB]")
         ax_s.set_xlabel("ω [rad/s] (to the Nyquist frequency)")
