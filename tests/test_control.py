@@ -44,12 +44,14 @@ def test_targets_are_the_thesis_s():
                               "overshoot [%]": NO_OVERSHOOT, "vibration_suppression_time [s]": THESIS_SUPPRESSION}
 
 
-def test_designed_controller_meets_the_step_targets_not_the_vibration_one(result):
-    """Rise, settling, overshoot and the branch within the thesis's figures; vibration, measured from the step as
-    the thesis does (issue 14 item 5), is suppressed after 0.07 s, not 0.06: the targets are missed."""
+def test_designed_controller_meets_the_thesis_targets(result):
+    """Rise, settling, overshoot and the branch within the thesis's figures, and the vibration, measured from the
+    step as the thesis does (issue 14 item 5), suppressed within 0.06 s: with the robust defaults (issue 14
+    item 6: 10 Hz, a 0.05 s target rise, the coupler feedback scheduled) 0.056 s; the former 20 Hz design
+    took 0.072 s and missed it."""
     m = run(result, "designed").metrics
-    assert run(result, "designed").status == "ok" and not m["meets_thesis_targets [-]"]
-    assert m["vibration_suppression_time [s]"] > THESIS_SUPPRESSION
+    assert run(result, "designed").status == "ok" and m["meets_thesis_targets [-]"]
+    assert m["vibration_suppression_time [s]"] <= THESIS_SUPPRESSION
     for k in (1, 2):
         assert m[f"step{k}_rise_time [s]"] <= THESIS_RISE
         assert m[f"step{k}_settling_time [s]"] <= THESIS_SETTLING
@@ -155,11 +157,14 @@ def test_cli_writes_the_control_report(tmp_path):
     doc = json.loads((out / "control.json").read_text())  # provenance, as every run folder's (issue 16.4)
     assert doc["command"] == f"fbl control studies/thesis.yaml -c designed -o {out} -q" and doc["compute_time [s]"] > 0
     assert len(doc["study_hash"]) == 64 and "numpy" in doc["versions"]
-    # --check: designed runs ok but misses the thesis's vibration target (0.072 s from the step > 0.06 s)
+    # --check: designed runs ok and meets the thesis's targets; the thesis's PD on q does not (exit 1)
     res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "designed", "-o", str(tmp_path / "c"),
-                                    "-q", "--check"])
-    assert res.exit_code == 1 and "designed" in res.output.splitlines()[-1]
-    assert (tmp_path / "c" / "control_summary.csv").exists()  # written all the same
+                                    "-q", "--check", "--no-margins"])
+    assert res.exit_code == 0, res.output
+    res = CliRunner().invoke(main, ["control", "studies/thesis.yaml", "-c", "pd_actuator", "-o", str(tmp_path / "d"),
+                                    "-q", "--check", "--no-margins"])
+    assert res.exit_code == 1 and "pd_actuator" in res.output.splitlines()[-1]
+    assert (tmp_path / "d" / "control_summary.csv").exists()  # written all the same
 
 
 def test_control_plots_of_runs_that_drew_nothing_or_unicode_names_warn_nothing():
@@ -492,27 +497,46 @@ def _meets_step_targets(m):
                     for k in (1, 2)))
 
 
-def test_sensor_delay_at_the_toggle_loses_the_designed_controller(thesis):
-    """Issue 14's measured case, re-measured here: the designed controller still meets the targets with a
-    0.7 ms sensor delay (one sample) and loses the home toggle at 2.1 ms (three samples). "Meets" is the
-    step targets: the vibration target it misses even on the nominal plant (item 5).
+def _former_designed(study, **plant):
+    """The designed controller as issue 14 measured it (20 Hz, 0.07 s target rise, no coupler schedule)."""
+    from fbl_cli.schema import DesignedController
+
+    old = DesignedController(name="designed", bandwidth=20.0, target_rise_time=0.07, coupler_span=None)
+    study = _with_plant(study, **plant)
+    return study.model_copy(update={"control": study.control.model_copy(update={"controllers": (old,)})})
+
+
+def test_sensor_delay_at_the_toggle_loses_the_former_designed_controller(thesis):
+    """Issue 14's measured case, re-measured here on the design it was measured on (``_former_designed``): it
+    still meets the targets with a 0.7 ms sensor delay (one sample) and loses the home toggle at 2.1 ms (three
+    samples). "Meets" is the step targets: the vibration target it missed even on the nominal plant (item 5).
 
     Measured on this model (0.1 ms steps): ok up to 2.0 ms (step 2 overshoot 0.15 / 0.20 / 0.45 / 0.89 % at
     0.7 / 1.6 / 1.8 / 2.0 ms), a limit cycle (9.3 N m peak-to-peak) and step 2 unsettled at 2.1 ms, a runaway
     at 1.18 s with 5.6 ms. So 0.7 ms sits 2.9x below the loss; 2.1 ms only ~5 % above it, hence also 2.8 ms
     (four samples, ~35 % above) is asserted lost."""
-    ok = run_control(_with_plant(thesis, measurement_delay=0.7e-3), names=["designed"]).runs[0]
+    ok = run_control(_former_designed(thesis, measurement_delay=0.7e-3), margins=False).runs[0]
     assert ok.status == "ok" and _meets_step_targets(ok.metrics)
-    lost = run_control(_with_plant(thesis, measurement_delay=2.1e-3), names=["designed"])
+    lost = run_control(_former_designed(thesis, measurement_delay=2.1e-3), margins=False)
     r = lost.runs[0]
     assert r.status in ("degraded", "failed") and not _meets_step_targets(r.metrics)
     assert "limit cycle" in r.reason or "growth" in r.reason or "not settled" in r.reason or r.status == "failed"
     assert lost.plant["measurement_delay [s]"] == 2.1e-3 and lost.plant["perturbed"]
-    beyond = run_control(_with_plant(thesis, measurement_delay=2.8e-3), names=["designed"]).runs[0]
+    beyond = run_control(_former_designed(thesis, measurement_delay=2.8e-3), margins=False).runs[0]
     assert beyond.status in ("degraded", "failed") and not _meets_step_targets(beyond.metrics)
-    far = run_control(_with_plant(thesis, measurement_delay=5.6e-3), names=["designed"]).runs[0]
+    far = run_control(_former_designed(thesis, measurement_delay=5.6e-3), margins=False).runs[0]
     assert far.status == "failed" and "ran away" in far.reason  # its metrics up to there, not a ValueError
     assert not far.metrics["meets_thesis_targets [-]"]
+
+
+def test_the_designed_controller_holds_the_toggle_with_the_former_losing_delay(thesis):
+    """The robust defaults (issue 14 item 6) keep the step targets at 2.8 ms, where the former design lost the
+    toggle, and stay ok at 4.9 ms (measured: quiet to 5.0 ms, a limit cycle at the toggle from 5.5 ms, the
+    linear analysis's delay margin at the loop's rest there 8.4 ms)."""
+    held = run_control(_with_plant(thesis, measurement_delay=2.8e-3), names=["designed"], margins=False).runs[0]
+    assert held.status == "ok" and _meets_step_targets(held.metrics)
+    late = run_control(_with_plant(thesis, measurement_delay=4.9e-3), names=["designed"], margins=False).runs[0]
+    assert late.status == "ok", late.reason
 
 
 @pytest.mark.parametrize("plant, needle", [
@@ -539,10 +563,11 @@ def test_bad_plant_input_is_one_line_exit_2_nothing_written(tmp_path, plant, nee
 
 def test_vibration_suppression_is_measured_from_the_step(result):
     """Measured from the step, as the thesis does (Fig. 5.6), the coupler's vibration of the designed
-    controller lasts through its shaped move: the issue's independent re-measurement gives 0.07-0.16 s
-    (before, the clock started when q had settled and gave 0.6 ms by construction)."""
+    controller lasts into its shaped move (0.099 s): 0.056 s with the robust defaults, 0.07-0.16 s in the
+    issue's re-measurement of the former design (before, the clock started when q had settled and gave
+    0.6 ms by construction)."""
     m = run(result, "designed").metrics
-    assert 0.07 <= m["step1_vibration_suppression_time_b [s]"] <= 0.16
+    assert 0.03 <= m["step1_vibration_suppression_time_b [s]"] <= 0.16
     assert m["vibration_suppression_time [s]"] == max(m["step1_vibration_suppression_time_b [s]"],
                                                       m["step2_vibration_suppression_time_b [s]"])
     for r in result.runs:  # never shorter than zero, never past the end of the step's hold

@@ -28,9 +28,9 @@ def test_example_runs_and_writes_its_files(name, tmp_path):
         assert table.loc["FFR-RR", "peak_torque [N m]"] == pytest.approx(0.890, abs=0.001)
     if name == "control":
         summary = pd.read_csv(out / "control_summary.csv")
-        # runs ok; misses the thesis's vibration target measured from the step (0.07 s > 0.06 s, issue 14 item 5)
+        # runs ok and meets the thesis's targets, vibration timed from the step included (issue 14 items 5, 6)
         assert list(summary["controller"]) == ["designed"] and summary["status"][0] == "ok"
-        assert not bool(summary["meets_thesis_targets [-]"][0])
+        assert bool(summary["meets_thesis_targets [-]"][0])
 
 
 def test_examples_are_all_tested():

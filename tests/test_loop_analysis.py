@@ -126,13 +126,20 @@ def test_linear_form_is_the_controllers_own_update(thesis, name):
     np.testing.assert_allclose(nonlinear, linear, rtol=1e-4, atol=1e-4 * np.max(np.abs(linear)))
 
 
-def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis):
+@pytest.mark.parametrize("changes, quiet_at, lost_at", [
+    ({"bandwidth": 20.0, "target_rise_time": 0.07, "coupler_span": None}, 0.7, 1.25),  # as issue 14 measured it
+    ({}, 0.55, 1.25),  # the robust defaults (issue 14 item 6)
+])
+def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis, changes, quiet_at, lost_at):
     """The designed controller rests just off the toggle after the return; the delay margin predicted there
-    (about 2.4 ms) brackets where the nonlinear loop, 0 -> 1.57 rad -> 0, loses stability at the toggle:
-    bounded and quiet at 0.7 of it, a limit cycle or a runaway at 1.25 of it."""
+    brackets where the nonlinear loop, 0 -> 1.57 rad -> 0, loses stability at the toggle: bounded and quiet
+    at ``quiet_at`` of it, a limit cycle or a runaway at ``lost_at`` of it. Measured: the former design
+    2.42 ms predicted, quiet at 1.9 ms, a limit cycle at 2.2 ms; the defaults 8.4 ms predicted, quiet at
+    5.0 ms, a limit cycle at 5.5 ms (the toggle's limit cycle is large, through the branch crossing, so it
+    sets in below the small-signal margin)."""
     study, plant, tables, _ = thesis
     spec = next(c for c in study.control.controllers if c.name == "designed")
-    spec = spec.model_copy(update={"sample_time": study.integrator.step})
+    spec = spec.model_copy(update={"sample_time": study.integrator.step, **changes})
     actuator = Actuator(study.motor, study.control.command, study.control.command_filter)
     ref = step_reference(study.control.steps)
 
@@ -149,8 +156,8 @@ def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis):
     found = la.analyse_loops(study, study.pattern, {"designed": ctl}, plant.reflected_inertia,
                              poses=[], rests={"designed": rest})
     m = found.margins[0]
-    assert m.stable and 1e-3 < m.delay_margin < 5e-3, m.row()
-    for factor, stays in ((0.7, True), (1.25, False)):
+    assert m.stable and 1e-3 < m.delay_margin < 2e-2, m.row()
+    for factor, stays in ((quiet_at, True), (lost_at, False)):
         _, res = run(factor * m.delay_margin)
         t, u = res.trajectory.t, res.trajectory.u[:, 0]
         last = t > 1.7  # the last 0.3 s of the hold at the toggle

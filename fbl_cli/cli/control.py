@@ -39,7 +39,9 @@ def control(study, pattern, controllers, out, check, quiet, svg, margins):
     literal form, and this tool's designed controller. Writes <name>_timeseries.csv,
     control_summary.csv (rise, settling, overshoot and steady-state error per step, torque,
     saturation, the branch check, deflection per link, vibration suppression, meets-targets),
-    control.json and tracking/torque/deflection/design plots; prints each controller beside the
+    control.json and tracking/torque/deflection/design plots, and (unless --no-margins) the linear analysis of
+    every sampled loop at home, mid-move, target and its rest at the return: loop_margins.csv (poles, gain,
+    phase and delay margins, Ms), loop_bode.csv (L, S, T) and loop_margins.png; prints each controller beside the
     thesis's rise 0.1 s, settling 0.2 s, no overshoot, and the fastest move the motor allows.
     `control.plant` makes the plant differ from the model: study fields by value or factor ("x0.7"),
     payloads, measurement delay, a one-sample computation delay (off by default), encoder counts per

@@ -198,7 +198,9 @@ class Designed:
     - Feedback: PD on q with gains for the smallest inertia the motor sees (rotor and r alone, at the
       toggle, where the four-bar decouples), so the loop cannot ring there; plus PD on the coupler
       angle's error from theta2(q_ref), which holds the four-bar at the toggle where gravity would tip
-      it onto its other assembly branch; a lead network cancels the command filter's pole.
+      it onto its other assembly branch, scheduled on q_ref (``coupler_span``) so that away from the
+      toggle, where it is not needed, it no longer eats the delay margin; a lead network cancels the
+      command filter's pole.
     """
 
     def __init__(self, spec: DesignedController, study: Study, tables: PoseTables, steps,
@@ -239,8 +241,9 @@ class Designed:
         ff = float(np.interp(t, self._grid, self._feedforward))
         theta2_s = float(np.interp(t, self._grid, self._coupler))
         theta2_rate_s = float(np.interp(t, self._grid, self._coupler_rate))
-        pd = self.kp * (q_s - q) + self.kd * (qd_s - rate) + self.spec.coupler_gain * (theta2_s - theta2)
-        fb = self.lead.output(pd) + self.spec.coupler_damping * (theta2_rate_s - coupler_rate)
+        w = self.coupler_weight(q_s)
+        pd = self.kp * (q_s - q) + self.kd * (qd_s - rate) + w * self.spec.coupler_gain * (theta2_s - theta2)
+        fb = self.lead.output(pd) + w * self.spec.coupler_damping * (theta2_rate_s - coupler_rate)
         g = gravity_compensation(self.spec.gravity_compensation, self.study, self.tables, q)
         self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
                       "gravity_compensation [N m]": g}
@@ -249,14 +252,20 @@ class Designed:
     def internals(self) -> dict[str, float]:
         return self._last
 
+    def coupler_weight(self, q_ref: float) -> float:
+        """The coupler feedback's schedule on the shaped reference: 1/(1 + (q_ref/coupler_span)^2), or 1."""
+        span = self.spec.coupler_span
+        return 1.0 if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
+
     def linear_form(self, q: float) -> lti.Discrete:
         """The command's deviation [N m] per deviation of (q, theta2) [rad] at a pose q held by the reference
-        (the feedforward and the shaped reference are fixed there): the lead on
-        -(Kp q + Kd rate(q) + coupler_gain theta2), minus coupler_damping times the coupler rate, plus the
+        (the feedforward, the shaped reference and so the coupler schedule w are fixed there): the lead on
+        -(Kp q + Kd rate(q) + w coupler_gain theta2), minus w coupler_damping times the coupler rate, plus the
         gravity compensation's slope on q."""
+        w = self.coupler_weight(q)
         rate = lti.fed(self.rate.state_space(), [1.0, 0.0])
         coupler_rate = lti.fed(self.coupler_rate.state_space(), [0.0, 1.0])
-        pd = lti.added(lti.static([-self.kp, -self.spec.coupler_gain]), lti.series(rate, lti.static(-self.kd)))
+        pd = lti.added(lti.static([-self.kp, -w * self.spec.coupler_gain]), lti.series(rate, lti.static(-self.kd)))
         g = gravity_slope(self.spec.gravity_compensation, self.study, self.tables, q)
         return lti.added(lti.series(pd, self.lead.state_space()),
-                         lti.series(coupler_rate, lti.static(-self.spec.coupler_damping)), lti.static([g, 0.0]))
+                         lti.series(coupler_rate, lti.static(-w * self.spec.coupler_damping)), lti.static([g, 0.0]))

@@ -97,21 +97,28 @@ class PDLQRController(PDController):
 class DesignedController(_Controller):
     """This tool's design: a shaped reference, its rigid inverse-dynamics torque as feedforward, PD feedback
     on q set for the inertia the motor sees at the toggle, coupler-angle feedback that holds the four-bar
-    there, and a lead network that cancels the command filter's lag in the feedback path."""
+    there (scheduled to fade away from it), and a lead network that cancels the command filter's lag in the
+    feedback path. The defaults (10 Hz, a 0.05 s target rise, coupler_span 0.3 rad; issue 14 item 6) give a
+    delay margin of 8.4 ms or more at every pose the loop analysis finds stable (20 Hz, 0.07 s and no schedule
+    gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms; benchmarks/designed_tradeoff.py)."""
 
     type: Literal["designed"] = Field("designed", description="Controller kind [-]")
     move_time: Optional[float] = Field(
         None, gt=0, description="Duration of each shaped (quintic) move; None: the longer of what "
                                 "target_rise_time asks and the shortest the torque limit allows [s]")
-    target_rise_time: float = Field(0.07, gt=0, description="10-90 % rise the shaped move aims at [s]")
+    target_rise_time: float = Field(0.05, gt=0, description="10-90 % rise the shaped move aims at [s]")
     torque_margin: float = Field(0.8, gt=0, le=1, description="Fraction of the limit the feedforward may use [-]")
-    bandwidth: float = Field(20.0, gt=0, description="Natural frequency of the motor-angle loop at the toggle [Hz]")
+    bandwidth: float = Field(10.0, gt=0, description="Natural frequency of the motor-angle loop at the toggle [Hz]")
     damping_ratio: float = Field(0.8, gt=0, description="Damping ratio of the motor-angle loop [-]")
     derivative_filter: float = Field(600.0, gt=0, description="Filter coefficient N of the rate estimates [1/s]")
     coupler_gain: float = Field(3.0, ge=0, description="Gain on the coupler angle's error from theta2(q_ref) [N m/rad]")
     coupler_damping: float = Field(0.2, ge=0, description="Gain on the coupler rate's error [N m s/rad]")
     lead_ratio: float = Field(5.0, ge=1, description="Lead network (tau s + 1)/(tau/ratio s + 1) on the feedback, "
                                                      "tau the command filter's time constant; 1: none [-]")
+    coupler_span: Optional[float] = Field(
+        0.3, gt=0, description="Gain scheduling of the coupler feedback on the shaped reference q_ref: its two gains "
+                                "times 1/(1 + (q_ref/span)^2), full at the toggle (where it holds the four-bar) and "
+                                "fading away from it; None: the same gains everywhere [rad]")
 
 
 ControllerSpec = Annotated[Union[PDLQRController, PDController, DesignedController], Field(discriminator="type")]
