@@ -203,3 +203,20 @@ def test_fbl_control_writes_the_loop_analysis(tmp_path):
     assert res.exit_code == 0, res.output
     assert not (bare / "loop_margins.csv").exists() and "loop_analysis" not in json.loads(
         (bare / "control.json").read_text())
+
+
+@pytest.mark.parametrize("n", [1, 3, 9, 40])
+def test_discrete_block_response_is_the_transfer_matrix(n):
+    """control.lti.Discrete.response (Hessenberg form, banded solves) against C (zI - A)^-1 B + D solved directly."""
+    rng = np.random.default_rng(n)
+    A, B = 0.3 * rng.standard_normal((n, n)), rng.standard_normal((n, 2))
+    C, D = rng.standard_normal((3, n)), rng.standard_normal((3, 2))
+    z = np.exp(1j * np.linspace(0.01, 3.1, 40)) * 1.1
+    direct = np.array([C @ np.linalg.solve(zk * np.eye(n) - A, B) + D for zk in z])
+    np.testing.assert_allclose(lti.Discrete(A, B, C, D).response(z), direct, rtol=1e-10, atol=1e-12)
+    y = rng.standard_normal((5, 2))  # and simulate is the same recursion
+    x, out = np.zeros(n), []
+    for yk in y:
+        out.append(C @ x + D @ yk)
+        x = A @ x + B @ yk
+    np.testing.assert_allclose(lti.Discrete(A, B, C, D).simulate(y), np.array(out), rtol=1e-12)

@@ -7,6 +7,7 @@ objects and gains their ``update`` uses; ``control.loop_analysis`` closes the lo
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -39,17 +40,26 @@ class Discrete:
             lhs = z[:, None, None] * np.eye(n)[None] - self.A[None]
             return out + self.C[None] @ np.linalg.solve(lhs, np.broadcast_to(self.B.astype(complex),
                                                                               (len(z),) + self.B.shape))
-        H, Q = sla.hessenberg(self.A, calc_q=True)
-        QB, CQ = Q.T @ self.B, self.C @ Q
-        band = np.zeros((n + 1, n), complex)  # solve_banded storage of -H with one sub-diagonal
-        for j in range(n):  # column j holds H[0..j+1, j] at rows n-1-j .. n (ab[u + i - j, j] = a[i, j])
-            rows = min(j + 2, n)
-            band[n - 1 - j:n - 1 - j + rows, j] = -H[:rows, j]
+        band, QB, CQ = self._hessenberg
+        band = band.copy()
         diagonal = band[n - 1].copy()
         for k, zk in enumerate(z):
             band[n - 1] = diagonal + zk
             out[k] += CQ @ sla.solve_banded((1, n - 1), band, QB, check_finite=False)
         return out
+
+    @cached_property
+    def _hessenberg(self):
+        """(-H in solve_banded storage, Q^T B, C Q) of A = Q H Q^T, once per block."""
+        import scipy.linalg as sla
+
+        n = self.n_states
+        H, Q = sla.hessenberg(self.A, calc_q=True)
+        band = np.zeros((n + 1, n), complex)  # one sub-diagonal, n - 1 super-diagonals
+        for j in range(n):  # column j holds H[0..j+1, j] at rows n-1-j .. n (ab[u + i - j, j] = a[i, j])
+            rows = min(j + 2, n)
+            band[n - 1 - j:n - 1 - j + rows, j] = -H[:rows, j]
+        return band, Q.T @ self.B, self.C @ Q
 
     def simulate(self, y: np.ndarray) -> np.ndarray:
         """Outputs (len(y), n_outputs) from zero state for the input samples y (len(y), n_inputs)."""
