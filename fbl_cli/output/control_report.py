@@ -174,14 +174,14 @@ def plot_design(run):
     errors = d.get("channel_median_error", [math.nan] * len(units))
     for k, (name, unit) in enumerate(zip(d["outputs"], units)):
         ax_b.loglog(w, np.asarray(d["full_magnitude"])[k], color=f"C{k}",
-                    label=f"{name} [{unit}/(N m)]: median error {errors[k]:.1%}"
-                          + ("" if errors[k] <= REPRESENTED else " (NOT represented)"))
+                    label=f"{name} [{unit}/(N m)]\n  median error {errors[k]:.1%}"
+                          + ("" if errors[k] <= REPRESENTED else f" > {REPRESENTED:.0%}: NOT represented"))
         ax_b.loglog(w, np.asarray(d["reduced_magnitude"])[k], "--", color=f"C{k}")
         ax_s.plot(d["step_time"], np.asarray(d["full_step"])[:, k], color=f"C{k}")
         ax_s.plot(d["step_time"], np.asarray(d["reduced_step"])[:, k], "--", color=f"C{k}")
     ax_b.set_xlabel("ω [rad/s]")
     ax_b.set_ylabel("|G| (solid full, dashed reduced)")
-    ax_b.legend(fontsize=8)
+    ax_b.legend(fontsize=7, loc="lower left")
     ax_s.set_xlabel("time [s]")
     ax_s.set_ylabel("unit torque step response")
     ax_s.set_title("open loop, unstable: grows like its real pole", fontsize=10)
