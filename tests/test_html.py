@@ -117,7 +117,7 @@ def test_every_section_figure_and_table_row_is_in_the_page(runs, report):
     folders = [results / "sweep", results / "FFR-RR" / "simulate", results / "FFR-RR" / "modes",
                results / "FFR-RR" / "control"]
     pngs = sorted(p for f in folders for p in f.glob("*.png"))
-    assert len(pngs) == 4 + 2 + 1 + 3  # sweep 4, torque + deflection, mode shapes, tracking/torque/deflection
+    assert len(pngs) == 4 + 2 + 1 + 4  # sweep 4, torque + deflection, mode shapes, tracking/torque/deflection/loop margins
     assert len(page.images) == len(pngs)
     embedded = sorted(base64.b64decode(src.split(",", 1)[1]) for src in page.images)
     assert all(src.startswith("data:image/png;base64,") for src in page.images)
@@ -200,7 +200,7 @@ def test_markdown_summary_links_figures_that_exist(runs, report):
     for heading in ("## Study", "## Sweep", "## Simulated configurations", "## Closed-loop control", "## Provenance"):
         assert f"\n{heading}\n" in text
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
-    assert len(links) == 10 and all((md.parent / link).is_file() for link in links)
+    assert len(links) == 11 and all((md.parent / link).is_file() for link in links)
     configs = [line for line in text.splitlines() if re.match(r"\| (\d+|n/a) \| \w{3}-\w{2}-[0-9a-f]{12} \|", line)]
     assert len(configs) == csv_rows(results / "sweep" / "summary.csv")
 
@@ -213,7 +213,7 @@ def test_without_a_study_the_default_output_sits_in_the_common_folder(runs):
     page = parse(out.read_text(encoding="utf-8"))
     assert page.sections == SECTIONS and "sweep-summary" in page.rows and "control-summary" in page.rows
     assert "No study file given" in out.read_text(encoding="utf-8")
-    assert len(page.images) == 4 + 3
+    assert len(page.images) == 4 + 4  # sweep 4; control: tracking, torque, deflection, loop margins
     out.unlink()
     out.with_suffix(".md").unlink()
 
