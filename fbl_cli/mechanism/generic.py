@@ -1,43 +1,55 @@
-"""A generic planar linkage given directly in the study as bodies, joints, springs, torques and drivers."""
+"""A generic planar linkage given directly in the study as bodies, links, joints, springs, torques and drivers."""
 
 from __future__ import annotations
 
 from typing import Sequence
 
+import numpy as np
+
 from fbl_cli import multibody as mb
-from fbl_cli.mechanism.lpm import BuiltModel
+from fbl_cli.mechanism.lpm import BuiltModel, LinkChain, add_link, node_deflection_sensors
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.multibody.model import Motion
 from fbl_cli.schema import Study
+from fbl_cli.schema.generic import parse_generic_pattern
+
+_NEAREST_SAMPLES = 2001  # centre-line samples searched for the point nearest a joint
 
 
 def build_generic(study: Study, reference: Reference | None = None,
-                  held: Sequence[tuple[str, Motion]] = ()) -> BuiltModel:
-    """A model given directly as bodies, joints, springs, torques and drivers in the study.
+                  held: Sequence[tuple[str, Motion]] = (), pattern: str | None = None) -> BuiltModel:
+    """A model given directly as bodies, links, joints, springs, torques and drivers in the study.
 
     ``held`` adds a driver per (joint, motion) after the study's own, named 'held <joint>' and
     with no sensor: it places a joint at a given coordinate and rate (initial conditions).
+    ``pattern`` (one R/F letter per link in the order given, or the flexible links' names) decides
+    which links are LPM chains; default: each link's ``flexible``.
     """
     spec = study.mechanism
     reference = reference or Reference.from_schema(study.reference)
+    pattern = parse_generic_pattern(pattern, spec) if pattern is not None else spec.default_pattern()
     model = mb.Model(gravity=tuple(study.gravity))
     for bd in spec.bodies:
         model.add(mb.Body(bd.name, bd.mass, bd.inertia, tuple(bd.position), bd.angle))
+    chains = {link.name: _add_generic_link(model, link, letter == "F") for link, letter in zip(spec.links, pattern)}
+    carrier = lambda name, at: _carrier(chains, name, at)
     for j in spec.joints:
+        bi, bj = carrier(j.body_i, j.at), carrier(j.body_j, j.at)
         if j.type == "revolute":
-            model.add(mb.Revolute(j.name, j.body_i, j.body_j, tuple(j.at)))
+            model.add(mb.Revolute(j.name, bi, bj, tuple(j.at)))
         else:
-            model.add(mb.Prismatic(j.name, j.body_i, j.body_j, tuple(j.at), tuple(j.axis)))
-    joints = {j.name: j for j in spec.joints}
+            model.add(mb.Prismatic(j.name, bi, bj, tuple(j.at), tuple(j.axis)))
+    joints = {j.name: j for j in model.revolutes + model.prismatics}
     for s in spec.springs:
         if s.type == "rotational":
             jt = joints[s.joint]
             model.add(mb.RotationalSpring(s.name, jt.body_i, jt.body_j, s.stiffness, s.damping, s.rest))
         else:
-            model.add(mb.TranslationalSpring(s.name, s.body_i, tuple(s.point_i), s.body_j, tuple(s.point_j),
+            model.add(mb.TranslationalSpring(s.name, carrier(s.body_i, s.point_i), tuple(s.point_i),
+                                             carrier(s.body_j, s.point_j), tuple(s.point_j),
                                              s.stiffness, s.damping, s.rest))
     for tq in spec.torques:
-        model.add(mb.Torque(tq.name, tq.body, tq.value))
+        model.add(mb.Torque(tq.name, chains[tq.body].bodies[0] if tq.body in chains else tq.body, tq.value))
     sensors: list[mb.Sensor] = []
     driver = None
     kinds = {j.name: j.type for j in spec.joints}
@@ -51,18 +63,60 @@ def build_generic(study: Study, reference: Reference | None = None,
     model.compile()
     for j in spec.joints:
         if j.type == "revolute":
+            jt = joints[j.name]
             sensors.append(mb.JointAngle(f"{j.name}_angle", "rad", joint=j.name,
-                                         offset=_initial_relative_angle(model, j.body_i, j.body_j)))
+                                         offset=_initial_relative_angle(model, jt.body_i, jt.body_j)))
         else:
             sensors.append(mb.JointSlide(f"{j.name}_slide", "m", joint=j.name))
     for bd in spec.bodies:
         sensors.append(mb.PointCoordinate(f"{bd.name}_x", "m", body=bd.name, at=tuple(bd.position), axis=0))
         sensors.append(mb.PointCoordinate(f"{bd.name}_y", "m", body=bd.name, at=tuple(bd.position), axis=1))
+    for pt in spec.points:
+        body = carrier(pt.body, pt.at)
+        sensors += [mb.PointCoordinate(f"{pt.name}_{c}", "m", body=body, at=tuple(pt.at), axis=k)
+                    for k, c in enumerate("xy")]
+    deflections: dict[str, list[str]] = {}
+    for chain in chains.values():
+        if len(chain.bodies) > 1:
+            node_deflection_sensors(chain, sensors, deflections)
+            sensors += link_deflection_sensors(chain)
     moving = sum(bd.mass for bd in model.bodies)
-    return BuiltModel(model, sensors, driver, reference, {}, "", moving)
+    return BuiltModel(model, sensors, driver, reference, chains, pattern, moving, deflections)
+
+
+def _add_generic_link(model: mb.Model, link, flexible: bool) -> LinkChain:
+    """One link of the generic form through the six-bar's construction (``add_link``), with its hardware."""
+    start, end = np.asarray(link.start, float), np.asarray(link.end, float)
+    hardware = link.hardware()
+    chain = add_link(model, link.name, link, start, end - start, flexible, link.damping,
+                     point_masses=[(s, m) for s, m, _ in hardware])
+    for s, _, inertia in hardware:
+        model.bodies[model.body_index(chain.body_at(s))].inertia += inertia
+    return chain
+
+
+def link_deflection_sensors(chain: LinkChain) -> list[mb.Sensor]:
+    """A flexible link's mid-span deflection (from the chord between its ends) and tip deflection (from the
+    tangent at its start, the first piece's chord: a clamped root's), transverse, zero in the build pose."""
+    Lc = chain.length
+    start, end = chain.point(0.0), chain.point(Lc)
+    root = (chain.bodies[0], tuple(chain.centre_line(chain.breaks[1])))
+    return [mb.ChordDeflection(f"{chain.name}_mid_deflection", "m", start, end, chain.point(0.5 * Lc)),
+            mb.ChordDeflection(f"{chain.name}_tip_deflection", "m", start, root, end)]
+
+
+def _carrier(chains: dict[str, LinkChain], name: str, at) -> str:
+    """The body carrying point ``at``: the body itself, or the piece of link ``name`` nearest the point."""
+    chain = chains.get(name)
+    if chain is None or len(chain.bodies) == 1:
+        return chain.bodies[0] if chain is not None else name
+    s = np.linspace(chain.breaks[0], chain.breaks[-1], _NEAREST_SAMPLES)
+    k = int(np.argmin(np.linalg.norm(np.atleast_2d(chain.centre_line(s)) - np.asarray(at, float), axis=1)))
+    return chain.body_at(float(s[k]))
 
 
 def _initial_relative_angle(model: mb.Model, body_i: str, body_j: str) -> float:
     q0 = model.initial_coordinates()
     th = lambda b: 0.0 if b == mb.GROUND else q0[3 * model.body_index(b) + 2]
     return th(body_j) - th(body_i)
+

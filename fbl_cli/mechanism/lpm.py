@@ -99,7 +99,13 @@ def _piece_properties(p, s0, s1, line_density, width, point_masses):
 
 def add_link(model: mb.Model, name: str, link: Link, start, direction, flexible: bool, alpha: float,
              units: int | None = None, span=(0.0, None), point_masses=()) -> LinkChain:
-    """Add a link (or the part ``span`` of it) as one rigid body or an LPM chain; returns its chain."""
+    """Add a link (or the part ``span`` of it) as one rigid body or an LPM chain; returns its chain.
+
+    ``link`` is the six-bar's ``Link`` or a generic ``LinkSpec``: anything with its centre-line
+    fields (``length``, ``centre_line``, ``arc_angle``, ``arc_side``), ``width`` (None: no rotary
+    inertia of the section), ``lpm_units``, ``centre_line_length()``, ``link_mass()`` and
+    ``flexural_rigidity()``.
+    """
     p = centre_line(link, np.asarray(start, float), np.asarray(direction, float))
     Lc = link.centre_line_length()
     s_lo, s_hi = span[0], Lc if span[1] is None else span[1]
@@ -112,7 +118,7 @@ def add_link(model: mb.Model, name: str, link: Link, start, direction, flexible:
     for k in range(len(breaks) - 1):
         a, b = breaks[k], breaks[k + 1]
         pms = [(p(s), m) for s, m in point_masses if a <= s <= b and not (k > 0 and s == a)]
-        mass, com, inertia, angle = _piece_properties(p, a, b, density, link.width, pms)
+        mass, com, inertia, angle = _piece_properties(p, a, b, density, link.width or 0.0, pms)
         bname = f"{name}.{k}" if n else name
         model.add(mb.Body(bname, mass, inertia, tuple(com), angle))
         bodies.append(bname)
@@ -124,15 +130,22 @@ def add_link(model: mb.Model, name: str, link: Link, start, direction, flexible:
     return LinkChain(name, bodies, breaks, p, Lc)
 
 
-def _add_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
-    """Transverse deflection of every LPM node from the link's pin-to-pin chord, and the x component of
-    the link midpoint's transverse deflection (the thesis's "horizontal deflection")."""
+def node_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
+    """Transverse deflection of every LPM node from the link's pin-to-pin chord, ``<link>_deflection_<k>``;
+    their names go to ``out[link]``."""
     start, end = chain.point(chain.breaks[0]), chain.point(chain.breaks[-1])
     names = []
     for k, s in enumerate(chain.breaks[1:-1], start=1):
         node = (chain.bodies[k], tuple(chain.centre_line(s)))
         sensors.append(mb.ChordDeflection(f"{chain.name}_deflection_{k}", "m", start, end, node))
         names.append(sensors[-1].name)
+    out[chain.name] = names
+
+
+def _add_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
+    """The node deflections (``node_deflection_sensors``), and the x component of the link midpoint's
+    transverse deflection (the thesis's "horizontal deflection")."""
+    node_deflection_sensors(chain, sensors, out)
+    start, end = chain.point(chain.breaks[0]), chain.point(chain.breaks[-1])
     mid = chain.point(0.5 * (chain.breaks[0] + chain.breaks[-1]))
     sensors.append(mb.ChordDeflection(f"{chain.name}_horizontal_deflection", "m", start, end, mid, "x"))
-    out[chain.name] = names

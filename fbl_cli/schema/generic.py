@@ -124,27 +124,155 @@ class DriverSpec(_Model):
     joint: str = Field(..., min_length=1, description="Driven joint [-]")
 
 
+class LinkMass(_Model):
+    """Hardware carried by a generic link: a point mass (and its own inertia) at a point of its centre line."""
+
+    at: float = Field(..., ge=0, le=1, description="Where, as a fraction of the centre-line length from the "
+                                                   "link's start [-]")
+    mass: float = Field(..., ge=0, description="Mass [kg]")
+    inertia: float = Field(0.0, ge=0, description="Its own moment of inertia about that point (a hub, a "
+                                                  "rotor) [kg m^2]")
+
+
+class LinkSpec(_Model):
+    """A link of a generic mechanism between two points: one rigid body, or a lumped-parameter (LPM) chain.
+
+    The stiffness is EI: ``bending_stiffness``, else ``youngs_modulus`` times the strip's
+    thickness * width^3 / 12. The mass is ``mass``, else ``mass_per_length`` times the
+    centre-line length, else ``density`` * width * thickness * centre-line length. Joints,
+    springs, torques and points name the link like a body; a joint's point is carried by the
+    LPM piece holding the nearest centre-line point (the first piece for the start, the
+    last for the end); a torque on the link acts on its first piece.
+    """
+
+    name: SafeName = _name_field("link")
+    start: tuple[float, float] = Field(..., description="First end of the centre line in the build pose, global [m]")
+    end: tuple[float, float] = Field(..., description="Second end of the centre line in the build pose, global [m]")
+    centre_line: Literal["straight", "arc"] = Field(
+        "straight", description="Centre-line shape: straight, or a circular arc through both ends [-]")
+    arc_angle: Optional[float] = Field(None, description="Angle the arc subtends; arc only [rad]")
+    arc_side: Literal["left", "right"] = Field(
+        "left", description="Side of the chord the arc bulges to, looking from start to end [-]")
+    flexible: bool = Field(True, description="Built as an LPM chain (true) or as one rigid body (false) [-]")
+    lpm_units: int = Field(10, description="Number of LPM flexible units when flexible, at least 1 [-]")
+    damping: float = Field(0.0, ge=0, description="LPM damping constant alpha, b_R = alpha*k_R [s]")
+    width: Optional[float] = Field(None, gt=0, description="In-plane section width; also its rotary inertia "
+                                                            "w^2/12 per unit mass [m]")
+    thickness: Optional[float] = Field(None, gt=0, description="Out-of-plane section thickness [m]")
+    youngs_modulus: Optional[float] = Field(None, gt=0, description="Young's modulus [Pa]")
+    density: Optional[float] = Field(None, gt=0, description="Material density [kg/m^3]")
+    bending_stiffness: Optional[float] = Field(None, gt=0, description="Flexural rigidity EI; overrides the "
+                                                                        "section's [N m^2]")
+    mass_per_length: Optional[float] = Field(None, gt=0, description="Mass per centre-line length [kg/m]")
+    mass: Optional[float] = Field(None, gt=0, description="Total mass of the link without its hardware [kg]")
+    pins: tuple[float, float] = Field((0.0, 0.0), description="Hardware masses of the pins at start and end [kg]")
+    masses: tuple[LinkMass, ...] = Field((), description="Further hardware on the link (units per LinkMass)")
+
+    @field_validator("lpm_units")
+    @classmethod
+    def _units(cls, value: int) -> int:
+        """At least one LPM unit."""
+        if value < 1:
+            raise ValueError(f"must be at least 1 (a flexible link of N units is N + 1 rigid pieces); got {value}")
+        return value
+
+    @field_validator("pins")
+    @classmethod
+    def _pins(cls, value: tuple[float, float]) -> tuple[float, float]:
+        """Pin masses are not negative."""
+        if min(value) < 0:
+            raise ValueError(f"pin masses must be >= 0 kg; got {list(value)}")
+        return value
+
+    @model_validator(mode="after")
+    def _check_link(self) -> "LinkSpec":
+        """Distinct ends, arc_angle exactly for arcs, a stiffness and a mass."""
+        where = f"link '{self.name}'"
+        if self.length == 0.0:
+            raise ValueError(f"{where}: start and end coincide")
+        if self.centre_line == "arc":
+            if self.arc_angle is None or not 0.0 < self.arc_angle < 2.0 * math.pi:
+                raise ValueError(f"{where}: arc_angle must be given, > 0 and < 2*pi rad, for an arc")
+        elif self.arc_angle is not None:
+            raise ValueError(f"{where}: arc_angle is only for centre_line 'arc'")
+        section = (self.width, self.thickness)
+        if self.bending_stiffness is None and None in (*section, self.youngs_modulus):
+            raise ValueError(f"{where}: no section: give width, thickness and youngs_modulus, or bending_stiffness")
+        if self.mass is not None and self.mass_per_length is not None:
+            raise ValueError(f"{where}: give mass or mass_per_length, not both")
+        if self.mass is None and self.mass_per_length is None and None in (*section, self.density):
+            raise ValueError(f"{where}: no mass: give mass, mass_per_length, or width, thickness and density")
+        return self
+
+    @property
+    def length(self) -> float:
+        """Chord length from start to end [m]."""
+        return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
+
+    def centre_line_length(self) -> float:
+        """Length along the centre line [m]: the chord if straight, R*angle if an arc."""
+        if self.centre_line == "straight":
+            return self.length
+        return self.length / (2.0 * math.sin(self.arc_angle / 2.0)) * self.arc_angle
+
+    def flexural_rigidity(self) -> float:
+        """EI [N m^2]: bending_stiffness, else E t w^3 / 12."""
+        if self.bending_stiffness is not None:
+            return self.bending_stiffness
+        return self.youngs_modulus * self.thickness * self.width ** 3 / 12.0
+
+    def link_mass(self) -> float:
+        """Mass of the link without hardware [kg]: mass, mass_per_length * length, or density * w * t * length."""
+        if self.mass is not None:
+            return self.mass
+        if self.mass_per_length is not None:
+            return self.mass_per_length * self.centre_line_length()
+        return self.density * self.width * self.thickness * self.centre_line_length()
+
+    def hardware(self) -> list[tuple[float, float, float]]:
+        """(arc length [m], mass [kg], own inertia [kg m^2]) of every pin and further mass on the link."""
+        Lc = self.centre_line_length()
+        out = [(0.0, self.pins[0], 0.0), (Lc, self.pins[1], 0.0)]
+        return [x for x in out if x[1] > 0] + [(m.at * Lc, m.mass, m.inertia) for m in self.masses]
+
+
+class PointSpec(_Model):
+    """A named point of a body or link whose global position the run reports (``<name>_x``, ``<name>_y``)."""
+
+    name: SafeName = _name_field("point")
+    body: str = Field(..., min_length=1, description="Body or link carrying the point [-]")
+    at: tuple[float, float] = Field(..., description="The point in the build pose, global [m]")
+
+
 class GenericMechanism(_Model):
     """Any planar linkage given directly as bodies, joints and force elements."""
 
-    bodies: tuple[BodySpec, ...] = Field(..., min_length=1, description="Moving bodies (units per BodySpec)")
+    bodies: tuple[BodySpec, ...] = Field((), description="Rigid moving bodies (units per BodySpec)")
+    links: tuple[LinkSpec, ...] = Field((), description="Links between two points, rigid or flexible (units per "
+                                                        "LinkSpec)")
     joints: tuple[JointSpec, ...] = Field(..., description="Joints (units per JointSpec)")
     springs: tuple[SpringSpec, ...] = Field((), description="Spring-dampers (units per SpringSpec)")
     torques: tuple[TorqueSpec, ...] = Field((), description="Constant torques (units per TorqueSpec)")
     drivers: tuple[DriverSpec, ...] = Field(
         (), max_length=1, description="At most one motion driver (units per DriverSpec)"
     )
+    points: tuple[PointSpec, ...] = Field((), description="Points whose position is reported (units per PointSpec)")
 
     @model_validator(mode="after")
     def _check_references(self) -> "GenericMechanism":
         """Names are unique and every referenced body or joint exists."""
+        if not self.bodies and not self.links:
+            raise ValueError("bodies: give at least one body or link")
         groups = {"body": self.bodies, "joint": self.joints, "spring": self.springs,
-                  "torque": self.torques, "driver": self.drivers}
+                  "torque": self.torques, "driver": self.drivers, "point": self.points}
         for kind, items in groups.items():
             _require_unique(kind, [x.name for x in items])
             if any(x.name == GROUND for x in items):
                 raise ValueError(f"'{GROUND}' is reserved for the fixed frame: rename the {kind}")
-        bodies = {b.name for b in self.bodies} | {GROUND}
+        _require_unique("body or link", [x.name for x in self.bodies + self.links])
+        if any(x.name == GROUND for x in self.links):
+            raise ValueError(f"'{GROUND}' is reserved for the fixed frame: rename the link")
+        bodies = {b.name for b in self.bodies} | {x.name for x in self.links} | {GROUND}
         joints = {j.name: j for j in self.joints}
         for joint in self.joints:
             _require_known("body", joint.body_i, bodies, f"joint '{joint.name}'")
@@ -155,7 +283,26 @@ class GenericMechanism(_Model):
             _require_known("body", torque.body, bodies - {GROUND}, f"torque '{torque.name}'")
         for driver in self.drivers:
             _require_known("joint", driver.joint, set(joints), f"driver '{driver.name}'")
+        for point in self.points:
+            _require_known("body", point.body, bodies, f"point '{point.name}'")
         return self
+
+    def link(self, name: str) -> LinkSpec:
+        """The link called ``name``."""
+        return next(x for x in self.links if x.name == name)
+
+    def flexible_capable(self) -> tuple[str, ...]:
+        """Names of the links that may be built flexible, in the order given: a pattern has one letter each."""
+        return tuple(x.name for x in self.links)
+
+    def default_pattern(self) -> str:
+        """The study's own pattern: F for each link given ``flexible: true``, R otherwise, in the order given."""
+        return "".join("F" if x.flexible else "R" for x in self.links)
+
+    def body_count(self, every_link_flexible: bool = True) -> int:
+        """Bodies of the model: the rigid ones plus each link's pieces (N + 1 flexible, 1 rigid)."""
+        return len(self.bodies) + sum(x.lpm_units + 1 if (x.flexible or every_link_flexible) else 1
+                                      for x in self.links)
 
 
 def _require_unique(kind: str, names: list[str]) -> None:
@@ -276,3 +423,25 @@ def check_initial(initial: InitialConditions, mechanism: GenericMechanism) -> No
     for name in initial.bodies:
         if name not in bodies:
             raise ValueError(f"bodies.{name}: the mechanism has no body '{name}'")
+
+
+def parse_generic_pattern(text: object, mechanism: GenericMechanism) -> str:
+    """Normalise a generic study's rigid/flexible pattern to one R/F letter per link, in the order given.
+
+    Accepted: the letters themselves (any case, e.g. 'rf'), or the names of the flexible links
+    separated by commas ('rod', 'crank,rod'; 'none' for all rigid). Raise ValueError naming what is wrong.
+    """
+    names = mechanism.flexible_capable()
+    if not names:
+        raise ValueError("pattern: the mechanism has no links (`links:`) to make rigid or flexible")
+    given = text.strip() if isinstance(text, str) else None
+    if given is None or not given:
+        raise ValueError(f"pattern: give one R/F letter per link ({', '.join(names)}) or flexible link names")
+    if len(given) == len(names) and set(given.upper()) <= {"R", "F"} and given not in names:
+        return given.upper()
+    chosen = [] if given.lower() == "none" else [n.strip() for n in given.split(",")]
+    unknown = [n for n in chosen if n not in names]
+    if unknown:
+        raise ValueError(f"pattern: no link '{unknown[0]}'; give one R/F letter per link ({', '.join(names)}) "
+                         "or the flexible links' names separated by commas")
+    return "".join("F" if n in chosen else "R" for n in names)

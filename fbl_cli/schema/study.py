@@ -109,15 +109,18 @@ class Study(_Model):
 
     def model_bodies(self) -> int:
         """Bodies of the largest model the study builds: a six-bar with every link flexible, or the generic list."""
-        if self.links is None:
-            return len(self.mechanism.bodies)
+        if self.links is None:  # every link flexible: `-p` and a sweep may build any pattern
+            return self.mechanism.body_count()
         return sum(link_bodies(getattr(self.links, n).lpm_units, True, halves=n == "r1") for n in LINK_NAMES)
 
     def _body_masses(self) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
         """Candidates (field, mass [kg]) for the heaviest and the lightest body of any pattern's model."""
         if self.links is None:
             masses = [(f"mechanism.bodies.{k}.mass", b.mass) for k, b in enumerate(self.mechanism.bodies)]
-            return masses, masses
+            heavy = masses + [(f"mechanism.links.{k}", x.link_mass()) for k, x in enumerate(self.mechanism.links)]
+            light = masses + [(f"half an LPM unit of link {x.name}", x.link_mass() / (2 * x.lpm_units))
+                              for x in self.mechanism.links]
+            return heavy, light
         heavy = [(f"pins.{k}", v) for k, v in self.pins.model_dump().items()]
         light = []
         for n in LINK_NAMES:
