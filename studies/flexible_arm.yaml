@@ -1,4 +1,4 @@
-# Generic-mechanism example: a flexible single-link arm on a motor hub, spun up to 6 rad/s.
+# Generic-mechanism example: a flexible single-link arm on a motor hub, spun up to 6 rad/s and back to rest.
 # The beam of Kane, Ryan and Banerjee (J. Guidance 10(2), 1987): L = 10 m, EI = 14000 N m^2,
 # 1.2 kg/m, in a horizontal plane (no gravity). Its first clamped-free bending frequency is
 # 1.8751^2 sqrt(EI/(rho A L^4)) = 3.80 rad/s, below the spin rate: a linearised model without
@@ -28,11 +28,12 @@ mechanism:
 
 gravity: [0.0, 0.0]
 
-# Spin-up: constant acceleration for 3 s to 6 rad/s, 6 s at 6 rad/s, 3 s to rest (54 rad in all).
+# Spin-up and down: a cycloidal move of 60 rad in 20 s, the hub rate (1 - cos(2 pi t / 20 s)) * 3 rad/s
+# rising smoothly to 6 rad/s at 10 s and back to rest; above 3.80 rad/s from 5.6 s to 14.4 s.
 reference:
   start: 0.0
   segments:
-    - {target: 54.0, duration: 12.0, hold: 0.5, profile: trapezoidal, accel_fraction: 0.25}
+    - {target: 60.0, duration: 20.0, hold: 1.0, profile: cycloidal}
 
 integrator:
-  step: 2.0e-3
+  step: 5.0e-3

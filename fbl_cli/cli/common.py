@@ -32,13 +32,31 @@ def _study(path: str, pattern: str | None = None):
         st = load_study(path)
     except StudyError as exc:
         _refuse(str(exc))
-    if pattern is not None and st.links is None:
-        _refuse(f"{path}: --pattern is for a six-bar study (`links:`); this study gives a generic `mechanism:`")
+    if pattern is not None and st.links is None and not st.mechanism.links:
+        _refuse(f"{path}: --pattern is for a six-bar study (`links:`) or a generic `mechanism:` with `links:`; "
+                "this study's mechanism has none")
+    if pattern is not None:  # the callback let through what may be a generic study's pattern
+        from fbl_cli.schema import parse_generic_pattern, parse_pattern
+
+        try:
+            parse_pattern(pattern) if st.links is not None else parse_generic_pattern(pattern, st.mechanism)
+        except ValueError as exc:
+            _refuse(f"--pattern: {str(exc).removeprefix('pattern: ')}")
     from fbl_cli.output.study_text import angle_hints
 
     for hint in angle_hints(st):
         click.echo(f"warning: {path}: {hint}", err=True)
     return st
+
+
+def generic_pattern(study, pattern: str | None):
+    """A generic study with its links' ``flexible`` set by ``pattern`` (checked by ``_study``); itself if None."""
+    if not pattern:
+        return study
+    from fbl_cli.schema import parse_generic_pattern
+
+    letters = parse_generic_pattern(pattern, study.mechanism)
+    return study.model_copy(update={"mechanism": study.mechanism.with_pattern(letters)})
 
 
 def _finite(ctx, param, value):
@@ -175,9 +193,8 @@ def _pattern(ctx, param, value):
         return None
     try:
         return parse_pattern(value)
-    except ValueError as exc:
-        click.echo(f"error: --pattern: {exc}", err=True)  # one line, as for every bad input
-        ctx.exit(EXIT_BAD_INPUT)
+    except ValueError:
+        return value.strip()  # a generic study's pattern (letters per link, or link names): `_study` checks it
 
 
 def _reference(study, path: str):
@@ -231,4 +248,5 @@ svg_option = click.option("--svg", is_flag=True,
 
 pattern_option = click.option("--pattern", "-p", callback=_pattern, default=None,
                               help="Rigid/flexible pattern: links a, b, c, then r, r1, e.g. FFR-RR "
-                                   "(F = flexible). Default: the study's.")
+                                   "(F = flexible); for a generic study one R/F letter per link in the order "
+                                   "given, or the flexible links' names, e.g. rod,arm. Default: the study's.")

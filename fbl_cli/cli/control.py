@@ -62,7 +62,7 @@ def control(study, pattern, controllers, out, check, quiet, svg):
     from fbl_cli.schema import flexible_links
     from fbl_cli.schema.load import study_hash
 
-    st = _study(study)
+    st = _study(study, pattern)
     _sixbar_only(st, study)
     pat = pattern or st.pattern
     _closed(st, pat, study)

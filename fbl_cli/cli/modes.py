@@ -8,15 +8,16 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_folder, _sixbar_only, _study,
-                                command_line, pattern_option, svg_option)
+from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_folder, _refuse, _study,
+                                command_line, generic_pattern, pattern_option, svg_option)
 
 
 @click.command()
 @click.argument("study", type=click.Path(dir_okay=False))
 @pattern_option
 @click.option("--angle", "-a", type=float, default=0.0, show_default=True, callback=_finite,
-              help="Motor angle q to hold the mechanism at [rad].")
+              help="Motor angle q to hold the mechanism at [rad]; for a generic study the driven joint's "
+                   "coordinate [rad or m] (0: the build pose).")
 @click.option("--count", "-n", type=click.IntRange(1, 50), default=6, show_default=True,
               help="Number of modes.")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
@@ -38,9 +39,14 @@ def modes(study, pattern, angle, count, out, svg):
     from fbl_cli.output.provenance import provenance
     from fbl_cli.schema.load import study_hash
 
-    st = _study(study)
-    _sixbar_only(st, study)
-    out = _output_folder(out, Path("results") / st.name / (pattern or st.pattern) / "modes")
+    st = _study(study, pattern)
+    if st.links is None:  # generic: -p sets the links' `flexible`; --angle is the driven joint's coordinate
+        st, pattern = generic_pattern(st, pattern), None
+        if angle != 0.0 and not st.mechanism.drivers:
+            _refuse(f"--angle: {study} has no driver to hold at an angle; its modes are about its static "
+                    "equilibrium (leave --angle out)")
+    folder_name = (pattern or st.pattern) if st.links is not None else (st.mechanism.default_pattern() or "generic")
+    out = _output_folder(out, Path("results") / st.name / folder_name / "modes")
     _closed(st, pattern, study)
     _lock(out)
     started = time.time()

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from fbl_cli.cli.common import (EXIT_FAILED, _closed, _lock, _output_folder, _reference, _study, command_line,
-                                pattern_option, svg_option)
+                                generic_pattern, pattern_option, svg_option)
 
 
 @click.command()
@@ -50,12 +50,14 @@ def simulate(study, pattern, out, quiet, svg):
 
     st = _study(study, pattern)
     ref = _reference(st, study)
-    pat = (pattern or st.pattern) if st.links is not None else "generic"
+    if st.links is None:  # a generic study: -p sets its links' `flexible`; their letters name the folder
+        st, pattern = generic_pattern(st, pattern), None
+    pat = (pattern or st.pattern) if st.links is not None else (st.mechanism.default_pattern() or "generic")
     out = _output_folder(out, Path("results") / st.name / pat / "simulate")
-    _closed(st, pat, study, ref)
+    _closed(st, pattern, study, ref)
     _lock(out)
     started = time.time()
-    built = build(st, pat, reference=ref)
+    built = build(st, pattern, reference=ref)
     forward = st.mechanism is not None and built.driver is None
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
 
@@ -68,7 +70,7 @@ def simulate(study, pattern, out, quiet, svg):
     if forward:
         result = run_forward_dynamics(st, reference=ref, progress=progress)
     else:
-        result = run_inverse_dynamics(st, pat, reference=ref, progress=progress)
+        result = run_inverse_dynamics(st, pattern, reference=ref, progress=progress)
     if bar is not None:
         bar.__exit__(None, None, None)
     if not result.success:
@@ -101,7 +103,7 @@ def simulate(study, pattern, out, quiet, svg):
         kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"
         files.save_figure(report.plot_torque(result, limit, st.name), folder / kind, svg)
         written.append(f"{kind}.{kinds}")
-    if st.links is not None:  # every six-bar run gets one, all-rigid included, so outputs line up
+    if st.links is not None or built.deflection_sensors:  # every six-bar run, all-rigid included, so outputs line up
         files.save_figure(report.plot_deflections(result, built.deflection_sensors, st.name), folder / "deflection",
                           svg)
         written.append(f"deflection.{kinds}")

@@ -79,20 +79,31 @@ def sixbar_drawing(built: BuiltModel) -> Drawing:
     r1a, r1b = L["r1a"], L["r1b"]
     r1 = LinkChain("r1", r1a.bodies + r1b.bodies, np.concatenate([r1a.breaks, r1b.breaks[1:]]),
                    r1a.centre_line, r1a.length)
+    return _drawing(("a", "b", "c", "r", "r1"), _chain_rows(built, (L["a"], L["b"], L["c"], L["r"], r1)),
+                    _ground(model))
+
+
+def _chain_rows(built: BuiltModel, chains) -> list:
+    """Drawing rows of links drawn pin to pin through every node, numbered in the order given."""
+    model = built.model
     columns = {name: k for k, name in enumerate(deflection_columns(built))}
     rows = []
-    for c, chain in enumerate((L["a"], L["b"], L["c"], L["r"], r1)):
+    for c, chain in enumerate(chains):
         for body, at, node in _chain_points(chain):
             col = columns.get(f"{chain.name}_deflection_{node} [m]", -1) if node else -1
             rows.append((c, model.body_index(body), model.local_point(body, at), col))
-    return _drawing(("a", "b", "c", "r", "r1"), rows, _ground(model))
+    return rows
 
 
-def generic_drawing(model: Model) -> Drawing:
-    """Each body as segments from its centre of mass to each of its joint (and spring, load) points."""
-    names, rows = [], []
+def generic_drawing(model: Model, built: BuiltModel | None = None) -> Drawing:
+    """Each link of ``built`` pin to pin through its nodes (as the six-bar's), each other body as segments
+    from its centre of mass to each of its joint (and spring, load) points."""
+    links = built.links if built is not None else {}
+    rows = _chain_rows(built, links.values()) if links else []
+    names = list(links)
+    pieces = {model.body_index(b) for chain in links.values() for b in chain.bodies}
     for p, b in enumerate(model.pt_body):
-        if b == model.n_bodies:
+        if b == model.n_bodies or b in pieces:
             continue
         local = np.asarray(model.pt_local[p], float)
         for at in (np.zeros(2), local):
@@ -114,7 +125,7 @@ def _drawing(names, rows, ground) -> Drawing:
 
 def drawing(built: BuiltModel) -> Drawing:
     """The six-bar's link drawing when the model is one, else each body's stick figure."""
-    return sixbar_drawing(built) if built.pattern else generic_drawing(built.model)
+    return sixbar_drawing(built) if "r1a" in built.links else generic_drawing(built.model, built)
 
 
 def deflection_columns(built: BuiltModel) -> list[str]:

@@ -181,7 +181,7 @@ def motion_metrics(frame: pd.DataFrame, deflection_sensors: dict[str, list[str]]
     per_link = {}
     for link, sensor_names in deflection_sensors.items():
         defl = np.column_stack([column_values(frame, n) for n in sensor_names])
-        slow = quasi_static(t, defl, quasi_static_cutoff(getattr(study.links, link), t))
+        slow = quasi_static(t, defl, quasi_static_cutoff(study.link(link), t))
         per_link[link] = {**deflection_size(t, defl, link),
                           **deflection_dwell(t, defl, slow, windows, study.residual_band, link)}
         out.update(per_link[link])

@@ -16,4 +16,4 @@ def build(study: Study, pattern: str | None = None, reference: Reference | None 
     """The study's model: the six-bar when it gives ``links``, else its generic ``mechanism``."""
     if study.links is not None:
         return build_sixbar(study, pattern, reference=reference)
-    return build_generic(study, reference)
+    return build_generic(study, reference, pattern=pattern)

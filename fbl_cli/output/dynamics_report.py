@@ -83,10 +83,12 @@ def plot_deflections(result: InverseDynamicsResult, deflection_sensors: dict[str
     for ax, link in zip(axes[:, 0], links):
         nodes = np.column_stack([f[column_name(f, n)] for n in deflection_sensors[link]])
         worst = np.argmax(np.max(np.abs(nodes), axis=0))
-        horizontal = f[column_name(f, f"{link}_horizontal_deflection")].to_numpy(float)
-        factor, unit = si_unit(np.concatenate([nodes[:, worst], horizontal]))
+        six_bar = any(c.startswith(f"{link}_horizontal_deflection ") for c in f.columns)  # else generic: the tip's
+        second = f[column_name(f, f"{link}_{'horizontal' if six_bar else 'tip'}_deflection")].to_numpy(float)
+        factor, unit = si_unit(np.concatenate([nodes[:, worst], second]))
         ax.plot(t, nodes[:, worst] / factor, label=f"transverse, node {worst + 1} of {nodes.shape[1]} (largest)")
-        ax.plot(t, horizontal / factor, label="horizontal (x) component, midpoint", alpha=0.8)
+        ax.plot(t, second / factor, alpha=0.8, label="horizontal (x) component, midpoint" if six_bar else
+                "tip, transverse to the tangent at the start")
         ax.set_ylabel(f"link {link} [{unit}]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right", ncol=2)

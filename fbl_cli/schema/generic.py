@@ -299,6 +299,11 @@ class GenericMechanism(_Model):
         """The study's own pattern: F for each link given ``flexible: true``, R otherwise, in the order given."""
         return "".join("F" if x.flexible else "R" for x in self.links)
 
+    def with_pattern(self, pattern: str) -> "GenericMechanism":
+        """The mechanism with each link's ``flexible`` set by ``pattern`` (``parse_generic_pattern``'s letters)."""
+        links = tuple(x.model_copy(update={"flexible": letter == "F"}) for x, letter in zip(self.links, pattern))
+        return self.model_copy(update={"links": links})
+
     def body_count(self, every_link_flexible: bool = True) -> int:
         """Bodies of the model: the rigid ones plus each link's pieces (N + 1 flexible, 1 rigid)."""
         return len(self.bodies) + sum(x.lpm_units + 1 if (x.flexible or every_link_flexible) else 1

@@ -107,6 +107,10 @@ class Study(_Model):
             raise ValueError("give exactly one of 'links' (six-bar) or 'mechanism' (generic)")
         return self
 
+    def link(self, name: str):
+        """The link called ``name``: a six-bar ``Link`` or a generic ``LinkSpec`` (both give its section and mass)."""
+        return getattr(self.links, name) if self.links is not None else self.mechanism.link(name)
+
     def model_bodies(self) -> int:
         """Bodies of the largest model the study builds: a six-bar with every link flexible, or the generic list."""
         if self.links is None:  # every link flexible: `-p` and a sweep may build any pattern

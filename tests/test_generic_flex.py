@@ -1,0 +1,170 @@
+"""Flexible links of the generic `mechanism:` form (schema/generic.py, mechanism/generic.py), against beam theory.
+
+References computed here or in ``reference_beams`` (nothing fbl): the Euler-Bernoulli clamped-free roots, the
+pinned-free beam on a hub of inertia J (its characteristic determinant solved numerically), and a one-mode
+Galerkin model of the beam in the rotating frame, with and without the centrifugal (geometric) stiffening.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+from scipy.integrate import quad, solve_ivp
+from scipy.optimize import brentq
+
+from fbl_cli.cli.main import main
+from fbl_cli.dynamics.inverse import run_inverse_dynamics
+from fbl_cli.dynamics.modes import run_modes
+from fbl_cli.mechanism import build
+from fbl_cli.schema.load import load_study
+from tests.reference_beams import clamped_free_frequencies, clamped_free_roots
+
+ROOT = Path(__file__).resolve().parents[1]
+ARM = ROOT / "studies" / "flexible_arm.yaml"
+L, EI, RHO_A, J_HUB = 10.0, 14000.0, 1.2, 20.0  # as the study gives them
+
+
+def _arm(units: int = 10, drivers: bool = True):
+    study = load_study(ARM)
+    link = study.mechanism.links[0].model_copy(update={"lpm_units": units})
+    mech = study.mechanism.model_copy(update={"links": (link,), **({} if drivers else {"drivers": ()})})
+    return study.model_copy(update={"mechanism": mech})
+
+
+def _oscillatory(result) -> np.ndarray:
+    frame = result.to_frame()
+    return frame.loc[frame["kind"] == "oscillatory", "natural_frequency [Hz]"].to_numpy()
+
+
+def pinned_free_hub_roots(J: float, count: int) -> np.ndarray:
+    """beta L of a beam pinned at a hub of inertia J (free to turn), free at the tip.
+
+    phi = A cosh + B sinh + C cos + D sin (beta x); phi(0) = 0; the hub: J w^2 phi'(0) + EI phi''(0) = 0 (from
+    J theta'' = EI w''(0) with theta = w'(0)); the free tip: phi''(L) = phi'''(L) = 0.
+    """
+    def det(bL):
+        b = bL / L
+        w2 = b ** 4 * EI / RHO_A
+        c, s, ch, sh = math.cos(bL), math.sin(bL), math.cosh(bL), math.sinh(bL)
+        return np.linalg.det(np.array([[1, 0, 1, 0], [EI * b * b, J * w2 * b, -EI * b * b, J * w2 * b],
+                                       [ch, sh, -c, -s], [sh, ch, s, -c]], float))
+    xs = np.linspace(0.5, 12.0, 4000)
+    v = [det(x) for x in xs]
+    roots = [brentq(det, xs[i], xs[i + 1]) for i in range(len(xs) - 1) if np.sign(v[i]) != np.sign(v[i + 1])]
+    return np.array(roots[:count])
+
+
+def test_pinned_free_roots_reach_their_limits():
+    """The reference itself: J = 0 gives the pinned-free beam (3.9266), J -> infinity the clamped-free (1.8751)."""
+    assert pinned_free_hub_roots(0.0, 1)[0] == pytest.approx(3.926602, abs=1e-5)
+    assert pinned_free_hub_roots(1e9, 1)[0] == pytest.approx(clamped_free_roots(1)[0], abs=1e-5)
+
+
+def test_clamped_free_frequencies_converge_as_one_over_units_squared():
+    """Hub held by the motor driver: the clamped-free beam; LPM error 0.23 % at 10 units, 4x smaller per doubling."""
+    exact = clamped_free_frequencies(EI, RHO_A, L, 2)
+    errors = []
+    for units in (10, 20):
+        result = run_modes(_arm(units), None, 0.0, 3)
+        assert result.success and result.modes.stable
+        f = _oscillatory(result)[:2]
+        errors.append(f / exact - 1)
+    assert abs(errors[0][0]) < 3e-3 and abs(errors[0][1]) < 1e-2
+    assert errors[0][0] / errors[1][0] == pytest.approx(4.0, rel=0.1)  # midpoint rule: O(1/N^2)
+
+
+def test_pinned_free_frequencies_with_hub_inertia():
+    """No driver: the hub turns freely (one neutral rigid-body mode), the beam's modes are the hub-pinned ones."""
+    result = run_modes(_arm(20, drivers=False), None, 0.0, 4)
+    assert result.success
+    assert (result.to_frame()["kind"] == "neutral").any()  # the free rotation
+    exact = pinned_free_hub_roots(J_HUB, 2) ** 2 * math.sqrt(EI / (RHO_A * L ** 4)) / (2 * math.pi)
+    assert _oscillatory(result)[:2] == pytest.approx(exact, rel=2e-3)
+
+
+def _rotating_beam_tip(t: np.ndarray, stiffening: bool) -> np.ndarray:
+    """Tip deflection of the first clamped-free mode in the hub frame under the study's cycloidal spin
+    (60 rad in 20 s): M q'' + (K + (G - M) rate^2) q = -F accel, G the centrifugal tension's (0 without)."""
+    bL = clamped_free_roots(1)[0]
+    b = bL / L
+    sig = (math.cosh(bL) + math.cos(bL)) / (math.sinh(bL) + math.sin(bL))
+    phi = lambda x: np.cosh(b * x) - np.cos(b * x) - sig * (np.sinh(b * x) - np.sin(b * x))  # noqa: E731
+    dphi = lambda x: b * (np.sinh(b * x) + np.sin(b * x) - sig * (np.cosh(b * x) - np.cos(b * x)))  # noqa: E731
+    M = quad(lambda x: RHO_A * phi(x) ** 2, 0, L)[0]
+    F = quad(lambda x: RHO_A * x * phi(x), 0, L)[0]
+    G = quad(lambda x: RHO_A * (L * L - x * x) / 2 * dphi(x) ** 2, 0, L)[0] if stiffening else 0.0
+    if stiffening:
+        assert G / M == pytest.approx(1.1933, abs=1e-4)  # Southwell's coefficient of the first mode
+    w1 = bL ** 2 * math.sqrt(EI / (RHO_A * L ** 4))
+    D, A = 20.0, 60.0
+    rate = lambda s: A / D * (1 - math.cos(2 * math.pi * s / D)) if s < D else 0.0  # noqa: E731
+    accel = lambda s: A / D * 2 * math.pi / D * math.sin(2 * math.pi * s / D) if s < D else 0.0  # noqa: E731
+    rhs = lambda s, y: [y[1], -(w1 ** 2 + (G - M) / M * rate(s) ** 2) * y[0] - F / M * accel(s)]  # noqa: E731
+    sol = solve_ivp(rhs, (t[0], t[-1]), [0.0, 0.0], t_eval=t, rtol=1e-9, atol=1e-12)
+    return sol.y[0] * phi(L)
+
+
+def test_spin_up_stays_bounded_where_the_unstiffened_linear_model_diverges():
+    """Spun to 6 rad/s, above the first clamped-free frequency (3.80 rad/s): the LPM chain's tip follows the
+    geometrically stiffened one-mode model (peak 0.74 m, within 3 % of it over the run), while the linear
+    model without stiffening grows without bound (past 1e6 m)."""
+    result = run_inverse_dynamics(load_study(ARM))
+    assert result.success, result.message
+    t = result.frame["time [s]"].to_numpy()
+    tip = result.frame["arm_tip_deflection [m]"].to_numpy()
+    stiffened = _rotating_beam_tip(t, stiffening=True)
+    peak = np.abs(stiffened).max()
+    assert 0.5 < peak < 1.0
+    assert np.abs(tip - stiffened).max() < 0.03 * peak
+    assert np.abs(_rotating_beam_tip(t, stiffening=False)).max() > 1e6
+
+
+def test_sensors_and_pattern():
+    """The link's deflection sensors exist when flexible; the pattern makes it one rigid body with none."""
+    study = load_study(ARM)
+    names = [s.name for s in build(study).sensors]
+    assert {"arm_mid_deflection", "arm_tip_deflection", "tip_x", "tip_y", "hub_angle"} <= set(names)
+    rigid = build(study, "R")
+    assert rigid.model.n_bodies == 1 and rigid.pattern == "R"
+    assert not any("deflection" in s.name for s in rigid.sensors)
+    assert build(study, "arm").pattern == "F" and build(study, "none").pattern == "R"
+
+
+def _runner() -> CliRunner:
+    try:
+        return CliRunner(mix_stderr=False)
+    except TypeError:
+        return CliRunner()
+
+
+def _arm_dict() -> dict:
+    return yaml.safe_load(ARM.read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("change, needles", [
+    (lambda d: d["mechanism"]["links"][0].update(lpm_units=0), ["lpm_units", "at least 1"]),
+    (lambda d: d["mechanism"]["links"][0].pop("bending_stiffness"), ["arm", "no section"]),
+    (lambda d: d["mechanism"]["links"][0].update(bending_stiffness=None, width=0.01, thickness=0.01,
+                                                 youngs_modulus=0.0), ["youngs_modulus"]),
+    (lambda d: d["mechanism"]["links"][0].update(bending_stiffness=-1.0), ["bending_stiffness"]),
+    (lambda d: d["mechanism"]["links"][0].pop("mass_per_length"), ["arm", "no mass"]),
+    (lambda d: d["mechanism"]["links"][0].update(end=[0.0, 0.0]), ["arm", "coincide"]),
+    (lambda d: d["mechanism"]["joints"][0].update(body_j="beam"), ["unknown body 'beam'"]),
+])
+def test_bad_link_input_is_one_line_exit_2_nothing_written(tmp_path, change, needles):
+    data = _arm_dict()
+    change(data)
+    study = tmp_path / "bad.yaml"
+    study.write_text(yaml.safe_dump(data), encoding="utf-8")
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["simulate", str(study), "-o", str(out), "-q"], catch_exceptions=False)
+    errors = [ln for ln in result.stderr.splitlines() if ln.lower().startswith("error")]
+    assert result.exit_code == 2 and len(errors) == 1, result.stderr
+    for needle in needles:
+        assert needle in errors[0]
+    assert not out.exists()
