@@ -168,3 +168,50 @@ def test_bad_link_input_is_one_line_exit_2_nothing_written(tmp_path, change, nee
     for needle in needles:
         assert needle in errors[0]
     assert not out.exists()
+
+
+# ------------------------------------------------------------------------- slider-crank, elastic rod
+
+SLIDER_CRANK = ROOT / "studies" / "slider_crank_flexible.yaml"
+
+
+def _rod_mid_deflection(units: int) -> tuple[np.ndarray, np.ndarray]:
+    study = load_study(SLIDER_CRANK)
+    links = (study.mechanism.links[0], study.mechanism.links[1].model_copy(update={"lpm_units": units}))
+    study = study.model_copy(update={"mechanism": study.mechanism.model_copy(update={"links": links})})
+    result = run_inverse_dynamics(study)
+    assert result.success, result.message
+    return result.frame["time [s]"].to_numpy(), result.frame["rod_mid_deflection [m]"].to_numpy()
+
+
+def _quasi_static_mid_deflection(t: np.ndarray) -> np.ndarray:
+    """The rod as a pinned-pinned Euler-Bernoulli beam loaded by its rigid-body transverse inertia, at 150 rad/s
+    (the crank angle 7.5 rad + 150 (t - 0.1) s): w(L/2) = -rho A (a_A + a_B)/2 * 5 L^4 / (384 EI) (the linear
+    part of the load adds nothing at mid-span); forcing at 24 Hz, far below the rod's 410 Hz."""
+    r, l, EI, rho_a = 0.05, 0.15, 70e9 * 0.01 * 0.004 ** 3 / 12, 2700 * 0.004 * 0.01
+    h = 1e-5
+    tt = np.arange(t[0] - 10 * h, t[-1] + 10 * h, h)
+    th = 7.5 + 150.0 * (tt - 0.1)
+    A = np.stack([r * np.cos(th), r * np.sin(th)], -1)
+    phi = np.arcsin(-r * np.sin(th) / l)
+    B = A + l * np.stack([np.cos(phi), np.sin(phi)], -1)
+    accel = lambda p: np.gradient(np.gradient(p, h, axis=0), h, axis=0)  # noqa: E731
+    n = np.stack([-np.sin(phi), np.cos(phi)], -1)
+    a_perp = 0.5 * ((accel(A) * n).sum(1) + (accel(B) * n).sum(1))
+    return np.interp(t, tt, -rho_a * a_perp * 5 * l ** 4 / (384 * EI))
+
+
+def test_slider_crank_rod_deflection_converges_with_units_and_matches_the_quasi_static_beam():
+    """4, 8, 16 units: the mid-span histories' largest differences 2.3e-6 m, 5.7e-7 m (ratio 4.0: O(1/N^2)) on a
+    peak of 1.14e-4 m; at 150 rad/s the 16-unit history follows the quasi-static pinned-pinned beam (peak within
+    2 %, every sample within 10 % of the peak: what is left is the rod's own 410 Hz vibration)."""
+    t, w4 = _rod_mid_deflection(4)
+    _, w8 = _rod_mid_deflection(8)
+    _, w16 = _rod_mid_deflection(16)
+    d1, d2 = np.abs(w4 - w8).max(), np.abs(w8 - w16).max()
+    assert d1 / d2 == pytest.approx(4.0, rel=0.1)
+    assert d2 < 0.01 * np.abs(w16).max()
+    cruise = (t >= 0.16) & (t <= 0.29)
+    reference = _quasi_static_mid_deflection(t[cruise])
+    assert np.abs(w16[cruise]).max() == pytest.approx(np.abs(reference).max(), rel=0.02)
+    assert np.abs(w16[cruise] - reference).max() < 0.1 * np.abs(reference).max()
