@@ -215,3 +215,52 @@ def test_slider_crank_rod_deflection_converges_with_units_and_matches_the_quasi_
     reference = _quasi_static_mid_deflection(t[cruise])
     assert np.abs(w16[cruise]).max() == pytest.approx(np.abs(reference).max(), rel=0.02)
     assert np.abs(w16[cruise] - reference).max() < 0.1 * np.abs(reference).max()
+
+
+# ------------------------------------------------------------------------------ statics, elastica
+
+CANTILEVER = ROOT / "studies" / "cantilever_statics.yaml"
+
+
+def test_cantilever_statics_matches_the_elastica():
+    """P L^2 / EI = 3 in 10 load steps, 20 units: the tip within 0.1 % of L of the inextensible elastica
+    (drop 0.6033 L, shortening 0.2544 L, linear theory would say 1.0 L), the root moment P x_tip (statics)."""
+    from fbl_cli.dynamics.static_load import run_statics
+    from tests.reference_beams import elastica_tip
+
+    study = load_study(CANTILEVER)
+    result = run_statics(study)
+    assert result.success, result.message
+    EI = 200e9 * 0.02 * 0.002 ** 3 / 12
+    drop, shortening, _ = elastica_tip(8.0 * 1.0 ** 2 / EI)
+    assert -result.values["tip_y [m]"] == pytest.approx(drop, abs=1e-3)
+    assert 1.0 - result.values["tip_x [m]"] == pytest.approx(shortening, abs=1e-3)
+    assert result.values["root_moment [N m]"] == pytest.approx(8.0 * result.values["tip_x [m]"], rel=1e-6)
+    tip = result.to_frame().iloc[-1]
+    assert (tip["x [m]"], tip["y [m]"]) == pytest.approx((result.values["tip_x [m]"], result.values["tip_y [m]"]))
+
+
+def test_examples_through_the_cli(tmp_path):
+    """Each example study runs through `fbl` (exit 0) and writes its files; the arm's modes too."""
+    runs = {("simulate", CANTILEVER): ["shape.csv", "metrics.json", "shape.png"],
+            ("simulate", SLIDER_CRANK): ["timeseries.csv", "metrics.json", "deflection.png", "torque.png"],
+            ("modes", ARM): ["modes.csv", "modes.json", "mode_shapes.png"]}
+    for (command, study), written in runs.items():
+        out = tmp_path / f"{command}_{study.stem}"
+        result = _runner().invoke(main, [command, str(study), "-o", str(out)] + (["-q"] * (command == "simulate")),
+                                  catch_exceptions=False)
+        assert result.exit_code == 0, result.stderr
+        for name in written:
+            assert (out / name).is_file() and (out / name).stat().st_size > 0, (study, name)
+    modes = (tmp_path / "modes_flexible_arm" / "modes.csv").read_text(encoding="utf-8").splitlines()
+    assert len(modes) == 7  # header and 6 modes
+
+
+def test_a_driver_on_a_fixed_joint_and_statics_with_a_driver_are_refused(tmp_path):
+    data = yaml.safe_load(CANTILEVER.read_text(encoding="utf-8"))
+    data["mechanism"]["drivers"] = [{"name": "m", "joint": "root"}]
+    study = tmp_path / "bad.yaml"
+    study.write_text(yaml.safe_dump(data), encoding="utf-8")
+    result = _runner().invoke(main, ["simulate", str(study), "-o", str(tmp_path / "o"), "-q"])
+    assert result.exit_code == 2 and "joint 'root' is fixed" in result.stderr
+    assert not (tmp_path / "o").exists()

@@ -57,6 +57,9 @@ def simulate(study, pattern, out, quiet, svg):
     _closed(st, pattern, study, ref)
     _lock(out)
     started = time.time()
+    if st.statics is not None:
+        _write_statics(st, ref, out, svg, started)
+        return
     built = build(st, pattern, reference=ref)
     forward = st.mechanism is not None and built.driver is None
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
@@ -112,3 +115,27 @@ def simulate(study, pattern, out, quiet, svg):
     if sizing is not None:
         click.echo(report.motor_sizing_summary(sizing))
     click.echo(f"wrote {out}/" + ", ".join(written))
+
+
+def _write_statics(st, ref, out: Path, svg: bool, started: float) -> None:
+    """A static study: the equilibrium under its loads; writes shape.csv, metrics.json and shape.png."""
+    from fbl_cli.dynamics.static_load import run_statics
+    from fbl_cli.output import files
+    from fbl_cli.output.files import publish, stage_folder
+    from fbl_cli.output.provenance import provenance
+    from fbl_cli.output.statics_report import plot_static_shape, statics_summary
+    from fbl_cli.schema.load import study_hash
+
+    result = run_statics(st, ref)
+    if not result.success:
+        click.echo(f"error: static equilibrium failed: {result.message}", err=True)
+        sys.exit(EXIT_FAILED)
+    folder = stage_folder(out)
+    files.write_csv(result.to_frame(), folder / "shape.csv")
+    files.write_json({"analysis": "statics", "load_steps": st.statics.load_steps, "message": result.message,
+                      "sensors": result.values, "study_hash": study_hash(st),
+                      **provenance(command_line(), started, time.time())}, folder / "metrics.json")
+    files.save_figure(plot_static_shape(result, st.name), folder / "shape", svg)
+    publish(folder)
+    click.echo(statics_summary(result))
+    click.echo(f"wrote {out}/shape.csv, metrics.json, shape.{'png/svg' if svg else 'png'}")

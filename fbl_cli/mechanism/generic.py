@@ -17,13 +17,16 @@ _NEAREST_SAMPLES = 2001  # centre-line samples searched for the point nearest a 
 
 
 def build_generic(study: Study, reference: Reference | None = None,
-                  held: Sequence[tuple[str, Motion]] = (), pattern: str | None = None) -> BuiltModel:
+                  held: Sequence[tuple[str, Motion]] = (), pattern: str | None = None,
+                  static_loads: bool = False) -> BuiltModel:
     """A model given directly as bodies, links, joints, springs, torques and drivers in the study.
 
     ``held`` adds a driver per (joint, motion) after the study's own, named 'held <joint>' and
     with no sensor: it places a joint at a given coordinate and rate (initial conditions).
     ``pattern`` (one R/F letter per link in the order given, or the flexible links' names) decides
-    which links are LPM chains; default: each link's ``flexible``.
+    which links are LPM chains; default: each link's ``flexible``. ``static_loads`` adds the study's
+    ``statics`` forces, scaled by the time t read as the load factor (0 to 1).
+    A fixed joint is a revolute whose angle a driver '<joint>.fixed' holds (after the study's drivers).
     """
     spec = study.mechanism
     reference = reference or Reference.from_schema(study.reference)
@@ -35,7 +38,7 @@ def build_generic(study: Study, reference: Reference | None = None,
     carrier = lambda name, at: _carrier(chains, name, at)
     for j in spec.joints:
         bi, bj = carrier(j.body_i, j.at), carrier(j.body_j, j.at)
-        if j.type == "revolute":
+        if j.type != "prismatic":
             model.add(mb.Revolute(j.name, bi, bj, tuple(j.at)))
         else:
             model.add(mb.Prismatic(j.name, bi, bj, tuple(j.at), tuple(j.axis)))
@@ -58,14 +61,23 @@ def build_generic(study: Study, reference: Reference | None = None,
         driver = d.name
         sensors.append(mb.DriverLoad("driving_torque", "N m", driver=d.name) if kinds[d.joint] == "revolute"
                        else mb.DriverLoad("driving_force", "N", driver=d.name))
+    for j in spec.joints:
+        if j.type == "fixed":
+            model.add(mb.Driver(f"{j.name}.fixed", j.name, motion=_held_still))
     for joint, motion in held:
         model.add(mb.Driver(f"held {joint}", joint, motion=motion))
+    if static_loads and study.statics is not None:
+        for f in study.statics.forces:
+            model.add(mb.Force(f.name, carrier(f.body, f.at), tuple(f.at),
+                               lambda t, v=tuple(f.value): (t * v[0], t * v[1])))
     model.compile()
     for j in spec.joints:
         if j.type == "revolute":
             jt = joints[j.name]
             sensors.append(mb.JointAngle(f"{j.name}_angle", "rad", joint=j.name,
                                          offset=_initial_relative_angle(model, jt.body_i, jt.body_j)))
+        elif j.type == "fixed":
+            sensors.append(mb.DriverLoad(f"{j.name}_moment", "N m", driver=f"{j.name}.fixed"))
         else:
             sensors.append(mb.JointSlide(f"{j.name}_slide", "m", joint=j.name))
     for bd in spec.bodies:
@@ -103,6 +115,11 @@ def link_deflection_sensors(chain: LinkChain) -> list[mb.Sensor]:
     root = (chain.bodies[0], tuple(chain.centre_line(chain.breaks[1])))
     return [mb.ChordDeflection(f"{chain.name}_mid_deflection", "m", start, end, chain.point(0.5 * Lc)),
             mb.ChordDeflection(f"{chain.name}_tip_deflection", "m", start, root, end)]
+
+
+def _held_still(t: float) -> tuple[float, float, float]:
+    """A fixed joint's relative angle: 0 from the build pose, at rest."""
+    return 0.0, 0.0, 0.0
 
 
 def _carrier(chains: dict[str, LinkChain], name: str, at) -> str:

@@ -17,7 +17,7 @@ from fbl_cli.multibody.sensors import (ChordAngle, ChordDeflection, DriverLoad, 
                                        PointCoordinate, Sensor, SpringLoad, UnknownSensorError, sensors_named)
 from fbl_cli.multibody.options import SolverOptions
 from fbl_cli.multibody.simulation import Controller, ControllerHook, EveryStep, SimulationResult, simulate
-from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank, Equilibrium,
+from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank, Equilibrium, load_path_equilibrium,
                                        RedundantConstraintError, assemble, check_redundancy, constraint_joints,
                                        constraint_labels, constraint_rank, equilibrium, static_tangent)
 
@@ -29,5 +29,5 @@ __all__ = [
     "simulate",
     "AssemblyError", "Equilibrium", "assemble", "constraint_labels", "equilibrium", "static_tangent",
     "RANK_RTOL", "ConstraintRank", "RedundantConstraintError", "check_redundancy", "constraint_joints",
-    "constraint_rank",
+    "constraint_rank", "load_path_equilibrium",
 ]

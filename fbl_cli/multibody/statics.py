@@ -452,3 +452,25 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     return Equilibrium(False, f"no static equilibrium found in {max_iterations} iterations: the force residual "
                               f"{abs(r[worst]):.3g} (on {_coordinate_name(model, worst)}) or the Newton correction "
                               f"stays above its tolerance{why}", q, lam, t, max_iterations)
+
+
+def load_path_equilibrium(model: Model, steps: int, q: np.ndarray | None = None, tol: float = 1e-6) -> Equilibrium:
+    """Static equilibrium under loads ramped in ``steps`` equal increments, following the load path.
+
+    The model's time-dependent loads read t as the load factor: the equilibrium at t = k / steps
+    starts from the one at (k - 1) / steps (from the assembled build pose at t = 0), so that a
+    large deflection is reached through the equilibria on its way rather than by one Newton
+    solve from the unloaded pose. Returns the equilibrium at t = 1, or the first that failed
+    (its message naming the step).
+    """
+    q = assemble(model, t=0.0) if q is None else q
+    result = Equilibrium(True, "no load", q, np.zeros(model.n_constraints), 0.0, 0)
+    iterations = 0
+    for k in range(1, steps + 1):
+        result = equilibrium(model, result.q, t=k / steps, tol=tol)
+        iterations += result.iterations
+        if not result.success:
+            return Equilibrium(False, f"load step {k} of {steps}: {result.message}", result.q, result.lam,
+                               result.t, iterations)
+    return Equilibrium(True, f"{steps} load steps, {iterations} Newton iterations", result.q, result.lam, 1.0,
+                       iterations)

@@ -40,7 +40,9 @@ class JointSpec(_Model):
     """A lower pair between two bodies (either may be 'ground')."""
 
     name: SafeName = _name_field("joint")
-    type: Literal["revolute", "prismatic"] = Field(..., description="Joint kind [-]")
+    type: Literal["revolute", "prismatic", "fixed"] = Field(
+        ..., description="Joint kind: 'fixed' welds the two (a revolute with its angle held; its reaction "
+                         "moment is the sensor <name>_moment) [-]")
     body_i: str = Field(..., min_length=1, description="First body name or 'ground' [-]")
     body_j: str = Field(..., min_length=1, description="Second body name or 'ground' [-]")
     at: tuple[float, float] = Field(..., description="Joint point in the initial pose, global [m]")
@@ -64,7 +66,7 @@ class JointSpec(_Model):
         """Prismatic joints need an axis, revolute joints take none; bodies must differ."""
         if self.type == "prismatic" and self.axis is None:
             raise ValueError(f"joint '{self.name}': axis is required for a prismatic joint")
-        if self.type == "revolute" and self.axis is not None:
+        if self.type != "prismatic" and self.axis is not None:
             raise ValueError(f"joint '{self.name}': axis is only for prismatic joints")
         if self.body_i == self.body_j:
             raise ValueError(f"joint '{self.name}': body_i and body_j must differ")
@@ -283,6 +285,9 @@ class GenericMechanism(_Model):
             _require_known("body", torque.body, bodies - {GROUND}, f"torque '{torque.name}'")
         for driver in self.drivers:
             _require_known("joint", driver.joint, set(joints), f"driver '{driver.name}'")
+            if joints[driver.joint].type == "fixed":
+                raise ValueError(f"driver '{driver.name}': joint '{driver.joint}' is fixed (welded); drive a "
+                                 "revolute or prismatic joint")
         for point in self.points:
             _require_known("body", point.body, bodies, f"point '{point.name}'")
         return self
@@ -335,6 +340,37 @@ def _check_spring_refs(spring: SpringSpec, bodies: set[str], joints: dict[str, J
     else:
         _require_known("body", spring.body_i or "", bodies, where)
         _require_known("body", spring.body_j or "", bodies, where)
+
+
+class StaticForce(_Model):
+    """A dead load at a point of a body or link: fixed in size and global direction, ramped in with the load steps."""
+
+    name: SafeName = _name_field("force")
+    body: str = Field(..., min_length=1, description="Body or link receiving the force [-]")
+    at: tuple[float, float] = Field(..., description="Point of application in the build pose, global [m]")
+    value: tuple[float, float] = Field(..., description="Force, global x and y [N]")
+
+
+class Statics(_Model):
+    """`fbl simulate` solves the static equilibrium under these loads (and gravity) instead of a motion.
+
+    The loads are applied in ``load_steps`` equal increments, each equilibrium starting from the
+    last, so that large deflections are followed along the load path.
+    """
+
+    forces: tuple[StaticForce, ...] = Field(..., min_length=1, description="Dead loads (units per StaticForce)")
+    load_steps: int = Field(10, ge=1, le=1000, description="Equal load increments [-]")
+
+
+def check_statics(statics: Statics, mechanism: GenericMechanism) -> None:
+    """Raise ValueError if the statics block names unknown bodies or the mechanism has a driver."""
+    if mechanism.drivers:
+        raise ValueError("statics: a static study has no driver (weld a joint with type: fixed, or leave out "
+                         "`drivers:`)")
+    known = {b.name for b in mechanism.bodies} | {x.name for x in mechanism.links}
+    _require_unique("force", [f.name for f in statics.forces])
+    for force in statics.forces:
+        _require_known("body", force.body, known, f"statics: force '{force.name}'")
 
 
 class JointInitial(_Model):

@@ -9,7 +9,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from fbl_cli.schema.base import LINK_NAMES, SafeName, _Model, parse_pattern
 from fbl_cli.schema.control import Control
-from fbl_cli.schema.generic import GenericMechanism, InitialConditions, check_initial
+from fbl_cli.schema.generic import GenericMechanism, InitialConditions, Statics, check_initial, check_statics
 from fbl_cli.schema.sixbar import (AxialSpring, Base, Integrator, Links, Motor, PinMasses, ReferenceMotion,
                                    step_problem)
 from fbl_cli.schema.size import bodies_problem, link_bodies, mass_spread_problem, run_problem
@@ -48,6 +48,10 @@ class Study(_Model):
     )
     initial: Optional[InitialConditions] = Field(
         None, description="Start of the run; None = static equilibrium at rest (units per InitialConditions)"
+    )
+    statics: Optional[Statics] = Field(
+        None, description="Static loads: `fbl simulate` solves the equilibrium under them; generic only "
+                          "(units per Statics)"
     )
     residual_band: float = Field(
         0.05, gt=0, lt=1, description="Settling band as a fraction of peak deflection [-]"
@@ -102,9 +106,13 @@ class Study(_Model):
 
     @model_validator(mode="after")
     def _one_mechanism(self) -> "Study":
-        """Exactly one of `links` (the six-bar) or `mechanism` (generic) must be given."""
+        """Exactly one of `links` (the six-bar) or `mechanism` (generic) must be given; statics is generic."""
         if (self.links is None) == (self.mechanism is None):
             raise ValueError("give exactly one of 'links' (six-bar) or 'mechanism' (generic)")
+        if self.statics is not None:
+            if self.mechanism is None:
+                raise ValueError("statics: static loads are for a generic `mechanism:`")
+            check_statics(self.statics, self.mechanism)
         return self
 
     def link(self, name: str):
