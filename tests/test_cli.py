@@ -444,7 +444,7 @@ def example_runs(tmp_path_factory):
     def run(stem: str):
         if stem not in runs:
             path = ROOT / "studies" / f"{stem}.yaml"
-            if "links:" in path.read_text(encoding="utf-8"):
+            if "\nlinks:" in path.read_text(encoding="utf-8"):  # a six-bar (a generic mechanism's are indented)
                 path = _six_bar_cheap(path, base / "studies")
             out = base / stem
             result = invoke("simulate", path, "-o", out, "-q")
@@ -542,9 +542,39 @@ def _falls(frame, column: str, level: float) -> np.ndarray:
     return np.nonzero((x[:-1] > 0) & (x[1:] <= 0))[0]
 
 
+def _arm_spins_and_stays_bounded(run):
+    """60 rad of hub turn; the tip deflection stays below 1 m (0.73 m measured; tests/test_generic_flex.py checks
+    it against the stiffened one-mode model)."""
+    f = pd.read_csv(run("flexible_arm")[2] / "timeseries.csv")
+    assert f["hub_angle [rad]"].iloc[-1] == pytest.approx(60.0, abs=1e-6)
+    assert 0.5 < f["arm_tip_deflection [m]"].abs().max() < 1.0
+    return {"torque.png", "deflection.png"}
+
+
+def _slider_strokes_and_rod_bends(run):
+    """The slider strokes between l - r and l + r (0.10 to 0.20 m); the rod's mid-span bends by about 0.11 mm."""
+    f = pd.read_csv(run("slider_crank_flexible")[2] / "timeseries.csv")
+    assert f["slider_x [m]"].min() == pytest.approx(0.10, abs=1e-4)
+    assert f["slider_x [m]"].max() == pytest.approx(0.20, abs=1e-4)
+    assert 1.0e-4 < f["rod_mid_deflection [m]"].abs().max() < 1.3e-4  # 1.14e-4 measured
+    return {"torque.png", "deflection.png"}
+
+
+STATIC_FILES = {"shape.csv", "shape.png", "metrics.json"}
+
+
+def _cantilever_drops_as_the_elastica(run):
+    """P L^2 / EI = 3: the tip drops 0.60 L (the elastica's 0.6033 L; linear theory 1.0 L)."""
+    shape = pd.read_csv(run("cantilever_statics")[2] / "shape.csv")
+    assert shape["y [m]"].iloc[-1] == pytest.approx(-0.6033, abs=1e-3)
+    return STATIC_FILES
+
+
 EXAMPLE_CHECKS = {"pendulum": _pendulum_swings_from_the_horizontal, "fourbar": _fourbar_turns_its_crank_once,
                   "cart_pendulum": _cart_stops_and_the_pendulum_swings_on, "thesis": _thesis,
-                  "thesis_soft": _thesis_soft_deflects_more, "thesis_curved": _thesis_curved_crank_bends}
+                  "thesis_soft": _thesis_soft_deflects_more, "thesis_curved": _thesis_curved_crank_bends,
+                  "flexible_arm": _arm_spins_and_stays_bounded, "slider_crank_flexible": _slider_strokes_and_rod_bends,
+                  "cantilever_statics": _cantilever_drops_as_the_elastica}
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.yaml")), ids=lambda p: p.stem)
@@ -553,7 +583,8 @@ def test_every_example_study_does_what_its_description_says(path, example_runs):
     assert path.stem in EXAMPLE_CHECKS, f"{path.name}: add a check of what its description says"
     plots = EXAMPLE_CHECKS[path.stem](example_runs)
     out = example_runs(path.stem)[2]
-    assert {p.name for p in out.iterdir()} == {"timeseries.csv", "coordinates.npz", "metrics.json"} | plots
+    dynamic = {"timeseries.csv", "coordinates.npz", "metrics.json"}
+    assert {p.name for p in out.iterdir()} == (plots if plots == STATIC_FILES else dynamic | plots)
 
 
 def test_simulate_reports_adjusted_initial_conditions(tmp_path):
