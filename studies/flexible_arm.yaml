@@ -6,7 +6,7 @@
 # chain in absolute coordinates keeps it, and the tip stays bounded (tests/test_generic_flex.py).
 # Units are SI: m, kg, s, rad.
 name: flexible_arm
-description: Flexible single-link arm (Kane-Ryan-Banerjee beam) on a motor hub, spun up to 6 rad/s.
+description: Flexible single-link arm (Kane-Ryan-Banerjee beam) on a motor hub, spun up to 6 rad/s and back to rest.
 
 mechanism:
   links:

@@ -264,3 +264,24 @@ def test_a_driver_on_a_fixed_joint_and_statics_with_a_driver_are_refused(tmp_pat
     result = _runner().invoke(main, ["simulate", str(study), "-o", str(tmp_path / "o"), "-q"])
     assert result.exit_code == 2 and "joint 'root' is fixed" in result.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_report_and_animate_take_a_generic_study(tmp_path):
+    """`fbl report --study` of a generic study: its own links and pattern legend, modes at home and target;
+    `fbl animate` of its simulate and modes folders."""
+    sim, modes = tmp_path / "runs" / "sim", tmp_path / "runs" / "modes"
+    assert _runner().invoke(main, ["simulate", str(SLIDER_CRANK), "-o", str(sim), "-q"]).exit_code == 0
+    assert _runner().invoke(main, ["modes", str(SLIDER_CRANK), "-o", str(modes), "-n", "2"]).exit_code == 0
+    report = tmp_path / "report.html"
+    result = _runner().invoke(main, ["report", str(tmp_path / "runs"), "-s", str(SLIDER_CRANK), "-o", str(report)],
+                              catch_exceptions=False)
+    assert result.exit_code == 0, result.stderr
+    text = (tmp_path / "report.md").read_text(encoding="utf-8")
+    assert "| 1 | crank |" in text and "| 2 | rod |" in text and "pattern **RF**" in text
+    assert "r1" not in text.split("## Sweep")[0]  # no six-bar legend
+    for folder in (sim, modes):
+        gif = tmp_path / f"{folder.name}.gif"
+        result = _runner().invoke(main, ["animate", str(folder), "-o", str(gif), "--frames", "5"],
+                                  catch_exceptions=False)
+        assert result.exit_code == 0, result.stderr
+        assert gif.stat().st_size > 0

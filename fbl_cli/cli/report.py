@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import EXIT_BAD_INPUT, _closed, _reference, _sixbar_only, _study
+from fbl_cli.cli.common import EXIT_BAD_INPUT, _closed, _reference, _study
 
 
 @click.command()
@@ -53,9 +53,8 @@ def report(run_dirs, study, out):
     facts = None
     if study is not None:
         st = _study(study)
-        _sixbar_only(st, study)
         ref = _reference(st, study)
-        _closed(st, st.pattern, study, ref)
+        _closed(st, st.pattern if st.links is not None else None, study, ref)
         facts = study_facts(st, Path(study), ref)
         for line in hash_mismatches(runs, facts.hash):  # also in the report's provenance; said here too
             click.echo(f"warning: {line}", err=True)

@@ -52,6 +52,8 @@ def target_angle(ref: Reference) -> float:
 
 def links_table(study: Study, pattern: str) -> pd.DataFrame:
     """A row per link: role in the pattern, length, mass, EI, LPM units, section."""
+    if study.links is None:
+        return _generic_links_table(study, pattern)
     flex = flexible_links(pattern)
     rows = []
     for name in LINK_NAMES:
@@ -63,6 +65,19 @@ def links_table(study: Study, pattern: str) -> pd.DataFrame:
                      "LPM units [-]": link.lpm_units if flex[name] else 0,
                      "centre line": link.centre_line})
     return pd.DataFrame(rows)
+
+
+def _generic_links_table(study: Study, pattern: str) -> pd.DataFrame:
+    """A row per link of a generic mechanism (the same columns; a section not given is left empty)."""
+    rows = []
+    for link, letter in zip(study.mechanism.links, pattern):
+        rows.append({"link": link.name, "in the pattern": "flexible" if letter == "F" else "rigid",
+                     "length [m]": link.length, "mass [kg]": link.link_mass(),
+                     "EI [N m^2]": link.flexural_rigidity(), "width [m]": link.width,
+                     "thickness [m]": link.thickness, "E [Pa]": link.youngs_modulus,
+                     "LPM units [-]": link.lpm_units if letter == "F" else 0, "centre line": link.centre_line})
+    return pd.DataFrame(rows, columns=["link", "in the pattern", "length [m]", "mass [kg]", "EI [N m^2]", "width [m]",
+                                       "thickness [m]", "E [Pa]", "LPM units [-]", "centre line"])
 
 
 def pose_modes(study: Study, pattern: str, name: str, angle: float, count: int = 3) -> PoseModes:
@@ -80,12 +95,17 @@ def study_facts(study: Study, path: Path, reference: Reference, pattern: str | N
     ``path`` is only recorded (the report's provenance); ``reference`` is the study's reference motion
     (``Reference.from_schema``, with its motion table if it has one).
     """
-    pattern = pattern or study.pattern
+    if study.links is not None:
+        pattern = pattern or study.pattern
+    else:  # generic: its links' letters; without a driver only the static equilibrium ("home") has modes
+        pattern = pattern or study.mechanism.default_pattern() or None
     ref = reference
     built = build(study, pattern, reference=ref)
     m = built.model
     size = {"bodies [-]": m.n_bodies, "coordinates [-]": m.n_coordinates, "constraints [-]": m.n_constraints,
             "degrees of freedom, motor held [-]": m.n_coordinates - m.n_constraints,
             "moving mass [kg]": built.moving_mass}
-    poses = [pose_modes(study, pattern, "home", ref.start), pose_modes(study, pattern, "target", target_angle(ref))]
+    poses = [pose_modes(study, pattern, "home", ref.start if built.driver or study.links is not None else 0.0)]
+    if built.driver is not None:
+        poses.append(pose_modes(study, pattern, "target", target_angle(ref)))
     return StudyFacts(path, study, study_hash(study), built.pattern, links_table(study, built.pattern), size, poses)

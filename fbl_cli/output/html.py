@@ -190,11 +190,23 @@ def _note(text: str) -> str:
 
 # ---------------------------------------------------------------- sections
 
-def pattern_legend() -> pd.DataFrame:
-    """Letter position -> link -> its role (the schema's own description of the link)."""
+def pattern_legend(study=None) -> pd.DataFrame:
+    """Letter position -> link -> its role (the schema's own description of the link); a generic study's links."""
+    if study is not None and study.links is None:
+        return pd.DataFrame([{"letter (dash not counted)": k + 1, "link": x.name,
+                              "role": f"link {x.name}, {x.start} to {x.end} m"}
+                             for k, x in enumerate(study.mechanism.links)])
     rows = [{"letter (dash not counted)": k + 1, "link": n, "role": Links.model_fields[n].description.split(" (")[0]}
             for k, n in enumerate(LINK_NAMES)]
     return pd.DataFrame(rows)
+
+
+def legend_text(study=None) -> str:
+    """How a pattern reads: the six-bar's (LEGEND_TEXT) or a generic study's, one letter per link in order."""
+    if study is not None and study.links is None:
+        return ("A pattern names each of the mechanism's links flexible (F) or rigid (R), one letter per link in "
+                "the order the study gives them.")
+    return LEGEND_TEXT
 
 
 LEGEND_TEXT = ("A pattern such as FFR-RR names each link flexible (F) or rigid (R): three letters for a, b, c, "
@@ -202,7 +214,8 @@ LEGEND_TEXT = ("A pattern such as FFR-RR names each link flexible (F) or rigid (
 
 
 def study_section(facts: StudyFacts | None, runs: RunSet) -> str:
-    body = [f"<p>{esc(LEGEND_TEXT)}</p>", table_html(pattern_legend(), sortable=False)]
+    st = facts.study if facts is not None else None
+    body = [f"<p>{esc(legend_text(st))}</p>", table_html(pattern_legend(st), sortable=False)]
     if facts is None:
         body.append(_note("No study file given (fbl report --study FILE): the links table, the model size and the "
                           "modes at the home and target poses are computed from it."))
@@ -210,7 +223,9 @@ def study_section(facts: StudyFacts | None, runs: RunSet) -> str:
     st = facts.study
     body.insert(0, f"<p><b>{esc(st.name)}</b> ({esc(facts.path)}), pattern <b>{esc(facts.pattern)}</b>. "
                    f"{esc(st.description)}</p>")
+    six_bar = st.links is not None  # the base, r1 spring and motor are the six-bar's
     body += ["<h3>Links</h3>", table_html(facts.links, sortable=False),
+             _note(f"gravity {tuple(st.gravity)} m/s^2.") if not six_bar else
              _note(f"base O_a..O_c {st.base.length:g} m; r1 spring {st.r1_spring.stiffness:g} N/m, "
                    f"{st.r1_spring.damping:g} N s/m; motor torque limit {st.motor.output_torque_limit():.4g} N m "
                    f"at the output (torque_limit {st.motor.torque_limit:g} N m read at the "

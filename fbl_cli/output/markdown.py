@@ -11,7 +11,7 @@ from typing import Sequence
 import pandas as pd
 
 from fbl_cli.output import sweep_text
-from fbl_cli.output.html import (CONTROL_KEYS, LEGEND_TEXT, SIMULATE_KEYS, _weights, failures, fmt, pattern_legend,
+from fbl_cli.output.html import (CONTROL_KEYS, SIMULATE_KEYS, legend_text, _weights, failures, fmt, pattern_legend,
                                  provenance_rows, side_by_side, thesis_row)
 from fbl_cli.dynamics.study_facts import StudyFacts
 from fbl_cli.output.run_folders import FoundRun, RunSet, infeasible, mass_note, sweep_ranking
@@ -33,7 +33,8 @@ def _images(paths: Sequence[Path], base: Path) -> list[str]:
 
 
 def study_md(facts: StudyFacts | None) -> list[str]:
-    lines = ["## Study", "", LEGEND_TEXT, ""] + md_table(pattern_legend())
+    st = facts.study if facts is not None else None
+    lines = ["## Study", "", legend_text(st), ""] + md_table(pattern_legend(st))
     if facts is None:
         return lines + ["No study file given (`fbl report --study FILE`): links, model size and modes not shown.", ""]
     st = facts.study
