@@ -285,3 +285,46 @@ def test_report_and_animate_take_a_generic_study(tmp_path):
                                   catch_exceptions=False)
         assert result.exit_code == 0, result.stderr
         assert gif.stat().st_size > 0
+
+
+def _quarter_circle_hook(units: int, R: float, EI: float, P: float):
+    from fbl_cli.schema import Study
+
+    return Study.model_validate({
+        "name": "hook", "gravity": [0.0, 0.0],
+        "mechanism": {"links": [{"name": "hook", "start": [0.0, 0.0], "end": [R, R], "centre_line": "arc",
+                                 "arc_angle": math.pi / 2, "bending_stiffness": EI, "mass_per_length": 0.1,
+                                 "lpm_units": units}],
+                      "joints": [{"name": "root", "type": "fixed", "body_i": "ground", "body_j": "hook",
+                                  "at": [0.0, 0.0]}]},
+        "statics": {"forces": [{"name": "P", "body": "hook", "at": [R, R], "value": [0.0, -P]}], "load_steps": 1},
+        "reference": {"start": 0.0, "segments": [{"target": 0.0, "duration": 0.0, "hold": 1.0, "profile": "step"}]}})
+
+
+def test_curved_link_tip_against_castigliano():
+    """A quarter-circle (radius R) clamped where it rises vertically, a small downward tip load P: the bending
+    moment P R cos(phi) gives, by Castigliano, the tip moving down pi P R^3 / (4 EI) and out P R^3 / (2 EI)."""
+    from fbl_cli.dynamics.static_load import run_statics
+
+    R, EI, P = 0.5, 2.0, 4e-5  # P R^2 / EI = 5e-6: linear
+    moved = []
+    for units in (10, 20):
+        result = run_statics(_quarter_circle_hook(units, R, EI, P))
+        assert result.success, result.message
+        tip = result.to_frame().iloc[-1]
+        assert (tip["x0 [m]"], tip["y0 [m]"]) == pytest.approx((R, R))
+        moved.append((tip["x [m]"] - R, tip["y [m]"] - R))
+    out, down = P * R ** 3 / (2 * EI), math.pi * P * R ** 3 / (4 * EI)
+    assert moved[1][1] == pytest.approx(-down, rel=1e-3)
+    assert moved[1][0] == pytest.approx(out, rel=1e-3)
+    assert (moved[0][0] - out) / (moved[1][0] - out) == pytest.approx(4.0, rel=0.1)  # O(1/N^2)
+
+
+def test_sweep_and_control_of_a_generic_study_say_why_not(tmp_path):
+    """Not yet for generic studies: one line each, exit 2, nothing written."""
+    for args in (["sweep", str(SLIDER_CRANK), "-o", str(tmp_path / "s")],
+                 ["control", str(SLIDER_CRANK), "-o", str(tmp_path / "c")]):
+        result = _runner().invoke(main, args)
+        errors = [ln for ln in result.stderr.splitlines() if ln.lower().startswith("error")]
+        assert result.exit_code == 2 and len(errors) == 1 and "six-bar" in errors[0], result.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -67,7 +67,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study)
     if st.links is None:
-        click.echo(f"error: {study}: fbl sweep needs a six-bar study (`links:`)", err=True)
+        click.echo(f"error: {study}: fbl sweep needs a six-bar study (`links:`): its summary columns, motor sizing "
+                   "and plots are the six-bar's five links; run a generic study's patterns one by one with "
+                   "`fbl simulate -p`", err=True)
         sys.exit(EXIT_BAD_INPUT)
     cores = os.cpu_count() or 1
     if jobs is not None and jobs > cores and scheduler is None:
