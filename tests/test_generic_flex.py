@@ -328,3 +328,26 @@ def test_sweep_and_control_of_a_generic_study_say_why_not(tmp_path):
         errors = [ln for ln in result.stderr.splitlines() if ln.lower().startswith("error")]
         assert result.exit_code == 2 and len(errors) == 1 and "six-bar" in errors[0], result.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_flexible_pendulum_conserves_energy_in_forward_dynamics():
+    """A 1 m flexible rod (8 units, no damping) released from the horizontal: the mechanical energy (kinetic,
+    gravity, the LPM springs') stays within 1e-4 of m g L / 2 over 2 s (4e-5 J of 2.45 J measured), and the rod
+    swings through to the other horizontal (-pi, as a conservative pendulum)."""
+    from fbl_cli.dynamics.forward import run_forward_dynamics
+    from fbl_cli.schema import Study
+
+    study = Study.model_validate({
+        "name": "flexible_pendulum",
+        "mechanism": {"links": [{"name": "rod", "start": [0.0, 0.0], "end": [1.0, 0.0], "bending_stiffness": 50.0,
+                                 "mass_per_length": 0.5, "lpm_units": 8}],
+                      "joints": [{"name": "pivot", "type": "revolute", "body_i": "ground", "body_j": "rod",
+                                  "at": [0.0, 0.0]}]},
+        "initial": {"from": "given", "joints": {"pivot": {"value": 0.0, "rate": 0.0}}},
+        "reference": {"start": 0.0, "segments": [{"target": 0.0, "duration": 0.0, "hold": 2.0, "profile": "step"}]},
+        "integrator": {"step": 1e-3}})
+    result = run_forward_dynamics(study)
+    assert result.success, result.message
+    scale = 0.5 * 9.81 * 0.5
+    assert result.metrics["max_energy_change [J]"] < 1e-4 * scale
+    assert result.metrics["min_pivot_angle [rad]"] == pytest.approx(-math.pi, abs=5e-3)
