@@ -93,8 +93,8 @@ def _rotating_beam_tip(t: np.ndarray, stiffening: bool) -> np.ndarray:
     bL = clamped_free_roots(1)[0]
     b = bL / L
     sig = (math.cosh(bL) + math.cos(bL)) / (math.sinh(bL) + math.sin(bL))
-    phi = lambda x: np.cosh(b * x) - np.cos(b * x) - sig * (np.sinh(b * x) - np.sin(b * x))  # noqa: E731
-    dphi = lambda x: b * (np.sinh(b * x) + np.sin(b * x) - sig * (np.cosh(b * x) - np.cos(b * x)))  # noqa: E731
+    phi = lambda x: np.cosh(b * x) - np.cos(b * x) - sig * (np.sinh(b * x) - np.sin(b * x))
+    dphi = lambda x: b * (np.sinh(b * x) + np.sin(b * x) - sig * (np.cosh(b * x) - np.cos(b * x)))
     M = quad(lambda x: RHO_A * phi(x) ** 2, 0, L)[0]
     F = quad(lambda x: RHO_A * x * phi(x), 0, L)[0]
     G = quad(lambda x: RHO_A * (L * L - x * x) / 2 * dphi(x) ** 2, 0, L)[0] if stiffening else 0.0
@@ -102,9 +102,9 @@ def _rotating_beam_tip(t: np.ndarray, stiffening: bool) -> np.ndarray:
         assert G / M == pytest.approx(1.1933, abs=1e-4)  # Southwell's coefficient of the first mode
     w1 = bL ** 2 * math.sqrt(EI / (RHO_A * L ** 4))
     D, A = 20.0, 60.0
-    rate = lambda s: A / D * (1 - math.cos(2 * math.pi * s / D)) if s < D else 0.0  # noqa: E731
-    accel = lambda s: A / D * 2 * math.pi / D * math.sin(2 * math.pi * s / D) if s < D else 0.0  # noqa: E731
-    rhs = lambda s, y: [y[1], -(w1 ** 2 + (G - M) / M * rate(s) ** 2) * y[0] - F / M * accel(s)]  # noqa: E731
+    rate = lambda s: A / D * (1 - math.cos(2 * math.pi * s / D)) if s < D else 0.0
+    accel = lambda s: A / D * 2 * math.pi / D * math.sin(2 * math.pi * s / D) if s < D else 0.0
+    rhs = lambda s, y: [y[1], -(w1 ** 2 + (G - M) / M * rate(s) ** 2) * y[0] - F / M * accel(s)]
     sol = solve_ivp(rhs, (t[0], t[-1]), [0.0, 0.0], t_eval=t, rtol=1e-9, atol=1e-12)
     return sol.y[0] * phi(L)
 
@@ -195,7 +195,7 @@ def _quasi_static_mid_deflection(t: np.ndarray) -> np.ndarray:
     A = np.stack([r * np.cos(th), r * np.sin(th)], -1)
     phi = np.arcsin(-r * np.sin(th) / l)
     B = A + l * np.stack([np.cos(phi), np.sin(phi)], -1)
-    accel = lambda p: np.gradient(np.gradient(p, h, axis=0), h, axis=0)  # noqa: E731
+    accel = lambda p: np.gradient(np.gradient(p, h, axis=0), h, axis=0)
     n = np.stack([-np.sin(phi), np.cos(phi)], -1)
     a_perp = 0.5 * ((accel(A) * n).sum(1) + (accel(B) * n).sum(1))
     return np.interp(t, tt, -rho_a * a_perp * 5 * l ** 4 / (384 * EI))
