@@ -351,3 +351,13 @@ def test_flexible_pendulum_conserves_energy_in_forward_dynamics():
     scale = 0.5 * 9.81 * 0.5
     assert result.metrics["max_energy_change [J]"] < 1e-4 * scale
     assert result.metrics["min_pivot_angle [rad]"] == pytest.approx(-math.pi, abs=5e-3)
+
+
+def test_fixed_joint_clamps_in_modes():
+    """The cantilever study's beam welded to ground by its `fixed` joint: modes of the unloaded study are the
+    clamped-free beam's (20 units: 0.06 %, 0.2 %, 0.3 % above 1.6308, 10.220, 28.616 Hz)."""
+    result = run_modes(load_study(CANTILEVER), None, 0.0, 3)
+    assert result.success
+    exact = clamped_free_frequencies(200e9 * 0.02 * 0.002 ** 3 / 12, 7850 * 0.002 * 0.02, 1.0, 3)
+    assert _oscillatory(result)[:3] == pytest.approx(exact, rel=4e-3)
+    assert np.all(_oscillatory(result)[:3] > exact)  # the LPM chain is stiffer than the beam here
