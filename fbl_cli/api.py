@@ -23,6 +23,7 @@ from fbl_cli.control.run import ControlResult, run_control
 from fbl_cli.dynamics.forward import ForwardDynamicsResult, run_forward_dynamics
 from fbl_cli.dynamics.inverse import InverseDynamicsResult, run_inverse_dynamics
 from fbl_cli.dynamics.modes import ModalResult, run_modes
+from fbl_cli.dynamics.static_load import StaticResult, run_statics
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import Study
 from fbl_cli.schema.load import PathLike, load_motion_table, load_study
@@ -30,7 +31,7 @@ from fbl_cli.sweep.grid import parse_axis, parse_setting
 from fbl_cli.sweep.run import SweepResult
 
 __all__ = ["ControlResult", "ForwardDynamicsResult", "InverseDynamicsResult", "ModalResult", "Study",
-           "SweepResult", "load_study", "modes", "report", "run_control", "run_sweep", "simulate",
+           "StaticResult", "SweepResult", "load_study", "modes", "report", "run_control", "run_sweep", "simulate",
            "study_reference"]
 
 
@@ -58,8 +59,10 @@ def study_reference(study: Study) -> Reference:
 
 
 def simulate(study: Study, pattern: str | None = None,
-             progress: Callable[[float], None] | None = None) -> InverseDynamicsResult | ForwardDynamicsResult:
-    """The study's run, as ``fbl simulate``: inverse dynamics of a driven mechanism, else forward dynamics.
+             progress: Callable[[float], None] | None = None
+             ) -> InverseDynamicsResult | ForwardDynamicsResult | StaticResult:
+    """The study's run, as ``fbl simulate``: inverse dynamics of a driven mechanism, else forward dynamics;
+    the static equilibrium (``StaticResult``: the deformed shape) of a generic study with a ``statics:`` block.
 
     A six-bar (or a generic mechanism with a driver) starts from static equilibrium at the
     reference's start and its motor follows the reference; the driving torque is recorded. A
@@ -89,6 +92,8 @@ def simulate(study: Study, pattern: str | None = None,
     True
     """
     ref = study_reference(study)
+    if study.statics is not None:
+        return run_statics(study, ref)
     if study.mechanism is not None and not study.mechanism.drivers:
         return run_forward_dynamics(study, reference=ref, progress=progress)
     return run_inverse_dynamics(study, pattern, reference=ref, progress=progress)

@@ -144,6 +144,10 @@ def _check(result, command: str, out: Path | None) -> None:
         assert not any(re.search(r"\b(nan|inf)\b", ln) for ln in shown), result.stdout
         if command == "validate":
             assert ": valid" in result.stdout
+        elif (out / "shape.csv").exists():  # a static study (`statics:`): the deformed shape
+            shape = pd.read_csv(out / "shape.csv").drop(columns="link")
+            assert len(shape) >= 2 and np.isfinite(shape.to_numpy(float)).all()
+            assert json.loads((out / "metrics.json").read_text())
         else:
             frame = pd.read_csv(out / "timeseries.csv")
             assert len(frame) >= 2 and np.isfinite(frame.to_numpy(float)).all()

@@ -238,6 +238,9 @@ def test_cantilever_statics_matches_the_elastica():
     assert result.values["root_moment [N m]"] == pytest.approx(8.0 * result.values["tip_x [m]"], rel=1e-6)
     tip = result.to_frame().iloc[-1]
     assert (tip["x [m]"], tip["y [m]"]) == pytest.approx((result.values["tip_x [m]"], result.values["tip_y [m]"]))
+    from fbl_cli.api import simulate  # the API's simulate of a static study is this equilibrium
+
+    assert simulate(study).to_frame().equals(result.to_frame())
 
 
 def test_examples_through_the_cli(tmp_path):
