@@ -364,3 +364,19 @@ def test_fixed_joint_clamps_in_modes():
     exact = clamped_free_frequencies(200e9 * 0.02 * 0.002 ** 3 / 12, 7850 * 0.002 * 0.02, 1.0, 3)
     assert _oscillatory(result)[:3] == pytest.approx(exact, rel=4e-3)
     assert np.all(_oscillatory(result)[:3] > exact)  # the LPM chain is stiffer than the beam here
+
+
+def test_slider_crank_rod_modes_against_the_rayleigh_beam():
+    """Crank held at the home pose (dead centre, the rod on the rail's line): the rod's bending modes are a
+    pinned-pinned beam's with its section's rotary inertia (r^2 = w^2/12, the LPM pieces' own inertia):
+    f_k = (k pi / L)^2 sqrt(EI / rho A) / (2 pi sqrt(1 + (k pi r / L)^2)) (Rayleigh beam), 410.343 and
+    1639.93 Hz; 16 units within 1e-4."""
+    study = load_study(SLIDER_CRANK)
+    links = (study.mechanism.links[0], study.mechanism.links[1].model_copy(update={"lpm_units": 16}))
+    study = study.model_copy(update={"mechanism": study.mechanism.model_copy(update={"links": links})})
+    result = run_modes(study, None, 0.0, 2)
+    assert result.success and result.modes.stable
+    EI, rho_a, length, r2 = 70e9 * 0.01 * 0.004 ** 3 / 12, 2700 * 0.004 * 0.01, 0.15, 0.004 ** 2 / 12
+    k = np.array([1.0, 2.0])
+    exact = (k * math.pi / length) ** 2 * math.sqrt(EI / rho_a) / (2 * math.pi) / np.sqrt(1 + r2 * (k * math.pi / length) ** 2)
+    assert _oscillatory(result)[:2] == pytest.approx(exact, rel=1e-4)
