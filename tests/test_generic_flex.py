@@ -17,12 +17,20 @@ from click.testing import CliRunner
 from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq
 
+from fbl_cli.api import simulate as api_simulate
 from fbl_cli.cli.main import main
+from fbl_cli.dynamics.forward import run_forward_dynamics
 from fbl_cli.dynamics.inverse import run_inverse_dynamics
 from fbl_cli.dynamics.modes import run_modes
+from fbl_cli.dynamics.static_load import run_statics
 from fbl_cli.mechanism import build
+from fbl_cli.schema import Study
 from fbl_cli.schema.load import load_study
-from tests.reference_beams import clamped_free_frequencies, clamped_free_roots
+from tests.reference_beams import (
+    clamped_free_frequencies,
+    clamped_free_roots,
+    elastica_tip,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM = ROOT / "studies" / "flexible_arm.yaml"
@@ -225,9 +233,6 @@ CANTILEVER = ROOT / "studies" / "cantilever_statics.yaml"
 def test_cantilever_statics_matches_the_elastica():
     """P L^2 / EI = 3 in 10 load steps, 20 units: the tip within 0.1 % of L of the inextensible elastica
     (drop 0.6033 L, shortening 0.2544 L, linear theory would say 1.0 L), the root moment P x_tip (statics)."""
-    from fbl_cli.dynamics.static_load import run_statics
-    from tests.reference_beams import elastica_tip
-
     study = load_study(CANTILEVER)
     result = run_statics(study)
     assert result.success, result.message
@@ -238,9 +243,7 @@ def test_cantilever_statics_matches_the_elastica():
     assert result.values["root_moment [N m]"] == pytest.approx(8.0 * result.values["tip_x [m]"], rel=1e-6)
     tip = result.to_frame().iloc[-1]
     assert (tip["x [m]"], tip["y [m]"]) == pytest.approx((result.values["tip_x [m]"], result.values["tip_y [m]"]))
-    from fbl_cli.api import simulate  # the API's simulate of a static study is this equilibrium
-
-    assert simulate(study).to_frame().equals(result.to_frame())
+    assert api_simulate(study).to_frame().equals(result.to_frame())  # the API's simulate of a static study
 
 
 def test_examples_through_the_cli(tmp_path):
@@ -291,8 +294,6 @@ def test_report_and_animate_take_a_generic_study(tmp_path):
 
 
 def _quarter_circle_hook(units: int, R: float, EI: float, P: float):
-    from fbl_cli.schema import Study
-
     return Study.model_validate({
         "name": "hook", "gravity": [0.0, 0.0],
         "mechanism": {"links": [{"name": "hook", "start": [0.0, 0.0], "end": [R, R], "centre_line": "arc",
@@ -307,8 +308,6 @@ def _quarter_circle_hook(units: int, R: float, EI: float, P: float):
 def test_curved_link_tip_against_castigliano():
     """A quarter-circle (radius R) clamped where it rises vertically, a small downward tip load P: the bending
     moment P R cos(phi) gives, by Castigliano, the tip moving down pi P R^3 / (4 EI) and out P R^3 / (2 EI)."""
-    from fbl_cli.dynamics.static_load import run_statics
-
     R, EI, P = 0.5, 2.0, 4e-5  # P R^2 / EI = 5e-6: linear
     moved = []
     for units in (10, 20):
@@ -337,9 +336,6 @@ def test_flexible_pendulum_conserves_energy_in_forward_dynamics():
     """A 1 m flexible rod (8 units, no damping) released from the horizontal: the mechanical energy (kinetic,
     gravity, the LPM springs') stays within 1e-4 of m g L / 2 over 2 s (4e-5 J of 2.45 J measured), and the rod
     swings through to the other horizontal (-pi, as a conservative pendulum)."""
-    from fbl_cli.dynamics.forward import run_forward_dynamics
-    from fbl_cli.schema import Study
-
     study = Study.model_validate({
         "name": "flexible_pendulum",
         "mechanism": {"links": [{"name": "rod", "start": [0.0, 0.0], "end": [1.0, 0.0], "bending_stiffness": 50.0,
