@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 from click.testing import CliRunner
@@ -376,3 +377,18 @@ def test_slider_crank_rod_modes_against_the_rayleigh_beam():
     k = np.array([1.0, 2.0])
     exact = (k * math.pi / length) ** 2 * math.sqrt(EI / rho_a) / (2 * math.pi) / np.sqrt(1 + r2 * (k * math.pi / length) ** 2)
     assert _oscillatory(result)[:2] == pytest.approx(exact, rel=1e-4)
+
+
+def test_generic_trim_follows_the_driven_path(tmp_path):
+    """`fbl modes --pose target` of the slider-crank (crank held at 45 rad): the trim follows the crank's path,
+    so the rod is not buckled: stable, the holding torque only the links' weight (|tau| < 0.01 N m, 0.0043
+    measured), the rod's first mode still within 0.1 % of the dead-centre one (410.3 Hz)."""
+    out = tmp_path / "target"
+    result = _runner().invoke(main, ["modes", str(SLIDER_CRANK), "--pose", "target", "-n", "2", "-o", str(out)],
+                              catch_exceptions=False)
+    assert result.exit_code == 0, result.stderr
+    facts = yaml.safe_load((out / "modes.json").read_text(encoding="utf-8"))
+    assert facts["angle [rad]"] == pytest.approx(45.0) and facts["stable"]
+    assert abs(facts["holding_torque [N m]"]) < 0.01
+    frame = pd.read_csv(out / "modes.csv")
+    assert frame["natural_frequency [Hz]"].iloc[0] == pytest.approx(410.34, rel=1e-3)

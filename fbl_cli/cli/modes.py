@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_folder, _refuse, _study,
+from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_folder, _reference, _refuse, _study,
                                 command_line, generic_pattern, pattern_option, svg_option)
 
 
@@ -18,12 +18,15 @@ from fbl_cli.cli.common import (EXIT_FAILED, _closed, _finite, _lock, _output_fo
 @click.option("--angle", "-a", type=float, default=0.0, show_default=True, callback=_finite,
               help="Motor angle q to hold the mechanism at [rad]; for a generic study the driven joint's "
                    "coordinate [rad or m] (0: the build pose).")
+@click.option("--pose", type=click.Choice(["home", "target"]), default=None,
+              help="Hold at the study's own pose instead of --angle: home (the reference's start) or target "
+                   "(the end of its first move).")
 @click.option("--count", "-n", type=click.IntRange(1, 50), default=6, show_default=True,
               help="Number of modes.")
 @click.option("--out", "-o", type=click.Path(file_okay=False), default=None,
               help="Output folder. Default: results/<study name>/<pattern>/modes")
 @svg_option
-def modes(study, pattern, angle, count, out, svg):
+def modes(study, pattern, angle, pose, count, out, svg):
     """Trim at motor angle --angle, linearize, and print and plot the lowest modes and the stability.
 
     Every mode comes from the eigenvalues: an oscillatory pair (natural and damped frequency,
@@ -40,6 +43,10 @@ def modes(study, pattern, angle, count, out, svg):
     from fbl_cli.schema.load import study_hash
 
     st = _study(study, pattern)
+    if pose is not None:
+        if angle != 0.0:
+            _refuse("--pose: give --angle or --pose, not both")
+        angle = study_pose(st, _reference(st, study), pose, study)
     if st.links is None:  # generic: -p sets the links' `flexible`; --angle is the driven joint's coordinate
         st, pattern = generic_pattern(st, pattern), None
         if angle != 0.0 and not st.mechanism.drivers:
@@ -64,3 +71,15 @@ def modes(study, pattern, angle, count, out, svg):
                       **provenance(command_line(), started, time.time())}, folder / "modes.json")
     publish(folder)
     click.echo(f"wrote {out}/modes.csv, modes.json, mode_shapes.{'png/svg' if svg else 'png'}, mode_shapes.npz")
+
+
+def study_pose(st, ref, pose: str, path: str) -> float:
+    """The held coordinate of --pose: the reference's start (home) or the end of its first move (target)."""
+    from fbl_cli.dynamics.study_facts import target_angle
+
+    if st.links is None and not st.mechanism.drivers:
+        if pose == "target":
+            _refuse(f"--pose target: {path} has no driver, so no target pose; its modes are about its static "
+                    "equilibrium (--pose home or nothing)")
+        return 0.0
+    return ref.start if pose == "home" else target_angle(ref)

@@ -1,7 +1,8 @@
-"""Static equilibrium (trim) of the six-bar at a held motor angle, robust near the toggle."""
+"""Trim at a held motor angle: the six-bar robust near its toggle, a generic mechanism along its driven path."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -10,6 +11,12 @@ from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build, build_sixbar, closure_error
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import ReferenceMotion, Segment, Study
+
+QUINTIC_PEAK_RATE = 1.875
+"""Largest slope of the quintic ramp: its coordinate moves at most 15/8 of the move per unit of t."""
+
+GENERIC_TRIM_STEP = 0.2
+"""Largest move of a generic mechanism's driven coordinate between two equilibria of its trim path [rad or m]."""
 
 
 def ramp_reference(angle: float) -> Reference:
@@ -22,10 +29,13 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
          step: float = 1e-3) -> mb.Equilibrium:
     """Static equilibrium with the motor held at ``angle`` (the model's reference must be ``ramp_reference``).
 
-    Newton straight from the home pose is tried first; it converges close to home (just off the
-    toggle) but can fail further away, where the stiff r1 spring makes the equilibrium path
-    turn sharply, or end in an equilibrium off the driven path (r1 stretched beyond the
-    closure tolerance of ``closure_error``), which is not taken. Then the motor is driven there slowly (1 s quintic),
+    A generic mechanism follows the driven path in steps of at most GENERIC_TRIM_STEP (its
+    equilibria on the way keep it on its assembly branch: one Newton solve from the build pose can
+    end in another, e.g. a slider-crank with its elastic rod buckled). For the six-bar, Newton
+    straight from the home pose is tried first; it converges close to home (just off the toggle)
+    but can fail further away, where the stiff r1 spring makes the equilibrium path turn sharply,
+    or end in an equilibrium off the driven path (r1 stretched beyond the closure tolerance of
+    ``closure_error``), which is not taken. Then the motor is driven there slowly (1 s quintic),
     held while the model's own dampers settle it, and Newton polishes the result after each
     stretch of ``settle`` seconds. Just off the toggle the mechanism mode is slow and barely
     damped, so there the later, longer stretches are what it takes.
@@ -34,6 +44,8 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
     home = mb.equilibrium(model, t=0.0)
     if not home.success or angle == 0.0:
         return home
+    if "r1a" not in built.links:  # generic: no closure test tells a far branch, so follow the driven path
+        return mb.load_path_equilibrium(model, math.ceil(QUINTIC_PEAK_RATE * abs(angle) / GENERIC_TRIM_STEP), home.q)
     direct = mb.equilibrium(model, home.q, t=1.0)  # close to home (just off the toggle) this is enough
     # ... unless Newton found a far equilibrium the motor never drives into: assembled straight at the
     # target, the r1 slide can close any pose, and a stretch of centimetres is balanced by kN in the

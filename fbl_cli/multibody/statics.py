@@ -455,13 +455,14 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
 
 
 def load_path_equilibrium(model: Model, steps: int, q: np.ndarray | None = None, tol: float = 1e-6) -> Equilibrium:
-    """Static equilibrium under loads ramped in ``steps`` equal increments, following the load path.
+    """Static equilibrium at t = 1 reached in ``steps`` equal increments of t, following the path of equilibria.
 
-    The model's time-dependent loads read t as the load factor: the equilibrium at t = k / steps
-    starts from the one at (k - 1) / steps (from the assembled build pose at t = 0), so that a
-    large deflection is reached through the equilibria on its way rather than by one Newton
-    solve from the unloaded pose. Returns the equilibrium at t = 1, or the first that failed
-    (its message naming the step).
+    The model's time-dependent loads and drivers read t as the path parameter (a load factor, or
+    the ramp a driver follows): the equilibrium at t = k / steps starts from the one at
+    (k - 1) / steps (from the assembled build pose at t = 0), so that a large deflection, or a
+    driven pose far from the build pose, is reached through the equilibria on its way (on the
+    same assembly branch) rather than by one Newton solve from the start. Returns the equilibrium
+    at t = 1, or the first that failed (its message naming the step).
     """
     q = assemble(model, t=0.0) if q is None else q
     result = Equilibrium(True, "no load", q, np.zeros(model.n_constraints), 0.0, 0)
@@ -470,7 +471,7 @@ def load_path_equilibrium(model: Model, steps: int, q: np.ndarray | None = None,
         result = equilibrium(model, result.q, t=k / steps, tol=tol)
         iterations += result.iterations
         if not result.success:
-            return Equilibrium(False, f"load step {k} of {steps}: {result.message}", result.q, result.lam,
+            return Equilibrium(False, f"step {k} of {steps}: {result.message}", result.q, result.lam,
                                result.t, iterations)
-    return Equilibrium(True, f"{steps} load steps, {iterations} Newton iterations", result.q, result.lam, 1.0,
+    return Equilibrium(True, f"{steps} steps, {iterations} Newton iterations", result.q, result.lam, 1.0,
                        iterations)
