@@ -392,3 +392,14 @@ def test_generic_trim_follows_the_driven_path(tmp_path):
     assert abs(facts["holding_torque [N m]"]) < 0.01
     frame = pd.read_csv(out / "modes.csv")
     assert frame["natural_frequency [Hz]"].iloc[0] == pytest.approx(410.34, rel=1e-3)
+
+
+def test_new_fields_leave_the_hash_of_existing_studies_alone():
+    """A study without links, points or statics dumps as before those fields existed (study_hash is provenance
+    and the sweep's resume key): no 'statics', 'links' or 'points' keys; the new studies round-trip."""
+    for name in ("thesis", "fourbar", "cart_pendulum"):
+        dumped = load_study(ROOT / "studies" / f"{name}.yaml").model_dump(mode="json")
+        assert "statics" not in dumped and not {"links", "points"} & set(dumped.get("mechanism") or {})
+    for path in (ARM, SLIDER_CRANK, CANTILEVER):
+        study = load_study(path)
+        assert Study.model_validate(study.model_dump(mode="json")) == study

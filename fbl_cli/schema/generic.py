@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Literal, Optional
 
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_serializer, model_validator
 
 from fbl_cli.schema.base import GROUND, SafeName, _Model
 
@@ -291,6 +291,15 @@ class GenericMechanism(_Model):
         for point in self.points:
             _require_known("body", point.body, bodies, f"point '{point.name}'")
         return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `links` or `points` in the dump when there are none: the hash of a study without them is as before."""
+        data = handler(self)
+        for key in ("links", "points"):
+            if isinstance(data, dict) and not getattr(self, key):
+                data.pop(key, None)
+        return data
 
     def link(self, name: str) -> LinkSpec:
         """The link called ``name``."""

@@ -76,11 +76,13 @@ class Study(_Model):
 
     @model_serializer(mode="wrap")
     def _dump(self, handler) -> dict:
-        """A generic study's dump leaves out the six-bar fields it refuses, so it loads back."""
+        """A generic study's dump leaves out the six-bar fields it refuses, so it loads back; no `statics` when none."""
         data = handler(self)
         if self.links is None and isinstance(data, dict):
             for key in SIXBAR_ONLY:
                 data.pop(key, None)
+        if self.statics is None and isinstance(data, dict):  # as before statics existed: study hashes unchanged
+            data.pop("statics", None)
         return data
 
     @field_validator("pattern", mode="before")
