@@ -403,3 +403,26 @@ def test_new_fields_leave_the_hash_of_existing_studies_alone():
     for path in (ARM, SLIDER_CRANK, CANTILEVER):
         study = load_study(path)
         assert Study.model_validate(study.model_dump(mode="json")) == study
+
+
+def test_statics_under_self_weight_ramps_gravity_too():
+    """A light cantilever sagging under its own weight q (statics block without forces): tip q L^4 / (8 EI) and
+    root moment q L^2 / 2 (Euler-Bernoulli); LPM 0.50 % and 0.13 % short at 10 and 20 units (O(1/N^2))."""
+    EI, q, L = 2.0, 0.01 * 9.81, 1.0
+    sag = []
+    for units in (10, 20):
+        study = Study.model_validate({
+            "name": "sag", "gravity": [0.0, -9.81],
+            "mechanism": {"links": [{"name": "beam", "start": [0.0, 0.0], "end": [L, 0.0], "bending_stiffness": EI,
+                                     "mass_per_length": 0.01, "lpm_units": units}],
+                          "joints": [{"name": "root", "type": "fixed", "body_i": "ground", "body_j": "beam",
+                                      "at": [0.0, 0.0]}]},
+            "statics": {"load_steps": 2},
+            "reference": {"start": 0.0, "segments": [{"target": 0.0, "duration": 0.0, "hold": 1.0, "profile": "step"}]}})
+        result = run_statics(study)
+        assert result.success, result.message
+        assert result.values["root_moment [N m]"] == pytest.approx(q * L * L / 2, rel=1e-4)
+        sag.append(-result.to_frame()["y [m]"].iloc[-1])
+    exact = q * L ** 4 / (8 * EI)
+    assert sag[1] == pytest.approx(exact, rel=2e-3)
+    assert (exact - sag[0]) / (exact - sag[1]) == pytest.approx(4.0, rel=0.1)

@@ -25,13 +25,15 @@ def build_generic(study: Study, reference: Reference | None = None,
     with no sensor: it places a joint at a given coordinate and rate (initial conditions).
     ``pattern`` (one R/F letter per link in the order given, or the flexible links' names) decides
     which links are LPM chains; default: each link's ``flexible``. ``static_loads`` adds the study's
-    ``statics`` forces, scaled by the time t read as the load factor (0 to 1).
+    ``statics`` forces and gravity (as a force on each body's centre of mass), scaled by the time t
+    read as the load factor (0 to 1).
     A fixed joint is a revolute whose angle a driver '<joint>.fixed' holds (after the study's drivers).
     """
     spec = study.mechanism
     reference = reference or Reference.from_schema(study.reference)
     pattern = parse_generic_pattern(pattern, spec) if pattern is not None else spec.default_pattern()
-    model = mb.Model(gravity=tuple(study.gravity))
+    statics = static_loads and study.statics is not None
+    model = mb.Model(gravity=(0.0, 0.0) if statics else tuple(study.gravity))  # statics: gravity ramped, below
     for bd in spec.bodies:
         model.add(mb.Body(bd.name, bd.mass, bd.inertia, tuple(bd.position), bd.angle))
     chains = {link.name: _add_generic_link(model, link, letter == "F") for link, letter in zip(spec.links, pattern)}
@@ -66,10 +68,14 @@ def build_generic(study: Study, reference: Reference | None = None,
             model.add(mb.Driver(f"{j.name}.fixed", j.name, motion=_held_still))
     for joint, motion in held:
         model.add(mb.Driver(f"held {joint}", joint, motion=motion))
-    if static_loads and study.statics is not None:
+    if statics:  # every load, gravity too, scaled by the load factor t
         for f in study.statics.forces:
             model.add(mb.Force(f.name, carrier(f.body, f.at), tuple(f.at),
                                lambda t, v=tuple(f.value): (t * v[0], t * v[1])))
+        gx, gy = study.gravity
+        for bd in list(model.bodies) if (gx or gy) else ():
+            model.add(mb.Force(f"gravity {bd.name}", bd.name, tuple(bd.position),
+                               lambda t, w=(bd.mass * gx, bd.mass * gy): (t * w[0], t * w[1])))
     model.compile()
     for j in spec.joints:
         if j.type == "revolute":

@@ -361,13 +361,13 @@ class StaticForce(_Model):
 
 
 class Statics(_Model):
-    """`fbl simulate` solves the static equilibrium under these loads (and gravity) instead of a motion.
+    """`fbl simulate` solves the static equilibrium under these loads and gravity instead of a motion.
 
-    The loads are applied in ``load_steps`` equal increments, each equilibrium starting from the
-    last, so that large deflections are followed along the load path.
+    The loads, gravity included, are applied in ``load_steps`` equal increments, each equilibrium
+    starting from the last, so that large deflections are followed along the load path.
     """
 
-    forces: tuple[StaticForce, ...] = Field(..., min_length=1, description="Dead loads (units per StaticForce)")
+    forces: tuple[StaticForce, ...] = Field((), description="Dead loads besides gravity (units per StaticForce)")
     load_steps: int = Field(10, ge=1, le=1000, description="Equal load increments [-]")
 
 
