@@ -1,4 +1,4 @@
-"""A planar linkage given directly as bodies, joints, springs, torques and drivers."""
+"""A planar linkage given directly as bodies, links (``generic_link``), joints, springs, torques and drivers."""
 
 from __future__ import annotations
 
@@ -8,12 +8,7 @@ from typing import Literal, Optional
 from pydantic import ConfigDict, Field, field_validator, model_serializer, model_validator
 
 from fbl_cli.schema.base import GROUND, SafeName, _Model
-
-
-def _name_field(what: str):
-    """Return a required non-empty name Field."""
-    return Field(..., min_length=1, description=f"Name of the {what}; printable, no / \\ or '..', at most 100 "
-                                                "characters (it names sensors and output columns) [-]")
+from fbl_cli.schema.generic_link import LinkSpec, PointSpec, _name_field
 
 
 class BodySpec(_Model):
@@ -124,126 +119,6 @@ class DriverSpec(_Model):
 
     name: SafeName = _name_field("driver")
     joint: str = Field(..., min_length=1, description="Driven joint [-]")
-
-
-class LinkMass(_Model):
-    """Hardware carried by a generic link: a point mass (and its own inertia) at a point of its centre line."""
-
-    at: float = Field(..., ge=0, le=1, description="Where, as a fraction of the centre-line length from the "
-                                                   "link's start [-]")
-    mass: float = Field(..., ge=0, description="Mass [kg]")
-    inertia: float = Field(0.0, ge=0, description="Its own moment of inertia about that point (a hub, a "
-                                                  "rotor) [kg m^2]")
-
-
-class LinkSpec(_Model):
-    """A link of a generic mechanism between two points: one rigid body, or a lumped-parameter (LPM) chain.
-
-    The stiffness is EI: ``bending_stiffness``, else ``youngs_modulus`` times the strip's
-    thickness * width^3 / 12. The mass is ``mass``, else ``mass_per_length`` times the
-    centre-line length, else ``density`` * width * thickness * centre-line length. Joints,
-    springs, torques and points name the link like a body; a joint's point is carried by the
-    LPM piece holding the nearest centre-line point (the first piece for the start, the
-    last for the end); a torque on the link acts on its first piece.
-    """
-
-    name: SafeName = _name_field("link")
-    start: tuple[float, float] = Field(..., description="First end of the centre line in the build pose, global [m]")
-    end: tuple[float, float] = Field(..., description="Second end of the centre line in the build pose, global [m]")
-    centre_line: Literal["straight", "arc"] = Field(
-        "straight", description="Centre-line shape: straight, or a circular arc through both ends [-]")
-    arc_angle: Optional[float] = Field(None, description="Angle the arc subtends; arc only [rad]")
-    arc_side: Literal["left", "right"] = Field(
-        "left", description="Side of the chord the arc bulges to, looking from start to end [-]")
-    flexible: bool = Field(True, description="Built as an LPM chain (true) or as one rigid body (false) [-]")
-    lpm_units: int = Field(10, description="Number of LPM flexible units when flexible, at least 1 [-]")
-    damping: float = Field(0.0, ge=0, description="LPM damping constant alpha, b_R = alpha*k_R [s]")
-    width: Optional[float] = Field(None, gt=0, description="In-plane section width; also its rotary inertia "
-                                                            "w^2/12 per unit mass [m]")
-    thickness: Optional[float] = Field(None, gt=0, description="Out-of-plane section thickness [m]")
-    youngs_modulus: Optional[float] = Field(None, gt=0, description="Young's modulus [Pa]")
-    density: Optional[float] = Field(None, gt=0, description="Material density [kg/m^3]")
-    bending_stiffness: Optional[float] = Field(None, gt=0, description="Flexural rigidity EI; overrides the "
-                                                                        "section's [N m^2]")
-    mass_per_length: Optional[float] = Field(None, gt=0, description="Mass per centre-line length [kg/m]")
-    mass: Optional[float] = Field(None, gt=0, description="Total mass of the link without its hardware [kg]")
-    pins: tuple[float, float] = Field((0.0, 0.0), description="Hardware masses of the pins at start and end [kg]")
-    masses: tuple[LinkMass, ...] = Field((), description="Further hardware on the link (units per LinkMass)")
-
-    @field_validator("lpm_units")
-    @classmethod
-    def _units(cls, value: int) -> int:
-        """At least one LPM unit."""
-        if value < 1:
-            raise ValueError(f"must be at least 1 (a flexible link of N units is N + 1 rigid pieces); got {value}")
-        return value
-
-    @field_validator("pins")
-    @classmethod
-    def _pins(cls, value: tuple[float, float]) -> tuple[float, float]:
-        """Pin masses are not negative."""
-        if min(value) < 0:
-            raise ValueError(f"pin masses must be >= 0 kg; got {list(value)}")
-        return value
-
-    @model_validator(mode="after")
-    def _check_link(self) -> "LinkSpec":
-        """Distinct ends, arc_angle exactly for arcs, a stiffness and a mass."""
-        where = f"link '{self.name}'"
-        if self.length == 0.0:
-            raise ValueError(f"{where}: start and end coincide")
-        if self.centre_line == "arc":
-            if self.arc_angle is None or not 0.0 < self.arc_angle < 2.0 * math.pi:
-                raise ValueError(f"{where}: arc_angle must be given, > 0 and < 2*pi rad, for an arc")
-        elif self.arc_angle is not None:
-            raise ValueError(f"{where}: arc_angle is only for centre_line 'arc'")
-        section = (self.width, self.thickness)
-        if self.bending_stiffness is None and None in (*section, self.youngs_modulus):
-            raise ValueError(f"{where}: no section: give width, thickness and youngs_modulus, or bending_stiffness")
-        if self.mass is not None and self.mass_per_length is not None:
-            raise ValueError(f"{where}: give mass or mass_per_length, not both")
-        if self.mass is None and self.mass_per_length is None and None in (*section, self.density):
-            raise ValueError(f"{where}: no mass: give mass, mass_per_length, or width, thickness and density")
-        return self
-
-    @property
-    def length(self) -> float:
-        """Chord length from start to end [m]."""
-        return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
-
-    def centre_line_length(self) -> float:
-        """Length along the centre line [m]: the chord if straight, R*angle if an arc."""
-        if self.centre_line == "straight":
-            return self.length
-        return self.length / (2.0 * math.sin(self.arc_angle / 2.0)) * self.arc_angle
-
-    def flexural_rigidity(self) -> float:
-        """EI [N m^2]: bending_stiffness, else E t w^3 / 12."""
-        if self.bending_stiffness is not None:
-            return self.bending_stiffness
-        return self.youngs_modulus * self.thickness * self.width ** 3 / 12.0
-
-    def link_mass(self) -> float:
-        """Mass of the link without hardware [kg]: mass, mass_per_length * length, or density * w * t * length."""
-        if self.mass is not None:
-            return self.mass
-        if self.mass_per_length is not None:
-            return self.mass_per_length * self.centre_line_length()
-        return self.density * self.width * self.thickness * self.centre_line_length()
-
-    def hardware(self) -> list[tuple[float, float, float]]:
-        """(arc length [m], mass [kg], own inertia [kg m^2]) of every pin and further mass on the link."""
-        Lc = self.centre_line_length()
-        out = [(0.0, self.pins[0], 0.0), (Lc, self.pins[1], 0.0)]
-        return [x for x in out if x[1] > 0] + [(m.at * Lc, m.mass, m.inertia) for m in self.masses]
-
-
-class PointSpec(_Model):
-    """A named point of a body or link whose global position the run reports (``<name>_x``, ``<name>_y``)."""
-
-    name: SafeName = _name_field("point")
-    body: str = Field(..., min_length=1, description="Body or link carrying the point [-]")
-    at: tuple[float, float] = Field(..., description="The point in the build pose, global [m]")
 
 
 class GenericMechanism(_Model):
