@@ -271,6 +271,12 @@ def test_a_driver_on_a_fixed_joint_and_statics_with_a_driver_are_refused(tmp_pat
     result = _runner().invoke(main, ["simulate", str(study), "-o", str(tmp_path / "o"), "-q"])
     assert result.exit_code == 2 and "joint 'root' is fixed" in result.stderr
     assert not (tmp_path / "o").exists()
+    data = yaml.safe_load(CANTILEVER.read_text(encoding="utf-8"))
+    data.pop("statics")
+    data["initial"] = {"from": "given", "joints": {"root": {"value": 0.1}}}
+    study.write_text(yaml.safe_dump(data), encoding="utf-8")
+    result = _runner().invoke(main, ["simulate", str(study), "-o", str(tmp_path / "o"), "-q"])
+    assert result.exit_code == 2 and "joints.root: joint 'root' is fixed" in result.stderr
 
 
 def test_report_and_animate_take_a_generic_study(tmp_path):

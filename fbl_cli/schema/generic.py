@@ -341,6 +341,8 @@ def check_initial(initial: InitialConditions, mechanism: GenericMechanism) -> No
     for name, given in initial.joints.items():
         if name not in joints:
             raise ValueError(f"joints.{name}: the mechanism has no joint '{name}'")
+        if joints[name].type == "fixed":
+            raise ValueError(f"joints.{name}: joint '{name}' is fixed (welded): it has no coordinate to give")
         if joints[name].type == "revolute" and given.value is not None and abs(given.value) > MAX_INITIAL_ANGLE:
             raise ValueError(f"joints.{name}.value: {given.value:g} rad is more than 10 turns "
                              f"({MAX_INITIAL_ANGLE:.4g} rad) from the build pose; the loops are closed turning "
