@@ -25,8 +25,9 @@ from fbl_cli.dynamics.inverse import run_inverse_dynamics
 from fbl_cli.dynamics.modes import run_modes
 from fbl_cli.dynamics.static_load import run_statics
 from fbl_cli.mechanism import build
-from fbl_cli.schema import Study
+from fbl_cli.schema import ALL_PATTERNS, Study
 from fbl_cli.schema.load import load_study
+from fbl_cli.sweep.grid import SweepError, define_sweep, parse_axis, pattern_order, resolve_patterns
 from tests.reference_beams import (
     clamped_free_frequencies,
     clamped_free_roots,
@@ -432,3 +433,20 @@ def test_statics_under_self_weight_ramps_gravity_too():
     exact = q * L ** 4 / (8 * EI)
     assert sag[1] == pytest.approx(exact, rel=2e-3)
     assert (exact - sag[0]) / (exact - sag[1]) == pytest.approx(4.0, rel=0.1)
+
+
+def test_sweep_patterns_over_a_generic_studys_links():
+    """The sweep's pattern resolution over the links in the order given: 'all' is every R/F combination in
+    binary order (R = 0, first link most significant: the six-bar's own order); names join with '+'; each
+    configuration's study has its links' `flexible` set; bad names refused naming the links."""
+    assert sorted(ALL_PATTERNS, key=pattern_order) == list(ALL_PATTERNS)
+    study = load_study(SLIDER_CRANK)
+    assert resolve_patterns("all", study) == ("RR", "RF", "FR", "FF")
+    assert resolve_patterns("rod,crank+rod,none,rf", study) == ("RF", "FF", "RR")
+    with pytest.raises(SweepError, match="no link 'beam'.*crank, rod"):
+        resolve_patterns("beam", study)
+    sweep = define_sweep(study, "FF,RR", axes=[parse_axis("mechanism.links.1.lpm_units=4,8")])
+    assert [t.pattern for t in sweep.tasks] == ["RR", "RR", "FF", "FF"]
+    assert [[x.flexible for x in t.study.mechanism.links] for t in sweep.tasks[1:3]] == [[False, False], [True, True]]
+    assert [t.study.mechanism.links[1].lpm_units for t in sweep.tasks] == [4, 8, 4, 8]
+    assert len({t.hash for t in sweep.tasks}) == 4

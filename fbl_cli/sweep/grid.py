@@ -18,7 +18,8 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from fbl_cli import __version__
-from fbl_cli.schema import ALL_PATTERNS, RankingWeights, Study, Sweep, SweepRange, parse_pattern, validation_message
+from fbl_cli.schema import (ALL_PATTERNS, RankingWeights, Study, Sweep, SweepRange, parse_generic_pattern, parse_pattern,
+                            validation_message)
 from fbl_cli.schema.sweep import axis_path_problem
 
 METRICS_VERSION = 3  # bump when a metric's definition changes: it invalidates stored results
@@ -134,8 +135,25 @@ def merge_axes(base: Sequence[Axis], extra: Sequence[Axis]) -> list[Axis]:
     return list(out.values())
 
 
-def resolve_patterns(spec: str | Sequence[str] | None) -> tuple[str, ...]:
-    """'all' or None -> the 32 patterns; 'P1,P2' or a list -> those, normalised, de-duplicated."""
+def pattern_order(pattern: str) -> tuple[bool, ...]:
+    """Sort key of a pattern: binary with R = 0 and the first link the most significant letter (the order of
+    ALL_PATTERNS for a six-bar; the same rule over a generic study's links in the order given)."""
+    return tuple(letter == "F" for letter in pattern.replace("-", ""))
+
+
+MAX_GENERIC_LINKS_ALL = 16
+"""Most links for which `--patterns all` lists every pattern of a generic study (2^16 = 65,536)."""
+
+
+def resolve_patterns(spec: str | Sequence[str] | None, study: Study | None = None) -> tuple[str, ...]:
+    """'all' or None -> the 32 patterns; 'P1,P2' or a list -> those, normalised, de-duplicated.
+
+    For a generic ``study`` (``mechanism:`` with links) the patterns are over its links, in the order
+    given: 'all' is every R/F combination, and an item is one letter per link ('RF') or the names of
+    its flexible links joined by '+' ('rod+crank'; 'none' for all rigid).
+    """
+    if study is not None and study.links is None:
+        return _generic_patterns(spec, study)
     if spec is None or (isinstance(spec, str) and spec.strip().lower() == "all"):
         return ALL_PATTERNS
     items = spec.split(",") if isinstance(spec, str) else list(spec)
@@ -145,6 +163,27 @@ def resolve_patterns(spec: str | Sequence[str] | None) -> tuple[str, ...]:
         raise SweepError(f"--patterns: {exc}") from exc
     if not out:
         raise SweepError("--patterns: no pattern given (use 'all' or e.g. FFR-RR,RRR-RR)")
+    return out
+
+
+def _generic_patterns(spec: str | Sequence[str] | None, study: Study) -> tuple[str, ...]:
+    """``resolve_patterns`` over a generic study's links (see there)."""
+    names = study.mechanism.flexible_capable()
+    if not names:
+        raise SweepError("--patterns: the mechanism has no links (`links:`) to make rigid or flexible")
+    if spec is None or (isinstance(spec, str) and spec.strip().lower() == "all"):
+        if len(names) > MAX_GENERIC_LINKS_ALL:
+            raise SweepError(f"--patterns all: {len(names)} links make 2^{len(names)} patterns; list the patterns "
+                             f"(all is for at most {MAX_GENERIC_LINKS_ALL} links)")
+        return tuple("".join(bits) for bits in itertools.product("RF", repeat=len(names)))
+    items = spec.split(",") if isinstance(spec, str) else list(spec)
+    try:
+        out = tuple(dict.fromkeys(parse_generic_pattern(str(p).replace("+", ","), study.mechanism)
+                                  for p in items if str(p).strip()))
+    except ValueError as exc:
+        raise SweepError(f"--patterns: {str(exc).removeprefix('pattern: ')}") from exc
+    if not out:
+        raise SweepError(f"--patterns: no pattern given (use 'all' or one R/F letter per link: {', '.join(names)})")
     return out
 
 
@@ -333,10 +372,11 @@ def expand(study: Study, patterns: Sequence[str], axes: Sequence[Axis], mode: st
         dumped = resolved.model_dump(mode="json")
         canonical = tuple((p, get_path(dumped, p)) for p, _ in combo)
         for pattern in patterns:
-            st = resolved.model_copy(update={"pattern": pattern})
+            st = (resolved.model_copy(update={"pattern": pattern}) if resolved.links is not None else  # generic:
+                  resolved.model_copy(update={"mechanism": resolved.mechanism.with_pattern(pattern)}))  # its links
             digest = configuration_hash(st, pattern, table)
             tasks.append(SweepTask(f"{pattern}-{digest[:12]}", 0, pattern, canonical, st, digest, table))
-    tasks.sort(key=lambda t: ALL_PATTERNS.index(t.pattern))  # stable: grid order within a pattern
+    tasks.sort(key=lambda t: pattern_order(t.pattern))  # stable: grid order within a pattern
     return [SweepTask(t.key, k, t.pattern, t.values, t.study, t.hash, t.table) for k, t in enumerate(tasks)]
 
 
@@ -391,7 +431,7 @@ def definition_hash(patterns: Iterable[str], points: Iterable[tuple[tuple[str, o
     The study's other fields are left out on purpose: editing the study re-runs the same sweep
     in the same folder (each configuration's own hash tells what must be recomputed).
     """
-    payload = {"patterns": sorted(set(patterns), key=ALL_PATTERNS.index),
+    payload = {"patterns": sorted(set(patterns), key=pattern_order),
                "points": [[list(pv) for pv in point] for point in points],
                "settings": sorted([p, v] for p, v in dict(settings).items())}
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"), allow_nan=True, default=str)
@@ -422,7 +462,7 @@ def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
         raise SweepError(f"--set {clash[0]}: is also a sweep axis (--grid or sweep.grid); set it in one place")
     dumped = resolved.model_dump(mode="json")
     canonical = tuple((p, get_path(dumped, p)) for p in dict(settings))
-    pats = resolve_patterns(patterns if patterns is not None else spec.patterns)
+    pats = resolve_patterns(patterns if patterns is not None else spec.patterns, resolved)
     mode = combine or spec.combine
     problem = size_problem(resolved, pats, all_axes, mode, max_configurations or MAX_CONFIGURATIONS, jobs)
     if problem:
