@@ -1,43 +1,60 @@
-"""A generic planar linkage given directly in the study as bodies, joints, springs, torques and drivers."""
+"""A generic planar linkage given directly in the study as bodies, links, joints, springs, torques and drivers."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
+
+import numpy as np
 
 from fbl_cli import multibody as mb
-from fbl_cli.mechanism.lpm import BuiltModel
+from fbl_cli.mechanism.lpm import BuiltModel, LinkChain, add_link, node_deflection_sensors
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.multibody.model import Motion
 from fbl_cli.schema import Study
+from fbl_cli.schema.generic import parse_generic_pattern
+
+_NEAREST_SAMPLES = 2001  # centre-line samples searched for the point nearest a joint
 
 
 def build_generic(study: Study, reference: Reference | None = None,
-                  held: Sequence[tuple[str, Motion]] = ()) -> BuiltModel:
-    """A model given directly as bodies, joints, springs, torques and drivers in the study.
+                  held: Sequence[tuple[str, Motion]] = (), pattern: str | None = None,
+                  static_loads: bool = False) -> BuiltModel:
+    """A model given directly as bodies, links, joints, springs, torques and drivers in the study.
 
     ``held`` adds a driver per (joint, motion) after the study's own, named 'held <joint>' and
     with no sensor: it places a joint at a given coordinate and rate (initial conditions).
+    ``pattern`` (one R/F letter per link in the order given, or the flexible links' names) decides
+    which links are LPM chains; default: each link's ``flexible``. ``static_loads`` adds the study's
+    ``statics`` forces and gravity (as a force on each body's centre of mass), scaled by the time t
+    read as the load factor (0 to 1).
+    A fixed joint is a revolute whose angle a driver '<joint>.fixed' holds (after the study's drivers).
     """
     spec = study.mechanism
     reference = reference or Reference.from_schema(study.reference)
-    model = mb.Model(gravity=tuple(study.gravity))
+    pattern = parse_generic_pattern(pattern, spec) if pattern is not None else spec.default_pattern()
+    statics = static_loads and study.statics is not None
+    model = mb.Model(gravity=(0.0, 0.0) if statics else tuple(study.gravity))  # statics: gravity ramped, below
     for bd in spec.bodies:
         model.add(mb.Body(bd.name, bd.mass, bd.inertia, tuple(bd.position), bd.angle))
+    chains = {link.name: _add_generic_link(model, link, letter == "F") for link, letter in zip(spec.links, pattern)}
+    carrier = lambda name, at: _carrier(chains, name, at)
     for j in spec.joints:
-        if j.type == "revolute":
-            model.add(mb.Revolute(j.name, j.body_i, j.body_j, tuple(j.at)))
+        bi, bj = carrier(j.body_i, j.at), carrier(j.body_j, j.at)
+        if j.type != "prismatic":
+            model.add(mb.Revolute(j.name, bi, bj, tuple(j.at)))
         else:
-            model.add(mb.Prismatic(j.name, j.body_i, j.body_j, tuple(j.at), tuple(j.axis)))
-    joints = {j.name: j for j in spec.joints}
+            model.add(mb.Prismatic(j.name, bi, bj, tuple(j.at), tuple(j.axis)))
+    joints = {j.name: j for j in model.revolutes + model.prismatics}
     for s in spec.springs:
         if s.type == "rotational":
             jt = joints[s.joint]
             model.add(mb.RotationalSpring(s.name, jt.body_i, jt.body_j, s.stiffness, s.damping, s.rest))
         else:
-            model.add(mb.TranslationalSpring(s.name, s.body_i, tuple(s.point_i), s.body_j, tuple(s.point_j),
+            model.add(mb.TranslationalSpring(s.name, carrier(s.body_i, s.point_i), tuple(s.point_i),
+                                             carrier(s.body_j, s.point_j), tuple(s.point_j),
                                              s.stiffness, s.damping, s.rest))
     for tq in spec.torques:
-        model.add(mb.Torque(tq.name, tq.body, tq.value))
+        model.add(mb.Torque(tq.name, chains[tq.body].bodies[0] if tq.body in chains else tq.body, tq.value))
     sensors: list[mb.Sensor] = []
     driver = None
     kinds = {j.name: j.type for j in spec.joints}
@@ -46,23 +63,83 @@ def build_generic(study: Study, reference: Reference | None = None,
         driver = d.name
         sensors.append(mb.DriverLoad("driving_torque", "N m", driver=d.name) if kinds[d.joint] == "revolute"
                        else mb.DriverLoad("driving_force", "N", driver=d.name))
+    for j in spec.joints:
+        if j.type == "fixed":
+            model.add(mb.Driver(f"{j.name}.fixed", j.name, motion=_held_still))
     for joint, motion in held:
         model.add(mb.Driver(f"held {joint}", joint, motion=motion))
+    if statics:  # every load, gravity too, scaled by the load factor t
+        for f in study.statics.forces:
+            model.add(mb.Force(f.name, carrier(f.body, f.at), tuple(f.at),
+                               lambda t, v=tuple(f.value): (t * v[0], t * v[1])))
+        gx, gy = study.gravity
+        for bd in list(model.bodies) if (gx or gy) else ():
+            model.add(mb.Force(f"gravity {bd.name}", bd.name, tuple(bd.position),
+                               lambda t, w=(bd.mass * gx, bd.mass * gy): (t * w[0], t * w[1])))
     model.compile()
     for j in spec.joints:
         if j.type == "revolute":
+            jt = joints[j.name]
             sensors.append(mb.JointAngle(f"{j.name}_angle", "rad", joint=j.name,
-                                         offset=_initial_relative_angle(model, j.body_i, j.body_j)))
+                                         offset=_initial_relative_angle(model, jt.body_i, jt.body_j)))
+        elif j.type == "fixed":
+            sensors.append(mb.DriverLoad(f"{j.name}_moment", "N m", driver=f"{j.name}.fixed"))
         else:
             sensors.append(mb.JointSlide(f"{j.name}_slide", "m", joint=j.name))
     for bd in spec.bodies:
         sensors.append(mb.PointCoordinate(f"{bd.name}_x", "m", body=bd.name, at=tuple(bd.position), axis=0))
         sensors.append(mb.PointCoordinate(f"{bd.name}_y", "m", body=bd.name, at=tuple(bd.position), axis=1))
+    for pt in spec.points:
+        body = carrier(pt.body, pt.at)
+        sensors += [mb.PointCoordinate(f"{pt.name}_{c}", "m", body=body, at=tuple(pt.at), axis=k)
+                    for k, c in enumerate("xy")]
+    deflections: dict[str, list[str]] = {}
+    for chain in chains.values():
+        if len(chain.bodies) > 1:
+            node_deflection_sensors(chain, sensors, deflections)
+            sensors += link_deflection_sensors(chain)
     moving = sum(bd.mass for bd in model.bodies)
-    return BuiltModel(model, sensors, driver, reference, {}, "", moving)
+    return BuiltModel(model, sensors, driver, reference, chains, pattern, moving, deflections)
+
+
+def _add_generic_link(model: mb.Model, link, flexible: bool) -> LinkChain:
+    """One link of the generic form through the six-bar's construction (``add_link``), with its hardware."""
+    start, end = np.asarray(link.start, float), np.asarray(link.end, float)
+    hardware = link.hardware()
+    chain = add_link(model, link.name, link, start, end - start, flexible, link.damping,
+                     point_masses=[(s, m) for s, m, _ in hardware])
+    for s, _, inertia in hardware:
+        model.bodies[model.body_index(chain.body_at(s))].inertia += inertia
+    return chain
+
+
+def link_deflection_sensors(chain: LinkChain) -> list[mb.Sensor]:
+    """A flexible link's mid-span deflection (from the chord between its ends) and tip deflection (from the
+    tangent at its start, the first piece's chord: a clamped root's), transverse, zero in the build pose."""
+    Lc = chain.length
+    start, end = chain.point(0.0), chain.point(Lc)
+    root = (chain.bodies[0], tuple(chain.centre_line(chain.breaks[1])))
+    return [mb.ChordDeflection(f"{chain.name}_mid_deflection", "m", start, end, chain.point(0.5 * Lc)),
+            mb.ChordDeflection(f"{chain.name}_tip_deflection", "m", start, root, end)]
+
+
+def _held_still(t: float) -> tuple[float, float, float]:
+    """A fixed joint's relative angle: 0 from the build pose, at rest."""
+    return 0.0, 0.0, 0.0
+
+
+def _carrier(chains: dict[str, LinkChain], name: str, at) -> str:
+    """The body carrying point ``at``: the body itself, or the piece of link ``name`` nearest the point."""
+    chain = chains.get(name)
+    if chain is None or len(chain.bodies) == 1:
+        return chain.bodies[0] if chain is not None else name
+    s = np.linspace(chain.breaks[0], chain.breaks[-1], _NEAREST_SAMPLES)
+    k = int(np.argmin(np.linalg.norm(np.atleast_2d(chain.centre_line(s)) - np.asarray(at, float), axis=1)))
+    return chain.body_at(float(s[k]))
 
 
 def _initial_relative_angle(model: mb.Model, body_i: str, body_j: str) -> float:
     q0 = model.initial_coordinates()
     th = lambda b: 0.0 if b == mb.GROUND else q0[3 * model.body_index(b) + 2]
     return th(body_j) - th(body_i)
+

@@ -1,19 +1,14 @@
-"""A planar linkage given directly as bodies, joints, springs, torques and drivers."""
+"""A planar linkage given directly as bodies, links (``generic_link``), joints, springs, torques and drivers."""
 
 from __future__ import annotations
 
 import math
 from typing import Literal, Optional
 
-from pydantic import ConfigDict, Field, field_validator, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_serializer, model_validator
 
 from fbl_cli.schema.base import GROUND, SafeName, _Model
-
-
-def _name_field(what: str):
-    """Return a required non-empty name Field."""
-    return Field(..., min_length=1, description=f"Name of the {what}; printable, no / \\ or '..', at most 100 "
-                                                "characters (it names sensors and output columns) [-]")
+from fbl_cli.schema.generic_link import LinkSpec, PointSpec, _name_field
 
 
 class BodySpec(_Model):
@@ -40,7 +35,9 @@ class JointSpec(_Model):
     """A lower pair between two bodies (either may be 'ground')."""
 
     name: SafeName = _name_field("joint")
-    type: Literal["revolute", "prismatic"] = Field(..., description="Joint kind [-]")
+    type: Literal["revolute", "prismatic", "fixed"] = Field(
+        ..., description="Joint kind: 'fixed' welds the two (a revolute with its angle held; its reaction "
+                         "moment is the sensor <name>_moment) [-]")
     body_i: str = Field(..., min_length=1, description="First body name or 'ground' [-]")
     body_j: str = Field(..., min_length=1, description="Second body name or 'ground' [-]")
     at: tuple[float, float] = Field(..., description="Joint point in the initial pose, global [m]")
@@ -64,7 +61,7 @@ class JointSpec(_Model):
         """Prismatic joints need an axis, revolute joints take none; bodies must differ."""
         if self.type == "prismatic" and self.axis is None:
             raise ValueError(f"joint '{self.name}': axis is required for a prismatic joint")
-        if self.type == "revolute" and self.axis is not None:
+        if self.type != "prismatic" and self.axis is not None:
             raise ValueError(f"joint '{self.name}': axis is only for prismatic joints")
         if self.body_i == self.body_j:
             raise ValueError(f"joint '{self.name}': body_i and body_j must differ")
@@ -127,24 +124,32 @@ class DriverSpec(_Model):
 class GenericMechanism(_Model):
     """Any planar linkage given directly as bodies, joints and force elements."""
 
-    bodies: tuple[BodySpec, ...] = Field(..., min_length=1, description="Moving bodies (units per BodySpec)")
+    bodies: tuple[BodySpec, ...] = Field((), description="Rigid moving bodies (units per BodySpec)")
+    links: tuple[LinkSpec, ...] = Field((), description="Links between two points, rigid or flexible (units per "
+                                                        "LinkSpec)")
     joints: tuple[JointSpec, ...] = Field(..., description="Joints (units per JointSpec)")
     springs: tuple[SpringSpec, ...] = Field((), description="Spring-dampers (units per SpringSpec)")
     torques: tuple[TorqueSpec, ...] = Field((), description="Constant torques (units per TorqueSpec)")
     drivers: tuple[DriverSpec, ...] = Field(
         (), max_length=1, description="At most one motion driver (units per DriverSpec)"
     )
+    points: tuple[PointSpec, ...] = Field((), description="Points whose position is reported (units per PointSpec)")
 
     @model_validator(mode="after")
     def _check_references(self) -> "GenericMechanism":
         """Names are unique and every referenced body or joint exists."""
+        if not self.bodies and not self.links:
+            raise ValueError("bodies: give at least one body or link")
         groups = {"body": self.bodies, "joint": self.joints, "spring": self.springs,
-                  "torque": self.torques, "driver": self.drivers}
+                  "torque": self.torques, "driver": self.drivers, "point": self.points}
         for kind, items in groups.items():
             _require_unique(kind, [x.name for x in items])
             if any(x.name == GROUND for x in items):
                 raise ValueError(f"'{GROUND}' is reserved for the fixed frame: rename the {kind}")
-        bodies = {b.name for b in self.bodies} | {GROUND}
+        _require_unique("body or link", [x.name for x in self.bodies + self.links])
+        if any(x.name == GROUND for x in self.links):
+            raise ValueError(f"'{GROUND}' is reserved for the fixed frame: rename the link")
+        bodies = {b.name for b in self.bodies} | {x.name for x in self.links} | {GROUND}
         joints = {j.name: j for j in self.joints}
         for joint in self.joints:
             _require_known("body", joint.body_i, bodies, f"joint '{joint.name}'")
@@ -155,7 +160,43 @@ class GenericMechanism(_Model):
             _require_known("body", torque.body, bodies - {GROUND}, f"torque '{torque.name}'")
         for driver in self.drivers:
             _require_known("joint", driver.joint, set(joints), f"driver '{driver.name}'")
+            if joints[driver.joint].type == "fixed":
+                raise ValueError(f"driver '{driver.name}': joint '{driver.joint}' is fixed (welded); drive a "
+                                 "revolute or prismatic joint")
+        for point in self.points:
+            _require_known("body", point.body, bodies, f"point '{point.name}'")
         return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `links` or `points` in the dump when there are none: the hash of a study without them is as before."""
+        data = handler(self)
+        for key in ("links", "points"):
+            if isinstance(data, dict) and not getattr(self, key):
+                data.pop(key, None)
+        return data
+
+    def link(self, name: str) -> LinkSpec:
+        """The link called ``name``."""
+        return next(x for x in self.links if x.name == name)
+
+    def flexible_capable(self) -> tuple[str, ...]:
+        """Names of the links that may be built flexible, in the order given: a pattern has one letter each."""
+        return tuple(x.name for x in self.links)
+
+    def default_pattern(self) -> str:
+        """The study's own pattern: F for each link given ``flexible: true``, R otherwise, in the order given."""
+        return "".join("F" if x.flexible else "R" for x in self.links)
+
+    def with_pattern(self, pattern: str) -> "GenericMechanism":
+        """The mechanism with each link's ``flexible`` set by ``pattern`` (``parse_generic_pattern``'s letters)."""
+        links = tuple(x.model_copy(update={"flexible": letter == "F"}) for x, letter in zip(self.links, pattern))
+        return self.model_copy(update={"links": links})
+
+    def body_count(self, every_link_flexible: bool = True) -> int:
+        """Bodies of the model: the rigid ones plus each link's pieces (N + 1 flexible, 1 rigid)."""
+        return len(self.bodies) + sum(x.lpm_units + 1 if (x.flexible or every_link_flexible) else 1
+                                      for x in self.links)
 
 
 def _require_unique(kind: str, names: list[str]) -> None:
@@ -183,6 +224,37 @@ def _check_spring_refs(spring: SpringSpec, bodies: set[str], joints: dict[str, J
     else:
         _require_known("body", spring.body_i or "", bodies, where)
         _require_known("body", spring.body_j or "", bodies, where)
+
+
+class StaticForce(_Model):
+    """A dead load at a point of a body or link: fixed in size and global direction, ramped in with the load steps."""
+
+    name: SafeName = _name_field("force")
+    body: str = Field(..., min_length=1, description="Body or link receiving the force [-]")
+    at: tuple[float, float] = Field(..., description="Point of application in the build pose, global [m]")
+    value: tuple[float, float] = Field(..., description="Force, global x and y [N]")
+
+
+class Statics(_Model):
+    """`fbl simulate` solves the static equilibrium under these loads and gravity instead of a motion.
+
+    The loads, gravity included, are applied in ``load_steps`` equal increments, each equilibrium
+    starting from the last, so that large deflections are followed along the load path.
+    """
+
+    forces: tuple[StaticForce, ...] = Field((), description="Dead loads besides gravity (units per StaticForce)")
+    load_steps: int = Field(10, ge=1, le=1000, description="Equal load increments [-]")
+
+
+def check_statics(statics: Statics, mechanism: GenericMechanism) -> None:
+    """Raise ValueError if the statics block names unknown bodies or the mechanism has a driver."""
+    if mechanism.drivers:
+        raise ValueError("statics: a static study has no driver (weld a joint with type: fixed, or leave out "
+                         "`drivers:`)")
+    known = {b.name for b in mechanism.bodies} | {x.name for x in mechanism.links}
+    _require_unique("force", [f.name for f in statics.forces])
+    for force in statics.forces:
+        _require_known("body", force.body, known, f"statics: force '{force.name}'")
 
 
 class JointInitial(_Model):
@@ -269,6 +341,8 @@ def check_initial(initial: InitialConditions, mechanism: GenericMechanism) -> No
     for name, given in initial.joints.items():
         if name not in joints:
             raise ValueError(f"joints.{name}: the mechanism has no joint '{name}'")
+        if joints[name].type == "fixed":
+            raise ValueError(f"joints.{name}: joint '{name}' is fixed (welded): it has no coordinate to give")
         if joints[name].type == "revolute" and given.value is not None and abs(given.value) > MAX_INITIAL_ANGLE:
             raise ValueError(f"joints.{name}.value: {given.value:g} rad is more than 10 turns "
                              f"({MAX_INITIAL_ANGLE:.4g} rad) from the build pose; the loops are closed turning "
@@ -276,3 +350,25 @@ def check_initial(initial: InitialConditions, mechanism: GenericMechanism) -> No
     for name in initial.bodies:
         if name not in bodies:
             raise ValueError(f"bodies.{name}: the mechanism has no body '{name}'")
+
+
+def parse_generic_pattern(text: object, mechanism: GenericMechanism) -> str:
+    """Normalise a generic study's rigid/flexible pattern to one R/F letter per link, in the order given.
+
+    Accepted: the letters themselves (any case, e.g. 'rf'), or the names of the flexible links
+    separated by commas ('rod', 'crank,rod'; 'none' for all rigid). Raise ValueError naming what is wrong.
+    """
+    names = mechanism.flexible_capable()
+    if not names:
+        raise ValueError("pattern: the mechanism has no links (`links:`) to make rigid or flexible")
+    given = text.strip() if isinstance(text, str) else None
+    if given is None or not given:
+        raise ValueError(f"pattern: give one R/F letter per link ({', '.join(names)}) or flexible link names")
+    if len(given) == len(names) and set(given.upper()) <= {"R", "F"} and given not in names:
+        return given.upper()
+    chosen = [] if given.lower() == "none" else [n.strip() for n in given.split(",")]
+    unknown = [n for n in chosen if n not in names]
+    if unknown:
+        raise ValueError(f"pattern: no link '{unknown[0]}'; give one R/F letter per link ({', '.join(names)}) "
+                         "or the flexible links' names separated by commas")
+    return "".join("F" if n in chosen else "R" for n in names)

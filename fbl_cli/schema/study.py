@@ -9,7 +9,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from fbl_cli.schema.base import LINK_NAMES, SafeName, _Model, parse_pattern
 from fbl_cli.schema.control import Control
-from fbl_cli.schema.generic import GenericMechanism, InitialConditions, check_initial
+from fbl_cli.schema.generic import GenericMechanism, InitialConditions, Statics, check_initial, check_statics
 from fbl_cli.schema.sixbar import (AxialSpring, Base, Integrator, Links, Motor, PinMasses, ReferenceMotion,
                                    step_problem)
 from fbl_cli.schema.size import bodies_problem, link_bodies, mass_spread_problem, run_problem
@@ -49,6 +49,10 @@ class Study(_Model):
     initial: Optional[InitialConditions] = Field(
         None, description="Start of the run; None = static equilibrium at rest (units per InitialConditions)"
     )
+    statics: Optional[Statics] = Field(
+        None, description="Static loads: `fbl simulate` solves the equilibrium under them; generic only "
+                          "(units per Statics)"
+    )
     residual_band: float = Field(
         0.05, gt=0, lt=1, description="Settling band as a fraction of peak deflection [-]"
     )
@@ -72,11 +76,13 @@ class Study(_Model):
 
     @model_serializer(mode="wrap")
     def _dump(self, handler) -> dict:
-        """A generic study's dump leaves out the six-bar fields it refuses, so it loads back."""
+        """A generic study's dump leaves out the six-bar fields it refuses, so it loads back; no `statics` when none."""
         data = handler(self)
         if self.links is None and isinstance(data, dict):
             for key in SIXBAR_ONLY:
                 data.pop(key, None)
+        if self.statics is None and isinstance(data, dict):  # as before statics existed: study hashes unchanged
+            data.pop("statics", None)
         return data
 
     @field_validator("pattern", mode="before")
@@ -102,22 +108,33 @@ class Study(_Model):
 
     @model_validator(mode="after")
     def _one_mechanism(self) -> "Study":
-        """Exactly one of `links` (the six-bar) or `mechanism` (generic) must be given."""
+        """Exactly one of `links` (the six-bar) or `mechanism` (generic) must be given; statics is generic."""
         if (self.links is None) == (self.mechanism is None):
             raise ValueError("give exactly one of 'links' (six-bar) or 'mechanism' (generic)")
+        if self.statics is not None:
+            if self.mechanism is None:
+                raise ValueError("statics: static loads are for a generic `mechanism:`")
+            check_statics(self.statics, self.mechanism)
         return self
+
+    def link(self, name: str):
+        """The link called ``name``: a six-bar ``Link`` or a generic ``LinkSpec`` (both give its section and mass)."""
+        return getattr(self.links, name) if self.links is not None else self.mechanism.link(name)
 
     def model_bodies(self) -> int:
         """Bodies of the largest model the study builds: a six-bar with every link flexible, or the generic list."""
-        if self.links is None:
-            return len(self.mechanism.bodies)
+        if self.links is None:  # every link flexible: `-p` and a sweep may build any pattern
+            return self.mechanism.body_count()
         return sum(link_bodies(getattr(self.links, n).lpm_units, True, halves=n == "r1") for n in LINK_NAMES)
 
     def _body_masses(self) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
         """Candidates (field, mass [kg]) for the heaviest and the lightest body of any pattern's model."""
         if self.links is None:
             masses = [(f"mechanism.bodies.{k}.mass", b.mass) for k, b in enumerate(self.mechanism.bodies)]
-            return masses, masses
+            heavy = masses + [(f"mechanism.links.{k}", x.link_mass()) for k, x in enumerate(self.mechanism.links)]
+            light = masses + [(f"half an LPM unit of link {x.name}", x.link_mass() / (2 * x.lpm_units))
+                              for x in self.mechanism.links]
+            return heavy, light
         heavy = [(f"pins.{k}", v) for k, v in self.pins.model_dump().items()]
         light = []
         for n in LINK_NAMES:
