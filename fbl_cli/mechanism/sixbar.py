@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from fbl_cli import multibody as mb
-from fbl_cli.mechanism.lpm import BuiltModel, LinkChain, _add_deflection_sensors, add_link
+from fbl_cli.mechanism.fe import add_deflection_sensors, joined_chain
+from fbl_cli.mechanism.fe import add_modelled_link as add_link
+from fbl_cli.mechanism.lpm import BuiltModel
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import Study, flexible_links
 
@@ -46,7 +48,7 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
     c = add_link(model, "c", L.c, O_c, C - O_c, flex["c"], alpha, point_masses=extra["c"])
     # r1 is two halves joined by a prismatic joint along its axis with the axial spring-damper
     L1 = L.r1.centre_line_length()
-    n1 = max(1, L.r1.lpm_units // 2)
+    n1 = max(1, (L.r1.elements if L.r1.model == "fe" else L.r1.lpm_units) // 2)
     r1a = add_link(model, "r1a", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(0.0, L1 / 2),
                    point_masses=[(s, m) for s, m in extra["r1"] if s < L1 / 2])
     r1b = add_link(model, "r1b", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(L1 / 2, L1),
@@ -83,11 +85,10 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
         sensors.insert(2, mb.DriverLoad("driving_torque", "N m", driver="motor"))
     deflections: dict[str, list[str]] = {}
     # r1's halves read as one link from R to M (the slide point counts as a node)
-    r1 = LinkChain("r1", r1a.bodies + r1b.bodies, np.concatenate([r1a.breaks, r1b.breaks[1:]]),
-                   r1a.centre_line, L1)
+    r1 = joined_chain("r1", r1a, r1b, L1)
     for name, chain in (("a", a), ("b", b), ("c", c), ("r", r), ("r1", r1)):
         if flex[name]:
-            _add_deflection_sensors(chain, sensors, deflections)
+            add_deflection_sensors(chain, sensors, deflections)
     moving = sum(bd.mass for bd in model.bodies)
     chains = {"a": a, "b": b, "c": c, "r": r, "r1a": r1a, "r1b": r1b}
     return BuiltModel(model, sensors, "motor" if with_driver else None, ref, chains, pattern, moving, deflections)

@@ -11,7 +11,7 @@ It knows nothing of six-bars. Typical use::
 
 from fbl_cli.multibody.integrator import GeneralizedAlpha, SimulationError, State, consistent_state
 from fbl_cli.multibody.linear import NEUTRAL_RATE, LinearModel, Modes, linearize, modes, stability
-from fbl_cli.multibody.model import (GROUND, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring,
+from fbl_cli.multibody.model import (GROUND, Beam, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring,
                                      Torque, TranslationalSpring)
 from fbl_cli.multibody.sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, JointSlide,
                                        PointCoordinate, Sensor, SpringLoad, UnknownSensorError, sensors_named)
@@ -22,7 +22,7 @@ from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank,
                                        constraint_labels, constraint_rank, equilibrium, static_tangent)
 
 __all__ = [
-    "GROUND", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
+    "GROUND", "Beam", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
     "TranslationalSpring", "ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "JointSlide", "PointCoordinate",
     "Sensor", "SpringLoad", "UnknownSensorError", "sensors_named", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
     "NEUTRAL_RATE", "LinearModel", "Modes", "linearize", "modes", "stability", "Controller", "ControllerHook", "EveryStep", "SimulationResult", "SolverOptions",

@@ -30,18 +30,87 @@ class BeamSection:
 
     def local_stiffness(self) -> np.ndarray:
         """The 3x3 stiffness of (stretch, end rotation 1, end rotation 2) -> (N, M1, M2)."""
-        L, EA, EI = self.length, self.axial_stiffness, self.bending_stiffness
-        return np.array([[EA / L, 0.0, 0.0], [0.0, 4 * EI / L, 2 * EI / L], [0.0, 2 * EI / L, 4 * EI / L]])
+        return local_stiffness(self.length, self.axial_stiffness, self.bending_stiffness)
 
 
-def _wrap(angle: float) -> float:
-    """An angle in (-pi, pi]: end rotations relative to the chord stay small however far the beam turns."""
-    return math.atan2(math.sin(angle), math.cos(angle))
+def _wrap(angle):
+    """Angles in (-pi, pi]: end rotations relative to the chord stay small however far the beam turns."""
+    return np.arctan2(np.sin(angle), np.cos(angle))
+
+
+@dataclass(frozen=True)
+class ElementState:
+    """Local deformations, internal forces and tangents of n elements at their nodes' current coordinates.
+
+    ``deformation`` (n, 3): stretch u [m] and end rotations from the chord [rad]; ``local_force`` (n, 3): the
+    axial force N [N] and end moments M1, M2 [N m] they carry; ``force`` (n, 6) the internal force on
+    (x1, y1, theta1, x2, y2, theta2) (it enters the residual with the sign of K q); ``stiffness`` (n, 6, 6)
+    its derivative; ``strain_map`` (n, 3, 6) B = d(deformation)/d(coordinates); ``local_stiffness`` (n, 3, 3) D.
+    """
+
+    deformation: np.ndarray
+    local_force: np.ndarray
+    force: np.ndarray
+    stiffness: np.ndarray
+    strain_map: np.ndarray
+    local_stiffness: np.ndarray
+
+
+def local_stiffness(length, axial_stiffness, bending_stiffness) -> np.ndarray:
+    """D (n, 3, 3) of (stretch, end rotation 1, end rotation 2) -> (N, M1, M2) for arrays of sections."""
+    L, EA, EI = (np.asarray(x, float) for x in (length, axial_stiffness, bending_stiffness))
+    D = np.zeros(L.shape + (3, 3))
+    D[..., 0, 0] = EA / L
+    D[..., 1, 1] = D[..., 2, 2] = 4 * EI / L
+    D[..., 1, 2] = D[..., 2, 1] = 2 * EI / L
+    return D
+
+
+def corotational_elements(length, axial_stiffness, bending_stiffness, node1: np.ndarray, node2: np.ndarray,
+                          rest1: np.ndarray, rest2: np.ndarray) -> ElementState:
+    """Internal force and tangent of n co-rotational elements at once (see ``corotational`` for one).
+
+    Parameters
+    ----------
+    length, axial_stiffness, bending_stiffness : array (n,)
+        Undeformed lengths [m], EA [N] and EI [N m^2].
+    node1, node2 : array (n, 3)
+        Current (x, y, theta) of each element's two nodes [m, m, rad].
+    rest1, rest2 : array (n, 3)
+        The nodes' coordinates in the undeformed (stress-free) state.
+
+    Returns
+    -------
+    ElementState
+        Deformations, forces and tangents: material part B^T D B and geometric part
+        z z^T N / l + (r z^T + z r^T) (M1 + M2) / l^2 (Crisfield eq. 7.61).
+    """
+    n1, n2, r1, r2 = (np.atleast_2d(np.asarray(a, float)) for a in (node1, node2, rest1, rest2))
+    L0 = np.atleast_1d(np.asarray(length, float))
+    D = local_stiffness(L0, np.atleast_1d(axial_stiffness), np.atleast_1d(bending_stiffness))
+    d0, d = r2[:, :2] - r1[:, :2], n2[:, :2] - n1[:, :2]
+    l = np.hypot(d[:, 0], d[:, 1])
+    turn = _wrap(np.arctan2(d[:, 1], d[:, 0]) - np.arctan2(d0[:, 1], d0[:, 0]))
+    deformation = np.stack([l - L0, _wrap(n1[:, 2] - r1[:, 2] - turn), _wrap(n2[:, 2] - r2[:, 2] - turn)], 1)
+    q = np.einsum("nij,nj->ni", D, deformation)  # N, M1, M2
+    c, s = d[:, 0] / l, d[:, 1] / l
+    zero = np.zeros_like(c)
+    r = np.stack([-c, -s, zero, c, s, zero], 1)  # d(stretch) / d(coordinates)
+    z = np.stack([s, -c, zero, -s, c, zero], 1)  # l * d(beta) / d(coordinates)
+    B = np.repeat((-z / l[:, None])[:, None, :], 3, axis=1)
+    B[:, 0] = r
+    B[:, 1, 2] += 1.0
+    B[:, 2, 5] += 1.0
+    force = np.einsum("nji,nj->ni", B, q)
+    stiffness = (np.einsum("nki,nkl,nlj->nij", B, D, B) + (q[:, 0] / l)[:, None, None] * z[:, :, None] * z[:, None, :]
+                 + ((q[:, 1] + q[:, 2]) / l ** 2)[:, None, None] * (r[:, :, None] * z[:, None, :]
+                                                                  + z[:, :, None] * r[:, None, :]))
+    return ElementState(deformation, q, force, stiffness, B, D)
 
 
 def corotational(section: BeamSection, node1: np.ndarray, node2: np.ndarray, rest1: np.ndarray,
                  rest2: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Local deformations, internal force and tangent stiffness of the element at the nodes' current coordinates.
+    """Local deformations, internal force and tangent stiffness of one element at the nodes' current coordinates.
 
     Parameters
     ----------
@@ -60,8 +129,7 @@ def corotational(section: BeamSection, node1: np.ndarray, node2: np.ndarray, res
         The internal force on (x1, y1, theta1, x2, y2, theta2) [N, N, N m, ...]: the element resists
         with ``-force`` (it enters the residual as an internal force, with the sign of K q).
     stiffness : array (6, 6)
-        Its derivative with respect to the six coordinates: material part B^T D B and geometric part
-        z z^T N / l + (r z^T + z r^T) (M1 + M2) / l^2 (Crisfield eq. 7.61).
+        Its derivative with respect to the six coordinates (``corotational_elements``).
 
     Examples
     --------
@@ -72,22 +140,9 @@ def corotational(section: BeamSection, node1: np.ndarray, node2: np.ndarray, res
     >>> bool(np.allclose(d, 0.0, atol=1e-12) and np.allclose(f, 0.0, atol=1e-6))
     True
     """
-    d0 = rest2[:2] - rest1[:2]
-    d = node2[:2] - node1[:2]
-    length = math.hypot(d[0], d[1])
-    beta0, beta = math.atan2(d0[1], d0[0]), math.atan2(d[1], d[0])
-    turn = _wrap(beta - beta0)
-    deformation = np.array([length - section.length,
-                            _wrap(node1[2] - rest1[2] - turn), _wrap(node2[2] - rest2[2] - turn)])
-    q = section.local_stiffness() @ deformation  # N, M1, M2
-    c, s = d[0] / length, d[1] / length
-    r = np.array([-c, -s, 0.0, c, s, 0.0])  # d(stretch) / d(coordinates)
-    z = np.array([s, -c, 0.0, -s, c, 0.0])  # l * d(beta) / d(coordinates)
-    B = np.vstack([r, -z / length + [0, 0, 1, 0, 0, 0], -z / length + [0, 0, 0, 0, 0, 1]])
-    force = B.T @ q
-    stiffness = (B.T @ section.local_stiffness() @ B + np.outer(z, z) * q[0] / length
-                 + (np.outer(r, z) + np.outer(z, r)) * (q[1] + q[2]) / length ** 2)
-    return deformation, force, stiffness
+    e = corotational_elements(section.length, section.axial_stiffness, section.bending_stiffness,
+                              node1, node2, rest1, rest2)
+    return e.deformation[0], e.force[0], e.stiffness[0]
 
 
 def consistent_mass(section: BeamSection, mass_per_length: float, chord_angle: float = 0.0) -> np.ndarray:

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from fbl_cli.multibody import kernel, springs
+from fbl_cli.multibody.beam import ElementState, corotational_elements
 from fbl_cli.multibody.model import Model
 
 
@@ -250,12 +251,34 @@ def _timed_terms(model: Model, k: Kinematics, t: float) -> np.ndarray:
     return np.concatenate(parts)
 
 
+def beam_elements(model: Model, k: Kinematics) -> ElementState:
+    """Deformations, forces and tangents of every beam element at the kinematics' pose."""
+    qe = k.qe
+    return corotational_elements(model.be_length, model.be_EA, model.be_EI, qe[model.be_i], qe[model.be_j],
+                                 model.be_rest_i, model.be_rest_j)
+
+
+def beam_internal_force(model: Model, k: Kinematics, v: np.ndarray) -> np.ndarray:
+    """The beam elements' internal force (elastic and stiffness-proportional damping), with the sign of K q
+    (it is -Q): B^T (D e + alpha D B q') summed into the coordinates; zeros without beams."""
+    n = model.n_coordinates
+    if not len(model.be_i):
+        return np.zeros(n)
+    e = beam_elements(model, k)
+    ve = np.append(v, np.zeros(3))[model.be_dofs]
+    rate = np.einsum("nij,nj->ni", e.strain_map, ve)
+    damping = np.einsum("nji,nj->ni", e.strain_map,
+                        model.be_alpha[:, None] * np.einsum("nij,nj->ni", e.local_stiffness, rate))
+    return np.bincount(model.be_dofs.ravel(), (e.force + damping).ravel(), minlength=n + 3)[:n]
+
+
 def applied_forces(model: Model, q: np.ndarray, v: np.ndarray, t: float, u: np.ndarray,
                    kin: Kinematics | None = None) -> np.ndarray:
-    """Generalized force Q: gravity, springs, applied loads and the inputs u."""
+    """Generalized force Q: gravity, springs, beam elements, applied loads and the inputs u."""
     k = kin or Kinematics(model, q)
     vals = _force_terms(model, k, v, t, u)
-    return model.constant_force + np.bincount(model.force_index, vals, minlength=model.n_coordinates + 3)[:-3]
+    Q = model.constant_force + np.bincount(model.force_index, vals, minlength=model.n_coordinates + 3)[:-3]
+    return Q - beam_internal_force(model, k, v) if len(model.be_i) else Q
 
 
 def timed_loads(model: Model, q: np.ndarray, t: float) -> np.ndarray:
@@ -273,6 +296,8 @@ def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u,
     idx = np.concatenate([jac.cols, model.force_index])
     vals = np.concatenate([data * lam[jac.rows], -_force_terms(model, k, v, t, u)])
     res = model.mass_diagonal * qdd - model.constant_force + np.bincount(idx, vals, minlength=n + 3)[:n]
+    if len(model.be_i):
+        res += beam_internal_force(model, k, v)
     return res, constraints(model, q, drive, k)
 
 
@@ -284,7 +309,7 @@ def residual_function(model: Model):
     zero when the model has none, and the drivers' values only (``drive[:, 0]``).
     """
     model.require_compiled()
-    if kernel.residual is None:
+    if kernel.residual is None or len(model.be_i):  # the compiled kernel has no beam elements
         jac = JacobianAssembler(model)
         return lambda q, v, qdd, lam, t, u, drive: dynamic_residual(model, jac, q, v, qdd, lam, t, u, drive)
     arrays, compiled = model.kernel_arrays, kernel.residual
@@ -297,7 +322,7 @@ def residual_function(model: Model):
 
 def force_tangent_entries(model: Model, q: np.ndarray, v: np.ndarray):
     """(rows, cols, K values, C values) of K = -dQ/dq and C = -dQ/dv for the Newton matrix, in a
-    pattern fixed for a given model: torsion springs exact; point springs' axial and (T/L)
+    pattern fixed for a given model: torsion springs and beam elements exact; point springs' axial and (T/L)
     transverse stiffness, without the rotation of their attachment arms or the damper's
     dependence on q (those cost Newton iterations, not accuracy)."""
     n = model.n_coordinates
@@ -327,6 +352,13 @@ def force_tangent_entries(model: Model, q: np.ndarray, v: np.ndarray):
         cols.append(np.tile(dofs, (1, 6)).ravel())
         kv.append(Kt.ravel())
         cv.append(Ct.ravel())
+    if len(model.be_i):  # beam elements: exact tangent, damping alpha B^T D B (its q-dependence omitted)
+        e = beam_elements(model, k)
+        rows.append(np.repeat(model.be_dofs, 6, axis=1).ravel())
+        cols.append(np.tile(model.be_dofs, (1, 6)).ravel())
+        kv.append(e.stiffness.ravel())
+        cv.append((model.be_alpha[:, None, None] * np.einsum("nki,nkl,nlj->nij", e.strain_map, e.local_stiffness,
+                                                             e.strain_map)).ravel())
     rows, cols = np.concatenate(rows).astype(int), np.concatenate(cols).astype(int)
     keep = (rows < n) & (cols < n)
     return rows[keep], cols[keep], np.concatenate(kv)[keep], np.concatenate(cv)[keep]

@@ -102,6 +102,23 @@ class TranslationalSpring:
 
 
 @dataclass
+class Beam:
+    """A co-rotational Euler-Bernoulli beam element (``beam.py``) whose two nodes are the reference points
+    (x, y, theta) of bodies i and j; the bodies carry the element's mass (lumped, the link builder's choice).
+
+    Stress-free in the initial pose. ``damping`` is stiffness-proportional: the end forces
+    B^T (damping D) B q' on the deformation rates, as the LPM's b = alpha k.
+    """
+
+    name: str
+    body_i: str
+    body_j: str
+    axial_stiffness: float  # EA
+    bending_stiffness: float  # EI
+    damping: float = 0.0  # alpha
+
+
+@dataclass
 class Torque:
     """Applied torque on a body: constant, a function of time, or a model input."""
 
@@ -150,16 +167,17 @@ class Model:
         self.torques: list[Torque] = []
         self.forces: list[Force] = []
         self.drivers: list[Driver] = []
+        self.beams: list[Beam] = []
         self._compiled = False
 
     # ---- building -------------------------------------------------------
     def add(self, element):
-        """Add a Body, joint, spring, load or driver; returns it."""
+        """Add a Body, joint, spring, beam element, load or driver; returns it."""
         kind = {
             Body: self.bodies, Revolute: self.revolutes, Prismatic: self.prismatics,
             RotationalSpring: self.rotational_springs,
             TranslationalSpring: self.translational_springs,
-            Torque: self.torques, Force: self.forces, Driver: self.drivers,
+            Torque: self.torques, Force: self.forces, Driver: self.drivers, Beam: self.beams,
         }[type(element)]
         names = {e.name for e in kind}
         if element.name in names or element.name == GROUND:
@@ -298,6 +316,8 @@ class Model:
         if np.any(self.ts_rest <= 0):
             raise ValueError("translational springs need distinct end points (rest length > 0)")
 
+        self._compile_beams(q0)
+
         # loads: constant part, and the coordinate index of every state-dependent term
         self.constant_force = np.zeros(self.n_coordinates)
         self.constant_force[0::3] = self.mass_diagonal[0::3] * self.gravity[0]
@@ -322,3 +342,19 @@ class Model:
         self.independent_poses: set[bytes] = set()  # poses whose constraint rows ``simulate`` found independent
         self._compiled = True
         return self
+
+    def _compile_beams(self, q0: np.ndarray):
+        """Node indices, sections and stress-free node coordinates (the initial pose) of the beam elements."""
+        qe = np.append(q0, np.zeros(3)).reshape(-1, 3)
+        self.be_i = np.array([self.body_index(e.body_i) for e in self.beams], int)
+        self.be_j = np.array([self.body_index(e.body_j) for e in self.beams], int)
+        self.be_rest_i, self.be_rest_j = qe[self.be_i].reshape(-1, 3), qe[self.be_j].reshape(-1, 3)
+        self.be_length = np.hypot(*(self.be_rest_j[:, :2] - self.be_rest_i[:, :2]).T)
+        self.be_EA = np.array([e.axial_stiffness for e in self.beams], float)
+        self.be_EI = np.array([e.bending_stiffness for e in self.beams], float)
+        self.be_alpha = np.array([e.damping for e in self.beams], float)
+        for e, length in zip(self.beams, self.be_length):
+            if not (length > 0 and e.axial_stiffness > 0 and e.bending_stiffness > 0 and e.damping >= 0):
+                raise ValueError(f"beam {e.name!r}: needs distinct nodes, EA > 0, EI > 0 and damping >= 0")
+        self.be_dofs = np.concatenate([3 * self.be_i[:, None] + np.arange(3),
+                                       3 * self.be_j[:, None] + np.arange(3)], 1).reshape(-1, 6)

@@ -58,6 +58,13 @@ class Link(_Model):
     lpm_units: int = Field(
         10, ge=1, description="Number of LPM flexible units when the link is flexible [-]"
     )
+    model: Literal["lpm", "fe"] = Field(
+        "lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, k = EI/l) or "
+                           "fe (co-rotational beam elements, EA = E w t, lumped node masses) [-]"
+    )
+    elements: int = Field(
+        10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]"
+    )
     rigid: Optional[RigidVariant] = Field(
         None, description="Section or mass of the link when built rigid; None: the same build as the "
                           "flexible link, so only its stiffness differs (units per RigidVariant)"
@@ -160,6 +167,9 @@ class Links(_Model):
         if self.r1.lpm_units % 2:
             raise ValueError(f"r1.lpm_units must be even (r1 is two halves joined by its axial spring); "
                              f"got {self.r1.lpm_units}")
+        if self.r1.model == "fe" and self.r1.elements % 2:
+            raise ValueError(f"r1.elements must be even (r1 is two halves joined by its axial spring); "
+                             f"got {self.r1.elements}")
         return self
 
 

@@ -1,0 +1,144 @@
+"""Flexible links by finite elements: nodes joined by co-rotational Euler-Bernoulli beam elements.
+
+A flexible link of N elements is N + 1 node bodies, each at its node (x, y, theta), joined by N
+``multibody.Beam`` elements (EA = E w t, EI as the LPM's, damping alpha K as the LPM's b = alpha k).
+The mass is lumped: each node carries the centre-line piece around it (half an element each side,
+the end nodes half an element), with that piece's rotary inertia about the node, and the point masses
+on it. Nodes sit where point masses are (the pins), so a joint meets a node exactly.
+
+The lumped mass keeps the core's mass matrix constant and diagonal; the consistent mass of the
+co-rotational element (``beam.consistent_mass``) rotates with the chord and would need a
+configuration-dependent mass in the integrator. With it the cantilever's frequencies converge at
+second order in the element length, as the LPM's (``tests/test_fe.py`` measures both).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fbl_cli import multibody as mb
+from fbl_cli.mechanism.lpm import (
+    LinkChain,
+    _add_deflection_sensors,
+    _piece_properties,
+    add_link,
+    centre_line,
+)
+from fbl_cli.schema import LINK_NAMES, Link, Study
+
+
+@dataclass
+class NodeChain(LinkChain):
+    """An FE link: ``bodies`` are its nodes, at arc lengths ``nodes``; ``breaks`` bound each node's mass piece."""
+
+    nodes: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def node_stations(s_lo: float, s_hi: float, elements: int, stations=()) -> np.ndarray:
+    """Arc lengths of the nodes: ``elements`` elements over [s_lo, s_hi], a node at every station inside it.
+
+    The stations split the span; each part takes a share of the elements in proportion to its length
+    (at least one), spread evenly over it.
+    """
+    tol = 1e-9 * (s_hi - s_lo)
+    cuts = np.unique(np.concatenate([[s_lo, s_hi], [s for s in stations if s_lo + tol < s < s_hi - tol]]))
+    spans = np.diff(cuts)
+    share = np.maximum(1, np.floor(elements * spans / (s_hi - s_lo)).astype(int))
+    while share.sum() < elements:  # the largest remainders take what is left
+        share[np.argmax(elements * spans / (s_hi - s_lo) - share)] += 1
+    parts = [np.linspace(a, b, k + 1)[:-1] for a, b, k in zip(cuts[:-1], cuts[1:], share)]
+    return np.concatenate(parts + [[s_hi]])
+
+
+def add_fe_link(model: mb.Model, name: str, link: Link, start, direction, alpha: float,
+                elements: int | None = None, span=(0.0, None), point_masses=()) -> NodeChain:
+    """Add a link (or the part ``span`` of it) as a chain of beam elements; returns its chain.
+
+    Parameters
+    ----------
+    model : Model
+        The model to add the node bodies and elements to.
+    name : str
+        The link's name: nodes are ``name.k``, elements ``name.ek``.
+    link : Link
+        Geometry, section (width, thickness, E, EI) and mass.
+    start, direction : array (2,)
+        The first pin [m] and the chord's direction.
+    alpha : float
+        Stiffness-proportional damping [s].
+    elements : int, optional
+        Number of elements over the span; default ``link.elements``.
+    span : (float, float or None)
+        Arc lengths [m] of the part of the link built (None: its end).
+    point_masses : sequence of (arc length [m], mass [kg])
+        Masses carried on the centre line; each gets a node.
+    """
+    p = centre_line(link, np.asarray(start, float), np.asarray(direction, float))
+    Lc = link.centre_line_length()
+    s_lo, s_hi = span[0], Lc if span[1] is None else span[1]
+    nodes = node_stations(s_lo, s_hi, elements or link.elements, [s for s, _ in point_masses])
+    breaks = np.concatenate([[s_lo], 0.5 * (nodes[1:] + nodes[:-1]), [s_hi]])
+    density = link.link_mass() / Lc
+    bodies = []
+    for k, s in enumerate(nodes):
+        a, b = breaks[k], breaks[k + 1]
+        pms = [(p(sm), m) for sm, m in point_masses if a <= sm <= b and not (k > 0 and sm == a)]
+        mass, com, inertia, _ = _piece_properties(p, a, b, density, link.width, pms)
+        at = p(s)
+        tangent = p(min(s + 1e-6 * Lc, Lc)) - p(max(s - 1e-6 * Lc, 0.0))
+        about_node = inertia + mass * float(np.sum((com - at) ** 2))  # the piece's mass lumped at its node
+        bname = f"{name}.{k}"
+        model.add(mb.Body(bname, mass, about_node, tuple(at), float(np.arctan2(tangent[1], tangent[0]))))
+        bodies.append(bname)
+    EA = link.youngs_modulus * link.width * link.thickness
+    EI = link.flexural_rigidity()
+    for k in range(len(bodies) - 1):
+        model.add(mb.Beam(f"{name}.e{k}", bodies[k], bodies[k + 1], EA, EI, alpha))
+    return NodeChain(name, bodies, breaks, p, Lc, nodes)
+
+
+def add_modelled_link(model: mb.Model, name: str, link: Link, start, direction, flexible: bool, alpha: float,
+                      units: int | None = None, span=(0.0, None), point_masses=()) -> LinkChain:
+    """A link as its ``model`` field says when flexible (``fe``: ``add_fe_link``), else ``lpm.add_link``.
+
+    ``units`` is the LPM's unit count or the FE's element count over the span (default the link's own).
+    """
+    if flexible and link.model == "fe":
+        return add_fe_link(model, name, link, start, direction, alpha, units, span, point_masses)
+    return add_link(model, name, link, start, direction, flexible, alpha, units, span, point_masses)
+
+
+def add_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
+    """The deflection sensors of a flexible link: for an FE chain every inner node's transverse deflection
+    from the pin-to-pin chord (``name_deflection_k``) and the x component of the midpoint's
+    (``name_horizontal_deflection``, at the node nearest the midpoint); an LPM chain's as ``lpm`` adds them."""
+    if not isinstance(chain, NodeChain):
+        return _add_deflection_sensors(chain, sensors, out)
+    ends = [(chain.bodies[k], tuple(chain.centre_line(chain.nodes[k]))) for k in (0, -1)]
+    names = []
+    for k in range(1, len(chain.bodies) - 1):
+        node = (chain.bodies[k], tuple(chain.centre_line(chain.nodes[k])))
+        sensors.append(mb.ChordDeflection(f"{chain.name}_deflection_{k}", "m", *ends, node))
+        names.append(sensors[-1].name)
+    k = int(np.argmin(np.abs(chain.nodes - 0.5 * (chain.nodes[0] + chain.nodes[-1]))))
+    mid = (chain.bodies[k], tuple(chain.centre_line(chain.nodes[k])))
+    sensors.append(mb.ChordDeflection(f"{chain.name}_horizontal_deflection", "m", *ends, mid, "x"))
+    out[chain.name] = names
+
+
+def joined_chain(name: str, first: LinkChain, second: LinkChain, length: float) -> LinkChain:
+    """Two chains of one link (r1's halves) read as one, for its sensors; an FE pair keeps its nodes
+    (the two at the joint, at one point, both count)."""
+    bodies, breaks = first.bodies + second.bodies, np.concatenate([first.breaks, second.breaks[1:]])
+    if isinstance(first, NodeChain) and isinstance(second, NodeChain):
+        return NodeChain(name, bodies, breaks, first.centre_line, length, np.concatenate([first.nodes, second.nodes]))
+    return LinkChain(name, bodies, breaks, first.centre_line, length)
+
+
+def with_link_model(study: Study, model: str) -> Study:
+    """The six-bar study with every link's ``model`` set to ``lpm`` or ``fe`` (its units and elements kept)."""
+    links = study.links.model_copy(update={n: getattr(study.links, n).model_copy(update={"model": model})
+                                           for n in LINK_NAMES})
+    return study.model_copy(update={"links": links})

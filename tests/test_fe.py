@@ -1,0 +1,160 @@
+"""Finite-element links (mechanism/fe.py, multibody beam elements in the core) against beam theory and the LPM.
+
+Every figure goes through the multibody core (its residual, statics, linearisation and modes, the
+integrator), not the element alone (``test_beam.py`` checks that). References, each independent:
+clamped-free Euler-Bernoulli frequencies ((beta L)^2 roots of 1 + cos cosh = 0), the inextensible elastica
+under a dead tip load (``reference_beams.elastica_tip``, itself checked against Bisshopp & Drucker), the
+quasi-static tip deflection of a cantilever under the inertial load of an angular acceleration
+(11 q0 L^4 / (120 EI), q0 = rho A alpha L) for the spin-up, and the LPM as a second discretisation.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from fbl_cli import multibody as mb
+from fbl_cli.mechanism.fe import NodeChain, add_modelled_link, node_stations
+from fbl_cli.multibody import equations as eq
+from fbl_cli.schema import Link
+
+from reference_beams import clamped_free_frequencies, elastica_tip
+
+# a slender strip (L / w = 250), so that the section's rotary inertia (w^2 / 12 per unit mass) and the axial
+# stretch under the elastica's loads (P / EA = load w^2 / (12 L^2) < 1.4e-5) stay below what is measured
+SLENDER = Link(length=0.5, width=0.002, thickness=0.05, hole_diameter=0.0, density=2700.0, youngs_modulus=70e9)
+EI = 70e9 * 0.05 * 0.002 ** 3 / 12
+RHO_A = 2700.0 * 0.002 * 0.05
+L = SLENDER.length
+
+
+def cantilever(model: str, count: int, link: Link = SLENDER, tip_load: float = 0.0, motion=None):
+    """A link clamped at x = 0 (its root node or piece pinned and held by a driver), along +x, no gravity;
+    ``tip_load`` [N] grows with time as t * tip_load (a load step per time), ``motion`` drives the root."""
+    m = mb.Model(gravity=(0.0, 0.0))
+    chain = add_modelled_link(m, "beam", link.model_copy(update={"model": model}), (0.0, 0.0), (1.0, 0.0), True,
+                              0.0, count)
+    m.add(mb.Revolute("root", mb.GROUND, chain.bodies[0], (0.0, 0.0)))
+    m.add(mb.Driver("clamp", "root", motion=motion or (lambda t: (0.0, 0.0, 0.0))))
+    if tip_load:
+        body, at = chain.point(link.length)
+        m.add(mb.Force("load", body, at, lambda t: (0.0, -t * tip_load)))
+    return m.compile(), chain
+
+
+def test_fe_link_is_nodes_joined_by_beam_elements_with_its_whole_mass():
+    m, chain = cantilever("fe", 8)
+    assert isinstance(chain, NodeChain) and len(chain.bodies) == 9 and len(m.beams) == 8
+    assert sum(b.mass for b in m.bodies) == pytest.approx(RHO_A * L, rel=1e-12)
+    assert np.allclose(m.initial_coordinates()[0::3], np.linspace(0.0, L, 9))  # the nodes are the bodies
+    # a station (a pin, a point mass) becomes a node; the elements are shared in proportion to the parts
+    assert node_stations(0.0, 1.0, 5, [0.5]) == pytest.approx([0.0, 1 / 6, 2 / 6, 0.5, 0.75, 1.0])
+    assert node_stations(0.0, 1.0, 5, [0.2]) == pytest.approx([0.0, 0.2, 0.4, 0.6, 0.8, 1.0])
+
+
+def test_core_force_tangent_of_beam_elements_is_the_derivative_of_their_force():
+    """The iteration matrix's beam entries (force_tangent_entries) against central differences of Q."""
+    m, _ = cantilever("fe", 4)
+    rng = np.random.default_rng(1)
+    q = m.initial_coordinates() + 1e-3 * rng.standard_normal(m.n_coordinates)
+    v, n = np.zeros(m.n_coordinates), m.n_coordinates
+    rows, cols, kv, _ = eq.force_tangent_entries(m, q, v)
+    K = np.zeros((n, n))
+    np.add.at(K, (rows, cols), kv)
+    h = 1e-7
+    numeric = np.column_stack([-(eq.applied_forces(m, q + h * e, v, 0.0, np.zeros(0))
+                                 - eq.applied_forces(m, q - h * e, v, 0.0, np.zeros(0))) / (2 * h) for e in np.eye(n)])
+    assert K == pytest.approx(numeric, rel=1e-5, abs=1e-7 * np.abs(K).max())
+
+
+def fe_frequencies(elements: int) -> np.ndarray:
+    m, _ = cantilever("fe", elements)
+    return mb.modes(mb.linearize(m, mb.equilibrium(m)), 3).natural_frequency
+
+
+def test_fe_cantilever_frequencies_converge_to_euler_bernoulli_at_second_order():
+    """f1..f3 through the core's linearisation and modes. Lumped node masses (with the pieces' rotary
+    inertia) make the element second order, as the LPM: measured errors at 10, 20, 40 elements
+    -0.65/-2.8/-5.4 %, -0.16/-0.73/-1.4 %, -0.041/-0.19/-0.37 %, order 1.97-2.00 for f1."""
+    ref = clamped_free_frequencies(EI, RHO_A, L, 3)
+    errors = np.array([fe_frequencies(n) / ref - 1 for n in (10, 20, 40)])
+    order = np.log2(errors[:-1] / errors[1:])
+    assert np.all(errors < 0)  # a lumped mass underestimates every frequency
+    assert np.all(np.abs(errors[-1]) < [6e-4, 2.5e-3, 5e-3])
+    assert order[-1] == pytest.approx([2.0, 2.0, 2.0], abs=0.1)
+
+
+def tip(model: str, count: int, load: float) -> np.ndarray:
+    """(deflection / L, shortening / L, tip rotation) of the cantilever at static equilibrium under the dead
+    tip load P = load EI / L^2. The FE link is axially stiff (EA L^2 / EI = 3e6), so its equilibrium is
+    followed along the load (PL^2/EI = 0.1, 0.3, 0.6, 1, 1.5, 2, 3, ...), each start extrapolated from the last two; the
+    axially rigid LPM takes the load at once."""
+    m, chain = cantilever(model, count, tip_load=load * EI / L ** 2)
+    body, at = chain.point(L)
+    steps = np.r_[0.1, 0.3, 0.6, 1.0, 1.5, np.arange(2.0, load + 1e-9), load]
+    path = np.unique(steps[steps <= load]) / load if model == "fe" else [1.0]
+    q, before, t_before = None, None, 0.0
+    for k, t in enumerate(path):
+        start = q if before is None else q + (q - before) * (t - path[k - 1]) / (path[k - 1] - t_before)
+        eqm = mb.equilibrium(m, start, t)
+        assert eqm.success, eqm.message
+        before, t_before, q = q, path[k - 1] if k else 0.0, eqm.q
+    z = np.zeros_like(q)
+    x, y = (mb.PointCoordinate("tip", body=body, at=at, axis=k).value(m, q, z, eqm.lam) for k in (0, 1))
+    return np.array([-y / L, 1.0 - x / L, -q[3 * m.body_index(body) + 2]])
+
+
+@pytest.mark.parametrize("load", [1.0, 2.0, 5.0, 10.0])
+def test_fe_and_lpm_cantilevers_follow_the_elastica(load):
+    """Tip deflection, shortening and rotation at PL^2/EI = 1, 2, 5, 10, both discretisations: FE second order
+    (deflection and rotation error ratio 6 -> 12 elements 4 +- 8 %), within 0.3 % at 12 elements; the LPM at 20 units within 0.15 %."""
+    ref = np.array(elastica_tip(load))
+    coarse, fine = (np.abs(tip("fe", n, load) / ref - 1) for n in (6, 12))
+    assert np.all(fine < 3e-3)
+    # deflection and rotation at second order; the shortening's smaller error is not yet asymptotic at PL^2/EI = 5
+    # (its ratio goes 3.2, 3.7 over 5, 10, 20 elements)
+    assert coarse[[0, 2]] / fine[[0, 2]] == pytest.approx(4.0, rel=0.08)
+    assert np.all(np.abs(tip("lpm", 20, load) / ref - 1) < 1.5e-3)
+
+
+# Kane, Ryan & Banerjee (1987)'s spin-up: L = 10 m, rho A = 1.2 kg/m, EI = 14000 N m^2, EA = 2.8e7 N,
+# the hub to 6 rad/s in 15 s along omega = (W/T) (t - T/(2 pi) sin(2 pi t / T))
+_W = math.sqrt(12 * 14000 / 2.8e7)  # the strip width for EA / EI = 12 / w^2
+KANE = Link(length=10.0, width=_W, thickness=2.8e7 / (7e10 * _W), hole_diameter=0.0,
+            density=1.2 / (_W * 2.8e7 / (7e10 * _W)), youngs_modulus=7e10)
+SPIN, RAMP = 6.0, 15.0
+
+
+def spin_up(t: float) -> tuple[float, float, float]:
+    """Hub angle, rate and acceleration of the spin-up."""
+    a = 2 * math.pi / RAMP
+    if t < RAMP:
+        return (SPIN / RAMP * (t * t / 2 + (math.cos(a * t) - 1) / a ** 2), SPIN / RAMP * (t - math.sin(a * t) / a),
+                SPIN / RAMP * (1 - math.cos(a * t)))
+    return SPIN * (t - RAMP / 2), SPIN, 0.0
+
+
+def spun_tip_deflection(model: str, count: int, t_end: float = 16.0, step: float = 0.02):
+    """Times and the tip's deflection [m] across the hub's radial line through the spin-up."""
+    m, chain = cantilever(model, count, link=KANE, motion=spin_up)
+    res = mb.simulate(m, t_end, step)
+    assert res.success, res.message
+    body, at = chain.point(KANE.length)
+    x, y = (mb.PointCoordinate("tip", body=body, at=at, axis=k).evaluate(m, res.q, res.v, res.lam) for k in (0, 1))
+    hub = np.array([spin_up(t)[0] for t in res.t])
+    return res.t, -np.sin(hub) * x + np.cos(hub) * y
+
+
+def test_beam_spun_up_on_a_hub_stays_bounded_and_fe_agrees_with_lpm():
+    """Geometric stiffening: the tip lags by at most the quasi-static deflection under the inertial load
+    rho A alpha x without stiffening, and by less where the hub already turns (measured 0.94 of it at the peak,
+    -0.58 m at t = 6.8 s); after the spin-up it rings at a few mm. FE and LPM (12 each) agree to 2 %
+    (measured 0.5 %)."""
+    t, fe = spun_tip_deflection("fe", 12)
+    _, lpm = spun_tip_deflection("lpm", 12)
+    peak = int(np.argmin(fe))
+    alpha = spin_up(t[peak])[2]
+    unstiffened = 11 * (1.2 * alpha * KANE.length) * KANE.length ** 4 / (120 * 14000)
+    assert 0.85 * unstiffened < -fe[peak] < unstiffened
+    assert np.max(np.abs(fe[t > RAMP])) < 0.02 * -fe[peak]  # bounded once the hub turns steadily
+    assert np.max(np.abs(fe - lpm)) < 0.02 * -fe[peak]
