@@ -158,3 +158,81 @@ def test_beam_spun_up_on_a_hub_stays_bounded_and_fe_agrees_with_lpm():
     assert 0.85 * unstiffened < -fe[peak] < unstiffened
     assert np.max(np.abs(fe[t > RAMP])) < 0.02 * -fe[peak]  # bounded once the hub turns steadily
     assert np.max(np.abs(fe - lpm)) < 0.02 * -fe[peak]
+
+
+@pytest.mark.parametrize("field, value, named", [
+    ("elements", 0, "links.b.elements"), ("elements", -3, "links.b.elements"),
+    ("youngs_modulus", 0.0, "links.b.youngs_modulus"), ("model", "beam", "links.b.model")])
+def test_bad_fe_link_is_refused_in_one_line_and_nothing_is_written(tmp_path, field, value, named):
+    from small_study import small_study_dict
+    from test_cli import _stderr, invoke, write_study
+
+    data = small_study_dict()
+    data["links"]["b"].update({"model": "fe", field: value})
+    out = tmp_path / "out"
+    result = invoke("simulate", write_study(tmp_path, data), "-q", "-o", out)
+    assert result.exit_code == 2
+    lines = _stderr(result).strip().splitlines()
+    assert len(lines) == 1 and named in lines[0]
+    assert not out.exists()
+
+
+def test_odd_fe_r1_is_refused_as_its_lpm_units_are(tmp_path):
+    """r1 is two halves joined by its axial spring: an even number of elements, as of LPM units."""
+    from small_study import small_study_dict
+    from test_cli import _stderr, invoke, write_study
+
+    data = small_study_dict()
+    data["links"]["r1"].update({"model": "fe", "elements": 5})
+    result = invoke("validate", write_study(tmp_path, data))
+    assert result.exit_code == 2 and "r1.elements must be even" in _stderr(result)
+
+
+def test_thesis_six_bar_with_fe_links_runs_and_agrees_with_the_lpm():
+    """The short thesis move (0.3 rad in 0.1 s from the toggle), FFR-RR, a and b as 8 elements against 16 LPM
+    units: the coupler's peak deflection agrees to 1 % (measured 0.4 %). The peak torque is 4.4 % higher with
+    FE links (4.667 against 4.468 N m): they stretch (EA L / (E w t) of a is 3.3e7 N/m, beside the r1 spring's
+    1e7 N/m at the toggle) where the LPM's are axially rigid. With ten times their EA (EI kept) the gap
+    shrinks (measured 1.1 %): the difference is the axial compliance, not the bending discretisation."""
+    from small_study import small_study_dict
+
+    from fbl_cli.dynamics.inverse import run_inverse_dynamics
+    from fbl_cli.mechanism.fe import with_link_model
+    from fbl_cli.schema import Study
+
+    base = Study.model_validate(small_study_dict())
+
+    def figures(model: str, count: int, axial: float = 1.0) -> np.ndarray:
+        links = {n: getattr(base.links, n).model_copy(update={
+            "elements": count, "lpm_units": count, "youngs_modulus": axial * getattr(base.links, n).youngs_modulus,
+            "bending_stiffness": getattr(base.links, n).flexural_rigidity()}) for n in "ab"}
+        st = with_link_model(base.model_copy(update={"links": base.links.model_copy(update=links)}), model)
+        res = run_inverse_dynamics(st, "FFR-RR")
+        assert res.success, res.message
+        columns = " ".join(res.frame.columns)
+        assert "b_horizontal_deflection" in columns and "b_deflection_1" in columns  # FE nodes read as LPM's
+        return np.array([res.metrics["peak_torque [N m]"], res.metrics["peak_deflection_b [m]"]])
+
+    lpm, fe, stiff = figures("lpm", 16), figures("fe", 8), figures("fe", 8, axial=10.0)
+    assert abs(fe[1] / lpm[1] - 1) < 0.01 and abs(stiff[1] / lpm[1] - 1) < 0.01
+    assert 0.0 < fe[0] / lpm[0] - 1 < 0.06
+    assert abs(stiff[0] / lpm[0] - 1) < 0.5 * (fe[0] / lpm[0] - 1)
+
+
+def test_validate_shows_both_discretisations_at_home_and_target(tmp_path):
+    from small_study import small_study_dict
+    from test_cli import invoke, write_study
+
+    data = small_study_dict()
+    data["links"]["a"]["elements"] = 6
+    result = invoke("validate", write_study(tmp_path, data))
+    assert result.exit_code == 0
+    lines = [ln for ln in result.stdout.splitlines() if ln.startswith(("  lpm (", "  fe ("))]
+    assert [ln.split(" at ")[0].strip() for ln in lines] == ["lpm (a 4, b 4)"] * 2 + ["fe (a 6, b 10)"] * 2
+    assert [ln.split(" at ")[1].split()[0] for ln in lines] == ["home", "target"] * 2
+    for line in lines:  # three frequencies each
+        assert line.endswith(" Hz") and len(line.split(": ")[1].split(", ")) == 3
+    # the first: 1040.8 / 116.7 Hz (LPM) against 1022.3 / 109.5 Hz (FE), the FE links' axial compliance
+    # (which the LPM lacks) lowering the loop's mode at 0.3 rad by 6 %
+    first = [float(ln.split(": ")[1].split(",")[0]) for ln in lines]
+    assert first[2] == pytest.approx(first[0], rel=0.03) and first[3] == pytest.approx(first[1], rel=0.1)

@@ -77,3 +77,22 @@ def validate(study, pattern, max_configurations):
         else:  # the study is valid, but its modes could not be computed: a failed computation
             click.echo(f"error: natural frequencies at q = {ref.start:.4g} rad: trim failed: {res.message}", err=True)
             sys.exit(EXIT_FAILED)
+        _discretisation_lines(st, pattern, ref)
+
+
+def _discretisation_lines(st, pattern, ref):
+    """The first frequencies of the flexible links as LPM units and as finite elements, at home and target."""
+    from fbl_cli.dynamics.study_facts import pose_modes, target_angle
+    from fbl_cli.mechanism.fe import with_link_model
+    from fbl_cli.schema import LINK_NAMES, flexible_links
+
+    flex = [n for n, f in flexible_links(pattern or st.pattern).items() if f]
+    if not flex:
+        return
+    click.echo("first natural frequencies by discretisation of the flexible links (motor held):")
+    for model, count in (("lpm", "lpm_units"), ("fe", "elements")):
+        sizes = ", ".join(f"{n} {getattr(getattr(st.links, n), count)}" for n in LINK_NAMES if n in flex)
+        for pose, angle in (("home", ref.start), ("target", target_angle(ref))):
+            pm = pose_modes(with_link_model(st, model), pattern, pose, angle)
+            f = ", ".join(f"{x:.1f}" for x in pm.frequencies) + " Hz" if pm.success else f"not computed: {pm.message}"
+            click.echo(f"  {model} ({sizes}) at {pose} q = {angle:.4g} rad: {f}")
