@@ -236,3 +236,27 @@ def test_validate_shows_both_discretisations_at_home_and_target(tmp_path):
     # (which the LPM lacks) lowering the loop's mode at 0.3 rad by 6 %
     first = [float(ln.split(": ")[1].split(",")[0]) for ln in lines]
     assert first[2] == pytest.approx(first[0], rel=0.03) and first[3] == pytest.approx(first[1], rel=0.1)
+
+
+def test_free_fe_cantilever_keeps_its_energy_and_its_strain_energy_is_the_work_of_the_load():
+    """Energy balance, two ways. Statics: the strain energy under a small tip load P equals half its work,
+    P delta / 2 (Clapeyron). Dynamics: the undamped cantilever set swinging (a velocity field along it) keeps
+    kinetic + strain energy (dynamics.forward.mechanical_energy) to 1e-6 over five periods with
+    rho_inf = 1 (the trapezoidal rule; measured 7e-8)."""
+    from fbl_cli.dynamics.forward import mechanical_energy
+
+    m, chain = cantilever("fe", 6, tip_load=1e-3 * EI / L ** 2)
+    eqm = mb.equilibrium(m, None, 1.0)
+    body, at = chain.point(L)
+    delta = -mb.PointCoordinate("tip", body=body, at=at, axis=1).value(m, eqm.q, 0 * eqm.q, eqm.lam)
+    assert eq.beam_strain_energy(m, eqm.q)[0] == pytest.approx(0.5 * 1e-3 * EI / L ** 2 * delta, rel=1e-6)
+
+    m, chain = cantilever("fe", 6)
+    v0 = np.zeros(m.n_coordinates)
+    x = m.initial_coordinates()[0::3]
+    v0[1::3], v0[2::3] = 0.05 * (x / L) ** 2, 0.05 * 2 * x / L ** 2  # a smooth transverse velocity, root at rest
+    period = 1 / clamped_free_frequencies(EI, RHO_A, L, 1)[0]
+    res = mb.simulate(m, 5 * period, period / 200, v0=v0, rho_inf=1.0)
+    assert res.success, res.message
+    energy = mechanical_energy(m, res.q, res.v)
+    assert energy[0] > 0 and np.max(np.abs(energy / energy[0] - 1)) < 1e-6

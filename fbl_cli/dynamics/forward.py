@@ -214,6 +214,7 @@ def mechanical_energy(model: mb.Model, Q: np.ndarray, V: np.ndarray) -> np.ndarr
         ends = [np.column_stack([mb.PointCoordinate("", body=b, at=p, axis=a).evaluate(model, Q, V, None)
                                  for a in (0, 1)]) for b, p in ((s.body_i, s.point_i), (s.body_j, s.point_j))]
         springs = springs + elastic_energy(s.stiffness, np.linalg.norm(ends[1] - ends[0], axis=1) - model.ts_rest[k])
+    springs = springs + eq.beam_strain_energy(model, Q)
     torques = np.zeros(len(Q))
     for tq in model.torques:
         if tq.body != mb.GROUND:

@@ -272,6 +272,18 @@ def beam_internal_force(model: Model, k: Kinematics, v: np.ndarray) -> np.ndarra
     return np.bincount(model.be_dofs.ravel(), (e.force + damping).ravel(), minlength=n + 3)[:n]
 
 
+def beam_strain_energy(model: Model, Q: np.ndarray) -> np.ndarray:
+    """Elastic energy [J] stored in the beam elements, e^T D e / 2 summed, at each pose (row) of Q."""
+    Q = np.atleast_2d(Q)
+    if not len(model.be_i):
+        return np.zeros(len(Q))
+    out = np.empty(len(Q))
+    for r, q in enumerate(Q):
+        e = beam_elements(model, Kinematics(model, q))
+        out[r] = 0.5 * np.einsum("ni,ni->", e.deformation, e.local_force)
+    return out
+
+
 def applied_forces(model: Model, q: np.ndarray, v: np.ndarray, t: float, u: np.ndarray,
                    kin: Kinematics | None = None) -> np.ndarray:
     """Generalized force Q: gravity, springs, beam elements, applied loads and the inputs u."""
