@@ -205,7 +205,8 @@ def test_thesis_six_bar_with_fe_links_runs_and_agrees_with_the_lpm():
     def figures(model: str, count: int, axial: float = 1.0) -> np.ndarray:
         links = {n: getattr(base.links, n).model_copy(update={
             "elements": count, "lpm_units": count, "youngs_modulus": axial * getattr(base.links, n).youngs_modulus,
-            "bending_stiffness": getattr(base.links, n).flexural_rigidity()}) for n in "ab"}
+            "bending_stiffness": getattr(base.links, n).flexural_rigidity() / getattr(base.links, n).stiffness_scale})
+            for n in "ab"}
         st = with_link_model(base.model_copy(update={"links": base.links.model_copy(update=links)}), model)
         res = run_inverse_dynamics(st, "FFR-RR")
         assert res.success, res.message

@@ -1,0 +1,123 @@
+"""LPM against finite-element links on the thesis motion: peak torque, coupler deflection, cost (prints figures).
+
+For each pattern (default FFR-RR and FFF-FF) and each discretisation, every flexible link gets the same
+count (LPM units or beam elements; r1 takes half on each of its halves) over a doubling series. For each
+run: the peak driving torque, the coupler's peak deflection from its chord (``peak_deflection_b``), the wall
+time of the inverse dynamics (the thesis motion 0 -> 1.57 rad -> 0, 2 s; integration, trim and metrics in
+this one process) and seconds per simulated second. Then, per discretisation, the smallest count whose
+torque and deflection are within 1 % of the finest run of the same discretisation (its own converged value),
+and the cost at that count: which one to sweep with at equal accuracy. Finally the two finest runs against
+each other (the FE links stretch, the LPM's are axially rigid).
+
+    python benchmarks/fe_vs_lpm.py
+    python benchmarks/fe_vs_lpm.py --patterns FFR-RR --counts 4 8 16
+    python benchmarks/fe_vs_lpm.py --counts 8 --axial-scale 10
+
+Measured (2-core machine shared with other jobs, nice 10; wall times are noisy to ~30 %):
+
+    pattern  model  count  peak torque [N m]  coupler deflection [um]  s per simulated s
+    FFR-RR   lpm     4/8/16/32  0.8327/0.8850/0.8899/0.8894  28.56/29.73/30.03/30.10  0.87/0.71/0.72/0.88
+    FFR-RR   fe      4/8/16/32  0.9538/0.9423/0.9379/0.9367  30.53/30.42/30.38/30.37  4.6/6.8/7.7/9.7
+    FFF-FF   lpm     4/8/16/32  0.8241/0.8675/0.8881/0.8915  28.53/29.70/30.00/30.07  1.1/1.3/1.7/2.8
+    FFF-FF   fe      4/8/16/32  1.1250/1.0903/1.0931/1.0950  31.45/31.01/30.96/30.94  8.5/8.1/6.5/21.4
+
+For 1 % of its own finest run: the LPM needs 16 per link (0.72 and 1.73 s per simulated s), FE 8 (6.8 and
+8.1 s per simulated s): the FE model costs 4.7-9x more at equal accuracy (it runs through the numpy residual;
+the compiled kernel has no beam elements). The finest FE against the finest LPM: peak torque +5.3 % (FFR-RR)
+and +22.8 % (FFF-FF), coupler deflection +0.9 % and +2.9 %. With --axial-scale 10 at 8 elements FE gives
+0.9017 (FFR-RR, +1.4 %) and 0.9149 N m (FFF-FF, +2.6 %): the gap is the FE links' axial compliance, which the
+LPM does not model (EA / L of a link, 3e7-5e7 N/m, is of the order of the r1 spring's 1e7 N/m at the toggle).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import fbl_cli.cli  # noqa: F401  (the fbl command's environment: single-threaded BLAS, set before numpy loads)
+
+from fbl_cli.dynamics.inverse import run_inverse_dynamics
+from fbl_cli.mechanism.fe import with_link_model
+from fbl_cli.schema import LINK_NAMES, Study
+from fbl_cli.schema.load import load_study
+
+STUDY = Path(__file__).resolve().parents[1] / "studies" / "thesis.yaml"
+
+
+def _bending(link) -> float:
+    """The link's EI before its stiffness_scale (which applies on top of bending_stiffness)."""
+    return link.flexural_rigidity() / link.stiffness_scale
+
+
+def with_count(study: Study, count: int, axial_scale: float = 1.0) -> Study:
+    """Every link with ``count`` LPM units and ``count`` elements, its E (so EA) times ``axial_scale``, EI kept."""
+    links = {n: getattr(study.links, n).model_copy(update={
+        "lpm_units": count, "elements": count, "youngs_modulus": axial_scale * getattr(study.links, n).youngs_modulus,
+        "bending_stiffness": _bending(getattr(study.links, n))}) for n in LINK_NAMES}
+    return study.model_copy(update={"links": study.links.model_copy(update=links)})
+
+
+def run(study: Study, pattern: str, model: str, count: int, axial_scale: float = 1.0) -> dict:
+    """Peak torque [N m], coupler peak deflection [m], wall time [s] and s per simulated s of one run."""
+    st = with_link_model(with_count(study, count, axial_scale), model)
+    start = time.perf_counter()
+    res = run_inverse_dynamics(st, pattern)
+    wall = time.perf_counter() - start
+    if not res.success:
+        return {"count": count, "failed": res.message}
+    simulated = float(res.frame["time [s]"].iloc[-1] - res.frame["time [s]"].iloc[0])
+    return {"count": count, "torque": res.metrics["peak_torque [N m]"],
+            "deflection": res.metrics.get("peak_deflection_b [m]", float("nan")), "wall": wall,
+            "per_second": wall / simulated}
+
+
+def needed(rows: list[dict], tolerance: float = 0.01) -> dict | None:
+    """The coarsest run within ``tolerance`` of the finest in torque and deflection (None: not reached)."""
+    good = [r for r in rows if "failed" not in r]
+    if len(good) < 2:
+        return None
+    best = good[-1]
+    for r in good[:-1]:
+        if all(abs(r[k] / best[k] - 1) <= tolerance for k in ("torque", "deflection")):
+            return r
+    return None
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--patterns", nargs="+", default=["FFR-RR", "FFF-FF"])
+    parser.add_argument("--counts", nargs="+", type=int, default=[4, 8, 16, 32])
+    parser.add_argument("--axial-scale", type=float, default=1.0,
+                        help="multiply every link's E (so the FE links' EA) by this, EI kept: how much of the "
+                             "FE-LPM difference is the FE links' axial compliance (the LPM's links are rigid axially)")
+    args = parser.parse_args()
+    study = load_study(STUDY)
+    for pattern in args.patterns:
+        finest = {}
+        for model in ("lpm", "fe"):
+            rows = []
+            for count in args.counts:
+                r = run(study, pattern, model, count, args.axial_scale)
+                rows.append(r)
+                if "failed" in r:
+                    print(f"{pattern} {model:3} {count:3}: failed: {r['failed']}", flush=True)
+                    continue
+                print(f"{pattern} {model:3} {count:3}: peak torque {r['torque']:.5f} N m, coupler deflection "
+                      f"{r['deflection'] * 1e6:.3f} um, {r['wall']:.1f} s wall, {r['per_second']:.2f} s per "
+                      "simulated s", flush=True)
+            n = needed(rows)
+            finest[model] = next((r for r in reversed(rows) if "failed" not in r), None)
+            if n is None:
+                print(f"{pattern} {model:3}: 1 % of its finest run not reached below {args.counts[-1]}")
+            else:
+                print(f"{pattern} {model:3}: {n['count']} per link for 1 % of its finest run "
+                      f"({n['per_second']:.2f} s per simulated s)")
+        lpm, fe = finest["lpm"], finest["fe"]
+        if lpm and fe:
+            print(f"{pattern} finest fe / lpm - 1: peak torque {fe['torque'] / lpm['torque'] - 1:+.2%}, "
+                  f"coupler deflection {fe['deflection'] / lpm['deflection'] - 1:+.2%}")
+
+
+if __name__ == "__main__":
+    main()
