@@ -12,6 +12,12 @@ each other (the FE links stretch, the LPM's are axially rigid).
     python benchmarks/fe_vs_lpm.py
     python benchmarks/fe_vs_lpm.py --patterns FFR-RR --counts 4 8 16
     python benchmarks/fe_vs_lpm.py --counts 8 --axial-scale 10
+    python benchmarks/fe_vs_lpm.py --ranking RUN_DIR/summary.csv --study STUDY
+
+``--ranking`` compares the two rankings of a sweep run with the link model as an axis (every link's, zipped:
+``fbl sweep STUDY --patterns .. --grid links.a.model=lpm,fe .. --grid links.r1.model=lpm,fe --combine zip``):
+each discretisation's configurations are ranked alone with the study's weights, then Kendall's tau of the
+two rankings over the patterns both ranked, and every pattern whose rank changes.
 
 Measured (2-core machine shared with other jobs, nice 10; wall times are noisy to ~30 %):
 
@@ -84,6 +90,38 @@ def needed(rows: list[dict], tolerance: float = 0.01) -> dict | None:
     return None
 
 
+def compare_rankings(summary: Path, study: Study) -> None:
+    """Print Kendall's tau between the LPM and the FE ranking of a sweep summary, and the rank changes."""
+    import pandas as pd
+    from scipy.stats import kendalltau
+
+    from fbl_cli.schema import Sweep
+    from fbl_cli.sweep.ranking import rank
+
+    table = pd.read_csv(summary)
+    columns = [f"links.{n}.model [-]" for n in LINK_NAMES]
+    missing = [c for c in columns if c not in table.columns]
+    if missing:
+        raise SystemExit(f"{summary}: no column {missing[0]!r}: sweep every link's model (see --help)")
+    weights = (study.sweep or Sweep()).ranking
+    ranks = {}
+    for model in ("lpm", "fe"):
+        rows = table[(table[columns] == model).all(axis=1) & (table["status"] == "ok")].set_index("pattern")
+        ranking = rank(rows, weights)
+        ranks[model] = pd.Series(ranking.rank, index=ranking.index) if ranking.success else pd.Series(dtype=int)
+        print(f"{model}: {ranking.message}")
+    both = ranks["lpm"].index.intersection(ranks["fe"].index)
+    if len(both) < 2:
+        print("fewer than two patterns ranked in both: no rank correlation")
+        return
+    tau = kendalltau(ranks["lpm"][both], ranks["fe"][both]).statistic
+    print(f"Kendall tau (lpm vs fe, {len(both)} patterns): {tau:.3f}")
+    for pattern in both:
+        a, b = int(ranks["lpm"][pattern]), int(ranks["fe"][pattern])
+        if a != b:
+            print(f"  {pattern}: rank {a} (lpm) -> {b} (fe)")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--patterns", nargs="+", default=["FFR-RR", "FFF-FF"])
@@ -91,8 +129,13 @@ def main():
     parser.add_argument("--axial-scale", type=float, default=1.0,
                         help="multiply every link's E (so the FE links' EA) by this, EI kept: how much of the "
                              "FE-LPM difference is the FE links' axial compliance (the LPM's links are rigid axially)")
+    parser.add_argument("--ranking", type=Path, default=None, metavar="SUMMARY",
+                        help="compare the LPM and FE rankings of this sweep summary.csv instead (see above)")
+    parser.add_argument("--study", type=Path, default=STUDY, help="the study (its ranking weights)")
     args = parser.parse_args()
-    study = load_study(STUDY)
+    study = load_study(args.study)
+    if args.ranking is not None:
+        return compare_rankings(args.ranking, study)
     for pattern in args.patterns:
         finest = {}
         for model in ("lpm", "fe"):
