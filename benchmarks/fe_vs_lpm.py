@@ -33,6 +33,10 @@ the compiled kernel has no beam elements). The finest FE against the finest LPM:
 and +22.8 % (FFF-FF), coupler deflection +0.9 % and +2.9 %. With --axial-scale 10 at 8 elements FE gives
 0.9017 (FFR-RR, +1.4 %) and 0.9149 N m (FFF-FF, +2.6 %): the gap is the FE links' axial compliance, which the
 LPM does not model (EA / L of a link, 3e7-5e7 N/m, is of the order of the r1 spring's 1e7 N/m at the toggle).
+
+The thesis sweep (32 patterns x lpm/fe zipped over the five links, fe at 10 elements; 401 s with -j 1):
+Kendall tau 0.976; ten patterns move by one or two places (FFF-FF 11 -> 13, FFR-RR 27 -> 28, RRR-RR 22 -> 20:
+an all-rigid pattern has the same metrics in both, its rank moves with the others' scores).
 """
 
 from __future__ import annotations
