@@ -1,6 +1,7 @@
 """Speed of `fbl sweep` on the thesis study: all 32 patterns, its full motion and discretisation.
 
     python benchmarks/sweep.py [--jobs N] [--out DIR]
+    python benchmarks/sweep.py --plots DIR    # only the four sweep figures, redrawn from a stored sweep's DIR
 
 Prints wall time, CPU time (this process and its worker processes) and the peak memory
 of the whole process tree (proportional set size: pages shared by forked workers counted once), then the recommendation. Target: <= 15 s wall on a
@@ -10,6 +11,7 @@ of the whole process tree (proportional set size: pages shared by forked workers
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import sys
 import tempfile
@@ -24,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 import fbl_cli.cli  # noqa: E402,F401  (the fbl command's environment: single-threaded BLAS, set before numpy loads)
 from fbl_cli.output import sweep_plots  # noqa: E402
+from fbl_cli.output.files import save_figure
 from fbl_cli.output import sweep_store as sr  # noqa: E402
 from fbl_cli.output import sweep_text  # noqa: E402
 from fbl_cli.sweep.grid import define_sweep  # noqa: E402
@@ -63,11 +66,61 @@ class TreeMonitor:
         self._thread.join()
 
 
+def figure_times(folder: Path, repeat: int = 1, jobs: int = 2) -> dict[str, float]:
+    """figure -> best wall time [s] over ``repeat`` runs of drawing and writing it (PNG) from the stored sweep in
+    ``folder`` (its configs/ and the thesis study), into a temporary folder; 'one after the other' the four in
+    a row, and 'write_plots, N jobs' the sweep's own call drawing them in ``jobs`` processes."""
+    study = load_study(ROOT / "studies" / "thesis.yaml")
+    sweep = define_sweep(study, "all")
+    store = sr.SweepFolder(folder)
+    results = [store.load(t) for t in sweep.tasks]
+    if any(r is None for r in results):
+        raise SystemExit(f"{folder}: not a stored sweep of the thesis study (a configuration is missing)")
+    table, ranking = sr.summary_table(results, sweep.weights)
+    series = sr.read_torques(folder, table)
+    marked = sweep_plots.roles(table, ranking)
+    limits = sweep_plots.torque_limit_lines(study.motor)
+    draw = {"torque": lambda: sweep_plots.plot_torque_overlay(table, series, limits, marked),
+            "deflection_heatmap": lambda: sweep_plots.plot_deflection_heatmap(table, marked),
+            "pareto": lambda: sweep_plots.plot_pareto(table, marked, study.motor.output_torque_limit()),
+            "ranking": lambda: sweep_plots.plot_ranking(table, ranking, marked)}
+    out = Path(tempfile.mkdtemp(prefix="fbl-plot-bench-"))
+    best = {name: float("inf") for name in draw}
+    best["one after the other"] = best[f"write_plots, {jobs} jobs"] = float("inf")
+    for _ in range(repeat):
+        t1 = time.perf_counter()
+        for name, make in draw.items():
+            t0 = time.perf_counter()
+            save_figure(make(), out / name)
+            best[name] = min(best[name], time.perf_counter() - t0)
+        best["one after the other"] = min(best["one after the other"], time.perf_counter() - t1)
+        if "jobs" in inspect.signature(sweep_plots.write_plots).parameters:  # an older version draws one by one
+            t0 = time.perf_counter()
+            sweep_plots.write_plots(out, table, ranking, study.motor, series, jobs=jobs)
+            best[f"write_plots, {jobs} jobs"] = min(best[f"write_plots, {jobs} jobs"], time.perf_counter() - t0)
+    print(f"the four sweep figures from {folder} ({len(series)} torque series), PNG, best of {repeat}, into {out}:")
+    print("  " + ", ".join(f"{name} {t:.2f} s" for name, t in best.items()))
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", type=Path, default=None, help="run folder (default: a temporary one)")
+    parser.add_argument("--plots", type=Path, default=None,
+                        help="only time the four figures, redrawn from the stored sweep in this folder")
+    parser.add_argument("--repeat", type=int, default=1, help="with --plots: runs of each figure (best kept)")
     args = parser.parse_args()
+    if args.plots is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        warm = sweep_plots.plt.figure()  # matplotlib's fonts loaded before the clock starts
+        warm.text(0.5, 0.5, "warm-up")
+        warm.canvas.draw()
+        sweep_plots.plt.close(warm)
+        figure_times(args.plots, args.repeat, args.jobs)
+        return
     study = load_study(ROOT / "studies" / "thesis.yaml")
     sweep = define_sweep(study, "all")
     tasks = sweep.tasks

@@ -379,3 +379,15 @@ def test_short_and_group_labels_and_scale():
     many = [pd.Series({"pattern": p, axis[0]: 1e6}) for p in ("FRR-RR", "RRF-RR", "FRF-RR", "RFR-RR")]
     assert sp.group_label(many, axis) == "FRR-RR, RRF-RR, 2 more (stiffness=1e+06)"
     assert sp._scale(np.array([1e-9, 2e-9, 0.0])) == "linear" and sp._scale(np.array([1e-9, 1e-6])) == "log"
+
+
+def test_figures_drawn_in_parallel_are_the_files_drawn_one_after_the_other(single, tmp_path):
+    folder, table, ranking = single
+    series = sr.read_torques(folder, table)
+    (tmp_path / "one").mkdir()
+    (tmp_path / "two").mkdir()
+    one = sp.write_plots(tmp_path / "one", table, ranking, Motor(), series, jobs=1)
+    two = sp.write_plots(tmp_path / "two", table, ranking, Motor(), series, jobs=2)
+    assert [p.name for p in one] == [p.name for p in two] == [f"{n}.png" for n in sp.FIGURES]
+    for a, b in zip(one, two):
+        assert a.read_bytes() == b.read_bytes(), a.name

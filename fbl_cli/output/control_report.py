@@ -9,6 +9,7 @@ import numpy as np
 
 from fbl_cli.control.run import THESIS_TARGETS, ControlResult
 import matplotlib.pyplot as plt
+from fbl_cli.output.decimate import decimate_minmax, pixel_columns
 from fbl_cli.output.files import save_figure, write_csv, write_json
 from fbl_cli.output.glyphs import drawable
 
@@ -89,9 +90,10 @@ def plot_tracking(result: ControlResult):
     for k, run in enumerate(result.runs):
         if run.frame.empty:
             continue
-        t = _series(run, "time")
-        ax_q.plot(t, _series(run, "motor_angle"), color=f"C{k % 10}", lw=1.2, label=_run_label(run))
-        ax_c.plot(t, _series(run, "coupler_angle"), color=f"C{k % 10}", lw=1.2)
+        t, columns = _series(run, "time"), pixel_columns(fig)  # lines thinned to what the pixels show, peaks kept
+        ax_q.plot(*decimate_minmax(t, _series(run, "motor_angle"), columns), color=f"C{k % 10}", lw=1.2,
+                  label=_run_label(run))
+        ax_c.plot(*decimate_minmax(t, _series(run, "coupler_angle"), columns), color=f"C{k % 10}", lw=1.2)
     ax_q.set_ylabel("motor angle q [rad]")
     ax_c.set_ylabel("coupler angle \u03b82 [rad]")
     ax_c.set_xlabel("time [s]")
@@ -112,8 +114,8 @@ def plot_torque(result: ControlResult):
     fig.subplots_adjust(left=0.09, right=0.98, bottom=0.13, top=0.97)  # fixed: no layout pass per save
     for k, run in enumerate(result.runs):
         if not run.frame.empty:
-            ax.plot(_series(run, "time"), _series(run, "applied_torque"), color=f"C{k % 10}", lw=1,
-                    label=_run_label(run))
+            ax.plot(*decimate_minmax(_series(run, "time"), _series(run, "applied_torque"), pixel_columns(fig)),
+                    color=f"C{k % 10}", lw=1, label=_run_label(run))
     for sign in (1, -1):
         ax.axhline(sign * result.torque_limit, color="r", ls=":", lw=1,
                    label=f"limit \u00b1{result.torque_limit:.3g} N m at the output" if sign > 0 else None)
@@ -136,7 +138,8 @@ def plot_deflections(result: ControlResult, links: list[str]):
         for run in result.runs:
             d = None if run.frame.empty else _series(run, f"{link}_horizontal_deflection")
             if d is not None:
-                ax.plot(_series(run, "time"), d * 1e6, lw=0.9, label=drawable(run.name))
+                ax.plot(*decimate_minmax(_series(run, "time"), d * 1e6, pixel_columns(fig)), lw=0.9,
+                        label=drawable(run.name))
         ax.set_ylabel(f"{link} midpoint [µm]")
         ax.grid(alpha=0.3)
     _legend(axes[0, 0], fontsize=8, loc="upper right", ncol=2)

@@ -12,6 +12,7 @@ from fbl_cli.dynamics.inverse import InverseDynamicsResult
 from fbl_cli.dynamics.modes import ModalResult
 from fbl_cli.dynamics.history import body_points, drawing, point_displacement, size
 from fbl_cli.dynamics.inverse import column_name
+from fbl_cli.output.decimate import decimate_minmax, pixel_columns
 
 
 SI_PREFIXES = ((1.0, ""), (1e-3, "m"), (1e-6, "\u00b5"), (1e-9, "n"))  # below 1 nm: still nm
@@ -41,12 +42,13 @@ def _who(name: str, pattern: str) -> str:
 def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None, study_name: str = ""):
     """Driving torque (force) with the reference on a second axis; the legend below the axes, clear of the curves."""
     f = result.frame
-    t = f[column_name(f, "time")]
+    t = f[column_name(f, "time")].to_numpy(float)
     kind = "torque" if any(c.startswith("driving_torque") for c in f.columns) else "force"
     column = column_name(f, f"driving_{kind}")
     unit = column.split("[")[1].rstrip("]")
     fig, ax = plt.subplots(figsize=(8, 4.4), layout="constrained")
-    ax.plot(t, f[column], color="C0", label=f"driving {kind} [{unit}]")
+    columns = pixel_columns(fig)
+    ax.plot(*decimate_minmax(t, f[column].to_numpy(float), columns), color="C0", label=f"driving {kind} [{unit}]")
     top = float(np.max(np.abs(f[column]))) if len(f) else 0.0
     if motor_limit and top and motor_limit > 2.0 * top:  # drawn, it would flatten the curve
         ax.plot([], [], ls="none", label=f"motor limit {motor_limit:.3g} {unit} at the output (off scale)")
@@ -60,11 +62,13 @@ def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None,
     ax2 = ax.twinx()
     ref = next(c for c in f.columns if c.split(" [")[0] in ("motor_angle_reference", "driver_reference"))
     if ref.endswith("[rad]"):
-        ax2.plot(t, np.degrees(f[ref]), color="0.5", ls=":", label="reference angle [deg] (right axis)")
+        ax2.plot(*decimate_minmax(t, np.degrees(f[ref].to_numpy(float)), columns), color="0.5", ls=":",
+                 label="reference angle [deg] (right axis)")
         ax2.set_ylabel("reference angle [deg]")
     else:
         ref_unit = ref.split("[")[1].rstrip("]")
-        ax2.plot(t, f[ref], color="0.5", ls=":", label=f"reference [{ref_unit}] (right axis)")
+        ax2.plot(*decimate_minmax(t, f[ref].to_numpy(float), columns), color="0.5", ls=":",
+                 label=f"reference [{ref_unit}] (right axis)")
         ax2.set_ylabel(f"reference [{ref_unit}]")
     who = _who(study_name, result.pattern)
     ax.set_title(f"Inverse dynamics, {who}" if who else "Inverse dynamics")
@@ -76,17 +80,20 @@ def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None,
 def plot_deflections(result: InverseDynamicsResult, deflection_sensors: dict[str, list[str]], study_name: str = ""):
     """Per flexible link: the largest transverse node deflection and the midpoint's horizontal component."""
     f = result.frame
-    t = f[column_name(f, "time")]
+    t = f[column_name(f, "time")].to_numpy(float)
     links = list(deflection_sensors)
     fig, axes = plt.subplots(max(1, len(links)), 1, figsize=(8, 1.0 + 2.2 * max(1, len(links))), sharex=True,
                              squeeze=False, layout="constrained")
+    columns = pixel_columns(fig)
     for ax, link in zip(axes[:, 0], links):
         nodes = np.column_stack([f[column_name(f, n)] for n in deflection_sensors[link]])
         worst = np.argmax(np.max(np.abs(nodes), axis=0))
         horizontal = f[column_name(f, f"{link}_horizontal_deflection")].to_numpy(float)
         factor, unit = si_unit(np.concatenate([nodes[:, worst], horizontal]))
-        ax.plot(t, nodes[:, worst] / factor, label=f"transverse, node {worst + 1} of {nodes.shape[1]} (largest)")
-        ax.plot(t, horizontal / factor, label="horizontal (x) component, midpoint", alpha=0.8)
+        ax.plot(*decimate_minmax(t, nodes[:, worst] / factor, columns),
+                label=f"transverse, node {worst + 1} of {nodes.shape[1]} (largest)")
+        ax.plot(*decimate_minmax(t, horizontal / factor, columns), label="horizontal (x) component, midpoint",
+                alpha=0.8)
         ax.set_ylabel(f"link {link} [{unit}]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right", ncol=2)

@@ -280,14 +280,28 @@ def save_figure(fig, path_stem: Path, svg: bool = False) -> list[Path]:
     from fbl_cli.output.glyphs import make_drawable  # matplotlib: only once a figure exists
 
     make_drawable(fig)
+    # a figure its layout engine (constrained) fits to the canvas is laid out once and written as laid out (savefig
+    # would draw it once more to lay it out, and a tight bounding box measure it again); one without is cropped
+    bbox = None if lay_out(fig) else "tight"
     out = []
     for ext in ("png", "svg") if svg else ("png",):
         path = path_stem.with_suffix(f".{ext}")
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=ext, dpi=130, bbox_inches="tight")
+            fig.savefig(tmp, format=ext, dpi=130, bbox_inches=bbox)
         out.append(path)
     _close(fig)
     return out
+
+
+def lay_out(fig) -> bool:
+    """Lay ``fig`` out now by its layout engine, without drawing it, and keep that layout (nothing added later
+    moves the axes); False if it has no layout engine."""
+    engine = fig.get_layout_engine()
+    if engine is None:
+        return False
+    engine.execute(fig)
+    fig.set_layout_engine(None)
+    return True
 
 
 def _close(fig) -> None:

@@ -9,6 +9,7 @@ from the data (nm for the oscillatory residual vibration, um for the quasi-stati
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Sequence
 
@@ -21,8 +22,9 @@ from matplotlib.transforms import Bbox
 
 from fbl_cli.sweep.ranking import THESIS_CHOICE, Ranking
 import matplotlib.pyplot as plt
+from fbl_cli.output.decimate import decimate_minmax, minmax_indices, pixel_columns
 from fbl_cli.output.dynamics_report import si_unit
-from fbl_cli.output.files import save_figure
+from fbl_cli.output.files import lay_out, save_figure
 from fbl_cli.schema import LINK_NAMES, Motor
 
 LABEL_GAP = (5.0, 1.5)  # pt between two point labels, across and up
@@ -183,24 +185,28 @@ def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray,
     twice the highest peak) past a break of the y axis (``broken_axis``), labelled with its value.
     """
     fig, ax = plt.subplots(figsize=(10, 5.6), layout="constrained")
+    columns = pixel_columns(fig)
+    drawn = {c: decimate_minmax(*series[c], columns) for c in series}  # what the pixels show, peaks kept
     axes = axis_columns(table)
     rows = {row["config"]: row for _, row in table.iterrows()}
     others = [c for c in series if c not in marked]
     thesis_others = [c for c in others if rows[c]["pattern"] == THESIS_CHOICE]
     if len(others) > 1:
         t, lo, hi = _band([series[c] for c in others])
-        ax.fill_between(t, lo, hi, color="0.6", alpha=0.3, lw=0, label=f"range of the other {len(others)}")
+        keep = np.union1d(minmax_indices(t, lo, columns), minmax_indices(t, hi, columns))
+        ax.fill_between(t[keep], lo[keep], hi[keep], color="0.6", alpha=0.3, lw=0,
+                        label=f"range of the other {len(others)}")
     if len(others) <= FAINT_LINES:
         for k, c in enumerate(others):
-            ax.plot(*series[c], color="0.45", lw=0.5, alpha=0.35, label="each of the others" if k == 0 else None)
+            ax.plot(*drawn[c], color="0.45", lw=0.5, alpha=0.35, label="each of the others" if k == 0 else None)
     for k, c in enumerate(thesis_others[:FAINT_LINES]):
-        ax.plot(*series[c], color=COLOURS["thesis"], lw=0.7, ls="--", alpha=0.6,
+        ax.plot(*drawn[c], color=COLOURS["thesis"], lw=0.7, ls="--", alpha=0.6,
                 label=f"thesis {THESIS_CHOICE}, its other grid points" if k == 0 else None)
     for c in sorted((c for c in marked if c in series), key=lambda c: MARKED_STYLE[_top_role(marked[c])][2]):
         role = _top_role(marked[c])
         lw, ls, z = MARKED_STYLE[role]
         peak = float(np.max(np.abs(series[c][1]))) if len(series[c][1]) else math.nan
-        ax.plot(*series[c], color=COLOURS[role], lw=lw, ls=ls, zorder=z,
+        ax.plot(*drawn[c], color=COLOURS[role], lw=lw, ls=ls, zorder=z,
                 label=f"{_role_text(marked[c])}: {short_label(rows[c], axes)} (peak {peak:.3g} N m)")
     top = max((float(np.max(np.abs(y))) for _, y in series.values() if len(y)), default=0.0)
     linear = 1.15 * top
@@ -299,7 +305,7 @@ def plot_deflection_heatmap(table: pd.DataFrame, marked: dict[str, list[str]] | 
                 else:
                     rgb = np.array(cmap(norm(v))[:3]) if v > 0 else np.ones(3)
                     text, colour = cell_text(v), "w" if rgb @ [0.299, 0.587, 0.114] < 0.5 else "k"
-                ax.text(j, i, text, ha="center", va="center", fontsize=6, color=colour)
+                ax.text(j, i, text, ha="center", va="center", fontsize=6, color=colour, in_layout=False)  # in its cell
         ax.set_xticks(range(len(LINK_NAMES)), [f"link {n_}" for n_ in LINK_NAMES], fontsize=8)
         fig.colorbar(im, ax=ax, location="bottom", shrink=0.9, pad=0.01,
                      label=f"[{unit}]" + (", log colour scale" if log else ""))
@@ -490,7 +496,7 @@ def plot_pareto(table: pd.DataFrame, marked: dict[str, list[str]] | None = None,
     fig.legend(handles, labels, loc="outside lower center", ncol=min(6, len(labels)), fontsize=8, frameon=False)
     fig.suptitle("Mass of the links built rigid against vibration, drift and torque (Pareto set over the weighted "
                  "objectives; flexible links may be built light)", fontsize=10)
-    fig.canvas.draw()  # the layout, once: label placement works in screen coordinates
+    lay_out(fig)  # the layout, once: label placement works in screen coordinates
     rows = [row for _, row in ok.iterrows()]
     for ax, y in drawn:
         _label_panel(ax, x, y, rows, axis_columns(table), m)
@@ -576,25 +582,58 @@ def plot_ranking(table: pd.DataFrame, ranking: Ranking, marked: dict[str, list[s
 
 
 FIGURES = ("torque", "deflection_heatmap", "pareto", "ranking")
+LONGEST_FIRST = ("deflection_heatmap", "pareto", "ranking", "torque")  # drawn in parallel: the longest started first
+_DRAWING: dict[str, object] = {}  # the figures' inputs, inherited by the drawing processes (fork), never pickled
+
+
+def _draw_one(name: str) -> list[Path]:
+    """Draw and write one sweep figure from ``_DRAWING``; the files written."""
+    d = _DRAWING
+    table, marked, motor = d["table"], d["marked"], d["motor"]
+    if name == "torque":
+        fig = plot_torque_overlay(table, d["series"], torque_limit_lines(motor) if motor else {}, marked)
+    elif name == "deflection_heatmap":
+        fig = plot_deflection_heatmap(table, marked)
+    elif name == "pareto":
+        fig = plot_pareto(table, marked, motor.output_torque_limit() if motor else None)
+    else:
+        fig = plot_ranking(table, d["ranking"], marked)
+    return save_figure(fig, d["out"] / name, d["svg"])
+
+
+def _draw_all(names: Sequence[str], jobs: int) -> dict[str, list[Path]]:
+    """name -> files of each figure, drawn in up to ``jobs`` processes forked from this one (matplotlib and the
+    data already loaded: nothing to import or send), or here one after the other where fork is not available."""
+    import multiprocessing as mp
+
+    jobs = min(jobs, len(names), os.cpu_count() or 1)
+    if jobs < 2 or "fork" not in mp.get_all_start_methods():
+        return {name: _draw_one(name) for name in names}
+    from concurrent.futures import ProcessPoolExecutor
+
+    order = sorted(names, key=LONGEST_FIRST.index)
+    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
+        return dict(zip(order, pool.map(_draw_one, order)))
 
 
 def write_plots(out: Path, table: pd.DataFrame, ranking: Ranking, motor: Motor | None,
-                series: dict[str, tuple[np.ndarray, np.ndarray]], svg: bool = False) -> list[Path]:
+                series: dict[str, tuple[np.ndarray, np.ndarray]], svg: bool = False, jobs: int = 1) -> list[Path]:
     """The sweep figures, PNG (and with ``svg`` SVG), into ``out``; ``series``: config -> (time, driving torque); the torque
-    plot marks ``motor``'s limit under both readings.
+    plot marks ``motor``'s limit under both readings. With ``jobs`` > 1 the figures are drawn in that many
+    processes at once (the same files as drawn one after the other).
 
     Nothing is drawn without a successful configuration; a figure of an earlier run that this
     one did not draw is removed, so the folder shows this run only. Returns the files written.
     """
     ok = table[table["status"] == "ok"]
-    marked = roles(table, ranking)
-    limits = torque_limit_lines(motor) if motor else {}
-    paths = save_figure(plot_torque_overlay(table, series, limits, marked), out / "torque", svg) if series else []
-    if len(ok):
-        paths += save_figure(plot_deflection_heatmap(table, marked), out / "deflection_heatmap", svg)
-        paths += save_figure(plot_pareto(table, marked, motor.output_torque_limit() if motor else None),
-                             out / "pareto", svg)
-        paths += save_figure(plot_ranking(table, ranking, marked), out / "ranking", svg)
+    names = (["torque"] if series else []) + (["deflection_heatmap", "pareto", "ranking"] if len(ok) else [])
+    _DRAWING.update(out=out, table=table, ranking=ranking, motor=motor, series=series, svg=svg,
+                    marked=roles(table, ranking))
+    try:
+        drawn = _draw_all(names, jobs)
+    finally:
+        _DRAWING.clear()
+    paths = [path for name in names for path in drawn[name]]
     for stale in (out / f"{name}.{ext}" for name in FIGURES for ext in ("png", "svg")):
         if stale not in paths:
             stale.unlink(missing_ok=True)

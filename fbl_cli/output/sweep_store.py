@@ -250,7 +250,7 @@ def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, 
     written = [write_summary(table, out / "summary.csv")]
     best = table.loc[ranking.best, "config"] if ranking.success else None
     written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command))
-    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table), svg)
+    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table), svg, jobs)
     return table, ranking, written
 
 
