@@ -549,3 +549,28 @@ def test_a_folder_of_another_definition_is_told_apart_and_cleared(tiny, tmp_path
         (out / name).write_text("x")
     clear_sweep(out)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # only what a sweep writes goes
+
+
+def test_phase_times_recorded_per_configuration_summed_in_the_manifest_and_printed(tiny_path, tmp_path):
+    from fbl_cli.sweep.worker import PHASES
+
+    out = tmp_path / "phases"
+    result = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)
+    assert result.exit_code == 0, result.output
+    docs = [json.loads(p.read_text()) for p in sorted(out.glob("configs/*/result.json"))]
+    assert len(docs) == 2
+    for doc in docs:
+        phases = doc["phase_time [s]"]
+        assert set(phases) == set(PHASES) - {"control"}  # every phase that ran (the closed loop did not)
+        assert all(v >= 0 for v in phases.values())
+        computed = sum(v for k, v in phases.items() if k != "writing")  # the worker's share of its wall time
+        assert 0.8 * doc["wall_time [s]"] <= computed <= doc["wall_time [s]"]  # the phases account for it
+    manifest = json.loads((out / "manifest.json").read_text())
+    for name, total in manifest["phase_time [s]"].items():
+        assert total == pytest.approx(sum(d["phase_time [s]"][name] for d in docs), abs=2e-3), name
+    means = {k: sum(d["phase_time [s]"][k] for d in docs) / 2 for k in manifest["phase_time [s]"]}
+    line = next(s for s in result.output.splitlines() if s.startswith("time per configuration, mean of 2: "))
+    assert f"integration {means['integration']:.2g} s" in line and f"writing {means['writing']:.2g} s" in line
+    again = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)  # all resumed
+    assert again.exit_code == 0 and json.loads((out / "manifest.json").read_text())["phase_time [s]"] == pytest.approx(
+        manifest["phase_time [s]"], abs=2e-3)

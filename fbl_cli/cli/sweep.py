@@ -132,6 +132,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         click.echo(f"failed: {res.key}: {res.message}", err=True)
     click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds()),
                                          thesis_study=st.name == "thesis"))
+    click.echo(sweep_text.phase_line(result.results))
     click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
     if not result.success:
         sys.exit(EXIT_FAILED)

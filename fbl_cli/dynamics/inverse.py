@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -31,6 +32,7 @@ class InverseDynamicsResult:
     stats: dict[str, float] = field(default_factory=dict)
     frequencies: dict[str, mb.Modes | None] = field(default_factory=dict)  # "home"/"target" -> modes, drivers held
     history: MotionHistory | None = None  # coordinates every k-th sample, for animations
+    phases: dict[str, float] = field(default_factory=dict)  # wall time [s] of build, trim, integration, metrics, modes
 
     def to_frame(self) -> pd.DataFrame:
         return self.frame
@@ -208,10 +210,20 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
     static equilibrium there; None if it could not be).
     """
     ref = reference or Reference.from_schema(study.reference)
+    clock = time.perf_counter()
+    phases = {}
+
+    def lap(name: str) -> None:  # the wall time since the last lap, as phase ``name``
+        nonlocal clock
+        now = time.perf_counter()
+        phases[name] = phases.get(name, 0.0) + now - clock
+        clock = now
+
     built = build(study, pattern, reference=ref)
     model = built.model
     pattern = built.pattern
     empty = pd.DataFrame()
+    lap("build")
     try:
         first = ref.evaluate(0.0)[0]  # a step at t = 0 starts the run at its target
         if study.links is not None and first != 0.0:
@@ -224,8 +236,10 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
         return InverseDynamicsResult(False, str(exc), pattern, empty)
     if not start.success:
         return InverseDynamicsResult(False, f"initial static equilibrium: {start.message}", pattern, empty)
+    lap("trim")
     res = mb.simulate(model, ref.end_time, q0=start.q, options=mb.SolverOptions.of(study.integrator),
                       progress=progress)
+    lap("integration")
     frame = res.to_frame(model, built.sensors)
     frame.insert(1, reference_column(built), ref.evaluate(res.t)[0])
     warning = coarse_step(ref, res.stats.largest_step)
@@ -236,6 +250,8 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
              "largest_step [s]": res.stats.largest_step, "coarse_step": bool(warning)}
     message = f"{res.message}; warning: {warning}" if warning else res.message
     metrics = inverse_metrics(frame, built, ref, study) if res.success else {}
+    history = motion_history(built, res.t, res.q, frame)
+    lap("metrics")  # the time series, its metrics and the stored coordinates
     freqs = {}
     if mode_count and res.success:
         freqs["home"] = _frequencies_at(model, start.q, 0.0)
@@ -243,5 +259,5 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
         t_target = moves[0].end if moves else ref.end_time
         k = int(np.argmin(np.abs(res.t - t_target)))
         freqs["target"] = _frequencies_at(model, res.q[k], float(res.t[k]))
-    return InverseDynamicsResult(res.success, message, pattern, frame, metrics, stats, freqs,
-                                 motion_history(built, res.t, res.q, frame))
+    lap("modes")
+    return InverseDynamicsResult(res.success, message, pattern, frame, metrics, stats, freqs, history, phases)

@@ -17,6 +17,7 @@ import io as _io
 import json
 import math
 import shutil
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -25,7 +26,7 @@ import pandas as pd
 
 from fbl_cli.sweep.ranking import Ranking, rank
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask
-from fbl_cli.sweep.worker import ConfigurationResult
+from fbl_cli.sweep.worker import PHASES, ConfigurationResult
 from fbl_cli.sweep.run import SweepResult, results_frame
 from fbl_cli.output.files import atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
@@ -62,17 +63,24 @@ def write_series(frame: pd.DataFrame, path: Path) -> Path:
 
 
 def write_result(out: Path, result: ConfigurationResult) -> None:
-    """Store one configuration: the time series first, then result.json (its presence marks it finished)."""
+    """Store one configuration: the time series first, then result.json (its presence marks it finished).
+
+    The time spent writing the series and coordinates becomes the result's ``writing`` phase, recorded with
+    the others in result.json (``phase_time [s]``).
+    """
+    start = time.perf_counter()
     folder = config_dir(out, result.key)
     folder.mkdir(parents=True, exist_ok=True)
     if result.success:
         write_series(result.to_frame(), folder / SERIES_FILE)
         if result.history is not None:
             write_npz(result.history.to_arrays(), folder / HISTORY_FILE)
+    result.phases["writing"] = time.perf_counter() - start
     doc = {"key": result.key, "pattern": result.pattern, "values": [list(v) for v in result.values],
            "hash": result.hash, "status": result.status, "message": result.message,
            "metrics": {k: v if isinstance(v, str) else _json_safe(float(v)) for k, v in result.metrics.items()},
-           "wall_time [s]": result.wall_time, "cpu_time [s]": result.cpu_time}
+           "wall_time [s]": result.wall_time, "cpu_time [s]": result.cpu_time,
+           "phase_time [s]": {k: result.phases[k] for k in PHASES if k in result.phases}}
     atomic_write_text(folder / RESULT_FILE, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
@@ -89,10 +97,12 @@ def read_result(out: Path, task: SweepTask) -> ConfigurationResult | None:
         return None
     metrics = {k: (math.nan if v is None else v if isinstance(v, str) else float(v))
                for k, v in doc.get("metrics", {}).items()}
+    phases = doc.get("phase_time [s]")  # a folder written before phases were recorded has none
     return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash,
                                doc.get("status") == "ok", str(doc.get("message", "")), metrics,
                                wall_time=float(doc.get("wall_time [s]", 0.0)),
-                               cpu_time=float(doc.get("cpu_time [s]", 0.0)))
+                               cpu_time=float(doc.get("cpu_time [s]", 0.0)),
+                               phases={k: float(v) for k, v in phases.items()} if isinstance(phases, dict) else {})
 
 
 def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -227,19 +237,28 @@ def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: s
     """manifest.json: provenance, the sweep's definition (patterns, axes, --set values), times, each configuration.
 
     ``wall_time [s]`` is this run's (a resumed sweep's is short); ``compute_time [s]`` sums every
-    configuration's own wall time, whichever run computed it: what the results cost.
+    configuration's own wall time, whichever run computed it: what the results cost; ``phase_time [s]``
+    sums each phase (``sweep.worker.PHASES``) over the configurations, as their result.json files record it.
     """
     definition = result.definition
     compute = sum(r.wall_time for r in result.results)
     doc = {"study": definition.study.name, "study_hash": study_hash, "definition": definition.describe(),
            **provenance(command, result.started, result.started + result.wall_time, compute),
            "executor": executor, "jobs": jobs, "recommended": recommended,
+           "phase_time [s]": {k: round(v, 3) for k, v in phase_totals(result.results).items()},
            "configurations": [{"key": r.key, "pattern": r.pattern, "values": [list(v) for v in r.values],
                                "hash": r.hash, "status": r.status, "message": r.message,
                                "computed_this_run": r.key in result.computed,
-                               "wall_time [s]": round(r.wall_time, 3), "cpu_time [s]": round(r.cpu_time, 3)}
+                               "wall_time [s]": round(r.wall_time, 3), "cpu_time [s]": round(r.cpu_time, 3),
+                               "phase_time [s]": {k: round(v, 4) for k, v in r.phases.items()}}
                               for r in result.results]}
     return write_json(doc, path)
+
+
+def phase_totals(results: Sequence[ConfigurationResult]) -> dict[str, float]:
+    """Each phase's wall time [s] (``sweep.worker.PHASES``, in order) summed over the configurations that
+    recorded it; the phases none ran left out."""
+    return {k: sum(r.phases.get(k, 0.0) for r in results) for k in PHASES if any(k in r.phases for r in results)}
 
 
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",

@@ -8,7 +8,7 @@ from typing import Sequence
 import pandas as pd
 
 from fbl_cli.output.sweep_plots import axis_columns
-from fbl_cli.output.sweep_store import _fmt
+from fbl_cli.output.sweep_store import _fmt, phase_totals
 from fbl_cli.schema import RankingWeights
 from fbl_cli.sweep.ranking import OBJECTIVES, THESIS_CHOICE, Ranking, resolution
 
@@ -98,6 +98,19 @@ def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeight
                    for line in verdict]
     lines += verdict
     return "\n".join(lines)
+
+
+def phase_line(results: Sequence) -> str:
+    """Where a configuration's time goes, one line: each phase's mean over the configurations that recorded
+    it ('time per configuration, mean of 32: build 0.026 s, trim 0.021 s, integration 0.66 s, ...'), or a
+    line saying none did (a folder stored before phases were recorded)."""
+    timed = [r for r in results if r.phases]
+    if not timed:
+        return "time per configuration: no phase times recorded"
+    parts = [f"{name} {total / len(timed):.2g} s" for name, total in phase_totals(timed).items()]
+    total = sum(phase_totals(timed).values()) / len(timed)
+    return (f"time per configuration, mean of {len(timed)}: " + ", ".join(parts)
+            + f" (sum {total:.2g} s; each in result.json, summed in manifest.json)")
 
 
 def decided_by(table: pd.DataFrame, ranking: Ranking, other) -> str:

@@ -20,11 +20,16 @@ from fbl_cli.schema import LINK_NAMES, Study, flexible_links
 from fbl_cli.sweep.grid import SweepTask
 from fbl_cli.dynamics.history import MotionHistory
 from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
-from fbl_cli.dynamics.motor_sizing import MOTOR_COLUMNS, size_motor_run
+from fbl_cli.dynamics.motor_sizing import MOTOR_COLUMNS, MotorSizing, size_motor_run
 from fbl_cli.dynamics.trim import geometry_problem
 from fbl_cli.dynamics.metrics import DEFLECTION_DWELL, DEFLECTION_SIZE, energy_drawn, time_above
 
 MODE_COUNT = 3
+# where a configuration's wall time goes, in order (``ConfigurationResult.phases``): the model built (and its
+# geometry checked), the start trimmed to static equilibrium, the integration, the time series and its metrics,
+# the modes at the home and target poses, the motor sizing, the closed loop (``--control`` only), and the
+# configuration's files written (by the process that stores it, ``output.sweep_store.write_result``)
+PHASES = ("build", "trim", "integration", "metrics", "modes", "motor_sizing", "control", "writing")
 
 
 # ---------------------------------------------------------------- one configuration
@@ -68,6 +73,7 @@ class ConfigurationResult:
     wall_time: float = 0.0
     cpu_time: float = 0.0
     history: MotionHistory | None = None  # coordinates every k-th sample, for animations
+    phases: dict[str, float] = field(default_factory=dict)  # PHASES -> wall time [s]; those that ran
 
     @property
     def status(self) -> str:
@@ -83,7 +89,8 @@ def failed_result(task: SweepTask, message: str) -> ConfigurationResult:
 
 
 def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, reference: Reference,
-                          inverse: dict[str, float], frequencies: dict[str, Modes | None]) -> dict[str, float | str]:
+                          inverse: dict[str, float], frequencies: dict[str, Modes | None],
+                          sizing: MotorSizing | None = None) -> dict[str, float | str]:
     """Every summary metric of one inverse-dynamics run (keys and units of ``metric_columns``).
 
     ``inverse`` is the run's own metrics (``inverse.motion_metrics``: moving mass, the driving
@@ -93,13 +100,14 @@ def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, refer
     torque limit is the study's reading at the output, against the torque with the rotor's
     reflected inertia (see ``motor_sizing``); ``peak_torque`` and ``rms_torque`` are the
     mechanism's, without it. Deflection metrics of a rigid link are 0; a flexible link without
-    sensors (which the six-bar builder never makes) gets nan.
+    sensors (which the six-bar builder never makes) gets nan. ``sizing``: the run's motor sizing if already
+    done (else it is done here).
     """
     t, tau, rate = column_values(frame, "time"), column_values(frame, "driving_torque"), column_values(frame, "motor_rate")
     flex = flexible_links(pattern)
     built = study.links.as_built(flex)
     masses = {n: getattr(built, n).link_mass() for n in LINK_NAMES}
-    sizing = size_motor_run(frame, study.motor, reference)
+    sizing = sizing or size_motor_run(frame, study.motor, reference)
     limit = study.motor.output_torque_limit()
     out = {"moving_mass [kg]": inverse["moving_mass [kg]"],
            "rigid_mass [kg]": float(sum(m for n, m in masses.items() if not flex[n])),
@@ -159,25 +167,37 @@ def closed_loop_metrics(task: SweepTask) -> dict[str, float | str]:
 def run_configuration(task: SweepTask) -> ConfigurationResult:
     """Inverse dynamics of one configuration with its metrics; any exception becomes a failed result."""
     wall, cpu = time.perf_counter(), time.process_time()
+    phases: dict[str, float] = {}
     try:
         ref = Reference.from_schema(task.study.reference, task.table)
         # a grid point may change lengths: the r1 slide would absorb a bad closure as a huge preload
         problem = geometry_problem(task.study, task.pattern, ref)
+        phases["build"] = time.perf_counter() - wall
         res = None if problem else run_inverse_dynamics(task.study, task.pattern, reference=ref,
                                                         mode_count=MODE_COUNT)
+        if res is not None:
+            phases.update({k: phases.get(k, 0.0) + v for k, v in res.phases.items()})
         if problem:
             out = failed_result(task, f"geometry: {problem}")
         elif not res.success:
             out = failed_result(task, res.message)
         else:
-            metrics = configuration_metrics(res.frame, task.study, task.pattern, ref, res.metrics, res.frequencies)
+            start = time.perf_counter()
+            sizing = size_motor_run(res.frame, task.study.motor, ref)
+            phases["motor_sizing"] = time.perf_counter() - start
+            metrics = configuration_metrics(res.frame, task.study, task.pattern, ref, res.metrics, res.frequencies,
+                                            sizing)
+            phases["metrics"] += time.perf_counter() - start - phases["motor_sizing"]
             bad = [k for k in ("peak_torque [N m]", "peak_deflection [m]") if not math.isfinite(metrics[k])]
             if task.controller and not bad:
+                start = time.perf_counter()
                 metrics.update(closed_loop_metrics(task))
+                phases["control"] = time.perf_counter() - start
             out = (failed_result(task, f"non-finite {', '.join(bad)}") if bad else
                    ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash, True,
                                        res.message, metrics, res.frame, history=res.history))
     except Exception as exc:  # a worker must report, never raise: the sweep goes on
         out = failed_result(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
     out.wall_time, out.cpu_time = time.perf_counter() - wall, time.process_time() - cpu
+    out.phases = {k: phases[k] for k in PHASES if k in phases}
     return out
