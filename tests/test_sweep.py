@@ -574,3 +574,30 @@ def test_phase_times_recorded_per_configuration_summed_in_the_manifest_and_print
     again = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)  # all resumed
     assert again.exit_code == 0 and json.loads((out / "manifest.json").read_text())["phase_time [s]"] == pytest.approx(
         manifest["phase_time [s]"], abs=2e-3)
+
+
+def test_geometry_checked_once_per_pattern_and_geometry_same_numbers_as_without(tiny, monkeypatch):
+    import math
+
+    from fbl_cli.sweep import worker
+
+    calls = []
+    check = worker.geometry_problem
+    monkeypatch.setattr(worker, "geometry_problem", lambda *a: calls.append(a[1]) or check(*a))
+    monkeypatch.setattr(worker, "_GEOMETRY_CHECKS", {})
+    sweep = define_sweep(tiny, "FFR-RR", axes=[Axis("r1_spring.stiffness", (1e6, 1e7, 1e8))])
+    cached = [run_configuration(t) for t in sweep.tasks]
+    assert calls == ["FFR-RR"]  # one geometry, three stiffnesses: checked once
+    fresh = [run_configuration(t, cache=False) for t in sweep.tasks]
+    assert len(calls) == 4
+    for a, b in zip(cached, fresh):
+        assert a.success and b.success and a.metrics.keys() == b.metrics.keys()
+        for k, v in a.metrics.items():
+            assert v == b.metrics[k] or (math.isnan(v) and math.isnan(b.metrics[k])), k
+        assert a.frame.equals(b.frame)
+    assert len({t.study.r1_spring.stiffness for t in sweep.tasks}) == 3  # the grid points differ
+    # a length is geometry: another key, checked again, and one that cannot close still fails
+    bad = define_sweep(tiny, "FFR-RR", axes=[Axis("links.a.length", (0.21345374206, 0.25))])
+    results = [run_configuration(t) for t in bad.tasks]
+    assert calls[4:] == ["FFR-RR"]  # the study's own length is the geometry checked above; 0.25 is new
+    assert results[0].success and not results[1].success and "do not close" in results[1].message

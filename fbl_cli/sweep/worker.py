@@ -6,6 +6,7 @@ saying why, so one configuration cannot stop or corrupt the others (``fbl_cli.sw
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -30,6 +31,40 @@ MODE_COUNT = 3
 # the modes at the home and target poses, the motor sizing, the closed loop (``--control`` only), and the
 # configuration's files written (by the process that stores it, ``output.sweep_store.write_result``)
 PHASES = ("build", "trim", "integration", "metrics", "modes", "motor_sizing", "control", "writing")
+
+
+# ---------------------------------------------------------------- the geometry check, once per pattern and geometry
+
+# fields that move no joint: masses, stiffness, damping, loads, the motor, the motion, the solver and the
+# names; whatever a study holds besides these (lengths, shapes, LPM units, the base) is its geometry
+KINEMATICALLY_FREE = {"name", "description", "pins", "lpm_damping", "gravity", "motor", "reference", "integrator",
+                      "initial", "residual_band", "sweep", "control"}
+LINK_KINEMATICALLY_FREE = {"mass", "density", "youngs_modulus", "second_moment", "bending_stiffness", "stiffness_scale",
+                           "width", "thickness", "hole_diameter", "rigid"}
+_GEOMETRY_CHECKS: dict[tuple[str, str], str | None] = {}  # in each worker process: geometry_key -> its verdict
+
+
+def geometry_key(study: Study, pattern: str) -> tuple[str, str] | None:
+    """(pattern, the six-bar's geometry as JSON): equal for two grid points whose joints sit alike (only
+    masses, stiffness, damping, loads, motor, motion or solver differ); None for a generic mechanism."""
+    if study.links is None:
+        return None
+    doc = study.model_dump(mode="json", exclude=KINEMATICALLY_FREE)
+    doc["links"] = {n: {k: v for k, v in link.items() if k not in LINK_KINEMATICALLY_FREE}
+                    for n, link in doc["links"].items()}
+    doc["r1_spring"] = {}  # its stiffness and damping: the check assembles it at rest
+    return pattern, json.dumps(doc, sort_keys=True)
+
+
+def checked_geometry(study: Study, pattern: str, reference: Reference, cache: bool = True) -> str | None:
+    """``dynamics.trim.geometry_problem`` of the configuration, kept per ``geometry_key`` in this process
+    with ``cache``: a grid over stiffness or mass checks each pattern's geometry once."""
+    key = geometry_key(study, pattern) if cache else None
+    if key is None:
+        return geometry_problem(study, pattern, reference)
+    if key not in _GEOMETRY_CHECKS:
+        _GEOMETRY_CHECKS[key] = geometry_problem(study, pattern, reference)
+    return _GEOMETRY_CHECKS[key]
 
 
 # ---------------------------------------------------------------- one configuration
@@ -164,14 +199,18 @@ def closed_loop_metrics(task: SweepTask) -> dict[str, float | str]:
             "control_vibration_suppression_time [s]": m.get("vibration_suppression_time [s]", math.nan)}
 
 
-def run_configuration(task: SweepTask) -> ConfigurationResult:
-    """Inverse dynamics of one configuration with its metrics; any exception becomes a failed result."""
+def run_configuration(task: SweepTask, cache: bool = True) -> ConfigurationResult:
+    """Inverse dynamics of one configuration with its metrics; any exception becomes a failed result.
+
+    With ``cache`` the geometry check is done once per pattern and geometry in this process
+    (``checked_geometry``); the results are the same without.
+    """
     wall, cpu = time.perf_counter(), time.process_time()
     phases: dict[str, float] = {}
     try:
         ref = Reference.from_schema(task.study.reference, task.table)
         # a grid point may change lengths: the r1 slide would absorb a bad closure as a huge preload
-        problem = geometry_problem(task.study, task.pattern, ref)
+        problem = checked_geometry(task.study, task.pattern, ref, cache)
         phases["build"] = time.perf_counter() - wall
         res = None if problem else run_inverse_dynamics(task.study, task.pattern, reference=ref,
                                                         mode_count=MODE_COUNT)
