@@ -1,11 +1,16 @@
-"""The speed table: every user-facing figure of fbl on this machine, one run each, as whole commands.
+"""The speed table of issue 15: every user-facing figure of fbl on this machine, one run each, as whole commands.
 
-    python benchmarks/run.py            # the full table (about 2 minutes on 2 cores), also written to benchmarks/results.md
+    python benchmarks/run.py            # the full table (3-5 minutes on 2 idle cores), written to benchmarks/results.md
     python benchmarks/run.py --quick    # start-up, validate, simulate, a 4-pattern sweep, one controller (CI)
 
-Each row times the command as a user runs it (a fresh process, from the repository's root, outputs in
-a temporary folder), best of ``--repeat`` runs for the short ones. The model size is in each row. Figures,
-not a test: compare two versions by running this on both, one after the other, on an idle machine.
+Each row times the command as a user runs it (a fresh process, from a copy of the repository's studies,
+outputs in a temporary folder), best of ``--repeat`` runs for the short ones; the model size is in each row,
+the machine's load before and after in the heading (the figures mean little on a busy machine). The README's
+performance section is benchmarks/results.md (``python docs/regenerate.py --performance`` copies it in).
+
+Figures, not a test: nothing fails on a time. The run fails (exit 1, naming it) only on a wrong result: a
+command's exit code other than the one the README states, a file it must write missing, a resumed sweep or
+a sweep on one job whose summary.csv differs from the first sweep's.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -22,8 +28,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 STUDY = "studies/thesis.yaml"
 FBL = [sys.executable, "-m", "fbl_cli.cli"]
+QUICK_PATTERNS = "RRR-RR,FFR-RR,FFF-RR,FFF-FF"
+FIGURES = ("torque", "deflection_heatmap", "pareto", "ranking")
 
 
 def timed(args: list[str], cwd: Path, repeat: int = 1) -> tuple[float, int]:
@@ -36,49 +45,122 @@ def timed(args: list[str], cwd: Path, repeat: int = 1) -> tuple[float, int]:
     return best, code
 
 
-def per_configuration(folder: Path) -> tuple[float, int]:
-    """Mean wall time [s] of a configuration in the sweep's workers (its result.json files), and their count."""
+def worker_phases(folder: Path) -> tuple[int, float, dict[str, float]]:
+    """(configurations, mean wall time [s] in the worker, mean time [s] per phase) of a stored sweep: its
+    result.json files and the phase sums of its manifest.json."""
     times = [json.loads(p.read_text())["wall_time [s]"] for p in folder.glob("configs/*/result.json")]
-    return (sum(times) / len(times), len(times)) if times else (float("nan"), 0)
+    if not times:
+        return 0, float("nan"), {}
+    from fbl_cli.sweep.worker import PHASES  # their order
+
+    totals = json.loads((folder / "manifest.json").read_text()).get("phase_time [s]", {})
+    return len(times), sum(times) / len(times), {k: totals[k] / len(times) for k in PHASES if k in totals}
 
 
-def table(quick: bool, repeat: int) -> list[tuple[str, str, str]]:
-    """(what, model size, figure) rows."""
+def figure_times(folder: Path, jobs: int) -> tuple[float, float]:
+    """(one after the other, in ``jobs`` processes) [s]: the four sweep figures redrawn from the stored sweep
+    ``folder`` by ``benchmarks/sweep.py --plots``, in a fresh process."""
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "sweep.py"), "--plots", str(folder),
+                          "--jobs", str(jobs)], capture_output=True, text=True, cwd=ROOT, check=False)
+    one = re.search(r"one after the other ([\d.]+) s", out.stdout)
+    par = re.search(r"write_plots, \d+ jobs ([\d.]+) s", out.stdout)
+    if out.returncode or not one or not par:
+        raise SystemExit(f"benchmarks/sweep.py --plots {folder}: exit {out.returncode}\n{out.stdout}{out.stderr}")
+    return float(one.group(1)), float(par.group(1))
+
+
+class Table:
+    """The rows, and what came out wrong (a result, never a time)."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[str, str, str]] = []
+        self.wrong: list[str] = []
+
+    def add(self, what: str, model: str, figure: str) -> None:
+        self.rows.append((what, model, figure))
+        print(f"  {what}: {figure}", flush=True)
+
+    def expect(self, ok: bool, what: str) -> bool:
+        if not ok:
+            self.wrong.append(what)
+        return ok
+
+
+def _summary(folder: Path) -> bytes:
+    path = folder / "summary.csv"
+    return path.read_bytes() if path.is_file() else b""
+
+
+def sweep_rows(tab: Table, work: Path, quick: bool, cores: int) -> None:
+    """The sweep on every core, resumed, per configuration (with its phases), its figures, and on one job."""
+    patterns = ["--patterns", QUICK_PATTERNS] if quick else []
+    count = 4 if quick else 32
+    size = f"{count} patterns x 2 s"
+    name = f"`fbl sweep studies/thesis.yaml`{' --patterns ' + QUICK_PATTERNS if quick else ''}"
+    t_all, code = timed(FBL + ["sweep", STUDY, "-o", "sweep", "--jobs", str(cores), *patterns], work)
+    first = _summary(work / "sweep")
+    tab.expect(code == 0, f"fbl sweep: exit {code} (0 expected)")
+    tab.expect(first.count(b",ok,") == count, f"fbl sweep: {first.count(b',ok,')} of {count} configurations ok")
+    tab.add(f"{name}, {cores} jobs", size, f"{t_all:.1f} s")
+    n, mean, phases = worker_phases(work / "sweep")
+    tab.expect(n == count, f"fbl sweep: {n} result.json files for {count} configurations")
+    tab.add("per configuration, in the worker", f"{n} configurations", f"{mean:.2f} s mean")
+    if phases:
+        tab.add("per configuration, by phase (manifest.json)", f"{n} configurations",
+                ", ".join(f"{k} {v:.3f}" for k, v in phases.items()) + " s")
+    t, code = timed(FBL + ["sweep", STUDY, "-o", "sweep", *patterns], work)
+    tab.expect(code == 0 and _summary(work / "sweep") == first, "the resumed sweep's summary.csv differs")
+    tab.add("the same sweep, all resumed (fixed cost only)", size, f"{t:.1f} s")
+    tab.expect(all((work / "sweep" / f"{f}.png").is_file() for f in FIGURES), "a sweep figure is missing")
+    one, par = figure_times(work / "sweep", cores)
+    tab.add("the four sweep figures, from the stored sweep", f"{count} torque series",
+            f"{one:.2f} s one after the other, {par:.2f} s in {cores} processes")
+    t1, code = timed(FBL + ["sweep", STUDY, "-o", "sweep1", "--jobs", "1", *patterns], work)
+    tab.expect(code == 0 and _summary(work / "sweep1") == first, "the sweep on 1 job: summary.csv differs")
+    tab.add(f"the sweep on 1 job, against {cores}", size, f"{t1:.1f} s: {t1 / t_all:.2f}x speed-up on {cores}")
+
+
+def table(quick: bool, repeat: int) -> Table:
+    """Every row of the speed table, each command in a fresh process in a temporary folder."""
     work = Path(tempfile.mkdtemp(prefix="fbl-bench-"))
     shutil.copytree(ROOT / "studies", work / "studies")
-    rows = []
-    t, _ = timed(FBL + ["--version"], work, repeat)
-    rows.append(("`fbl --version`", "-", f"{t:.2f} s"))
-    t, _ = timed(FBL + ["validate", STUDY], work, repeat)
-    rows.append(("`fbl validate studies/thesis.yaml`", "FFR-RR: 42 bodies", f"{t:.2f} s"))
-    t, _ = timed(FBL + ["simulate", STUDY, "-q", "-o", "sim"], work, repeat)
-    rows.append(("`fbl simulate studies/thesis.yaml`", "FFR-RR, 2 s of motion", f"{t:.2f} s"))
-    patterns = ["--patterns", "RRR-RR,FFR-RR,FFF-RR,FFF-FF"] if quick else []
-    size = "4 patterns x 2 s" if quick else "32 patterns x 2 s"
-    t, code = timed(FBL + ["sweep", STUDY, "-o", "sweep", *patterns], work)
-    rows.append((f"`fbl sweep studies/thesis.yaml`{' (4 patterns)' if quick else ''}", size,
-                 f"{t:.1f} s" + ("" if code == 0 else f" (exit {code})")))
-    mean, count = per_configuration(work / "sweep")
-    rows.append(("per configuration, in the worker", f"{count} configurations", f"{mean:.2f} s mean"))
-    t, _ = timed(FBL + ["sweep", STUDY, "-o", "sweep", *patterns], work)
-    rows.append(("the same sweep, all resumed (fixed cost only)", size, f"{t:.1f} s"))
+    cores = os.cpu_count() or 1
+    tab = Table()
+    t, code = timed(FBL + ["--version"], work, repeat)
+    tab.expect(code == 0, f"fbl --version: exit {code}")
+    tab.add("`fbl --version`", "-", f"{t:.2f} s")
+    t, code = timed(FBL + ["validate", STUDY], work, repeat)
+    tab.expect(code == 0, f"fbl validate: exit {code}")
+    tab.add("`fbl validate studies/thesis.yaml`", "FFR-RR: 42 bodies, 126 coordinates", f"{t:.2f} s")
+    t, code = timed(FBL + ["simulate", STUDY, "-q", "-o", "sim"], work, repeat)
+    tab.expect(code == 0 and (work / "sim" / "metrics.json").is_file(), f"fbl simulate: exit {code} or no metrics.json")
+    tab.add("`fbl simulate studies/thesis.yaml`", "FFR-RR, 2 s of motion", f"{t:.2f} s")
+    sweep_rows(tab, work, quick, cores)
     controllers = ["-c", "designed"] if quick else []
     t, code = timed(FBL + ["control", STUDY, "-q", "-o", "control", *controllers], work)
-    rows.append((f"`fbl control studies/thesis.yaml`{' -c designed' if quick else ''}",
-                 "1 controller" if quick else "5 controllers", f"{t:.1f} s (exit {code})"))
+    tab.expect(code == 0 and (work / "control" / "control_summary.csv").is_file(),
+               f"fbl control: exit {code} (0 expected) or no control_summary.csv")
+    tab.add(f"`fbl control studies/thesis.yaml`{' -c designed' if quick else ''}",
+            "FFR-RR, 1 controller" if quick else "FFR-RR, 5 controllers", f"{t:.1f} s")
     if not quick:
         total = 0.0
         for args in (["simulate", STUDY, "-q", "-o", "main/sim"], ["sweep", STUDY, "-o", "main/sweep"],
                      ["control", STUDY, "-q", "-o", "main/control"]):
-            total += timed(FBL + args, work)[0]
-        rows.append(("the README's main job (simulate + sweep + control)", "thesis study", f"{total:.1f} s"))
+            t, code = timed(FBL + args, work)
+            tab.expect(code == 0, f"the main job: fbl {args[0]} exit {code}")
+            total += t
+        tab.add("the README's main job (simulate + sweep + control)", "thesis study", f"{total:.1f} s")
+    tab.add("integration vs Exudyn at <= 1 % peak torque error", "FFF-RR, N = 20",
+            "not in this table: `python benchmarks/exudyn_compare.py` (needs exudyn)")
     shutil.rmtree(work, ignore_errors=True)
-    return rows
+    return tab
 
 
-def markdown(rows: list[tuple[str, str, str]], quick: bool) -> str:
+def markdown(rows: list[tuple[str, str, str]], quick: bool, load: tuple[float, float]) -> str:
+    """The table as Markdown with a heading naming the machine, the date and its load."""
     head = (f"Measured {time.strftime('%Y-%m-%d')} by `python benchmarks/run.py{' --quick' if quick else ''}` on "
-            f"{os.cpu_count()} cores, Python {platform.python_version()}, {platform.machine()}; one run each "
+            f"{os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()}), load average "
+            f"{load[0]:.1f} before and {load[1]:.1f} after (shared with other work when above 0.5); one run each "
             "(best of several for the short ones), whole commands in fresh processes.\n\n")
     lines = ["| what | model | time |", "|---|---|---|"] + [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return head + "\n".join(lines) + "\n"
@@ -91,12 +173,17 @@ def main() -> None:
     parser.add_argument("--write", type=Path, default=None,
                         help="also write the table here (default: benchmarks/results.md for the full table)")
     args = parser.parse_args()
-    text = markdown(table(args.quick, args.repeat), args.quick)
+    before = os.getloadavg()[0]
+    tab = table(args.quick, args.repeat)
+    text = markdown(tab.rows, args.quick, (before, os.getloadavg()[0]))
     print(text)
     out = args.write or (None if args.quick else ROOT / "benchmarks" / "results.md")
     if out is not None:
         out.write_text(text, encoding="utf-8")
         print(f"wrote {out}")
+    if tab.wrong:
+        print("wrong results (not times):\n  " + "\n  ".join(tab.wrong), file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import json
 import os
 import sys
 import tempfile
@@ -71,7 +72,8 @@ def figure_times(folder: Path, repeat: int = 1, jobs: int = 2) -> dict[str, floa
     ``folder`` (its configs/ and the thesis study), into a temporary folder; 'one after the other' the four in
     a row, and 'write_plots, N jobs' the sweep's own call drawing them in ``jobs`` processes."""
     study = load_study(ROOT / "studies" / "thesis.yaml")
-    sweep = define_sweep(study, "all")
+    stored = json.loads((folder / "manifest.json").read_text())["definition"]["patterns"]
+    sweep = define_sweep(study, ",".join(stored))
     store = sr.SweepFolder(folder)
     results = [store.load(t) for t in sweep.tasks]
     if any(r is None for r in results):

@@ -7,6 +7,8 @@
     python docs/regenerate.py --run DIR        # take an existing `fbl control` folder instead of running one
     python docs/regenerate.py --root COPY      # write into COPY/README.md and COPY/docs/ (a checkout's copy)
     python docs/regenerate.py --no-screenshot  # the table only (no Chromium needed)
+    python docs/regenerate.py --performance    # only the README's performance section, from benchmarks/results.md
+                                               # (no run; with --check: exit 1 if it differs)
 
 Steps, as a user would take them: ``fbl control studies/thesis.yaml`` into a temporary
 ``results/thesis/FFR-RR/control`` (its exit 1, a controller that failed or missed the targets, is
@@ -88,6 +90,33 @@ def screenshot(work: Path, path: Path) -> None:
         driver.quit()
 
 
+def compared(now: str, block: str, source: str, same: str) -> int:
+    """0 and ``same`` printed if the README's ``now`` is ``block``, else 1 and their difference printed."""
+    if now == block:
+        print(same)
+        return 0
+    sys.stdout.writelines(difflib.unified_diff((now + "\n").splitlines(True), (block + "\n").splitlines(True),
+                                               "README.md", source))
+    return 1
+
+
+def performance(root: Path, check: bool) -> int:
+    """The README's section between ``<!-- performance:start -->`` and ``<!-- performance:end -->`` made
+    benchmarks/results.md's table (``fbl_cli.output.readme.performance_block``), or with ``check`` compared."""
+    from fbl_cli.output.readme import (PERFORMANCE_END, PERFORMANCE_START, block_of, performance_block,
+                                       replace_block)
+
+    readme = root / "README.md"
+    block = performance_block((root / "benchmarks" / "results.md").read_text(encoding="utf-8"))
+    text = readme.read_text(encoding="utf-8")
+    if check:
+        return compared(block_of(text, PERFORMANCE_START, PERFORMANCE_END), block, "benchmarks/results.md",
+                        f"{readme}: the performance section is benchmarks/results.md")
+    readme.write_text(replace_block(text, block, PERFORMANCE_START, PERFORMANCE_END), encoding="utf-8")
+    print(f"wrote {readme}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     from fbl_cli.output.readme import block_of, control_table, replace_block
 
@@ -96,8 +125,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run", type=Path, help="an existing `fbl control` folder of the thesis study (no rerun)")
     ap.add_argument("--check", action="store_true", help="write nothing; exit 1 if README.md's table differs")
     ap.add_argument("--no-screenshot", action="store_true", help="leave docs/report_control.png alone")
+    ap.add_argument("--performance", action="store_true",
+                    help="only the README's performance section, copied from benchmarks/results.md")
     a = ap.parse_args(argv)
     root = a.root.resolve()
+    if a.performance:
+        return performance(root, a.check)
     readme = root / "README.md"
     with tempfile.TemporaryDirectory(prefix="fbl-regenerate-") as tmp:
         work = Path(tmp)
@@ -105,13 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         table = control_table(pd.read_csv(folder / "control_summary.csv"))
         text = readme.read_text(encoding="utf-8")
         if a.check:
-            now = block_of(text)
-            if now == table:
-                print(f"{readme}: the control table is the run's")
-                return 0
-            sys.stdout.writelines(difflib.unified_diff((now + "\n").splitlines(True), (table + "\n").splitlines(True),
-                                                       "README.md", "regenerated"))
-            return 1
+            return compared(block_of(text), table, "regenerated", f"{readme}: the control table is the run's")
         readme.write_text(replace_block(text, table), encoding="utf-8")
         (root / "docs").mkdir(exist_ok=True)
         shutil.copyfile(folder / "control_summary.csv", root / "docs" / "control_summary.csv")

@@ -95,3 +95,19 @@ def test_the_readme_table_is_the_stored_run_s():
     if readme.GENERATED not in block:
         pytest.skip("README's control table not generated yet: run `python docs/regenerate.py`")
     assert block == readme.control_table(pd.read_csv(ROOT / "docs" / "control_summary.csv"))
+
+
+def test_the_readme_performance_section_is_benchmarks_results(tmp_path, capsys):
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    block = readme.block_of(text, readme.PERFORMANCE_START, readme.PERFORMANCE_END)  # the markers, once each
+    results = (ROOT / "benchmarks" / "results.md").read_text(encoding="utf-8")
+    assert block == readme.performance_block(results)
+    copy = tmp_path / "copy"  # the script writes it, and --check tells a difference
+    (copy / "benchmarks").mkdir(parents=True)
+    (copy / "benchmarks" / "results.md").write_text(results.replace("| `fbl --version` |", "| `fbl -V` |"))
+    (copy / "README.md").write_text(text, encoding="utf-8")
+    script = _script()
+    assert script.main(["--root", str(copy), "--performance", "--check"]) == 1
+    assert "+| `fbl -V` |" in capsys.readouterr().out
+    assert script.main(["--root", str(copy), "--performance"]) == 0
+    assert script.main(["--root", str(copy), "--performance", "--check"]) == 0
