@@ -130,7 +130,7 @@ def main() -> None:
     cpu0 = time.process_time()
     with TreeMonitor() as mon:
         t0 = time.perf_counter()
-        with open_runner("local", args.jobs) as runner:
+        with open_runner("local", args.jobs, worker=sr.SeriesWriter(out)) as runner:
             outcome = run_sweep(sweep, sr.SweepFolder(out), runner, resume=False)
         t_sweep = time.perf_counter() - t0
         table, ranking = sr.summary_table(outcome.results, sweep.weights)

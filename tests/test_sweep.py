@@ -601,3 +601,21 @@ def test_geometry_checked_once_per_pattern_and_geometry_same_numbers_as_without(
     results = [run_configuration(t) for t in bad.tasks]
     assert calls[4:] == ["FFR-RR"]  # the study's own length is the geometry checked above; 0.25 is new
     assert results[0].success and not results[1].success and "do not close" in results[1].message
+
+
+def test_workers_that_write_their_series_store_the_same_files(tiny, tmp_path):
+    from fbl_cli.output.sweep_store import SeriesWriter
+
+    sweep = define_sweep(tiny, ["RRR-RR", "FFR-RR"])
+    here = run_sweep(sweep, SweepFolder(tmp_path / "here"), lambda t, cb: run_local(t, 1, cb), resume=False)
+    there = run_sweep(sweep, SweepFolder(tmp_path / "there"),
+                      lambda t, cb: run_local(t, 2, cb, worker=SeriesWriter(tmp_path / "there")), resume=False)
+    assert here.success and there.success
+    w = RankingWeights()
+    assert summary_csv(summary_table(here.results, w)[0]) == summary_csv(summary_table(there.results, w)[0])
+    for task in sweep.tasks:
+        a, b = tmp_path / "here" / "configs" / task.key, tmp_path / "there" / "configs" / task.key
+        assert (a / "timeseries.csv").read_bytes() == (b / "timeseries.csv").read_bytes()
+        with np.load(a / "coordinates.npz") as x, np.load(b / "coordinates.npz") as y:
+            assert sorted(x.files) == sorted(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files)
+        assert "writing" in json.loads((b / "result.json").read_text())["phase_time [s]"]

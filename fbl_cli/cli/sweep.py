@@ -112,7 +112,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
             click.echo(p.line(), err=True)
 
     try:
-        with open_runner(executor, jobs, scheduler) as runner:
+        with open_runner(executor, jobs, scheduler, sr.SeriesWriter(out)) as runner:  # workers write the series
             sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
             result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
     except SweepError as exc:

@@ -26,12 +26,11 @@ import pandas as pd
 
 from fbl_cli.sweep.ranking import Ranking, rank
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask
-from fbl_cli.sweep.worker import PHASES, ConfigurationResult
+from fbl_cli.sweep.worker import PHASES, ConfigurationResult, run_configuration
 from fbl_cli.sweep.run import SweepResult, results_frame
 from fbl_cli.output.files import atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
 from fbl_cli.output.provenance import provenance
-from fbl_cli.output.sweep_plots import FIGURES, write_plots
 from fbl_cli.schema import RankingWeights
 
 FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
@@ -62,12 +61,10 @@ def write_series(frame: pd.DataFrame, path: Path) -> Path:
     return path
 
 
-def write_result(out: Path, result: ConfigurationResult) -> None:
-    """Store one configuration: the time series first, then result.json (its presence marks it finished).
-
-    The time spent writing the series and coordinates becomes the result's ``writing`` phase, recorded with
-    the others in result.json (``phase_time [s]``).
-    """
+def write_series_files(out: Path, result: ConfigurationResult) -> None:
+    """A successful configuration's time series and coordinates into its folder; the time it took becomes the
+    result's ``writing`` phase. The result keeps neither afterwards (``series_stored``): what travels back
+    from a worker is its metrics."""
     start = time.perf_counter()
     folder = config_dir(out, result.key)
     folder.mkdir(parents=True, exist_ok=True)
@@ -75,7 +72,30 @@ def write_result(out: Path, result: ConfigurationResult) -> None:
         write_series(result.to_frame(), folder / SERIES_FILE)
         if result.history is not None:
             write_npz(result.history.to_arrays(), folder / HISTORY_FILE)
+        result.frame, result.history, result.series_stored = pd.DataFrame(), None, True
     result.phases["writing"] = time.perf_counter() - start
+
+
+class SeriesWriter:
+    """The sweep's worker for a run folder (``sweep.open_runner(..., worker=SeriesWriter(out))``): each worker
+    process runs its configuration and writes its time series and coordinates itself, in parallel with the
+    others; the store (``SweepFolder``) then writes only result.json, which marks the configuration finished."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+
+    def __call__(self, task: SweepTask) -> ConfigurationResult:
+        result = run_configuration(task)
+        write_series_files(self.out, result)
+        return result
+
+
+def write_result(out: Path, result: ConfigurationResult) -> None:
+    """Store one configuration: the time series first (unless its worker did, ``SeriesWriter``), then
+    result.json (its presence marks it finished), with each phase's time (``phase_time [s]``)."""
+    folder = config_dir(out, result.key)
+    if not result.series_stored:
+        write_series_files(out, result)
     doc = {"key": result.key, "pattern": result.pattern, "values": [list(v) for v in result.values],
            "hash": result.hash, "status": result.status, "message": result.message,
            "metrics": {k: v if isinstance(v, str) else _json_safe(float(v)) for k, v in result.metrics.items()},
@@ -173,6 +193,8 @@ def definition_clash(out: Path, definition: SweepDefinition) -> str | None:
 
 def clear_sweep(out: Path) -> None:
     """Remove what a sweep wrote into ``out`` (configs/, summary.csv, manifest.json, its figures); nothing else."""
+    from fbl_cli.output.sweep_plots import FIGURES  # matplotlib only where a figure is named: not in a worker
+
     shutil.rmtree(out / "configs", ignore_errors=True)
     for name in ("summary.csv", "manifest.json", *(f"{f}.{ext}" for f in FIGURES for ext in ("png", "svg"))):
         (out / name).unlink(missing_ok=True)
@@ -264,6 +286,8 @@ def phase_totals(results: Sequence[ConfigurationResult]) -> dict[str, float]:
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
                 svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, manifest.json and the plots of a finished sweep; the table, ranking and files written."""
+    from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
+
     definition = result.definition
     table, ranking = summary_table(result.results, definition.weights, definition.settings)
     written = [write_summary(table, out / "summary.csv")]

@@ -264,10 +264,13 @@ def _terminate_workers(cluster) -> None:
 
 
 @contextlib.contextmanager
-def open_runner(executor: str, jobs: int, scheduler: str | None = None) -> Iterator[Runner]:
-    """A runner ``(tasks, on_result) -> None`` on ``executor`` ('local' or 'dask'), open while inside."""
+def open_runner(executor: str, jobs: int, scheduler: str | None = None,
+                worker: Worker = run_configuration) -> Iterator[Runner]:
+    """A runner ``(tasks, on_result) -> None`` on ``executor`` ('local' or 'dask'), open while inside; a local
+    one runs ``worker`` on each task (a Dask cluster's workers always ``run_configuration``: their results
+    come back whole)."""
     if executor == "local":
-        yield lambda tasks, on_result: run_local(tasks, jobs, on_result)
+        yield lambda tasks, on_result: run_local(tasks, jobs, on_result, worker)
     elif executor == "dask":
         with dask_client(scheduler, jobs) as client:
             yield lambda tasks, on_result: run_dask(tasks, client, on_result)

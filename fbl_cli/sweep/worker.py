@@ -109,6 +109,7 @@ class ConfigurationResult:
     cpu_time: float = 0.0
     history: MotionHistory | None = None  # coordinates every k-th sample, for animations
     phases: dict[str, float] = field(default_factory=dict)  # PHASES -> wall time [s]; those that ran
+    series_stored: bool = False  # its frame and history written to its folder by the worker, and dropped
 
     @property
     def status(self) -> str:
