@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-DRAWING_DPI = 130  # the dots per inch figures are written at (``fbl_cli.output.files.save_figure``)
+from fbl_cli.output.files import FIGURE_DPI
 
 
-def pixel_columns(fig, dpi: float = DRAWING_DPI) -> int:
+def pixel_columns(fig, dpi: float = FIGURE_DPI) -> int:
     """The pixel columns across ``fig`` as written at ``dpi``: no axes in it is wider."""
     return max(1, int(np.ceil(fig.get_figwidth() * dpi)))
 

@@ -275,6 +275,9 @@ def write_npz(arrays: dict[str, np.ndarray], path: Path) -> Path:
     return path
 
 
+FIGURE_DPI = 130  # the dots per inch every figure is written at
+
+
 def save_figure(fig, path_stem: Path, svg: bool = False) -> list[Path]:
     """Save a figure as PNG, and with ``svg`` as SVG beside it (about as long again to write: on request)."""
     from fbl_cli.output.glyphs import make_drawable  # matplotlib: only once a figure exists
@@ -287,7 +290,7 @@ def save_figure(fig, path_stem: Path, svg: bool = False) -> list[Path]:
     for ext in ("png", "svg") if svg else ("png",):
         path = path_stem.with_suffix(f".{ext}")
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=ext, dpi=130, bbox_inches=bbox)
+            fig.savefig(tmp, format=ext, dpi=FIGURE_DPI, bbox_inches=bbox)
         out.append(path)
     _close(fig)
     return out
