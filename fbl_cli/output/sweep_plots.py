@@ -8,6 +8,7 @@ from the data (nm for the oscillatory residual vibration, um for the quasi-stati
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 from pathlib import Path
@@ -612,8 +613,12 @@ def _draw_all(names: Sequence[str], jobs: int) -> dict[str, list[Path]]:
     from concurrent.futures import ProcessPoolExecutor
 
     order = sorted(names, key=LONGEST_FIRST.index)
-    with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
-        return dict(zip(order, pool.map(_draw_one, order)))
+    gc.freeze()  # the children's collector leaves the inherited objects alone: their pages stay shared, uncopied
+    try:
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
+            return dict(zip(order, pool.map(_draw_one, order)))
+    finally:
+        gc.unfreeze()
 
 
 def write_plots(out: Path, table: pd.DataFrame, ranking: Ranking, motor: Motor | None,
