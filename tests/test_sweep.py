@@ -549,3 +549,73 @@ def test_a_folder_of_another_definition_is_told_apart_and_cleared(tiny, tmp_path
         (out / name).write_text("x")
     clear_sweep(out)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # only what a sweep writes goes
+
+
+def test_phase_times_recorded_per_configuration_summed_in_the_manifest_and_printed(tiny_path, tmp_path):
+    from fbl_cli.sweep.worker import PHASES
+
+    out = tmp_path / "phases"
+    result = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)
+    assert result.exit_code == 0, result.output
+    docs = [json.loads(p.read_text()) for p in sorted(out.glob("configs/*/result.json"))]
+    assert len(docs) == 2
+    for doc in docs:
+        phases = doc["phase_time [s]"]
+        assert set(phases) == set(PHASES) - {"control"}  # every phase that ran (the closed loop did not)
+        assert all(v >= 0 for v in phases.values())
+        computed = sum(v for k, v in phases.items() if k != "writing")  # the worker's share of its wall time
+        assert 0.8 * doc["wall_time [s]"] <= computed <= doc["wall_time [s]"]  # the phases account for it
+    manifest = json.loads((out / "manifest.json").read_text())
+    for name, total in manifest["phase_time [s]"].items():
+        assert total == pytest.approx(sum(d["phase_time [s]"][name] for d in docs), abs=2e-3), name
+    means = {k: sum(d["phase_time [s]"][k] for d in docs) / 2 for k in manifest["phase_time [s]"]}
+    line = next(s for s in result.output.splitlines() if s.startswith("time per configuration, mean of 2: "))
+    assert f"integration {means['integration']:.2g} s" in line and f"writing {means['writing']:.2g} s" in line
+    again = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)  # all resumed
+    assert again.exit_code == 0 and json.loads((out / "manifest.json").read_text())["phase_time [s]"] == pytest.approx(
+        manifest["phase_time [s]"], abs=2e-3)
+
+
+def test_geometry_checked_once_per_pattern_and_geometry_same_numbers_as_without(tiny, monkeypatch):
+    import math
+
+    from fbl_cli.sweep import worker
+
+    calls = []
+    check = worker.geometry_problem
+    monkeypatch.setattr(worker, "geometry_problem", lambda *a: calls.append(a[1]) or check(*a))
+    monkeypatch.setattr(worker, "_GEOMETRY_CHECKS", {})
+    sweep = define_sweep(tiny, "FFR-RR", axes=[Axis("r1_spring.stiffness", (1e6, 1e7, 1e8))])
+    cached = [run_configuration(t) for t in sweep.tasks]
+    assert calls == ["FFR-RR"]  # one geometry, three stiffnesses: checked once
+    fresh = [run_configuration(t, cache=False) for t in sweep.tasks]
+    assert len(calls) == 4
+    for a, b in zip(cached, fresh):
+        assert a.success and b.success and a.metrics.keys() == b.metrics.keys()
+        for k, v in a.metrics.items():
+            assert v == b.metrics[k] or (math.isnan(v) and math.isnan(b.metrics[k])), k
+        assert a.frame.equals(b.frame)
+    assert len({t.study.r1_spring.stiffness for t in sweep.tasks}) == 3  # the grid points differ
+    # a length is geometry: another key, checked again, and one that cannot close still fails
+    bad = define_sweep(tiny, "FFR-RR", axes=[Axis("links.a.length", (0.21345374206, 0.25))])
+    results = [run_configuration(t) for t in bad.tasks]
+    assert calls[4:] == ["FFR-RR"]  # the study's own length is the geometry checked above; 0.25 is new
+    assert results[0].success and not results[1].success and "do not close" in results[1].message
+
+
+def test_workers_that_write_their_series_store_the_same_files(tiny, tmp_path):
+    from fbl_cli.output.sweep_store import SeriesWriter
+
+    sweep = define_sweep(tiny, ["RRR-RR", "FFR-RR"])
+    here = run_sweep(sweep, SweepFolder(tmp_path / "here"), lambda t, cb: run_local(t, 1, cb), resume=False)
+    there = run_sweep(sweep, SweepFolder(tmp_path / "there"),
+                      lambda t, cb: run_local(t, 2, cb, worker=SeriesWriter(tmp_path / "there")), resume=False)
+    assert here.success and there.success
+    w = RankingWeights()
+    assert summary_csv(summary_table(here.results, w)[0]) == summary_csv(summary_table(there.results, w)[0])
+    for task in sweep.tasks:
+        a, b = tmp_path / "here" / "configs" / task.key, tmp_path / "there" / "configs" / task.key
+        assert (a / "timeseries.csv").read_bytes() == (b / "timeseries.csv").read_bytes()
+        with np.load(a / "coordinates.npz") as x, np.load(b / "coordinates.npz") as y:
+            assert sorted(x.files) == sorted(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files)
+        assert "writing" in json.loads((b / "result.json").read_text())["phase_time [s]"]

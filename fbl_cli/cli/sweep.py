@@ -114,7 +114,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
             click.echo(p.line(), err=True)
 
     try:
-        with open_runner(executor, jobs, scheduler) as runner:
+        with open_runner(executor, jobs, scheduler, sr.SeriesWriter(out)) as runner:  # workers write the series
             sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
             result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
     except SweepError as exc:
@@ -134,6 +134,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         click.echo(f"failed: {res.key}: {res.message}", err=True)
     click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds()),
                                          thesis_study=st.name == "thesis"))
+    click.echo(sweep_text.phase_line(result.results))
     click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
     if not result.success:
         sys.exit(EXIT_FAILED)

@@ -17,6 +17,7 @@ import io as _io
 import json
 import math
 import shutil
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -25,12 +26,11 @@ import pandas as pd
 
 from fbl_cli.sweep.ranking import Ranking, rank
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask
-from fbl_cli.sweep.worker import ConfigurationResult
+from fbl_cli.sweep.worker import PHASES, ConfigurationResult, run_configuration
 from fbl_cli.sweep.run import SweepResult, results_frame
 from fbl_cli.output.files import atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
 from fbl_cli.output.provenance import provenance
-from fbl_cli.output.sweep_plots import FIGURES, write_plots
 from fbl_cli.schema import RankingWeights
 
 FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
@@ -61,18 +61,46 @@ def write_series(frame: pd.DataFrame, path: Path) -> Path:
     return path
 
 
-def write_result(out: Path, result: ConfigurationResult) -> None:
-    """Store one configuration: the time series first, then result.json (its presence marks it finished)."""
+def write_series_files(out: Path, result: ConfigurationResult) -> None:
+    """A successful configuration's time series and coordinates into its folder; the time it took becomes the
+    result's ``writing`` phase. The result keeps neither afterwards (``series_stored``): what travels back
+    from a worker is its metrics."""
+    start = time.perf_counter()
     folder = config_dir(out, result.key)
     folder.mkdir(parents=True, exist_ok=True)
     if result.success:
         write_series(result.to_frame(), folder / SERIES_FILE)
         if result.history is not None:
             write_npz(result.history.to_arrays(), folder / HISTORY_FILE)
+        result.frame, result.history, result.series_stored = pd.DataFrame(), None, True
+    result.phases["writing"] = time.perf_counter() - start
+
+
+class SeriesWriter:
+    """The sweep's worker for a run folder (``sweep.open_runner(..., worker=SeriesWriter(out))``): each worker
+    process runs its configuration and writes its time series and coordinates itself, in parallel with the
+    others; the store (``SweepFolder``) then writes only result.json, which marks the configuration finished."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = Path(out)
+
+    def __call__(self, task: SweepTask) -> ConfigurationResult:
+        result = run_configuration(task)
+        write_series_files(self.out, result)
+        return result
+
+
+def write_result(out: Path, result: ConfigurationResult) -> None:
+    """Store one configuration: the time series first (unless its worker did, ``SeriesWriter``), then
+    result.json (its presence marks it finished), with each phase's time (``phase_time [s]``)."""
+    folder = config_dir(out, result.key)
+    if not result.series_stored:
+        write_series_files(out, result)
     doc = {"key": result.key, "pattern": result.pattern, "values": [list(v) for v in result.values],
            "hash": result.hash, "status": result.status, "message": result.message,
            "metrics": {k: v if isinstance(v, str) else _json_safe(float(v)) for k, v in result.metrics.items()},
-           "wall_time [s]": result.wall_time, "cpu_time [s]": result.cpu_time}
+           "wall_time [s]": result.wall_time, "cpu_time [s]": result.cpu_time,
+           "phase_time [s]": {k: result.phases[k] for k in PHASES if k in result.phases}}
     atomic_write_text(folder / RESULT_FILE, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
@@ -89,10 +117,12 @@ def read_result(out: Path, task: SweepTask) -> ConfigurationResult | None:
         return None
     metrics = {k: (math.nan if v is None else v if isinstance(v, str) else float(v))
                for k, v in doc.get("metrics", {}).items()}
+    phases = doc.get("phase_time [s]")  # a folder written before phases were recorded has none
     return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash,
                                doc.get("status") == "ok", str(doc.get("message", "")), metrics,
                                wall_time=float(doc.get("wall_time [s]", 0.0)),
-                               cpu_time=float(doc.get("cpu_time [s]", 0.0)))
+                               cpu_time=float(doc.get("cpu_time [s]", 0.0)),
+                               phases={k: float(v) for k, v in phases.items()} if isinstance(phases, dict) else {})
 
 
 def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -163,6 +193,8 @@ def definition_clash(out: Path, definition: SweepDefinition) -> str | None:
 
 def clear_sweep(out: Path) -> None:
     """Remove what a sweep wrote into ``out`` (configs/, summary.csv, manifest.json, its figures); nothing else."""
+    from fbl_cli.output.sweep_plots import FIGURES  # matplotlib only where a figure is named: not in a worker
+
     shutil.rmtree(out / "configs", ignore_errors=True)
     for name in ("summary.csv", "manifest.json", *(f"{f}.{ext}" for f in FIGURES for ext in ("png", "svg"))):
         (out / name).unlink(missing_ok=True)
@@ -227,30 +259,41 @@ def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: s
     """manifest.json: provenance, the sweep's definition (patterns, axes, --set values), times, each configuration.
 
     ``wall_time [s]`` is this run's (a resumed sweep's is short); ``compute_time [s]`` sums every
-    configuration's own wall time, whichever run computed it: what the results cost.
+    configuration's own wall time, whichever run computed it: what the results cost; ``phase_time [s]``
+    sums each phase (``sweep.worker.PHASES``) over the configurations, as their result.json files record it.
     """
     definition = result.definition
     compute = sum(r.wall_time for r in result.results)
     doc = {"study": definition.study.name, "study_hash": study_hash, "definition": definition.describe(),
            **provenance(command, result.started, result.started + result.wall_time, compute),
            "executor": executor, "jobs": jobs, "recommended": recommended,
+           "phase_time [s]": {k: round(v, 3) for k, v in phase_totals(result.results).items()},
            "configurations": [{"key": r.key, "pattern": r.pattern, "values": [list(v) for v in r.values],
                                "hash": r.hash, "status": r.status, "message": r.message,
                                "computed_this_run": r.key in result.computed,
-                               "wall_time [s]": round(r.wall_time, 3), "cpu_time [s]": round(r.cpu_time, 3)}
+                               "wall_time [s]": round(r.wall_time, 3), "cpu_time [s]": round(r.cpu_time, 3),
+                               "phase_time [s]": {k: round(v, 4) for k, v in r.phases.items()}}
                               for r in result.results]}
     return write_json(doc, path)
+
+
+def phase_totals(results: Sequence[ConfigurationResult]) -> dict[str, float]:
+    """Each phase's wall time [s] (``sweep.worker.PHASES``, in order) summed over the configurations that
+    recorded it; the phases none ran left out."""
+    return {k: sum(r.phases.get(k, 0.0) for r in results) for k in PHASES if any(k in r.phases for r in results)}
 
 
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
                 svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, manifest.json and the plots of a finished sweep; the table, ranking and files written."""
+    from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
+
     definition = result.definition
     table, ranking = summary_table(result.results, definition.weights, definition.settings)
     written = [write_summary(table, out / "summary.csv")]
     best = table.loc[ranking.best, "config"] if ranking.success else None
     written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command))
-    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table), svg)
+    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table), svg, jobs)
     return table, ranking, written
 
 
