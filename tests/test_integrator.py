@@ -168,3 +168,56 @@ def test_small_steps_are_not_limited_by_newton():
         assert res.success, res.message
         err.append(np.max(np.abs(res.q[:, 0] + 0.5 * np.cos(res.q[:, 2]) - nfourbar_b0x(1, res.t))))
     assert err[0] / err[1] == pytest.approx(4.0, rel=0.15)
+
+
+# ------------------------------------------------------------------ compiled Newton against numpy
+
+
+def _step_both(model, state, step: float, steps: int):
+    """The compiled Newton step and the numpy reference iteration side by side: largest differences
+    of q [m, rad] and of the reactions Phi_q^T lam (relative to their largest; at a singular pose lam
+    itself is not unique) over the run, and the two solvers."""
+    from fbl_cli.multibody.equations import JacobianAssembler
+
+    jac = JacobianAssembler(model)
+    solvers = [mb.GeneralizedAlpha(model, state, step, compiled=c) for c in (False, True)]
+    assert solvers[1].compiled and not solvers[0].compiled
+    dq = dreaction = 0.0
+    for _ in range(steps):
+        ref, new = (s.step() for s in solvers)
+        dq = max(dq, np.max(np.abs(new.q - ref.q)))
+        reaction = [jac.transpose_times(jac.values(model, s.q), s.lam) for s in (ref, new)]
+        dreaction = max(dreaction, np.max(np.abs(reaction[1] - reaction[0])) / max(1e-3, np.max(np.abs(reaction[0]))))
+    return dq, dreaction, solvers
+
+
+def test_compiled_substitution_matches_superlu():
+    """kernel.lu_solve on SuperLU's stored factors (row pivoting, column order) solves the iteration matrix."""
+    from fbl_cli.multibody import kernel
+    from fbl_cli.multibody.integrator import _factor_arrays
+
+    m, q0, v0 = nfourbar(2)
+    state = mb.consistent_state(m, 0.0, mb.assemble(m, q0, 0.0), v0, np.zeros(0))
+    solver = mb.GeneralizedAlpha(m, state, 1e-3)
+    solver._factorize(state.q, state.v, state.lam, 1e-3)
+    A = solver._lu  # the factorised saddle-point matrix (zero constraint block: pivoting needed)
+    b = np.random.default_rng(3).standard_normal(A.shape[0])
+    x, work = np.empty_like(b), np.empty_like(b)
+    kernel.lu_solve(b, *_factor_arrays(A), work, x)
+    assert np.max(np.abs(x - A.solve(b))) <= 1e-12 * np.max(np.abs(x))
+
+
+@pytest.mark.parametrize("case", ["A02 through singular poses", "driven pendulum"])
+def test_compiled_newton_step_matches_the_numpy_iteration(case):
+    """The same iterations, factorisations and states to round-off, step after step."""
+    if case == "driven pendulum":
+        m = driven_pendulum()
+        state = mb.consistent_state(m, 0.0, mb.assemble(m), np.zeros(3), np.zeros(0))
+        steps = 300
+    else:
+        m, q0, v0 = nfourbar(2)
+        state = mb.consistent_state(m, 0.0, mb.assemble(m, q0, 0.0), v0, np.zeros(0))
+        steps = 1000  # 1 s: all bars in line at 0.71 s
+    dq, dreaction, (ref, new) = _step_both(m, state, 1e-3, steps)
+    assert dq < 1e-11 and dreaction < 1e-8, (dq, dreaction)
+    assert (new.stats.iterations, new.stats.factorizations) == (ref.stats.iterations, ref.stats.factorizations)

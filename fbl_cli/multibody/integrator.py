@@ -139,7 +139,8 @@ class GeneralizedAlpha:
 
     def __init__(self, model: Model, state: State, step: float, rho_inf: float = 0.6,
                  newton_tol: float = 1e-9, max_iterations: int = 12, adaptive: bool = False,
-                 rtol: float = 1e-4, atol: float = 1e-7, min_step: float = 1e-8, max_step: float | None = None):
+                 rtol: float = 1e-4, atol: float = 1e-7, min_step: float = 1e-8, max_step: float | None = None,
+                 compiled: bool = True):
         model.require_compiled()
         self.model = model
         self.jac = eq.JacobianAssembler(model)
@@ -174,6 +175,14 @@ class GeneralizedAlpha:
         self._zero_drive = np.zeros((len(model.driver_rows), 3))
         self._u = np.zeros(len(model.inputs))  # the inputs of the last step
         self._force = max(_largest(model.constant_force), self._forces_of(state, self._u))
+        # the whole Newton iteration in one compiled call (numba there, no time-dependent loads, which
+        # depend on q through their arms); otherwise, and as the reference, ``_newton`` in Python
+        self.compiled = (compiled and kernel.newton_step is not None and eq.kernel.residual is not None
+                         and not (model.timed_torques or model.timed_forces))
+        size = model.n_coordinates + model.n_constraints
+        self._work = (np.empty(size), np.empty(size), np.empty(size))  # rhs, correction, substitution scratch
+        self._arrays = tuple(model.kernel_arrays)  # a plain tuple: numba unpacks it into the residual's arguments
+        self._factors = None  # SuperLU's (perm_r, perm_c, L, U) arrays for the compiled substitution
 
     def _forces_of(self, state: State, u: np.ndarray) -> float:
         """The largest applied load Q (weights, springs, inputs) or inertial force M q'' of a state [N or N m].
@@ -290,6 +299,8 @@ class GeneralizedAlpha:
         self._tangent = beta_p * np.bincount(self._diagonal, data[self._on_diagonal], minlength=n)[:n]
         A = sp.csc_matrix((values, self._indices, self._indptr), shape=(self._size, self._size))
         self._lu = _factor(A, f"iteration matrix (step {h:.3g} s)", self.state.t)
+        if self.compiled:
+            self._factors = _factor_arrays(self._lu)
         self._lu_h = h
         self.stats.factorizations += 1
         self._force = max(self._force, self._forces_of(self.state, self._u))  # refreshed with the matrix
@@ -298,6 +309,8 @@ class GeneralizedAlpha:
         """One step of size h: (new state, a_{n+1}, a_n); None when Newton does not converge."""
         s = self.state
         a0, v0 = self._step_values(h, u)
+        if self.compiled:
+            return self._solve_step_compiled(h, u, a0, v0)
         # Newton starts from q'' and lam extrapolated over the step (the jerk is known from the start on)
         qdd = s.qdd + h * self._resolved(h)
         lam = s.lam.copy() if self._lam_rate is None else s.lam + h * self._lam_rate
@@ -309,6 +322,36 @@ class GeneralizedAlpha:
         if fresh:
             self._factorize(q, v, lam, h)
         if not self._newton(h, u, q, v, qdd, lam, fresh):
+            return None
+        self._residual = self._phi_max
+        a1 = (self.af * s.qdd - self.am * a0 + (1 - self.af) * qdd) / (1 - self.am)
+        return State(s.t + h, q, v, qdd, lam), a1, a0
+
+    def _solve_step_compiled(self, h: float, u: np.ndarray, a0: np.ndarray, v0: np.ndarray):
+        """``_solve_step`` with the predictor and the whole Newton iteration compiled (``kernel.newton_step``):
+        Python is entered again only to refactorise the iteration matrix."""
+        s, model = self.state, self.model
+        n, m = model.n_coordinates, model.n_constraints
+        q, v, qdd, lam = np.empty(n), np.empty(n), np.empty(n), np.empty(m)
+        lam_rate = self._zero_lam if self._lam_rate is None else self._lam_rate
+        kernel.predict(s.q, v0, a0, s.qdd, self._resolved(h), s.lam, lam_rate, h, self.am, self.af, self.gamma,
+                       self.beta, q, v, qdd, lam)
+        fresh = self._lu is None or not 0.75 < h / self._lu_h < 1.33
+        if fresh:
+            self._factorize(q, v, lam, h)
+        beta_p, gamma_p = self._coefficients(h)
+        drive = eq.driver_values(model, s.t + h)[:, 0].copy()
+        force_tol = self.newton_tol * self._force
+        while True:
+            outcome, iterations, self._phi_max = kernel.newton_step(
+                q, v, qdd, lam, drive, u, self._zero_q, beta_p, gamma_p, force_tol, self.newton_tol, ROUNDING,
+                self.max_iterations, fresh, self._tangent, self._scale, self._factors, self._work, self._arrays)
+            self.stats.iterations += iterations
+            if outcome != kernel.REFACTOR:
+                break
+            self._factorize(q, v, lam, h)  # a reused matrix that contracts poorly is refreshed once
+            fresh = True
+        if outcome == kernel.FAILED:
             return None
         self._residual = self._phi_max
         a1 = (self.af * s.qdd - self.am * a0 + (1 - self.af) * qdd) / (1 - self.am)
@@ -422,6 +465,16 @@ class GeneralizedAlpha:
     def retarget(self, h: float):
         """Set the next step size (e.g. to land on an output time)."""
         self.h = h
+
+
+def _factor_arrays(lu) -> tuple:
+    """(perm_r, perm_c, L indptr, indices, data, U indptr, indices, data) of a SuperLU factorisation,
+    row indices sorted: what ``kernel.lu_solve`` substitutes on."""
+    L, U = lu.L.tocsc(), lu.U.tocsc()
+    L.sort_indices()
+    U.sort_indices()
+    return (lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64), L.indptr.astype(np.int64),
+            L.indices.astype(np.int64), L.data, U.indptr.astype(np.int64), U.indices.astype(np.int64), U.data)
 
 
 def coordinate_scales(model: Model, q: np.ndarray) -> np.ndarray:

@@ -235,3 +235,100 @@ if njit is not None:
     newton_update = njit(cache=True)(_newton_update)
 else:
     newton_rhs, newton_update = _newton_rhs, _newton_update
+
+
+# ------------------------------------------------------------------ the compiled Newton step
+
+CONVERGED, REFACTOR, FAILED = 0, 1, 2
+"""``newton_step``'s outcomes: the iteration met its tests; it needs the iteration matrix
+refactorised at the current iterate (then called again with ``predict=False, fresh=True``);
+it diverged or stalled with a fresh matrix."""
+
+
+def _lu_solve(b, perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val, work, x):
+    """x = A^-1 b from SuperLU's factors Pr A Pc = L U (``splu(A).L``, ``.U``, ``.perm_r``, ``.perm_c``).
+
+    L and U are CSC with sorted row indices: L's diagonal first in each column, U's last. The
+    substitution visits each stored entry once; ``work`` is a scratch vector of b's size.
+    """
+    n = b.shape[0]
+    for i in range(n):
+        work[perm_r[i]] = b[i]
+    for j in range(n):  # L y = Pr b
+        start = l_ptr[j]
+        yj = work[j] / l_val[start]
+        work[j] = yj
+        for p in range(start + 1, l_ptr[j + 1]):
+            work[l_idx[p]] -= l_val[p] * yj
+    for j in range(n - 1, -1, -1):  # U z = y
+        last = u_ptr[j + 1] - 1
+        zj = work[j] / u_val[last]
+        work[j] = zj
+        for p in range(u_ptr[j], last):
+            work[u_idx[p]] -= u_val[p] * zj
+    for i in range(n):
+        x[i] = work[perm_c[i]]
+
+
+def _predict(q_old, v0, a0, qdd_old, jerk, lam_old, lam_rate, h, am, af, gamma, beta, q, v, qdd, lam):
+    """The predictor of ``GeneralizedAlpha._solve_step`` into (q, v, q'', lam): q'' and lam extrapolated
+    over the step, a_{n+1} from them, then v and q from the scheme's update formulas."""
+    for k in range(q.shape[0]):
+        qdd[k] = qdd_old[k] + h * jerk[k]
+        a1 = (af * qdd_old[k] - am * a0[k] + (1 - af) * qdd[k]) / (1 - am)
+        v[k] = v0[k] + h * (1 - gamma) * a0[k] + h * gamma * a1
+        q[k] = q_old[k] + h * v0[k] + h * h * (0.5 - beta) * a0[k] + h * h * beta * a1
+    for k in range(lam.shape[0]):
+        lam[k] = lam_old[k] + h * lam_rate[k]
+
+
+def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, tol, rounding, max_iterations,
+                 fresh, tangent, scale, factors, work, arrays):
+    """Iterate (q, v, q'', lam) in place to ``GeneralizedAlpha``'s tests: the loop of its ``_newton`` compiled.
+
+    ``factors`` = (perm_r, perm_c, L indptr, indices, data, U indptr, indices, data) of the iteration
+    matrix, ``work`` three scratch vectors of its size, ``arrays`` the model's ``KernelArrays``.
+    Returns (outcome, iterations, max |Phi| of the last residual).
+    """
+    perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val = factors
+    rhs, dx, scratch = work
+    mass = arrays[0]
+    prev, since, iterations, phi_max = np.inf, 0, 0, 0.0
+    while True:
+        res, phi = residual(q, v, qdd, lam, drive, u, extra, *arrays)
+        n, m = res.shape[0], phi.shape[0]
+        res_max, phi_max = 0.0, 0.0
+        for k in range(n):
+            rhs[k] = -res[k] / beta_p
+            res_max = max(res_max, abs(res[k]))
+        for k in range(m):
+            rhs[n + k] = -phi[k]
+            phi_max = max(phi_max, abs(phi[k]))
+        lu_solve(rhs, perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val, scratch, dx)
+        ratio, position, noise = newton_update(q, v, qdd, lam, dx, gamma_p, beta_p, mass, tangent, scale,
+                                                force_tol, tol, rounding)
+        balanced = res_max <= force_tol + noise
+        err = max(ratio, 0.0 if balanced else res_max / (force_tol + noise))
+        iterations += 1
+        since += 1
+        if not np.isfinite(err):
+            return FAILED, iterations, phi_max
+        theta = err / prev if since > 1 else 1.0
+        if err * (theta / (1.0 - theta) if theta < 0.5 else 1.0) <= 1.0:
+            return CONVERGED, iterations, phi_max
+        if (since > 1 and theta > 0.25) or since >= max_iterations:
+            if not fresh:
+                return REFACTOR, iterations, phi_max
+            if theta > 0.9 and balanced and position <= 1.0:
+                return CONVERGED, iterations, phi_max
+            if theta > 1.0 or since >= max_iterations:
+                return FAILED, iterations, phi_max
+        prev = err
+
+
+if njit is not None:
+    lu_solve = njit(cache=True)(_lu_solve)
+    predict = njit(cache=True)(_predict)
+    newton_step = njit(cache=True)(_newton_step)
+else:  # pragma: no cover - without numba the integrator iterates in Python
+    lu_solve, predict, newton_step = _lu_solve, _predict, None

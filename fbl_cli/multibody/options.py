@@ -16,7 +16,9 @@ class SolverOptions:
 
     ``step`` is the fixed step (the first step when ``adaptive``) [s]; ``output_step`` records the
     first step at or after each multiple of it (None: every step). A sampled controller's run
-    records at its samples instead (``simulate``).
+    records at its samples instead (``simulate``). ``compiled`` (not a study setting): the whole
+    Newton iteration in one compiled call when numba is there; False runs the numpy reference
+    iteration (the tests and ``benchmarks/simulate.py`` compare the two).
     """
 
     step: float
@@ -27,12 +29,14 @@ class SolverOptions:
     rtol: float = 1e-4
     atol: float = 1e-7
     output_step: float | None = None
+    compiled: bool = True
 
     @classmethod
     def of(cls, integrator) -> "SolverOptions":
         """The options of a study's ``integrator:`` block (any object with its field names;
         ``max_newton_iterations`` is this class's ``max_iterations``)."""
-        names = {f.name: f.name for f in fields(cls)} | {"max_iterations": "max_newton_iterations"}
+        names = {f.name: f.name for f in fields(cls) if f.name != "compiled"} | {
+            "max_iterations": "max_newton_iterations"}
         return cls(**{mine: getattr(integrator, theirs) for mine, theirs in names.items()})
 
     def with_(self, **changes) -> "SolverOptions":
@@ -42,4 +46,4 @@ class SolverOptions:
     def solver_settings(self) -> dict:
         """The keyword arguments of ``GeneralizedAlpha`` (all but the step and the output)."""
         return {"rho_inf": self.rho_inf, "newton_tol": self.newton_tol, "max_iterations": self.max_iterations,
-                "adaptive": self.adaptive, "rtol": self.rtol, "atol": self.atol}
+                "adaptive": self.adaptive, "rtol": self.rtol, "atol": self.atol, "compiled": self.compiled}
