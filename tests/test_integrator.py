@@ -83,6 +83,88 @@ def pendulum_torque(t):
     return 2.0 / 3.0 * fdd + 2.0 * G * 0.5 * np.sin(f)
 
 
+ANDREWS_START = (-0.0617138900142764496358948458001, 0.0, 0.455279819163070380255912382449,
+                 0.222668390165885884674473185609, 0.487364979543842550225598953530,
+                 -0.222668390165885884674473185609, 1.23054744454982119249735015568)
+"""Andrews' squeezer's consistent start (Hairer & Wanner, Solving ODEs II, VII.7): beta, Theta, gamma,
+Phi, delta, Omega, epsilon [rad], at rest."""
+ANDREWS_END = (15.81077119629904, -15.75637105984298, 0.04082224013073101, -0.5347301163226948,
+               0.5244099658805304, 0.5347301163226948, 1.048080741042263)
+"""The same angles at t = 0.03 s, the reference of Mazzia & Magherini's test set (RADAU5, tight tolerances)."""
+
+
+def andrews_squeezer(turns: int = 0) -> mb.Model:
+    """Andrews' squeezer (7 bodies, 10 pins, a spring, a 0.033 N m drive; no gravity) in body coordinates.
+
+    Data and angles as Hairer & Wanner's; body k's angle is the absolute angle of its link, plus
+    ``turns`` full turns (the same motion, with the coordinates' round-off of large angles). A body
+    pivoting on the ground needs only its inertia about the pivot (no gravity): its centre of mass is
+    put on its link's line at the distance that gives it.
+    """
+    m1, m2, m3, m4, m5, m6, m7 = .04325, .00365, .02373, .00706, .07050, .00706, .05498
+    i1, i2, i3, i4, i5, i6, i7 = 2.194e-6, 4.410e-7, 5.255e-6, 5.667e-7, 1.169e-5, 5.667e-7, 1.912e-5
+    xa, ya, xb, yb, xc, yc = -.06934, -.00227, -.03635, .03273, .014, .072
+    d, da, e, ea, rr, ra = 28e-3, 115e-4, 2e-2, 1421e-5, 7e-3, 92e-5
+    l0, ss, sa, sb, sc, sd = 7785e-5, 35e-3, 1874e-5, 1043e-5, 18e-3, 2e-2
+    ta, tb, u, ua, ub, zf, zt, fa = 2308e-5, 916e-5, 4e-2, 1228e-5, 449e-5, 2e-2, 4e-2, 1421e-5
+    be, th, ga, ph, de, om, ep = ANDREWS_START
+    assert ss  # (the pin B - E distance follows from the start pose)
+
+    def unit(a):
+        return np.array([np.cos(a), np.sin(a)])
+
+    A, B, C = np.array([xa, ya]), np.array([xb, yb]), np.array([xc, yc])
+    F = rr * unit(be)
+    E = F - d * unit(be + th)
+    G = A + zt * unit(de)
+    H = A - u * unit(ep + np.pi / 2)
+    D = B + sd * unit(ga) - sc * unit(ga + np.pi / 2)
+    turn = 2 * np.pi * turns
+    m = mb.Model(gravity=(0.0, 0.0))
+    m.add(mb.Body("b1", m1, i1, tuple(ra * unit(be)), be + turn))
+    m.add(mb.Body("b2", m2, i2, tuple(F - da * unit(be + th)), be + th + turn))
+    m.add(mb.Body("b3", m3, i3, tuple(B + np.hypot(sa, sb) * unit(ga)), ga + turn))
+    m.add(mb.Body("b4", m4, i4, tuple(G + (e - ea) * (E - G) / e), ph + de + turn))
+    m.add(mb.Body("b5", m5, i5, tuple(A + np.hypot(ta, tb) * unit(de)), de + turn))
+    m.add(mb.Body("b6", m6, i6, tuple(H + (zf - fa) * (E - H) / zf), om + ep + turn))
+    m.add(mb.Body("b7", m7, i7, tuple(A + np.hypot(ua, ub) * unit(ep)), ep + turn))
+    for name, i, j, at in (("O", mb.GROUND, "b1", np.zeros(2)), ("F", "b1", "b2", F), ("B", mb.GROUND, "b3", B),
+                           ("E3", "b2", "b3", E), ("A5", mb.GROUND, "b5", A), ("G", "b5", "b4", G),
+                           ("E4", "b2", "b4", E), ("A7", mb.GROUND, "b7", A), ("H", "b7", "b6", H),
+                           ("E6", "b2", "b6", E)):
+        m.add(mb.Revolute(name, i, j, tuple(at)))
+    m.add(mb.TranslationalSpring("spring", "b3", tuple(D), mb.GROUND, tuple(C), 4530.0, 0.0, rest=l0))
+    m.add(mb.Torque("drive", "b1", 0.033))
+    return m.compile()
+
+
+def andrews_angles(q: np.ndarray, turns: int = 0) -> np.ndarray:
+    """Hairer & Wanner's seven angles from the body coordinates (last axis)."""
+    t = q[..., 2::3] - 2 * np.pi * turns
+    return np.stack([t[..., 0], t[..., 1] - t[..., 0], t[..., 2], t[..., 3] - t[..., 4], t[..., 4],
+                     t[..., 5] - t[..., 6], t[..., 6]], -1)
+
+
+def andrews_reference(model: mb.Model, t_end: float, rtol: float = 1e-13) -> np.ndarray:
+    """q(t_end) of a model at rest at its initial pose, from the index-1 form (q'' and lam solved from
+    M q'' + Phi_q^T lam = Q, Phi_q q'' = gamma) integrated by scipy's DOP853: a second formulation."""
+    from fbl_cli.multibody import equations as eq
+
+    n, jac, none = model.n_coordinates, eq.JacobianAssembler(model), np.zeros((0, 3))
+    K = np.zeros((n + model.n_constraints,) * 2)
+    K[:n, :n] = np.diag(model.mass_diagonal)
+
+    def rates(t, y):
+        q, v = y[:n], y[n:]
+        G = jac.matrix(jac.values(model, q)).toarray()
+        K[:n, n:], K[n:, :n] = G.T, G
+        b = np.concatenate([eq.applied_forces(model, q, v, t, np.zeros(0)), eq.acceleration_rhs(model, q, v, none)])
+        return np.concatenate([v, np.linalg.solve(K, b)[:n]])
+
+    y0 = np.concatenate([mb.assemble(model, model.initial_coordinates(), 0.0), np.zeros(n)])
+    return solve_ivp(rates, (0.0, t_end), y0, method="DOP853", rtol=rtol, atol=rtol).y[:n, -1]
+
+
 def assert_second_order(run, mode: str) -> np.ndarray:
     """The error of ``run(**settings)`` at each refinement falls as second order says; returns them.
 
@@ -175,8 +257,8 @@ def test_small_steps_are_not_limited_by_newton():
 
 def _step_both(model, state, step: float, steps: int):
     """The compiled Newton step and the numpy reference iteration side by side: largest differences
-    of q [m, rad] and of the reactions Phi_q^T lam (relative to their largest; at a singular pose lam
-    itself is not unique) over the run, and the two solvers."""
+    of q [m, rad] and of the reactions Phi_q^T lam [N, N m] over the run (at a singular pose lam
+    itself is not unique), and the two solvers."""
     from fbl_cli.multibody.equations import JacobianAssembler
 
     jac = JacobianAssembler(model)
@@ -187,7 +269,7 @@ def _step_both(model, state, step: float, steps: int):
         ref, new = (s.step() for s in solvers)
         dq = max(dq, np.max(np.abs(new.q - ref.q)))
         reaction = [jac.transpose_times(jac.values(model, s.q), s.lam) for s in (ref, new)]
-        dreaction = max(dreaction, np.max(np.abs(reaction[1] - reaction[0])) / max(1e-3, np.max(np.abs(reaction[0]))))
+        dreaction = max(dreaction, np.max(np.abs(reaction[1] - reaction[0])))
     return dq, dreaction, solvers
 
 
@@ -209,7 +291,9 @@ def test_compiled_substitution_matches_superlu():
 
 @pytest.mark.parametrize("case", ["A02 through singular poses", "driven pendulum"])
 def test_compiled_newton_step_matches_the_numpy_iteration(case):
-    """The same iterations, factorisations and states to round-off, step after step."""
+    """The same states to round-off, step after step: positions to 1e-11 m, the reactions to what the
+    index-3 scheme makes of that (beta' M times it); the same iterations, but for one more or less at
+    a few steps through the singular pose, where round-off decides when the tests are met."""
     if case == "driven pendulum":
         m = driven_pendulum()
         state = mb.consistent_state(m, 0.0, mb.assemble(m), np.zeros(3), np.zeros(0))
@@ -219,5 +303,34 @@ def test_compiled_newton_step_matches_the_numpy_iteration(case):
         state = mb.consistent_state(m, 0.0, mb.assemble(m, q0, 0.0), v0, np.zeros(0))
         steps = 1000  # 1 s: all bars in line at 0.71 s
     dq, dreaction, (ref, new) = _step_both(m, state, 1e-3, steps)
-    assert dq < 1e-11 and dreaction < 1e-8, (dq, dreaction)
-    assert (new.stats.iterations, new.stats.factorizations) == (ref.stats.iterations, ref.stats.factorizations)
+    beta_p = new._coefficients(1e-3)[0]
+    assert dq < 1e-11 and dreaction < beta_p * np.max(m.mass_diagonal) * 1e-11, (dq, dreaction)
+    assert abs(new.stats.iterations - ref.stats.iterations) <= 0.005 * ref.stats.iterations
+    assert new.stats.factorizations == ref.stats.factorizations
+
+
+def test_andrews_squeezer_is_in_the_test_sets_reference():
+    """The model is Hairer & Wanner's: its start accelerations (their w values) and the index-1 reference run
+    to t = 0.03 s agree with the test set's published angles to 2e-9 rad, 1.3e-10 of the largest (16 rad)."""
+    m = andrews_squeezer()
+    q = mb.assemble(m, m.initial_coordinates(), 0.0)
+    qdd = andrews_angles(mb.consistent_state(m, 0.0, q, np.zeros_like(q), np.zeros(0)).qdd)
+    assert qdd[:2] == pytest.approx([14222.4439199541138705911625887, -10666.8329399655854029433719415], rel=1e-12)
+    assert np.max(np.abs(qdd[2:])) < 1e-9
+    assert np.max(np.abs(andrews_angles(andrews_reference(m, 0.03, rtol=1e-12)) - ANDREWS_END)) < 2e-9
+
+
+def test_newton_is_not_the_floor_of_small_steps():
+    """Andrews' squeezer with its angles two turns up (|q| ~ 13 rad), 5 ms at rho_inf = 1 and newton_tol
+    1e-14: the error against the index-1 reference keeps falling from h = 5e-7 to 2.5e-7 s. With Newton
+    stopping at 16 eps |q| per step it rose there (1.1e-8, 2.6e-9, 1.0e-8 rad); what is left is the
+    coordinates' round-off eps |q|, which the index-3 velocity update turns into ~eps |q| / h per step."""
+    m = andrews_squeezer(turns=2)
+    ref = andrews_angles(andrews_reference(m, 0.005), turns=2)
+    err = []
+    for h in (1e-6, 5e-7, 2.5e-7):
+        res = mb.simulate(m, 0.005, step=h, rho_inf=1.0, newton_tol=1e-14)
+        assert res.success, res.message
+        err.append(np.max(np.abs(andrews_angles(res.q[-1], turns=2) - ref)))
+    assert err[0] / err[1] == pytest.approx(4.0, rel=0.15), err
+    assert err[1] / err[2] > 2.5, err

@@ -22,7 +22,13 @@ from fbl_cli.multibody.model import Model
 
 
 ROUNDING = 16 * np.finfo(float).eps
-"""Round-off of a coordinate, relative to its size plus its scale: Newton need not resolve less."""
+"""Round-off noise of a converged coordinate, relative to its size plus its scale: an iteration that
+no longer contracts may stop there."""
+RESOLUTION = np.finfo(float).eps
+"""Spacing of doubles relative to a coordinate's size plus its scale: a correction below it cannot move
+the coordinate, so a contracting iteration stops there. Stopping at ROUNDING instead leaves ~10 eps |q|
+per step, which accumulates over many small steps (Andrews' squeezer, |angle| ~ 16 rad: an error floor
+of 2e-7 rad from h = 5e-7 s on)."""
 UNRESOLVED = 100.0
 """A jerk that changes the accelerations by more than this times their scale over one step is a
 stiff component the step does not follow (a smooth move from rest, coarse step: ~2-8)."""
@@ -345,7 +351,7 @@ class GeneralizedAlpha:
         while True:
             outcome, iterations, self._phi_max = kernel.newton_step(
                 q, v, qdd, lam, drive, u, self._zero_q, beta_p, gamma_p, force_tol, self.newton_tol, ROUNDING,
-                self.max_iterations, fresh, self._tangent, self._scale, self._factors, self._work, self._arrays)
+                RESOLUTION, self.max_iterations, fresh, self._tangent, self._scale, self._factors, self._work, self._arrays)
             self.stats.iterations += iterations
             if outcome != kernel.REFACTOR:
                 break
@@ -370,7 +376,7 @@ class GeneralizedAlpha:
             rhs, res_max, self._phi_max = kernel.newton_rhs(res, phi, beta_p)
             ratio, position, noise = kernel.newton_update(
                 q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p, model.mass_diagonal, self._tangent,
-                self._scale, force_tol, self.newton_tol, ROUNDING)
+                self._scale, force_tol, self.newton_tol, ROUNDING, RESOLUTION)
             balanced = res_max <= force_tol + noise  # the equations of motion hold (before this correction)
             err = max(ratio, 0.0 if balanced else res_max / (force_tol + noise))  # <= 1: within tolerance
             self.stats.iterations += 1
@@ -378,8 +384,8 @@ class GeneralizedAlpha:
             if not np.isfinite(err):
                 return False
             # linear contraction theta: what is left after this iteration is about theta / (1 - theta) of it
-            theta = err / prev if since > 1 else 1.0
-            if err * (theta / (1.0 - theta) if theta < 0.5 else 1.0) <= 1.0:
+            theta = err / prev if since > 1 else 1.0  # the contraction rate (unknown at the first iteration)
+            if err * (1.0 if since == 1 else (theta / (1.0 - theta) if theta < 1.0 else np.inf)) <= 1.0:
                 return True
             if (since > 1 and theta > 0.25) or since >= self.max_iterations:
                 if not fresh:  # a reused matrix that contracts poorly is refreshed once, here

@@ -203,16 +203,21 @@ def _newton_rhs(res, phi, beta_p):
     return out, worst_res, worst_phi
 
 
-def _newton_update(q, v, qdd, lam, dx, gamma_p, beta_p, mass, tangent, scale, force_tol, tol, rounding):
+def _newton_update(q, v, qdd, lam, dx, gamma_p, beta_p, mass, tangent, scale, force_tol, tol, rounding, resolution):
     """Apply a Newton correction (q += dq, v += gamma' dq, q'' += beta' dq, lam += beta' dlam).
 
     Returns how far the correction is from Newton's tolerances, as ratios (<= 1: within):
-    the largest |dq_k| over rounding * (|q_k| + scale_k) + min(tol * scale_k, force_tol /
-    (mass_k beta')) -- the correction moves no coordinate by more than tol of its scale (m or
-    rad) and changes no inertial force by more than force_tol, beyond the coordinate's
-    round-off -- and the same without the inertial-force part. Also returns max_k tangent_k *
-    rounding * (|q_k| + scale_k), with tangent the diagonal of beta' M + gamma' C + K: the
-    force that round-off of the positions leaves in the residual.
+
+    - ``ratio``: the largest |dq_k| over resolution * (|q_k| + scale_k) + min(tol * scale_k,
+      force_tol / (mass_k beta')) -- the correction moves no coordinate by more than tol of its
+      scale (m or rad) and changes no inertial force by more than force_tol, beyond the spacing
+      of doubles at the coordinate (``resolution`` ~ eps: a smaller correction cannot move it);
+    - ``position``: the largest |dq_k| over rounding * (|q_k| + scale_k) + tol * scale_k, with
+      ``rounding`` (> resolution) the round-off noise of a converged iterate: where an iteration
+      that no longer contracts may stop.
+
+    Also returns max_k tangent_k * rounding * (|q_k| + scale_k), with tangent the diagonal of
+    beta' M + gamma' C + K: the force that round-off of the positions leaves in the residual.
     """
     n = q.shape[0]
     ratio, position, noise = 0.0, 0.0, 0.0
@@ -221,10 +226,10 @@ def _newton_update(q, v, qdd, lam, dx, gamma_p, beta_p, mass, tangent, scale, fo
         q[k] += d
         v[k] += gamma_p * d
         qdd[k] += beta_p * d
-        floor = rounding * (abs(q[k]) + scale[k])
-        ratio = max(ratio, abs(d) / (floor + min(tol * scale[k], force_tol / (mass[k] * beta_p))))
-        position = max(position, abs(d) / (floor + tol * scale[k]))
-        noise = max(noise, abs(tangent[k]) * floor)
+        size = abs(q[k]) + scale[k]
+        ratio = max(ratio, abs(d) / (resolution * size + min(tol * scale[k], force_tol / (mass[k] * beta_p))))
+        position = max(position, abs(d) / (rounding * size + tol * scale[k]))
+        noise = max(noise, abs(tangent[k]) * rounding * size)
     for k in range(lam.shape[0]):
         lam[k] += beta_p * dx[n + k]
     return ratio, position, noise
@@ -282,8 +287,8 @@ def _predict(q_old, v0, a0, qdd_old, jerk, lam_old, lam_rate, h, am, af, gamma, 
         lam[k] = lam_old[k] + h * lam_rate[k]
 
 
-def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, tol, rounding, max_iterations,
-                 fresh, tangent, scale, factors, work, arrays):
+def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, tol, rounding, resolution,
+                 max_iterations, fresh, tangent, scale, factors, work, arrays):
     """Iterate (q, v, q'', lam) in place to ``GeneralizedAlpha``'s tests: the loop of its ``_newton`` compiled.
 
     ``factors`` = (perm_r, perm_c, L indptr, indices, data, U indptr, indices, data) of the iteration
@@ -306,15 +311,15 @@ def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, to
             phi_max = max(phi_max, abs(phi[k]))
         lu_solve(rhs, perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val, scratch, dx)
         ratio, position, noise = newton_update(q, v, qdd, lam, dx, gamma_p, beta_p, mass, tangent, scale,
-                                                force_tol, tol, rounding)
+                                               force_tol, tol, rounding, resolution)
         balanced = res_max <= force_tol + noise
         err = max(ratio, 0.0 if balanced else res_max / (force_tol + noise))
         iterations += 1
         since += 1
         if not np.isfinite(err):
             return FAILED, iterations, phi_max
-        theta = err / prev if since > 1 else 1.0
-        if err * (theta / (1.0 - theta) if theta < 0.5 else 1.0) <= 1.0:
+        theta = err / prev if since > 1 else 1.0  # the contraction rate (unknown at the first iteration)
+        if err * (1.0 if since == 1 else (theta / (1.0 - theta) if theta < 1.0 else np.inf)) <= 1.0:
             return CONVERGED, iterations, phi_max
         if (since > 1 and theta > 0.25) or since >= max_iterations:
             if not fresh:
