@@ -17,13 +17,18 @@ import sys
 import time
 from pathlib import Path
 
+import fbl_cli.cli  # noqa: F401  (the fbl command's environment: single-threaded BLAS, set before numpy loads)
 import numpy as np
 
-import fbl_cli.cli  # noqa: F401  (the fbl command's environment: single-threaded BLAS, set before numpy loads)
 from fbl_cli import multibody as mb
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_integrator import ANDREWS_END, andrews_angles, andrews_reference, andrews_squeezer  # noqa: E402
+from test_integrator import (
+    ANDREWS_END,
+    andrews_angles,
+    andrews_reference,
+    andrews_squeezer,
+)
 
 
 def main():
