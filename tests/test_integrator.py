@@ -334,3 +334,32 @@ def test_newton_is_not_the_floor_of_small_steps():
         err.append(np.max(np.abs(andrews_angles(res.q[-1], turns=2) - ref)))
     assert err[0] / err[1] == pytest.approx(4.0, rel=0.15), err
     assert err[1] / err[2] > 2.5, err
+
+
+def test_compiled_iteration_matrix_entries_match_the_equations():
+    """kernel.tangent_values (K, C, the revolutes' constraint stiffness, Phi_q) against the numpy functions
+    of ``equations`` on a random state of a model with every element the kernel knows."""
+    m = mb.Model(gravity=(0.3, -G))
+    m.add(mb.Body("a", 1.0, 0.1, (0.0, 0.5), 0.2))
+    m.add(mb.Body("b", 0.5, 0.05, (0.4, 0.6), -0.1))
+    m.add(mb.Body("c", 0.7, 0.02, (0.8, 0.5), 0.4))
+    m.add(mb.Body("d", 0.3, 0.01, (1.2, 0.2), 0.1))
+    m.add(mb.Revolute("O", mb.GROUND, "a", (0.0, 0.0)))
+    m.add(mb.Revolute("ab", "a", "b", (0.1, 0.9), at_j=(0.12, 0.88)))
+    m.add(mb.Prismatic("bc", "b", "c", (0.6, 0.6), (1.0, 0.2)))
+    m.add(mb.Prismatic("cd", "c", "d", (1.0, 0.3), (0.3, 1.0)))
+    m.add(mb.RotationalSpring("k", "a", "b", 30.0, 0.2))
+    m.add(mb.RotationalSpring("kg", mb.GROUND, "d", 10.0, 0.1))
+    m.add(mb.TranslationalSpring("s", "b", (0.5, 0.7), "c", (0.9, 0.4), 500.0, 3.0))
+    m.add(mb.TranslationalSpring("sg", mb.GROUND, (1.5, 0.0), "d", (1.2, 0.3), 200.0, 1.0))
+    m.add(mb.Driver("drive", "O", motion=lambda t: (0.3 * t, 0.3, 0.0)))
+    m.add(mb.Driver("slide", "bc", motion=lambda t: (0.1 * t, 0.1, 0.0)))
+    m.compile()
+    rng = np.random.default_rng(4)
+    q = m.initial_coordinates() + 0.01 * rng.standard_normal(m.n_coordinates)
+    v, lam = rng.standard_normal(m.n_coordinates), rng.standard_normal(m.n_constraints)
+    solver = mb.GeneralizedAlpha(m, mb.State(0.0, q, v, np.zeros_like(q), lam), 1e-3)
+    solver._iteration_pattern(q, v, lam)
+    assert solver._keep is not None  # the compiled entries are in use
+    for compiled, reference in zip(solver._tangent_entries(q, v, lam), solver._tangent_entries(q, v, lam, False)):
+        assert compiled == pytest.approx(reference, rel=1e-13, abs=1e-13 * max(1.0, np.max(np.abs(reference))))

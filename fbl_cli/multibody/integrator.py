@@ -290,15 +290,30 @@ class GeneralizedAlpha:
         self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         self._indices = (keys % size).astype(np.int32)
         self._size = size
+        self._keep = _tangent_keep(model) if self.compiled else None
+        if self._keep is not None:  # the compiled entries must be the numpy ones (a new element: they are not)
+            compiled, numpy = self._tangent_entries(q, v, lam), self._tangent_entries(q, v, lam, compiled=False)
+            if not all(a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, _largest(b)))
+                       for a, b in zip(compiled, numpy)):
+                self._keep = None
+
+    def _tangent_entries(self, q, v, lam, compiled: bool = True):
+        """(K, C, constraint stiffness, Phi_q) entry values of the iteration matrix, ground entries dropped."""
+        model = self.model
+        if compiled and self._keep is not None:
+            kv, cv, gv, g = kernel.tangent_values(q, v, lam, *self._arrays)
+            force, stiffness = self._keep
+            return kv[force], cv[force], gv[stiffness], g[self.jac.keep]
+        _, _, kv, cv = eq.force_tangent_entries(model, q, v)
+        _, gv = eq.constraint_stiffness_entries(model, q, lam)
+        return kv, cv, gv, self.jac.values(model, q)
 
     def _factorize(self, q, v, lam, h):
         """LU of the scaled iteration matrix [M + (gamma' C + K)/beta', Phi_q^T; Phi_q, 0]."""
         beta_p, gamma_p = self._coefficients(h)
         if self._slot is None:
             self._iteration_pattern(q, v, lam)
-        _, _, kv, cv = eq.force_tangent_entries(self.model, q, v)
-        _, gv = eq.constraint_stiffness_entries(self.model, q, lam)
-        g = self.jac.values(self.model, q)
+        kv, cv, gv, g = self._tangent_entries(q, v, lam)
         data = np.concatenate([self.model.mass_diagonal, (gamma_p * cv + kv) / beta_p, gv / beta_p, g, g])
         values = np.bincount(self._slot, data, minlength=len(self._indices))
         n = self.model.n_coordinates
@@ -481,6 +496,20 @@ def _factor_arrays(lu) -> tuple:
     U.sort_indices()
     return (lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64), L.indptr.astype(np.int64),
             L.indices.astype(np.int64), L.data, U.indptr.astype(np.int64), U.indices.astype(np.int64), U.data)
+
+
+def _tangent_keep(model: Model):
+    """Which of ``kernel.tangent_values``'s force and constraint-stiffness entries are not on ground
+    (the masks ``equations.force_tangent_entries`` and ``constraint_stiffness_entries`` apply)."""
+    n = model.n_coordinates
+    a, b = 3 * model.rs_i + 2, 3 * model.rs_j + 2
+    rows, cols = [a, b, a, b], [a, b, b, a]
+    if len(model.ts_i):
+        dofs = np.concatenate([3 * model.ts_i[:, None] + np.arange(3), 3 * model.ts_j[:, None] + np.arange(3)], 1)
+        rows.append(np.repeat(dofs, 6, axis=1).ravel())
+        cols.append(np.tile(dofs, (1, 6)).ravel())
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    return (rows < n) & (cols < n), np.concatenate([3 * model.rv_i + 2, 3 * model.rv_j + 2]) < n
 
 
 def coordinate_scales(model: Model, q: np.ndarray) -> np.ndarray:

@@ -331,9 +331,95 @@ def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, to
         prev = err
 
 
+def _tangent_values(q, v, lam, mass, cforce, pt_body, pt_local,
+                    rv_pa, rv_pb, pr_i, pr_j, pr_pa, pr_pb, pr_normal, pr_angle, dr_i, dr_j, dr_offset,
+                    ds_i, ds_j, ds_pa, ds_pb, ds_axis, ds_offset, rs_i, rs_j, rs_k, rs_c, rs_rest, ts_pa, ts_pb,
+                    ts_k, ts_c, ts_rest, in_body, in_dir):
+    """The iteration matrix's entry values at (q, v, lam), ground entries included, in the order of
+    ``equations``: (K, C) of ``force_tangent_entries``, those of ``constraint_stiffness_entries`` and
+    ``jacobian_values`` -- the numpy functions, which the tests compare this against, compiled."""
+    n = q.shape[0]
+    nb = n // 3
+    x, y, th = np.zeros(nb + 1), np.zeros(nb + 1), np.zeros(nb + 1)
+    vx, vy, w = np.zeros(nb + 1), np.zeros(nb + 1), np.zeros(nb + 1)
+    for b in range(nb):
+        x[b], y[b], th[b] = q[3 * b], q[3 * b + 1], q[3 * b + 2]
+        vx[b], vy[b], w[b] = v[3 * b], v[3 * b + 1], v[3 * b + 2]
+    c, s = np.cos(th), np.sin(th)
+    npt = pt_body.shape[0]
+    ax, ay = np.empty(npt), np.empty(npt)
+    for p in range(npt):
+        b = pt_body[p]
+        ax[p] = c[b] * pt_local[p, 0] - s[b] * pt_local[p, 1]
+        ay[p] = s[b] * pt_local[p, 0] + c[b] * pt_local[p, 1]
+    nrs, nts = rs_i.shape[0], ts_pa.shape[0]
+    kv, cv = np.empty(4 * nrs + 36 * nts), np.empty(4 * nrs + 36 * nts)
+    for block, sign in enumerate((1.0, 1.0, -1.0, -1.0)):  # (i, i), (j, j), (i, j), (j, i)
+        for k in range(nrs):
+            kv[block * nrs + k], cv[block * nrs + k] = sign * rs_k[k], sign * rs_c[k]
+    G, eG = np.zeros((2, 6)), np.zeros(6)
+    for k in range(nts):
+        a, b = ts_pa[k], ts_pb[k]
+        i, j = pt_body[a], pt_body[b]
+        dx, dy = x[j] + ax[b] - x[i] - ax[a], y[j] + ay[b] - y[i] - ay[a]
+        length = np.sqrt(dx * dx + dy * dy)
+        ex, ey = dx / length, dy / length
+        rate = ex * (vx[j] - ay[b] * w[j] - vx[i] + ay[a] * w[i]) + ey * (vy[j] + ax[b] * w[j] - vy[i] - ax[a] * w[i])
+        ratio = _spring_tension(ts_k[k], ts_c[k], length - ts_rest[k], rate) / length
+        G[:] = 0.0
+        G[0, 0], G[1, 1], G[0, 2], G[1, 2] = -1.0, -1.0, ay[a], -ax[a]
+        G[0, 3], G[1, 4], G[0, 5], G[1, 5] = 1.0, 1.0, -ay[b], ax[b]
+        for col in range(6):
+            eG[col] = ex * G[0, col] + ey * G[1, col]
+        start = 4 * nrs + 36 * k
+        for r in range(6):
+            for col in range(6):
+                # G^T (I - e e^T) G = G^T G - (e.G)^T (e.G)
+                gpg = G[0, r] * G[0, col] + G[1, r] * G[1, col] - eG[r] * eG[col]
+                kv[start + 6 * r + col] = ts_k[k] * eG[r] * eG[col] + ratio * gpg
+                cv[start + 6 * r + col] = ts_c[k] * eG[r] * eG[col]
+    nr = rv_pa.shape[0]
+    gv = np.empty(2 * nr)
+    for k in range(nr):
+        a, b = rv_pa[k], rv_pb[k]
+        lx, ly = lam[k], lam[nr + k]
+        gv[k] = -(lx * ax[a] + ly * ay[a])
+        gv[nr + k] = lx * ax[b] + ly * ay[b]
+    npr, nd, ns = pr_i.shape[0], dr_i.shape[0], ds_i.shape[0]
+    jac = np.empty(8 * nr + 8 * npr + 2 * nd + 6 * ns)
+    for k in range(nr):
+        a, b = rv_pa[k], rv_pb[k]
+        for block, value in enumerate((1.0, -ay[a], -1.0, ay[b], 1.0, ax[a], -1.0, -ax[b])):
+            jac[block * nr + k] = value
+    o = 8 * nr
+    for k in range(npr):
+        i, j, a, b = pr_i[k], pr_j[k], pr_pa[k], pr_pb[k]
+        nx = c[i] * pr_normal[k, 0] - s[i] * pr_normal[k, 1]
+        ny = s[i] * pr_normal[k, 0] + c[i] * pr_normal[k, 1]
+        pbx, pby = x[j] + ax[b], y[j] + ay[b]
+        dti = -ny * (pbx - x[i]) + nx * (pby - y[i])
+        dtj = ny * ax[b] - nx * ay[b]
+        for block, value in enumerate((-nx, -ny, dti, nx, ny, dtj, 1.0, -1.0)):
+            jac[o + block * npr + k] = value
+    o += 8 * npr
+    for k in range(nd):
+        jac[o + k], jac[o + nd + k] = 1.0, -1.0
+    o += 2 * nd
+    for k in range(ns):
+        i, j, b = ds_i[k], ds_j[k], ds_pb[k]
+        ux = c[i] * ds_axis[k, 0] - s[i] * ds_axis[k, 1]
+        uy = s[i] * ds_axis[k, 0] + c[i] * ds_axis[k, 1]
+        pbx, pby = x[j] + ax[b], y[j] + ay[b]
+        values = (-ux, -uy, -uy * (pbx - x[i]) + ux * (pby - y[i]), ux, uy, uy * ax[b] - ux * ay[b])
+        for block, value in enumerate(values):
+            jac[o + block * ns + k] = value
+    return kv, cv, gv, jac
+
+
 if njit is not None:
     lu_solve = njit(cache=True)(_lu_solve)
     predict = njit(cache=True)(_predict)
     newton_step = njit(cache=True)(_newton_step)
+    tangent_values = njit(cache=True)(_tangent_values)
 else:  # pragma: no cover - without numba the integrator iterates in Python
-    lu_solve, predict, newton_step = _lu_solve, _predict, None
+    lu_solve, predict, newton_step, tangent_values = _lu_solve, _predict, None, None
