@@ -52,12 +52,12 @@ def one_residual_and_solve(model, res) -> float:
     """Wall time [s] of one compiled residual plus one substitution on stored factors, called from Python
     at the run's last state: the floor of a step's cost (one Newton iteration, nothing else)."""
     from fbl_cli.multibody import kernel
-    from fbl_cli.multibody.integrator import GeneralizedAlpha, State, _factor_arrays
+    from fbl_cli.multibody.integrator import GeneralizedAlpha, State
 
     s = State(res.t[-1], res.q[-1], res.v[-1], np.zeros(model.n_coordinates), res.lam[-1])
     solver = GeneralizedAlpha(model, s, 7e-4)
     solver._factorize(s.q, s.v, s.lam, 7e-4)
-    factors, size = _factor_arrays(solver._lu), model.n_coordinates + model.n_constraints
+    factors, size = kernel.factor_arrays(solver._lu), model.n_coordinates + model.n_constraints
     rhs, x, work = np.ones(size), np.empty(size), np.empty(size)
     drive, u, extra, arrays = np.zeros(len(model.driver_rows)), np.zeros(len(model.inputs)), s.qdd, solver._arrays
     repeat = 2000

@@ -276,8 +276,7 @@ def _step_both(model, state, step: float, steps: int):
 def test_compiled_substitution_matches_superlu():
     """kernel.lu_solve on SuperLU's stored factors (row pivoting, column order) solves the iteration matrix."""
     from fbl_cli.multibody import kernel
-    from fbl_cli.multibody.integrator import _factor_arrays
-
+    
     m, q0, v0 = nfourbar(2)
     state = mb.consistent_state(m, 0.0, mb.assemble(m, q0, 0.0), v0, np.zeros(0))
     solver = mb.GeneralizedAlpha(m, state, 1e-3)
@@ -285,7 +284,7 @@ def test_compiled_substitution_matches_superlu():
     A = solver._lu  # the factorised saddle-point matrix (zero constraint block: pivoting needed)
     b = np.random.default_rng(3).standard_normal(A.shape[0])
     x, work = np.empty_like(b), np.empty_like(b)
-    kernel.lu_solve(b, *_factor_arrays(A), work, x)
+    kernel.lu_solve(b, *kernel.factor_arrays(A), work, x)
     assert np.max(np.abs(x - A.solve(b))) <= 1e-12 * np.max(np.abs(x))
 
 

@@ -6,6 +6,12 @@ reused over many steps (modified Newton), and refactorised only when the
 iteration stops contracting or the step size changes. The first step starts
 from Arnold & Bruls' perturbed acceleration-like variable, so accelerations
 and multipliers (driver torques) are second-order accurate from the first step.
+
+With numba (and no time-dependent loads) a step's predictor and whole Newton iteration are
+one compiled call, ``kernel.newton_step``: residual, right-hand side, a substitution on
+SuperLU's stored L and U factors, the update and the convergence test; Python is entered
+again only to refactorise. ``compiled=False`` runs the same iteration in Python (``_newton``),
+the reference the tests compare it with.
 """
 
 from __future__ import annotations
@@ -129,18 +135,21 @@ class GeneralizedAlpha:
     factorisation; their difference bounds the reactions Phi_q^T lam):
 
     - the equations of motion M q'' + Phi_q^T lam - Q hold to newton_tol * F, and
-    - the last correction (or, when the iteration contracts by theta, what it leaves, theta /
-      (1 - theta) of it) moves no coordinate by more than newton_tol times its scale (the
-      mechanism's size [m] for x, y; 1 rad for angles) and changes no inertial force by
-      more than newton_tol * F,
+    - what the iteration leaves -- the first correction, then, with theta the contraction
+      rate of the last two, theta / (1 - theta) of the last (none estimated at theta >= 1) --
+      moves no coordinate by more than newton_tol times its scale (the mechanism's size [m]
+      for x, y; 1 rad for angles) and changes no inertial force by more than newton_tol * F,
+      beyond the spacing of doubles at the coordinate (``RESOLUTION``),
 
-    each beyond the round-off of the coordinates (``ROUNDING``), which the index-3 scheme
-    turns into accelerations through beta' ~ 1/h^2. None of this depends on the step, so a
-    smaller step gives a more accurate run down to that round-off (for a driven 1 m pendulum
-    ~1e-5 of the torque at h = 1e-5 s, ~1e-3 at 1e-6 s). The multipliers are not
-    tested apart: at a singular pose (redundant constraints) they are not unique while
-    Phi_q^T lam is; there an iteration whose correction no longer shrinks is accepted when
-    the equations hold and the positions have converged.
+    the equations' test beyond the force that the coordinates' round-off (``ROUNDING``) leaves,
+    which the index-3 scheme turns into accelerations through beta' ~ 1/h^2. None of this
+    depends on the step, so a smaller step gives a more accurate run down to that round-off
+    (Andrews' squeezer: second order down to h = 2.5e-7 s). An iteration that no longer pays
+    (theta > 0.9 with a fresh matrix) is accepted only when the equations hold and its last
+    correction is within the round-off (``ROUNDING``): at a singular pose (redundant
+    constraints) the multipliers are not unique while Phi_q^T lam is, and the solve's round-off
+    keeps the correction from shrinking. A reused matrix that contracts slower than 0.25 is
+    refactorised. The multipliers are not tested apart.
     """
 
     def __init__(self, model: Model, state: State, step: float, rho_inf: float = 0.6,
@@ -290,7 +299,7 @@ class GeneralizedAlpha:
         self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         self._indices = (keys % size).astype(np.int32)
         self._size = size
-        self._keep = _tangent_keep(model) if self.compiled else None
+        self._keep = kernel.tangent_keep(model) if self.compiled else None
         if self._keep is not None:  # the compiled entries must be the numpy ones (a new element: they are not)
             compiled, numpy = self._tangent_entries(q, v, lam), self._tangent_entries(q, v, lam, compiled=False)
             if not all(a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, _largest(b)))
@@ -321,7 +330,7 @@ class GeneralizedAlpha:
         A = sp.csc_matrix((values, self._indices, self._indptr), shape=(self._size, self._size))
         self._lu = _factor(A, f"iteration matrix (step {h:.3g} s)", self.state.t)
         if self.compiled:
-            self._factors = _factor_arrays(self._lu)
+            self._factors = kernel.factor_arrays(self._lu)
         self._lu_h = h
         self.stats.factorizations += 1
         self._force = max(self._force, self._forces_of(self.state, self._u))  # refreshed with the matrix
@@ -486,30 +495,6 @@ class GeneralizedAlpha:
     def retarget(self, h: float):
         """Set the next step size (e.g. to land on an output time)."""
         self.h = h
-
-
-def _factor_arrays(lu) -> tuple:
-    """(perm_r, perm_c, L indptr, indices, data, U indptr, indices, data) of a SuperLU factorisation,
-    row indices sorted: what ``kernel.lu_solve`` substitutes on."""
-    L, U = lu.L.tocsc(), lu.U.tocsc()
-    L.sort_indices()
-    U.sort_indices()
-    return (lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64), L.indptr.astype(np.int64),
-            L.indices.astype(np.int64), L.data, U.indptr.astype(np.int64), U.indices.astype(np.int64), U.data)
-
-
-def _tangent_keep(model: Model):
-    """Which of ``kernel.tangent_values``'s force and constraint-stiffness entries are not on ground
-    (the masks ``equations.force_tangent_entries`` and ``constraint_stiffness_entries`` apply)."""
-    n = model.n_coordinates
-    a, b = 3 * model.rs_i + 2, 3 * model.rs_j + 2
-    rows, cols = [a, b, a, b], [a, b, b, a]
-    if len(model.ts_i):
-        dofs = np.concatenate([3 * model.ts_i[:, None] + np.arange(3), 3 * model.ts_j[:, None] + np.arange(3)], 1)
-        rows.append(np.repeat(dofs, 6, axis=1).ravel())
-        cols.append(np.tile(dofs, (1, 6)).ravel())
-    rows, cols = np.concatenate(rows), np.concatenate(cols)
-    return (rows < n) & (cols < n), np.concatenate([3 * model.rv_i + 2, 3 * model.rv_j + 2]) < n
 
 
 def coordinate_scales(model: Model, q: np.ndarray) -> np.ndarray:

@@ -416,6 +416,30 @@ def _tangent_values(q, v, lam, mass, cforce, pt_body, pt_local,
     return kv, cv, gv, jac
 
 
+def factor_arrays(lu) -> tuple:
+    """(perm_r, perm_c, L indptr, indices, data, U indptr, indices, data) of a SuperLU factorisation,
+    row indices sorted: what ``kernel.lu_solve`` substitutes on."""
+    L, U = lu.L.tocsc(), lu.U.tocsc()
+    L.sort_indices()
+    U.sort_indices()
+    return (lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64), L.indptr.astype(np.int64),
+            L.indices.astype(np.int64), L.data, U.indptr.astype(np.int64), U.indices.astype(np.int64), U.data)
+
+
+def tangent_keep(model):
+    """Which of ``kernel.tangent_values``'s force and constraint-stiffness entries are not on ground
+    (the masks ``equations.force_tangent_entries`` and ``constraint_stiffness_entries`` apply)."""
+    n = model.n_coordinates
+    a, b = 3 * model.rs_i + 2, 3 * model.rs_j + 2
+    rows, cols = [a, b, a, b], [a, b, b, a]
+    if len(model.ts_i):
+        dofs = np.concatenate([3 * model.ts_i[:, None] + np.arange(3), 3 * model.ts_j[:, None] + np.arange(3)], 1)
+        rows.append(np.repeat(dofs, 6, axis=1).ravel())
+        cols.append(np.tile(dofs, (1, 6)).ravel())
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    return (rows < n) & (cols < n), np.concatenate([3 * model.rv_i + 2, 3 * model.rv_j + 2]) < n
+
+
 if njit is not None:
     lu_solve = njit(cache=True)(_lu_solve)
     predict = njit(cache=True)(_predict)
