@@ -362,3 +362,33 @@ def test_compiled_iteration_matrix_entries_match_the_equations():
     assert solver._keep is not None  # the compiled entries are in use
     for compiled, reference in zip(solver._tangent_entries(q, v, lam), solver._tangent_entries(q, v, lam, False)):
         assert compiled == pytest.approx(reference, rel=1e-13, abs=1e-13 * max(1.0, np.max(np.abs(reference))))
+
+
+def test_refactorisation_on_the_stored_order_solves_the_new_matrix():
+    """kernel.refactor: the iteration matrix 0.3 s later (another pose of A02, nearer the singular one)
+    factorised with the first factors' order and fill solves as SuperLU's own factorisation of it does."""
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from fbl_cli.multibody import kernel
+
+    m, q0, v0 = nfourbar(2)
+    state = mb.consistent_state(m, 0.0, mb.assemble(m, q0, 0.0), v0, np.zeros(0))
+    solver = mb.GeneralizedAlpha(m, state, 1e-3)
+    for _ in range(300):
+        solver.step()
+    s = solver.state
+    first = solver.stats.pivoting_factorizations
+    solver._factorize(s.q, s.v, s.lam, 1e-3)
+    assert solver.stats.pivoting_factorizations == first  # reused the stored order
+    # the same matrix, rebuilt and factorised by SuperLU
+    kv, cv, gv, g = solver._tangent_entries(s.q, s.v, s.lam)
+    beta_p, gamma_p = solver._coefficients(1e-3)
+    data = np.concatenate([m.mass_diagonal, (gamma_p * cv + kv) / beta_p, gv / beta_p, g, g])
+    A = sp.csc_matrix((np.bincount(solver._slot, data, minlength=len(solver._indices)), solver._indices,
+                       solver._indptr), shape=(solver._size,) * 2)
+    b = np.random.default_rng(5).standard_normal(solver._size)
+    x = np.empty_like(b)
+    kernel.lu_solve(b, *solver._factors, np.empty_like(b), x)
+    reference = splu(A).solve(b)
+    assert np.max(np.abs(x - reference)) <= 1e-10 * np.max(np.abs(reference))

@@ -114,6 +114,7 @@ class StepStats:
     rejected: int = 0
     iterations: int = 0
     factorizations: int = 0
+    pivoting_factorizations: int = 0  # of those, by SuperLU (ordering and pivots chosen); the rest reuse them
     max_constraint_residual: float = 0.0
     largest_step: float = 0.0
 
@@ -327,10 +328,14 @@ class GeneralizedAlpha:
         values = np.bincount(self._slot, data, minlength=len(self._indices))
         n = self.model.n_coordinates
         self._tangent = beta_p * np.bincount(self._diagonal, data[self._on_diagonal], minlength=n)[:n]
-        A = sp.csc_matrix((values, self._indices, self._indptr), shape=(self._size, self._size))
-        self._lu = _factor(A, f"iteration matrix (step {h:.3g} s)", self.state.t)
-        if self.compiled:
-            self._factors = kernel.factor_arrays(self._lu)
+        # compiled: the last factors' order and fill serve again (kernel.refactor), unless they no longer fit
+        if not (self._factors is not None and kernel.refactor(self._indptr, self._indices, values, self._factors,
+                                                             *self._work)):
+            A = sp.csc_matrix((values, self._indices, self._indptr), shape=(self._size, self._size))
+            self._lu = _factor(A, f"iteration matrix (step {h:.3g} s)", self.state.t)
+            self.stats.pivoting_factorizations += 1
+            if self.compiled:
+                self._factors = kernel.factor_arrays(self._lu)
         self._lu_h = h
         self.stats.factorizations += 1
         self._force = max(self._force, self._forces_of(self.state, self._u))  # refreshed with the matrix

@@ -416,6 +416,59 @@ def _tangent_values(q, v, lam, mass, cforce, pt_body, pt_local,
     return kv, cv, gv, jac
 
 
+def _refactor(a_ptr, a_idx, a_val, factors, x, b, y):
+    """LU of a matrix of the stored factors' pattern (CSC a_ptr, a_idx, a_val) with their row and column
+    order and fill, into the factors' value arrays: a left-looking sparse LU without pivoting search.
+
+    Returns False (factors unusable) when a pivot vanishes or the factors do not solve A 1 to
+    1e-10 of |A| |1| (a new value where the stored pattern has no fill, or pivots grown too
+    large for the order): then the matrix is factorised anew with pivoting. ``x``, ``b``, ``y``:
+    scratch vectors of A's size.
+    """
+    perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val = factors
+    n = a_ptr.shape[0] - 1
+    column = np.empty(n, np.int64)  # column j of Pr A Pc is A's column i with perm_c[i] = j
+    for i in range(n):
+        column[perm_c[i]] = i
+    x[:] = 0.0
+    for j in range(n):
+        col = column[j]
+        for p in range(a_ptr[col], a_ptr[col + 1]):
+            x[perm_r[a_idx[p]]] = a_val[p]
+        last = u_ptr[j + 1] - 1
+        for p in range(u_ptr[j], last):  # rows k < j in increasing order: L[:k] is final
+            k = u_idx[p]
+            ukj = x[k]
+            u_val[p] = ukj
+            x[k] = 0.0
+            for r in range(l_ptr[k] + 1, l_ptr[k + 1]):
+                x[l_idx[r]] -= l_val[r] * ukj
+        pivot = x[j]
+        x[j] = 0.0
+        if pivot == 0.0 or not np.isfinite(pivot):
+            return False
+        u_val[last] = pivot
+        l_val[l_ptr[j]] = 1.0
+        for r in range(l_ptr[j] + 1, l_ptr[j + 1]):
+            i = l_idx[r]
+            l_val[r] = x[i] / pivot
+            x[i] = 0.0
+        for i in range(n):  # entries outside the stored pattern: the factors would not be A's
+            if x[i] != 0.0:
+                return False
+    size = 0.0
+    b[:] = 0.0
+    for col in range(n):
+        for p in range(a_ptr[col], a_ptr[col + 1]):
+            b[a_idx[p]] += a_val[p]
+            size = max(size, abs(a_val[p]))
+    lu_solve(b, perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val, x, y)
+    for i in range(n):
+        if not abs(y[i] - 1.0) <= 1e-10 * max(1.0, size):
+            return False
+    return True
+
+
 def factor_arrays(lu) -> tuple:
     """(perm_r, perm_c, L indptr, indices, data, U indptr, indices, data) of a SuperLU factorisation,
     row indices sorted: what ``kernel.lu_solve`` substitutes on."""
@@ -445,5 +498,6 @@ if njit is not None:
     predict = njit(cache=True)(_predict)
     newton_step = njit(cache=True)(_newton_step)
     tangent_values = njit(cache=True)(_tangent_values)
+    refactor = njit(cache=True)(_refactor)
 else:  # pragma: no cover - without numba the integrator iterates in Python
-    lu_solve, predict, newton_step, tangent_values = _lu_solve, _predict, None, None
+    lu_solve, predict, newton_step, tangent_values, refactor = _lu_solve, _predict, None, None, None
