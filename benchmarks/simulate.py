@@ -41,10 +41,10 @@ def run(study, pattern: str, step: float, compiled: bool = True):
     built = build(study, pattern, reference=ref)
     start = mb.equilibrium(built.model)
     tau = mb.DriverLoad("tau", driver="motor")
-    t0 = time.perf_counter()
+    t0, cpu = time.perf_counter(), time.process_time()
     res = mb.simulate(built.model, ref.end_time, step=step, q0=start.q, rho_inf=study.integrator.rho_inf,
                       compiled=compiled)
-    wall = time.perf_counter() - t0
+    wall, run.cpu = time.perf_counter() - t0, time.process_time() - cpu  # CPU time: less moved by other load
     return built.model, res, wall, res.sensor(built.model, tau)
 
 
@@ -61,31 +61,33 @@ def one_residual_and_solve(model, res) -> float:
     rhs, x, work = np.ones(size), np.empty(size), np.empty(size)
     drive, u, extra, arrays = np.zeros(len(model.driver_rows)), np.zeros(len(model.inputs)), s.qdd, solver._arrays
     repeat = 2000
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     for _ in range(repeat):
         kernel.residual(s.q, s.v, s.qdd, s.lam, drive, u, extra, *arrays)
         kernel.lu_solve(rhs, *factors, work, x)
-    return (time.perf_counter() - t0) / repeat
+    return (time.process_time() - t0) / repeat
 
 
 def compare(study, pattern: str, step: float, rounds: int):
     """Compiled against numpy Newton, alternating A/B ``rounds`` times: per-step cost, iterations, torque."""
-    walls, out = {True: [], False: []}, {}
+    walls, cpus, out = {True: [], False: []}, {True: [], False: []}, {}
     for _ in range(rounds):
         for compiled in (False, True):
             model, res, wall, tau = run(study, pattern, step, compiled)
             walls[compiled].append(wall)
+            cpus[compiled].append(run.cpu)
             out[compiled] = (res, tau)
     floor = one_residual_and_solve(model, out[True][0])
     diff = float(np.max(np.abs(out[True][1] - out[False][1])))
     peak = [float(np.max(np.abs(out[c][1]))) for c in (False, True)]
     steps = out[True][0].stats.steps
     for compiled in (False, True):
-        stats, wall = out[compiled][0].stats, min(walls[compiled])
+        stats, wall, cpu = out[compiled][0].stats, min(walls[compiled]), min(cpus[compiled])
         print(f"{pattern:8} {'compiled' if compiled else 'numpy':8} {model.n_coordinates:6d} {steps:6d} "
-              f"{wall / steps * 1e6:9.1f} {stats.iterations / steps:9.2f} {stats.factorizations:6d} "
-              f"{wall / steps / floor:8.1f} {peak[compiled]:12.9f}", flush=True)
-    print(f"{'':8} residual + substitution {floor * 1e6:.1f} us; max |tau compiled - tau numpy| {diff:.2e} N m")
+              f"{wall / steps * 1e6:9.1f} {cpu / steps * 1e6:9.1f} {stats.iterations / steps:9.2f} "
+              f"{stats.factorizations:4d}/{stats.pivoting_factorizations:<4d} {cpu / steps / floor:8.1f} "
+              f"{peak[compiled]:12.9f}", flush=True)
+    print(f"{'':8} residual + substitution {floor * 1e6:.1f} us CPU; max |tau compiled - tau numpy| {diff:.2e} N m")
 
 
 def main():
@@ -99,8 +101,8 @@ def main():
     a = p.parse_args()
     run(configure(2), "FFF-FF", a.step)  # untimed: load the compiled kernel before the first figure
     if a.compare:
-        print(f"{'pattern':8} {'newton':8} {'coords':>6} {'steps':>6} {'us/step':>9} {'iter/step':>9} "
-              f"{'factor':>6} {'x floor':>8} {'peak tau':>12}")
+        print(f"{'pattern':8} {'newton':8} {'coords':>6} {'steps':>6} {'us/step':>9} {'CPU us':>9} {'iter/step':>9} "
+              f"{'fact/SuperLU':>12} {'x floor':>8} {'peak tau':>12}")
         for units in (int(u) for u in a.units.split(",")):
             for pattern in a.patterns.split(","):
                 compare(configure(units), pattern, a.step, a.compare)

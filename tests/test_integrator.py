@@ -392,14 +392,3 @@ def test_refactorisation_on_the_stored_order_solves_the_new_matrix():
     kernel.lu_solve(b, *solver._factors, np.empty_like(b), x)
     reference = splu(A).solve(b)
     assert np.max(np.abs(x - reference)) <= 1e-10 * np.max(np.abs(reference))
-
-
-def test_packed_kernel_arrays_unpack_to_the_model_arrays():
-    """kernel.pack / unpack (how newton_step receives the model) give back every KernelArrays field."""
-    from fbl_cli.multibody import kernel
-
-    m = andrews_squeezer()
-    unpacked = kernel.unpack(*kernel.pack(m.kernel_arrays))
-    assert len(unpacked) == len(m.kernel_arrays._fields)
-    for name, original, back in zip(m.kernel_arrays._fields, m.kernel_arrays, unpacked):
-        assert np.array_equal(np.asarray(original).reshape(back.shape), back) and back.shape[0] == len(original), name

@@ -198,7 +198,6 @@ class GeneralizedAlpha:
         size = model.n_coordinates + model.n_constraints
         self._work = (np.empty(size), np.empty(size), np.empty(size))  # rhs, correction, substitution scratch
         self._arrays = tuple(model.kernel_arrays)  # a plain tuple: numba unpacks it into the residual's arguments
-        self._packed = kernel.pack(model.kernel_arrays) if self.compiled else None
         self._factors = None  # SuperLU's (perm_r, perm_c, L, U) arrays for the compiled substitution
 
     def _forces_of(self, state: State, u: np.ndarray) -> float:
@@ -382,7 +381,7 @@ class GeneralizedAlpha:
             outcome, iterations, self._phi_max = kernel.newton_step(
                 q, v, qdd, lam, drive, u, self._zero_q, beta_p, gamma_p, force_tol, self.newton_tol, ROUNDING,
                 RESOLUTION, self.max_iterations, fresh, self._tangent, self._scale, *self._factors, *self._work,
-                *self._packed)
+                *self._arrays)
             self.stats.iterations += iterations
             if outcome != kernel.REFACTOR:
                 break

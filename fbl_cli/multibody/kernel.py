@@ -9,7 +9,8 @@ The model's arrays the kernel reads are one named structure, ``KernelArrays``, b
 ``Model.compile``. They reach the kernel unpacked (``*arrays``): numba unboxes 33 arrays as
 arguments in ~2.3 us a call against ~4.5 us as one NamedTuple, on every Newton iteration. So
 that they cannot be matched by position alone, this module checks on import that the kernel's
-parameters after the state carry exactly the structure's field names, in its order.
+parameters after the state carry exactly the structure's field names, in its order (and the
+same of ``newton_step``, the compiled Newton iteration, which takes them last).
 """
 
 from __future__ import annotations
@@ -287,66 +288,24 @@ def _predict(q_old, v0, a0, qdd_old, jerk, lam_old, lam_rate, h, am, af, gamma, 
         lam[k] = lam_old[k] + h * lam_rate[k]
 
 
-PACKED = (
-    ("mass", "f", 1), ("cforce", "f", 1), ("pt_body", "i", 1), ("pt_local", "f", 2), ("rv_pa", "i", 1),
-    ("rv_pb", "i", 1), ("pr_i", "i", 1), ("pr_j", "i", 1), ("pr_pa", "i", 1), ("pr_pb", "i", 1),
-    ("pr_normal", "f", 2), ("pr_angle", "f", 1), ("dr_i", "i", 1), ("dr_j", "i", 1), ("dr_offset", "f", 1),
-    ("ds_i", "i", 1), ("ds_j", "i", 1), ("ds_pa", "i", 1), ("ds_pb", "i", 1), ("ds_axis", "f", 2),
-    ("ds_offset", "f", 1), ("rs_i", "i", 1), ("rs_j", "i", 1), ("rs_k", "f", 1), ("rs_c", "f", 1),
-    ("rs_rest", "f", 1), ("ts_pa", "i", 1), ("ts_pb", "i", 1), ("ts_k", "f", 1), ("ts_c", "f", 1),
-    ("ts_rest", "f", 1), ("in_body", "i", 1), ("in_dir", "f", 1))
-"""The ``KernelArrays`` fields as ``unpack`` rebuilds them: name, integer or float, dimensions (2: two columns)."""
-
-if tuple(name for name, _, _ in PACKED) != KernelArrays._fields:
-    raise ImportError("kernel.PACKED does not list the KernelArrays fields in order")
-
-
-def pack(arrays: KernelArrays) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(ints, floats, layout): every field's values end to end, and each field's (start, stop) in its array."""
-    ints, floats, layout = [], [], []
-    for (name, kind, ndim), value in zip(PACKED, arrays):
-        value = np.asarray(value, np.int64 if kind == "i" else np.float64)
-        if value.ndim != ndim and value.size:
-            raise ValueError(f"KernelArrays.{name} has {value.ndim} dimensions, PACKED says {ndim}")
-        parts = ints if kind == "i" else floats
-        start = sum(len(p) for p in parts)
-        parts.append(value.ravel())
-        layout.append((start, start + value.size))
-    join = lambda parts, dtype: np.concatenate(parts).astype(dtype) if parts else np.zeros(0, dtype)  # noqa: E731
-    return join(ints, np.int64), join(floats, np.float64), np.array(layout, np.int64)
-
-
-def _unpack(ints, floats, layout):
-    """The ``KernelArrays`` fields (views) from ``pack``'s arrays, in order."""
-    def i(k):
-        return ints[layout[k, 0]:layout[k, 1]]
-
-    def f(k):
-        return floats[layout[k, 0]:layout[k, 1]]
-
-    def f2(k):
-        return floats[layout[k, 0]:layout[k, 1]].reshape((-1, 2))
-
-    return (f(0), f(1), i(2), f2(3), i(4), i(5), i(6), i(7), i(8), i(9), f2(10), f(11), i(12), i(13), f(14),
-            i(15), i(16), i(17), i(18), f2(19), f(20), i(21), i(22), f(23), f(24), f(25), i(26), i(27), f(28),
-            f(29), f(30), i(31), f(32))
-
-
 def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, tol, rounding, resolution,
                  max_iterations, fresh, tangent, scale, perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val,
-                 rhs, dx, scratch, ints, floats, layout):
+                 rhs, dx, scratch, mass, cforce, pt_body, pt_local, rv_pa, rv_pb, pr_i, pr_j, pr_pa, pr_pb, pr_normal,
+                 pr_angle, dr_i, dr_j, dr_offset, ds_i, ds_j, ds_pa, ds_pb, ds_axis, ds_offset, rs_i, rs_j, rs_k,
+                 rs_c, rs_rest, ts_pa, ts_pb, ts_k, ts_c, ts_rest, in_body, in_dir):
     """Iterate (q, v, q'', lam) in place to ``GeneralizedAlpha``'s tests: the loop of its ``_newton`` compiled.
 
     (perm_r, ..., u_val) are the iteration matrix's factors (``factor_arrays``), (rhs, dx, scratch)
-    scratch vectors of its size, (ints, floats, layout) the model's ``KernelArrays`` packed by
-    ``pack`` (every argument an array, not a tuple: numba's call costs ~12 us with 44 arrays in
-    tuples, ~2 us so). Returns (outcome, iterations, max |Phi| of the last residual).
+    scratch vectors of its size, then the model's ``KernelArrays`` fields. Every argument is an
+    array or a number, none a tuple: numba's call costs ~12 us with these 44 arrays in tuples.
+    Returns (outcome, iterations, max |Phi| of the last residual).
     """
-    arrays = unpack(ints, floats, layout)
-    mass = arrays[0]
     prev, since, iterations, phi_max = np.inf, 0, 0, 0.0
     while True:
-        res, phi = residual(q, v, qdd, lam, drive, u, extra, *arrays)
+        res, phi = residual(q, v, qdd, lam, drive, u, extra, mass, cforce, pt_body, pt_local, rv_pa, rv_pb, pr_i,
+                            pr_j, pr_pa, pr_pb, pr_normal, pr_angle, dr_i, dr_j, dr_offset, ds_i, ds_j, ds_pa, ds_pb,
+                            ds_axis, ds_offset, rs_i, rs_j, rs_k, rs_c, rs_rest, ts_pa, ts_pb, ts_k, ts_c, ts_rest,
+                            in_body, in_dir)
         n, m = res.shape[0], phi.shape[0]
         res_max, phi_max = 0.0, 0.0
         for k in range(n):
@@ -539,12 +498,14 @@ def tangent_keep(model):
     return (rows < n) & (cols < n), np.concatenate([3 * model.rv_i + 2, 3 * model.rv_j + 2]) < n
 
 
+if tuple(inspect.signature(_newton_step).parameters)[-len(KernelArrays._fields):] != KernelArrays._fields:
+    raise ImportError("kernel._newton_step's last parameters do not match the KernelArrays fields")
+
 if njit is not None:
     lu_solve = njit(cache=True)(_lu_solve)
-    unpack = njit(cache=True)(_unpack)
     predict = njit(cache=True)(_predict)
     newton_step = njit(cache=True)(_newton_step)
     tangent_values = njit(cache=True)(_tangent_values)
     refactor = njit(cache=True)(_refactor)
 else:  # pragma: no cover - without numba the integrator iterates in Python
-    lu_solve, predict, newton_step, tangent_values, refactor, unpack = _lu_solve, _predict, None, None, None, _unpack
+    lu_solve, predict, newton_step, tangent_values, refactor = _lu_solve, _predict, None, None, None
