@@ -359,9 +359,9 @@ def _tangent_values(q, v, lam, mass, cforce, pt_body, pt_local,
         ay[p] = s[b] * pt_local[p, 0] + c[b] * pt_local[p, 1]
     nrs, nts = rs_i.shape[0], ts_pa.shape[0]
     kv, cv = np.empty(4 * nrs + 36 * nts), np.empty(4 * nrs + 36 * nts)
-    for block, sign in enumerate((1.0, 1.0, -1.0, -1.0)):  # (i, i), (j, j), (i, j), (j, i)
-        for k in range(nrs):
-            kv[block * nrs + k], cv[block * nrs + k] = sign * rs_k[k], sign * rs_c[k]
+    for k in range(nrs):  # blocks (i, i), (j, j), (i, j), (j, i)
+        kv[k], kv[nrs + k], kv[2 * nrs + k], kv[3 * nrs + k] = rs_k[k], rs_k[k], -rs_k[k], -rs_k[k]
+        cv[k], cv[nrs + k], cv[2 * nrs + k], cv[3 * nrs + k] = rs_c[k], rs_c[k], -rs_c[k], -rs_c[k]
     G, eG = np.zeros((2, 6)), np.zeros(6)
     for k in range(nts):
         a, b = ts_pa[k], ts_pb[k]
@@ -394,8 +394,8 @@ def _tangent_values(q, v, lam, mass, cforce, pt_body, pt_local,
     jac = np.empty(8 * nr + 8 * npr + 2 * nd + 6 * ns)
     for k in range(nr):
         a, b = rv_pa[k], rv_pb[k]
-        for block, value in enumerate((1.0, -ay[a], -1.0, ay[b], 1.0, ax[a], -1.0, -ax[b])):
-            jac[block * nr + k] = value
+        jac[k], jac[nr + k], jac[2 * nr + k], jac[3 * nr + k] = 1.0, -ay[a], -1.0, ay[b]
+        jac[4 * nr + k], jac[5 * nr + k], jac[6 * nr + k], jac[7 * nr + k] = 1.0, ax[a], -1.0, -ax[b]
     o = 8 * nr
     for k in range(npr):
         i, j, a, b = pr_i[k], pr_j[k], pr_pa[k], pr_pb[k]
@@ -404,8 +404,8 @@ def _tangent_values(q, v, lam, mass, cforce, pt_body, pt_local,
         pbx, pby = x[j] + ax[b], y[j] + ay[b]
         dti = -ny * (pbx - x[i]) + nx * (pby - y[i])
         dtj = ny * ax[b] - nx * ay[b]
-        for block, value in enumerate((-nx, -ny, dti, nx, ny, dtj, 1.0, -1.0)):
-            jac[o + block * npr + k] = value
+        jac[o + k], jac[o + npr + k], jac[o + 2 * npr + k], jac[o + 3 * npr + k] = -nx, -ny, dti, nx
+        jac[o + 4 * npr + k], jac[o + 5 * npr + k], jac[o + 6 * npr + k], jac[o + 7 * npr + k] = ny, dtj, 1.0, -1.0
     o += 8 * npr
     for k in range(nd):
         jac[o + k], jac[o + nd + k] = 1.0, -1.0
@@ -415,9 +415,8 @@ def _tangent_values(q, v, lam, mass, cforce, pt_body, pt_local,
         ux = c[i] * ds_axis[k, 0] - s[i] * ds_axis[k, 1]
         uy = s[i] * ds_axis[k, 0] + c[i] * ds_axis[k, 1]
         pbx, pby = x[j] + ax[b], y[j] + ay[b]
-        values = (-ux, -uy, -uy * (pbx - x[i]) + ux * (pby - y[i]), ux, uy, uy * ax[b] - ux * ay[b])
-        for block, value in enumerate(values):
-            jac[o + block * ns + k] = value
+        jac[o + k], jac[o + ns + k], jac[o + 2 * ns + k] = -ux, -uy, -uy * (pbx - x[i]) + ux * (pby - y[i])
+        jac[o + 3 * ns + k], jac[o + 4 * ns + k], jac[o + 5 * ns + k] = ux, uy, uy * ax[b] - ux * ay[b]
     return kv, cv, gv, jac
 
 
