@@ -6,6 +6,12 @@ reused over many steps (modified Newton), and refactorised only when the
 iteration stops contracting or the step size changes. The first step starts
 from Arnold & Bruls' perturbed acceleration-like variable, so accelerations
 and multipliers (driver torques) are second-order accurate from the first step.
+
+With numba (and no time-dependent loads) a step's predictor and whole Newton iteration are
+one compiled call, ``kernel.newton_step``: residual, right-hand side, a substitution on
+SuperLU's stored L and U factors, the update and the convergence test; Python is entered
+again only to refactorise. ``compiled=False`` runs the same iteration in Python (``_newton``),
+the reference the tests compare it with.
 """
 
 from __future__ import annotations
@@ -22,7 +28,13 @@ from fbl_cli.multibody.model import Model
 
 
 ROUNDING = 16 * np.finfo(float).eps
-"""Round-off of a coordinate, relative to its size plus its scale: Newton need not resolve less."""
+"""Round-off noise of a converged coordinate, relative to its size plus its scale: an iteration that
+no longer contracts may stop there."""
+RESOLUTION = np.finfo(float).eps
+"""Spacing of doubles relative to a coordinate's size plus its scale: a correction below it cannot move
+the coordinate, so a contracting iteration stops there. Stopping at ROUNDING instead leaves ~10 eps |q|
+per step, which accumulates over many small steps (Andrews' squeezer, |angle| ~ 16 rad: an error floor
+of 2e-7 rad from h = 5e-7 s on)."""
 UNRESOLVED = 100.0
 """A jerk that changes the accelerations by more than this times their scale over one step is a
 stiff component the step does not follow (a smooth move from rest, coarse step: ~2-8)."""
@@ -102,6 +114,7 @@ class StepStats:
     rejected: int = 0
     iterations: int = 0
     factorizations: int = 0
+    pivoting_factorizations: int = 0  # of those, by SuperLU (ordering and pivots chosen); the rest reuse them
     max_constraint_residual: float = 0.0
     largest_step: float = 0.0
 
@@ -123,23 +136,27 @@ class GeneralizedAlpha:
     factorisation; their difference bounds the reactions Phi_q^T lam):
 
     - the equations of motion M q'' + Phi_q^T lam - Q hold to newton_tol * F, and
-    - the last correction (or, when the iteration contracts by theta, what it leaves, theta /
-      (1 - theta) of it) moves no coordinate by more than newton_tol times its scale (the
-      mechanism's size [m] for x, y; 1 rad for angles) and changes no inertial force by
-      more than newton_tol * F,
+    - what the iteration leaves -- the first correction, then, with theta the contraction
+      rate of the last two, theta / (1 - theta) of the last (none estimated at theta >= 1) --
+      moves no coordinate by more than newton_tol times its scale (the mechanism's size [m]
+      for x, y; 1 rad for angles) and changes no inertial force by more than newton_tol * F,
+      beyond the spacing of doubles at the coordinate (``RESOLUTION``),
 
-    each beyond the round-off of the coordinates (``ROUNDING``), which the index-3 scheme
-    turns into accelerations through beta' ~ 1/h^2. None of this depends on the step, so a
-    smaller step gives a more accurate run down to that round-off (for a driven 1 m pendulum
-    ~1e-5 of the torque at h = 1e-5 s, ~1e-3 at 1e-6 s). The multipliers are not
-    tested apart: at a singular pose (redundant constraints) they are not unique while
-    Phi_q^T lam is; there an iteration whose correction no longer shrinks is accepted when
-    the equations hold and the positions have converged.
+    the equations' test beyond the force that the coordinates' round-off (``ROUNDING``) leaves,
+    which the index-3 scheme turns into accelerations through beta' ~ 1/h^2. None of this
+    depends on the step, so a smaller step gives a more accurate run down to that round-off
+    (Andrews' squeezer: second order down to h = 2.5e-7 s). An iteration that no longer pays
+    (theta > 0.9 with a fresh matrix) is accepted only when the equations hold and its last
+    correction is within the round-off (``ROUNDING``): at a singular pose (redundant
+    constraints) the multipliers are not unique while Phi_q^T lam is, and the solve's round-off
+    keeps the correction from shrinking. A reused matrix that contracts slower than 0.25 is
+    refactorised. The multipliers are not tested apart.
     """
 
     def __init__(self, model: Model, state: State, step: float, rho_inf: float = 0.6,
                  newton_tol: float = 1e-9, max_iterations: int = 12, adaptive: bool = False,
-                 rtol: float = 1e-4, atol: float = 1e-7, min_step: float = 1e-8, max_step: float | None = None):
+                 rtol: float = 1e-4, atol: float = 1e-7, min_step: float = 1e-8, max_step: float | None = None,
+                 compiled: bool = True):
         model.require_compiled()
         self.model = model
         self.jac = eq.JacobianAssembler(model)
@@ -174,6 +191,14 @@ class GeneralizedAlpha:
         self._zero_drive = np.zeros((len(model.driver_rows), 3))
         self._u = np.zeros(len(model.inputs))  # the inputs of the last step
         self._force = max(_largest(model.constant_force), self._forces_of(state, self._u))
+        # the whole Newton iteration in one compiled call (numba there, no time-dependent loads, which
+        # depend on q through their arms); otherwise, and as the reference, ``_newton`` in Python
+        self.compiled = (compiled and kernel.newton_step is not None and eq.kernel.residual is not None
+                         and not (model.timed_torques or model.timed_forces))
+        size = model.n_coordinates + model.n_constraints
+        self._work = (np.empty(size), np.empty(size), np.empty(size))  # rhs, correction, substitution scratch
+        self._arrays = tuple(model.kernel_arrays)  # a plain tuple: numba unpacks it into the residual's arguments
+        self._factors = None  # SuperLU's (perm_r, perm_c, L, U) arrays for the compiled substitution
 
     def _forces_of(self, state: State, u: np.ndarray) -> float:
         """The largest applied load Q (weights, springs, inputs) or inertial force M q'' of a state [N or N m].
@@ -275,21 +300,42 @@ class GeneralizedAlpha:
         self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
         self._indices = (keys % size).astype(np.int32)
         self._size = size
+        self._keep = kernel.tangent_keep(model) if self.compiled else None
+        if self._keep is not None:  # the compiled entries must be the numpy ones (a new element: they are not)
+            compiled, numpy = self._tangent_entries(q, v, lam), self._tangent_entries(q, v, lam, compiled=False)
+            if not all(a.shape == b.shape and np.allclose(a, b, rtol=1e-12, atol=1e-12 * max(1.0, _largest(b)))
+                       for a, b in zip(compiled, numpy)):
+                self._keep = None
+
+    def _tangent_entries(self, q, v, lam, compiled: bool = True):
+        """(K, C, constraint stiffness, Phi_q) entry values of the iteration matrix, ground entries dropped."""
+        model = self.model
+        if compiled and self._keep is not None:
+            kv, cv, gv, g = kernel.tangent_values(q, v, lam, *self._arrays)
+            force, stiffness = self._keep
+            return kv[force], cv[force], gv[stiffness], g[self.jac.keep]
+        _, _, kv, cv = eq.force_tangent_entries(model, q, v)
+        _, gv = eq.constraint_stiffness_entries(model, q, lam)
+        return kv, cv, gv, self.jac.values(model, q)
 
     def _factorize(self, q, v, lam, h):
         """LU of the scaled iteration matrix [M + (gamma' C + K)/beta', Phi_q^T; Phi_q, 0]."""
         beta_p, gamma_p = self._coefficients(h)
         if self._slot is None:
             self._iteration_pattern(q, v, lam)
-        _, _, kv, cv = eq.force_tangent_entries(self.model, q, v)
-        _, gv = eq.constraint_stiffness_entries(self.model, q, lam)
-        g = self.jac.values(self.model, q)
+        kv, cv, gv, g = self._tangent_entries(q, v, lam)
         data = np.concatenate([self.model.mass_diagonal, (gamma_p * cv + kv) / beta_p, gv / beta_p, g, g])
         values = np.bincount(self._slot, data, minlength=len(self._indices))
         n = self.model.n_coordinates
         self._tangent = beta_p * np.bincount(self._diagonal, data[self._on_diagonal], minlength=n)[:n]
-        A = sp.csc_matrix((values, self._indices, self._indptr), shape=(self._size, self._size))
-        self._lu = _factor(A, f"iteration matrix (step {h:.3g} s)", self.state.t)
+        # compiled: the last factors' order and fill serve again (kernel.refactor), unless they no longer fit
+        if not (self._factors is not None and kernel.refactor(self._indptr, self._indices, values, self._factors,
+                                                             *self._work)):
+            A = sp.csc_matrix((values, self._indices, self._indptr), shape=(self._size, self._size))
+            self._lu = _factor(A, f"iteration matrix (step {h:.3g} s)", self.state.t)
+            self.stats.pivoting_factorizations += 1
+            if self.compiled:
+                self._factors = kernel.factor_arrays(self._lu)
         self._lu_h = h
         self.stats.factorizations += 1
         self._force = max(self._force, self._forces_of(self.state, self._u))  # refreshed with the matrix
@@ -298,6 +344,8 @@ class GeneralizedAlpha:
         """One step of size h: (new state, a_{n+1}, a_n); None when Newton does not converge."""
         s = self.state
         a0, v0 = self._step_values(h, u)
+        if self.compiled:
+            return self._solve_step_compiled(h, u, a0, v0)
         # Newton starts from q'' and lam extrapolated over the step (the jerk is known from the start on)
         qdd = s.qdd + h * self._resolved(h)
         lam = s.lam.copy() if self._lam_rate is None else s.lam + h * self._lam_rate
@@ -309,6 +357,37 @@ class GeneralizedAlpha:
         if fresh:
             self._factorize(q, v, lam, h)
         if not self._newton(h, u, q, v, qdd, lam, fresh):
+            return None
+        self._residual = self._phi_max
+        a1 = (self.af * s.qdd - self.am * a0 + (1 - self.af) * qdd) / (1 - self.am)
+        return State(s.t + h, q, v, qdd, lam), a1, a0
+
+    def _solve_step_compiled(self, h: float, u: np.ndarray, a0: np.ndarray, v0: np.ndarray):
+        """``_solve_step`` with the predictor and the whole Newton iteration compiled (``kernel.newton_step``):
+        Python is entered again only to refactorise the iteration matrix."""
+        s, model = self.state, self.model
+        n, m = model.n_coordinates, model.n_constraints
+        q, v, qdd, lam = np.empty(n), np.empty(n), np.empty(n), np.empty(m)
+        lam_rate = self._zero_lam if self._lam_rate is None else self._lam_rate
+        kernel.predict(s.q, v0, a0, s.qdd, self._resolved(h), s.lam, lam_rate, h, self.am, self.af, self.gamma,
+                       self.beta, q, v, qdd, lam)
+        fresh = self._lu is None or not 0.75 < h / self._lu_h < 1.33
+        if fresh:
+            self._factorize(q, v, lam, h)
+        beta_p, gamma_p = self._coefficients(h)
+        drive = eq.driver_values(model, s.t + h)[:, 0].copy()
+        force_tol = self.newton_tol * self._force
+        while True:
+            outcome, iterations, self._phi_max = kernel.newton_step(
+                q, v, qdd, lam, drive, u, self._zero_q, beta_p, gamma_p, force_tol, self.newton_tol, ROUNDING,
+                RESOLUTION, self.max_iterations, fresh, self._tangent, self._scale, *self._factors, *self._work,
+                *self._arrays)
+            self.stats.iterations += iterations
+            if outcome != kernel.REFACTOR:
+                break
+            self._factorize(q, v, lam, h)  # a reused matrix that contracts poorly is refreshed once
+            fresh = True
+        if outcome == kernel.FAILED:
             return None
         self._residual = self._phi_max
         a1 = (self.af * s.qdd - self.am * a0 + (1 - self.af) * qdd) / (1 - self.am)
@@ -327,7 +406,7 @@ class GeneralizedAlpha:
             rhs, res_max, self._phi_max = kernel.newton_rhs(res, phi, beta_p)
             ratio, position, noise = kernel.newton_update(
                 q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p, model.mass_diagonal, self._tangent,
-                self._scale, force_tol, self.newton_tol, ROUNDING)
+                self._scale, force_tol, self.newton_tol, ROUNDING, RESOLUTION)
             balanced = res_max <= force_tol + noise  # the equations of motion hold (before this correction)
             err = max(ratio, 0.0 if balanced else res_max / (force_tol + noise))  # <= 1: within tolerance
             self.stats.iterations += 1
@@ -335,8 +414,8 @@ class GeneralizedAlpha:
             if not np.isfinite(err):
                 return False
             # linear contraction theta: what is left after this iteration is about theta / (1 - theta) of it
-            theta = err / prev if since > 1 else 1.0
-            if err * (theta / (1.0 - theta) if theta < 0.5 else 1.0) <= 1.0:
+            theta = err / prev if since > 1 else 1.0  # the contraction rate (unknown at the first iteration)
+            if err * (1.0 if since == 1 else (theta / (1.0 - theta) if theta < 1.0 else np.inf)) <= 1.0:
                 return True
             if (since > 1 and theta > 0.25) or since >= self.max_iterations:
                 if not fresh:  # a reused matrix that contracts poorly is refreshed once, here
