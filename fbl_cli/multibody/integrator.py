@@ -192,9 +192,10 @@ class GeneralizedAlpha:
         self._u = np.zeros(len(model.inputs))  # the inputs of the last step
         self._force = max(_largest(model.constant_force), self._forces_of(state, self._u))
         # the whole Newton iteration in one compiled call (numba there, no time-dependent loads, which
-        # depend on q through their arms); otherwise, and as the reference, ``_newton`` in Python
+        # depend on q through their arms, no beam elements, which the kernel does not have); otherwise,
+        # and as the reference, ``_newton`` in Python
         self.compiled = (compiled and kernel.newton_step is not None and eq.kernel.residual is not None
-                         and not (model.timed_torques or model.timed_forces))
+                         and not (model.timed_torques or model.timed_forces or len(model.be_i)))
         size = model.n_coordinates + model.n_constraints
         self._work = (np.empty(size), np.empty(size), np.empty(size))  # rhs, correction, substitution scratch
         self._arrays = tuple(model.kernel_arrays)  # a plain tuple: numba unpacks it into the residual's arguments
