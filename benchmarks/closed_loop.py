@@ -8,6 +8,8 @@ process, and their ratio; then the wall time of `run_control` with every default
 
     python benchmarks/control.py
     python benchmarks/control.py --repeat 3
+    python benchmarks/closed_loop.py --uncertainty 200 --jobs 2   # the thesis's uncertainty study (issue 14
+                                                                   # target: 200 cases <= 120 s on 2 cores)
 """
 
 from __future__ import annotations
@@ -39,10 +41,49 @@ def best_of(repeat: int, fn) -> float:
     return min(times)
 
 
+class _Memory:
+    """A case store that keeps nothing: every case is run."""
+
+    def load(self, task):
+        return None
+
+    def save(self, task, result):
+        pass
+
+
+def uncertainty(cases: int, jobs: int) -> None:
+    """Wall time of the thesis study's control.uncertainty with ``cases`` Monte Carlo cases on ``jobs`` workers
+    (the designed controller, 2 s each; nothing written)."""
+    from fbl_cli.control.tasks import failed_task, run_control_task
+    from fbl_cli.control.uncertainty import run_uncertainty, serial_runner
+    from fbl_cli.sweep.executors import open_runner
+
+    study = load_study(STUDY)
+    spec = study.control.uncertainty.model_copy(update={"samples": cases, "method": "monte_carlo"})
+    study = study.model_copy(update={"control": study.control.model_copy(update={"uncertainty": spec})})
+    t0 = time.perf_counter()
+    if jobs == 1:
+        result = run_uncertainty(study, None, _Memory(), serial_runner)
+    else:
+        with open_runner("local", jobs, None, run_control_task, failed_task) as runner:
+            result = run_uncertainty(study, None, _Memory(), runner)
+    wall = time.perf_counter() - t0
+    row = result.summary().iloc[0]
+    print(f"uncertainty: {len(result.cases)} cases x {len(result.controllers)} controller(s), {jobs} jobs: "
+          f"{wall:.1f} s wall ({wall / max(1, len(result.runs)):.2f} s per case run); "
+          f"{row['ok_and_meets_targets [-]']} of {row['cases [-]']} ok and within the targets")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=2, help="runs per figure; the best is printed")
+    parser.add_argument("--uncertainty", type=int, default=0, metavar="N",
+                        help="instead: time the thesis's uncertainty study with N Monte Carlo cases")
+    parser.add_argument("--jobs", type=int, default=2, help="workers of the uncertainty study")
     args = parser.parse_args()
+    if args.uncertainty:
+        uncertainty(args.uncertainty, args.jobs)
+        return
     study = load_study(STUDY)
     cfg = study.control
     plant, tables = build_plant(study), pose_tables(study)

@@ -133,3 +133,26 @@ integrator:
   rho_inf: 0.8
 
 residual_band: 0.05
+
+# The closed loop over an uncertain plant (`fbl control studies/thesis.yaml --uncertainty`): 200 seeded
+# Monte Carlo plants for the designed controller, each drawn from these ranges (issue 14's set). The
+# controller (feedforward, gravity tables, gains) is built once on the nominal study above; only the
+# plant changes: E of links a, b, c together +-30 %, the r1 spring 1e5-1e7 N/m (log-uniform), the
+# motor's torque filter time constant and rotor inertia +-50 %, the torque constant +-20 % (the plant
+# gets that factor times the torque the controller asks for), a 0-50 g payload at the coupler's middle
+# and a 0-3 ms measurement delay.
+control:
+  uncertainty:
+    method: monte_carlo
+    samples: 200
+    seed: 0
+    controllers: [designed]
+    fields:
+      - {paths: [links.a.youngs_modulus, links.b.youngs_modulus, links.c.youngs_modulus], low: 0.7, high: 1.3, factor: true}
+      - {paths: [r1_spring.stiffness], low: 1.0e+5, high: 1.0e+7, distribution: log_uniform}
+      - {paths: [motor.torque_filter_time_constant], low: 0.5, high: 1.5, factor: true}
+      - {paths: [motor.rotor_inertia], low: 0.5, high: 1.5, factor: true}
+    payloads:
+      - {link: b, at: 0.5, mass: {low: 0.0, high: 0.05}}
+    torque_constant_factor: {low: 0.8, high: 1.2}
+    measurement_delay: {low: 0.0, high: 0.003}

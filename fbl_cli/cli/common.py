@@ -225,6 +225,17 @@ def _sweep_options(executor: str, scheduler: str | None, jobs: int | None) -> No
         _refuse("--jobs: sets the workers of a local pool or LocalCluster; a cluster at --scheduler has its own")
 
 
+def worker_count(jobs: int | None, scheduler: str | None) -> int:
+    """``--jobs`` as run: all cores by default, capped at the machine's cores (with a note) on a local pool."""
+    import os
+
+    cores = os.cpu_count() or 1
+    if jobs is not None and jobs > cores and scheduler is None:
+        click.echo(f"note: --jobs {jobs} is more than this machine's {cores} cores; running {cores}", err=True)
+        jobs = cores
+    return jobs or cores
+
+
 svg_option = click.option("--svg", is_flag=True,
                           help="Also write every figure as SVG (vector, for papers; as long again to write). "
                                "Default: PNG only.")

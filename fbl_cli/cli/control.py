@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _output_folder, _sixbar_only, _study,
-                                command_line, pattern_option, svg_option)
+                                _sweep_options, command_line, pattern_option, svg_option, worker_count)
 
 
 @click.command()
@@ -22,8 +22,19 @@ from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _ou
 @click.option("--check", is_flag=True,
               help="Exit 1 unless every controller runs ok and meets the thesis's targets (for CI).")
 @click.option("--quiet", "-q", is_flag=True, help="No progress line.")
+@click.option("--jobs", "-j", type=click.IntRange(min=1), default=None,
+              help="Worker processes (local) or LocalCluster workers (dask) the controllers run on, as `fbl sweep`; "
+                   "1: one after another in this process (the same numbers). Default: all cores.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local", show_default=True,
+              help="local: a process pool here; dask: a Dask distributed cluster.")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Dask scheduler address (tcp://host:8786); without it a LocalCluster is started.")
+@click.option("--uncertainty", is_flag=True,
+              help="Run the study's `control.uncertainty` cases instead (resumable; default folder "
+                   "results/<study>/<pattern>/uncertainty): per controller the fraction ok and within the targets, "
+                   "the worst case, uncertainty_cases.csv and uncertainty.png.")
 @svg_option
-def control(study, pattern, controllers, out, check, quiet, svg):
+def control(study, pattern, controllers, out, check, quiet, jobs, executor, scheduler, uncertainty, svg):
     """Closed-loop control of the six-bar: the study's controllers on the nonlinear plant with the motor.
 
     The plant is the pattern's flexible six-bar with the motor torque as input, the rotor's
@@ -62,10 +73,21 @@ def control(study, pattern, controllers, out, check, quiet, svg):
     from fbl_cli.schema import flexible_links
     from fbl_cli.schema.load import study_hash
 
+    from fbl_cli.control.tasks import failed_task, run_control_task
+    from fbl_cli.sweep.executors import open_runner
+
+    _sweep_options(executor, scheduler, jobs)
     st = _study(study)
     _sixbar_only(st, study)
     pat = pattern or st.pattern
     _closed(st, pat, study)
+    if uncertainty:
+        if controllers:
+            click.echo("error: --controller: with --uncertainty the controllers are control.uncertainty.controllers",
+                       err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        _uncertainty(st, study, pat, out, worker_count(jobs, scheduler), executor, scheduler, quiet, check, svg)
+        return
     out = _output_folder(out, Path("results") / st.name / pat / "control")
     _lock(out)
     started = time.time()
@@ -80,8 +102,14 @@ def control(study, pattern, controllers, out, check, quiet, svg):
         line = f"{name}: t = {t:.2f} of {st.control.duration:g} s"
         click.echo(f"\r{line}" if tty else line, nl=not tty, err=True)
 
+    jobs = worker_count(jobs, scheduler)
+    runs = len(set(controllers)) or len(st.control.controllers)
     try:
-        result = run_control(st, pat, list(controllers) or None, progress=progress)
+        if min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
+            result = run_control(st, pat, list(controllers) or None, progress=progress)
+        else:
+            with open_runner(executor, min(jobs, runs), scheduler, run_control_task, failed_task) as runner:
+                result = run_control(st, pat, list(controllers) or None, progress=progress, runner=runner)
     except (ControlError, UnknownSensorError) as exc:
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -101,4 +129,51 @@ def control(study, pattern, controllers, out, check, quiet, svg):
         missed = [r.name for r in result.runs
                   if r.status != "ok" or not r.metrics.get("meets_thesis_targets [-]")]
         click.echo(f"check: {', '.join(missed)} not ok or missing the thesis's targets", err=True)
+        sys.exit(EXIT_FAILED)
+
+
+def _uncertainty(st, path: str, pattern: str, out, jobs: int, executor: str, scheduler, quiet: bool, check: bool,
+                 svg: bool) -> None:
+    """`fbl control --uncertainty`: the cases on the worker pool, stored as they finish, then the tables and plot."""
+    from fbl_cli.control.run import ControlError
+    from fbl_cli.control.tasks import failed_task, run_control_task
+    from fbl_cli.control.uncertainty import run_uncertainty, serial_runner
+    from fbl_cli.output import uncertainty_report as ur
+    from fbl_cli.output.provenance import provenance
+    from fbl_cli.schema.load import study_hash
+    from fbl_cli.sweep.executors import open_runner
+
+    out = _lock(_output_folder(out, Path("results") / st.name / pattern / "uncertainty"))
+    started, tty, last = time.time(), sys.stderr.isatty(), [0.0]
+
+    def progress(done, total):
+        now = time.monotonic()
+        if quiet or (now - last[0] < (0.2 if tty else 2.0) and done < total):
+            return
+        last[0] = now
+        click.echo(f"\r{done} of {total} case runs" if tty else f"{done} of {total} case runs", nl=not tty, err=True)
+
+    store = ur.CaseFolder(out)
+    try:
+        if jobs == 1 and executor == "local":
+            result = run_uncertainty(st, pattern, store, serial_runner, progress=progress)
+        else:
+            with open_runner(executor, jobs, scheduler, run_control_task, failed_task) as runner:
+                result = run_uncertainty(st, pattern, store, runner, progress=progress)
+    except ControlError as exc:
+        click.echo(f"error: {path}: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    if not quiet and tty:
+        click.echo("", err=True)
+    origin = {"study_hash": study_hash(st), "jobs": jobs, "executor": executor,
+              **provenance(command_line(), started, time.time())}
+    written = ur.write_uncertainty(result, out, st.control.uncertainty.model_dump(mode="json"),
+                                   st.motor.output_torque_limit(),
+                                   origin, svg)
+    click.echo(ur.summary_text(result))
+    click.echo(f"wrote {out}/" + ", ".join(written))
+    if not result.success:
+        sys.exit(EXIT_FAILED)
+    if check and any(r["ok_and_meets_targets [-]"] < r["cases [-]"] for r in result.summary().to_dict("records")):
+        click.echo("check: not every case is ok and within the thesis's targets", err=True)
         sys.exit(EXIT_FAILED)

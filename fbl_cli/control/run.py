@@ -23,6 +23,7 @@ from fbl_cli.dynamics.inverse import quasi_static_cutoff
 from fbl_cli.dynamics.metrics import deflection_size, load_metrics, quasi_static
 from fbl_cli.control.controllers import PD, Designed, step_reference
 from fbl_cli.control.perturb import LoopImperfections, PlantError, plant_record, plant_study
+from fbl_cli.schema.control import PlantPerturbation
 from fbl_cli.control.status import judge
 from fbl_cli.control.plant import Actuator, PoseTables, build_plant, pose_tables
 from fbl_cli.control.response import StepMetrics, saturation_time, step_metrics, torque_within_limit, vibration_suppression_time
@@ -254,7 +255,7 @@ def check_control(study: Study, pattern: str | None = None) -> None:
 
 
 def run_control(study: Study, pattern: str | None = None, names: list[str] | None = None,
-                progress: Callable[[str, float], None] | None = None) -> ControlResult:
+                progress: Callable[[str, float], None] | None = None, runner=None) -> ControlResult:
     """Run the study's controllers (all, or those named) closed loop on the pattern's plant, as ``fbl control``.
 
     Each controller is a sampled loop on the nonlinear flexible six-bar with the motor (its
@@ -270,7 +271,11 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
     names : list of str, optional
         The controllers to run (default: all of the study's, in order).
     progress : callable, optional
-        Called with (controller name, simulated time [s]) as each run advances.
+        Called with (controller name, simulated time [s]) as each run advances (with ``runner``: once, at
+        the end of each run).
+    runner : callable, optional
+        ``sweep.executors.open_runner``'s ``(tasks, on_result)``: the controllers run as tasks on its worker
+        pool (``control.tasks``), the same numbers as the serial run. Default: one after another here.
 
     Returns
     -------
@@ -313,47 +318,109 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         real = plant_study(study)  # the plant's study: the nominal one with control.plant.fields applied
     except PlantError as exc:
         raise ControlError(str(exc)) from None
-    imperfect = LoopImperfections.of(study.control.plant)
-    payloads = [(p.link, p.at, p.mass) for p in study.control.plant.payloads]
-    nominal = build_plant(study, pattern)  # what the controllers are designed on
-    plant = build_plant(real, pattern, payloads) if (real is not study or payloads) else nominal
-    check_controllers(study, specs, nominal.built)
-    tables = pose_tables(study)
     cfg = study.control
-    runs, designs = [], {}
-    for spec in specs:
-        if spec.sample_time is None:
-            spec = spec.model_copy(update={"sample_time": study.integrator.step})
-        wall = time.perf_counter()
-        limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit  # the model's, for the design
-        actuator = Actuator(real.motor, cfg.command, cfg.command_filter)  # the plant's motor
-        try:
-            ctl = _controller(spec, study, tables, nominal, limit, designs)
-        except ControlError:
-            raise
-        except Exception as exc:  # a design that cannot be made is that controller's failure
-            runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}", status="error",
-                                      reason=f"design: {exc}"))
-            continue
-        ref = step_reference(cfg.steps)
-        res = simulate_closed_loop(plant, ctl, actuator, lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
-                                   SolverOptions.of(study.integrator), noise=cfg.noise,
-                                   seed=cfg.seed, bounds={"motor_angle": RUNAWAY},
-                                   progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)),
-                                   imperfections=imperfect)
-        frame = res.to_frame(plant)
-        frame.insert(2, "coupler_angle_reference [rad]", tables.at("coupler_angle", frame["reference [rad]"]))
-        design = getattr(ctl, "design", {})
-        # a run that ran away still has its metrics up to there (n/a where the record stops short)
-        metrics = run_metrics(frame, study, pattern, tables, limit)
-        if hasattr(ctl, "move_time"):
-            metrics["shaped_move_time [s]"] = ctl.move_time
-        metrics.update(design_metrics(design))
-        status, reason = judge(res.success, res.message, frame, metrics, cfg.steps, cfg.duration, limit)
-        runs.append(ControllerRun(spec.name, spec.type, res.success, res.message, frame, metrics, design,
-                                  time.perf_counter() - wall, status, "" if status == "ok" else reason))
-    return ControlResult(pattern, Actuator(study.motor, cfg.command, cfg.command_filter).limit,
-                         study.motor.torque_limit_at, runs, move_bounds(study, tables), plant_record(study))
+    limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
+    if runner is not None:  # each controller a task on the worker pool (control.tasks), in study order
+        from fbl_cli.control.tasks import run_tasks
+        from fbl_cli.mechanism.sixbar import build_sixbar
+
+        check_controllers(study, specs, build_sixbar(study, pattern, with_driver=False, motor_input=True))
+        runs = run_tasks(study, pattern, [s.name for s in specs], runner, progress)
+        tables = pose_tables(study)
+    else:
+        setup = NominalSetup.of(study, pattern)
+        check_controllers(study, specs, setup.plant.built)
+        plant = setup.plant_for(cfg.plant, real)
+        runs = [run_controller(setup, spec, real, plant, cfg.plant, progress) for spec in specs]
+        tables = setup.tables
+    return ControlResult(pattern, limit, study.motor.torque_limit_at, runs, move_bounds(study, tables),
+                         plant_record(study))
+
+
+@dataclass
+class NominalSetup:
+    """What every controller is built from, once: the nominal study's plant, rigid tables, torque limit and the
+    PD-LQR designs shared by controllers of one design point (``designs``)."""
+
+    study: Study
+    pattern: str
+    plant: object  # control.plant.Plant, the nominal one
+    tables: PoseTables
+    limit: float  # the model's torque limit at the output [N m], for the designs
+    designs: dict = field(default_factory=dict)
+    plants: dict = field(default_factory=dict)  # perturbed plants built so far (plant_for)
+
+    @classmethod
+    def of(cls, study: Study, pattern: str) -> NominalSetup:
+        cfg = study.control
+        return cls(study, pattern, build_plant(study, pattern), pose_tables(study),
+                   Actuator(study.motor, cfg.command, cfg.command_filter).limit)
+
+    def plant_for(self, spec: PlantPerturbation, real: Study):
+        """The plant of ``real`` (the study with ``spec.fields`` applied) with ``spec.payloads`` and the study's
+        ``control.disturbance``: the nominal plant when none of them changes anything."""
+        payloads = tuple((p.link, p.at, p.mass) for p in spec.payloads)
+        disturbed = self.study.control.disturbance is not None
+        if real is self.study and not payloads and not disturbed:
+            return self.plant
+        key = (real.model_dump_json(), payloads)
+        if key not in self.plants:
+            self.plants.clear()  # one perturbed plant at a time: a case's plant is rarely met again
+            self.plants[key] = build_plant(real, self.pattern, payloads)
+            if disturbed:
+                from fbl_cli.control.disturbance import add_disturbance
+
+                add_disturbance(self.plants[key].built, self.study)
+        return self.plants[key]
+
+    def controller(self, spec):
+        """The controller of ``spec`` built on the nominal study (sample time defaulted to the integrator step)."""
+        return _controller(with_sample_time(spec, self.study), self.study, self.tables, self.plant, self.limit,
+                           self.designs)
+
+
+def with_sample_time(spec, study: Study):
+    """``spec`` with its sample time, the integrator step when it gives none."""
+    return spec if spec.sample_time is not None else spec.model_copy(update={"sample_time": study.integrator.step})
+
+
+def run_controller(setup: NominalSetup, spec, real: Study, plant, perturbation: PlantPerturbation,
+                   progress: Callable[[str, float], None] | None = None, ctl=None) -> ControllerRun:
+    """One controller closed loop on ``plant`` (built from ``real``, with ``perturbation``'s payloads and loop
+    imperfections), judged on the nominal study's steps and targets; ``ctl``: the controller already built on
+    the nominal study (default: built here, ``setup.controller``). A design that raises is that run's error."""
+    study, cfg = setup.study, setup.study.control
+    spec = with_sample_time(spec, study)
+    wall = time.perf_counter()
+    actuator = Actuator(real.motor, cfg.command, cfg.command_filter)  # the plant's motor
+    try:
+        ctl = ctl if ctl is not None else setup.controller(spec)
+    except ControlError:
+        raise
+    except Exception as exc:  # a design that cannot be made is that controller's failure
+        return ControllerRun(spec.name, spec.type, False, f"design: {exc}", status="error", reason=f"design: {exc}")
+    ref = step_reference(cfg.steps)
+    res = simulate_closed_loop(plant, ctl, actuator, lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
+                               SolverOptions.of(study.integrator), noise=cfg.noise,
+                               seed=cfg.seed, bounds={"motor_angle": RUNAWAY},
+                               progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)),
+                               imperfections=LoopImperfections.of(perturbation))
+    frame = res.to_frame(plant)
+    frame.insert(2, "coupler_angle_reference [rad]", setup.tables.at("coupler_angle", frame["reference [rad]"]))
+    design = getattr(ctl, "design", {})
+    # a run that ran away still has its metrics up to there (n/a where the record stops short)
+    metrics = run_metrics(frame, study, setup.pattern, setup.tables, setup.limit)
+    if hasattr(ctl, "move_time"):
+        metrics["shaped_move_time [s]"] = ctl.move_time
+    metrics.update(design_metrics(design))
+    if cfg.disturbance is not None:
+        from fbl_cli.control.disturbance import disturbance_metrics
+
+        metrics.update(disturbance_metrics(frame["time [s]"].to_numpy(float), frame["motor_angle [rad]"].to_numpy(float),
+                                           study))
+    status, reason = judge(res.success, res.message, frame, metrics, cfg.steps, cfg.duration, setup.limit)
+    return ControllerRun(spec.name, spec.type, res.success, res.message, frame, metrics, design,
+                         time.perf_counter() - wall, status, "" if status == "ok" else reason)
 
 
 def move_bounds(study: Study, tables: PoseTables) -> dict[str, float]:

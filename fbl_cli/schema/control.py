@@ -8,6 +8,7 @@ from typing import Annotated, Literal, Optional, Union
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from fbl_cli.schema.base import SafeName, _Model
+from fbl_cli.schema.uncertainty import Uncertainty
 
 
 class Step(_Model):
@@ -148,6 +149,26 @@ class Payload(_Model):
     mass: float = Field(..., gt=0, description="Mass of the payload [kg]")
 
 
+class Disturbance(_Model):
+    """A force step on a link of the plant during a hold (the controllers know nothing of it): a force, or a
+    payload's weight m g under the study's gravity (its inertia not added)."""
+
+    at: float = Field(..., gt=0, description="Time the force steps on, inside a hold after the first step [s]")
+    link: Literal["a", "b", "c", "r", "r1"] = Field(..., description="Link it acts on [-]")
+    position: float = Field(0.5, ge=0, le=1, description="Where along the link's centre line, a fraction of its "
+                                                         "length from its first end (as Payload.at) [-]")
+    force: Optional[tuple[float, float]] = Field(None, description="Force, global x and y (y up) [N]")
+    mass: Optional[float] = Field(None, gt=0, description="A payload whose weight is the force [kg]")
+
+    @model_validator(mode="after")
+    def _one(self) -> "Disturbance":
+        if (self.force is None) == (self.mass is None):
+            raise ValueError("give exactly one of force or mass")
+        if self.force is not None and not all(math.isfinite(f) for f in self.force):
+            raise ValueError(f"force must be finite numbers; got {self.force}")
+        return self
+
+
 class PlantPerturbation(_Model):
     """How the plant differs from the model the controllers are designed on (feedforward, gravity tables,
     gains and the PD-LQR design always come from the nominal study). Default: none."""
@@ -203,6 +224,12 @@ class Control(_Model):
         default_factory=PlantPerturbation,
         description="The plant's difference from the nominal study the controllers are built from "
                     "(units per PlantPerturbation); default: plant = model")
+    disturbance: Optional[Disturbance] = Field(
+        None, description="A force step on the plant during a hold; its recovery time per controller in the summary "
+                          "(units per Disturbance); default: none")
+    uncertainty: Optional[Uncertainty] = Field(
+        None, description="Ranges of the plant's perturbations for `fbl control --uncertainty` (units per "
+                          "Uncertainty); default: none")
 
     @field_validator("steps", "controllers")
     @classmethod
@@ -225,6 +252,18 @@ class Control(_Model):
         if self.plant.measurement_delay >= self.duration:
             raise ValueError(f"plant.measurement_delay {self.plant.measurement_delay:g} s is not shorter than "
                              f"the run (duration {self.duration:g} s)")
+        d = self.disturbance
+        if d is not None and not times[0] <= d.at < self.duration:
+            raise ValueError(f"disturbance.at {d.at:g} s must be in the run (duration {self.duration:g} s) and at or "
+                             f"after the first step ({times[0]:g} s)")
+        u = self.uncertainty
+        if u is not None and u.measurement_delay is not None and u.measurement_delay.high >= self.duration:
+            raise ValueError(f"uncertainty.measurement_delay: {u.measurement_delay.high:g} s is not shorter than "
+                             f"the run (duration {self.duration:g} s)")
+        unknown = [n for n in (u.controllers if u is not None else ()) if n not in names]
+        if unknown:
+            raise ValueError(f"uncertainty.controllers: no controller named {', '.join(unknown)}; the study has "
+                             f"{', '.join(names)}")
         for c in self.controllers:
             if c.sample_time is not None and c.sample_time > self.duration / 20:
                 raise ValueError(f"controllers.{c.name}.sample_time {c.sample_time} s cannot resolve a "

@@ -3,6 +3,10 @@
 Nothing here touches the disk: results come back to the caller's ``on_result`` callback in
 the calling process, which stores them (see ``fbl_cli.output.sweep_store``). Each configuration runs
 in a worker process, so a crash or a kill costs that configuration only.
+
+The runners take any task with a ``key`` (text) and a worker function of it: by default a sweep's
+configuration (``run_configuration``, failures ``failed_result``); ``fbl control`` runs its controllers
+and uncertainty cases on the same pool with its own pair (``fbl_cli.control.uncertainty``).
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ from fbl_cli.sweep.grid import SweepError, SweepTask
 from fbl_cli.sweep.worker import ConfigurationResult, failed_result, run_configuration
 
 
-Worker = Callable[[SweepTask], ConfigurationResult]
+Worker = Callable[[SweepTask], ConfigurationResult]  # any task -> its result, never raising
+Failed = Callable[[SweepTask, str], ConfigurationResult]  # a task -> its failed result, saying why
 OnResult = Callable[[ConfigurationResult], None]
 Runner = Callable[[Sequence[SweepTask], OnResult], None]
 DIED = "worker process died abruptly (killed, crashed or out of memory), twice"
@@ -97,7 +102,8 @@ def _kill_workers(pool: ProcessPoolExecutor) -> None:
             proc.kill()
 
 
-def _pool_pass(queue: deque, jobs: int, worker: Worker, on_result: OnResult) -> list[SweepTask]:
+def _pool_pass(queue: deque, jobs: int, worker: Worker, on_result: OnResult,
+               failed: Failed = failed_result) -> list[SweepTask]:
     """Run the queue on a fresh process pool, at most ``jobs`` in flight; return the tasks in flight if it broke."""
     broken: list[SweepTask] = []
     with ProcessPoolExecutor(jobs, mp_context=_context(), initializer=_worker_init,
@@ -117,7 +123,7 @@ def _pool_pass(queue: deque, jobs: int, worker: Worker, on_result: OnResult) -> 
                         broken.append(task)
                         continue
                     except Exception as exc:  # e.g. a result that cannot be pickled
-                        result = failed_result(task, f"worker error: {type(exc).__name__}: {exc}")
+                        result = failed(task, f"worker error: {type(exc).__name__}: {exc}")
                     on_result(result)
                 if broken:
                     return broken + list(inflight.values())
@@ -129,7 +135,7 @@ def _pool_pass(queue: deque, jobs: int, worker: Worker, on_result: OnResult) -> 
 
 
 def run_local(tasks: Sequence[SweepTask], jobs: int, on_result: OnResult,
-              worker: Worker = run_configuration) -> None:
+              worker: Worker = run_configuration, failed: Failed = failed_result) -> None:
     """Run tasks on ``jobs`` local worker processes, calling ``on_result`` here as each finishes.
 
     If a worker dies, the tasks that were in flight are retried one at a time in a fresh
@@ -138,13 +144,14 @@ def run_local(tasks: Sequence[SweepTask], jobs: int, on_result: OnResult,
     """
     queue = deque(tasks)
     while queue:
-        suspects = _pool_pass(queue, max(1, jobs), worker, on_result)
+        suspects = _pool_pass(queue, max(1, jobs), worker, on_result, failed)
         for task in suspects:
-            if _pool_pass(deque([task]), 1, worker, on_result):
-                on_result(failed_result(task, DIED))
+            if _pool_pass(deque([task]), 1, worker, on_result, failed):
+                on_result(failed(task, DIED))
 
 
-def run_dask(tasks: Sequence[SweepTask], client, on_result: OnResult, worker: Worker = run_configuration) -> None:
+def run_dask(tasks: Sequence[SweepTask], client, on_result: OnResult, worker: Worker = run_configuration,
+             failed: Failed = failed_result) -> None:
     """Run tasks on a Dask distributed client; a task whose workers keep dying is reported failed."""
     from distributed import as_completed
 
@@ -155,7 +162,7 @@ def run_dask(tasks: Sequence[SweepTask], client, on_result: OnResult, worker: Wo
             try:
                 result = fut.result()
             except Exception as exc:  # KilledWorker, CancelledError, ...
-                result = failed_result(task, f"dask: {type(exc).__name__}: {' '.join(str(exc).split())}")
+                result = failed(task, f"dask: {type(exc).__name__}: {' '.join(str(exc).split())}")
             on_result(result)
             fut.release()
     except BaseException:  # Ctrl-C: what has not run is not wanted any more
@@ -264,12 +271,14 @@ def _terminate_workers(cluster) -> None:
 
 
 @contextlib.contextmanager
-def open_runner(executor: str, jobs: int, scheduler: str | None = None) -> Iterator[Runner]:
-    """A runner ``(tasks, on_result) -> None`` on ``executor`` ('local' or 'dask'), open while inside."""
+def open_runner(executor: str, jobs: int, scheduler: str | None = None, worker: Worker = run_configuration,
+                failed: Failed = failed_result) -> Iterator[Runner]:
+    """A runner ``(tasks, on_result) -> None`` on ``executor`` ('local' or 'dask'), open while inside;
+    ``worker`` and ``failed``: what a task runs and its failed result (default: a sweep configuration)."""
     if executor == "local":
-        yield lambda tasks, on_result: run_local(tasks, jobs, on_result)
+        yield lambda tasks, on_result: run_local(tasks, jobs, on_result, worker, failed)
     elif executor == "dask":
         with dask_client(scheduler, jobs) as client:
-            yield lambda tasks, on_result: run_dask(tasks, client, on_result)
+            yield lambda tasks, on_result: run_dask(tasks, client, on_result, worker, failed)
     else:
         raise SweepError(f"executor must be 'local' or 'dask'; got {executor!r}")
