@@ -177,7 +177,7 @@ def test_same_seed_same_numbers_and_resume_runs_nothing_again():
     pd.testing.assert_frame_equal(first.to_frame(), resumed.to_frame())
 
 
-def test_cli_writes_cases_summary_and_plot_the_same_on_two_jobs_and_resumes(tmp_path):
+def test_cli_writes_cases_summary_and_plot_the_same_on_two_jobs_and_dask_and_resumes(tmp_path):
     unc = {"samples": 2, "seed": 2, "controllers": ["designed"], "fields": THESIS_SET["fields"][:1],
            "measurement_delay": {"low": 0.0, "high": 0.002}}
     study = _write(tmp_path, unc, duration=0.1)
@@ -201,6 +201,12 @@ def test_cli_writes_cases_summary_and_plot_the_same_on_two_jobs_and_resumes(tmp_
     assert summary.loc[0, "fraction_meeting_targets [-]"] == pytest.approx(good)
     doc = json.loads((one / "uncertainty.json").read_text())
     assert doc["computed_now [-]"] == 2
+    pytest.importorskip("distributed")
+    dask = tmp_path / "dask"
+    r4 = CliRunner().invoke(main, ["control", str(study), "--uncertainty", "--executor", "dask", "-j", "2", "-o",
+                                   str(dask), "-q"])
+    assert r4.exit_code == 0, r4.output
+    assert (dask / "uncertainty_cases.csv").read_bytes() == (one / "uncertainty_cases.csv").read_bytes()
     r3 = CliRunner().invoke(main, ["control", str(study), "--uncertainty", "-j", "1", "-o", str(one), "-q"])
     assert r3.exit_code == 0 and "0 computed now" in r3.output
     assert json.loads((one / "uncertainty.json").read_text())["computed_now [-]"] == 0
