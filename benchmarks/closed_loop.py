@@ -62,15 +62,22 @@ def uncertainty(cases: int, jobs: int) -> None:
     spec = study.control.uncertainty.model_copy(update={"samples": cases, "method": "monte_carlo"})
     study = study.model_copy(update={"control": study.control.model_copy(update={"uncertainty": spec})})
     t0 = time.perf_counter()
+
+    def progress(done, total):
+        if done % 10 == 0 or done == total:
+            print(f"  {done} of {total} case runs, {time.perf_counter() - t0:.0f} s", flush=True)
+
     if jobs == 1:
-        result = run_uncertainty(study, None, _Memory(), serial_runner)
+        result = run_uncertainty(study, None, _Memory(), serial_runner, progress=progress)
     else:
         with open_runner("local", jobs, None, run_control_task, failed_task) as runner:
-            result = run_uncertainty(study, None, _Memory(), runner)
+            result = run_uncertainty(study, None, _Memory(), runner, progress=progress)
     wall = time.perf_counter() - t0
     row = result.summary().iloc[0]
+    runs = max(1, len(result.runs))
     print(f"uncertainty: {len(result.cases)} cases x {len(result.controllers)} controller(s), {jobs} jobs: "
-          f"{wall:.1f} s wall ({wall / max(1, len(result.runs)):.2f} s per case run); "
+          f"{wall:.1f} s wall ({wall / runs:.2f} s per case run); the workers' CPU {result.cpu_time:.1f} s "
+          f"({result.cpu_time / runs:.2f} s per case run, i.e. {result.cpu_time / jobs:.1f} s on {jobs} idle cores); "
           f"{row['ok_and_meets_targets [-]']} of {row['cases [-]']} ok and within the targets")
 
 

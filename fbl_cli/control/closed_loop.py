@@ -8,6 +8,7 @@ names they measure (``measures``) and ``internals()`` (their named internal sign
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -122,8 +123,12 @@ class _Loop:
             self.history_t.append(t)
             for n in names:
                 self.history[n].append(true[n])
-            ts = np.asarray(self.history_t)
-            y = {n: float(np.interp(t - delay, ts, self.history[n])) for n in names}  # before t = 0: the rest pose
+            # the two samples around t - delay (np.interp on them is np.interp on the whole record; before t = 0:
+            # the rest pose), found by bisection: a sample's cost does not grow with the record
+            k = bisect.bisect_right(self.history_t, t - delay)
+            lo, hi = max(k - 1, 0), k + 1
+            ts = self.history_t[lo:hi]
+            y = {n: float(np.interp(t - delay, ts, self.history[n][lo:hi])) for n in names}
         else:
             y = {n: true[n] for n in names}
         step = self.imp.quantum

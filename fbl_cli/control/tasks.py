@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -43,6 +44,7 @@ class ControlTaskResult:
     key: str
     order: int
     run: object  # ControllerRun
+    cpu_time: float = 0.0  # [s] of the process that ran it
 
 
 _SETUPS: dict = {}  # in each worker process: (study hash, pattern) -> NominalSetup
@@ -83,6 +85,7 @@ def run_control_task(task: ControlTask) -> ControlTaskResult:
     from fbl_cli.control.perturb import plant_study
     from fbl_cli.control.run import run_controller
 
+    cpu = time.process_time()
     try:
         setup = _setup(task.study, task.pattern)
         spec = next(c for c in task.study.control.controllers if c.name == task.controller)
@@ -103,7 +106,7 @@ def run_control_task(task: ControlTask) -> ControlTaskResult:
             run.design = {}
     except Exception as exc:  # a worker reports, never raises
         return failed_task(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
-    return ControlTaskResult(task.key, task.order, run)
+    return ControlTaskResult(task.key, task.order, run, time.process_time() - cpu)
 
 
 def failed_task(task: ControlTask, message: str) -> ControlTaskResult:

@@ -194,6 +194,7 @@ class UncertaintyResult:
     runs: dict[tuple[str, str], object] = field(default_factory=dict)  # (case key, controller) -> ControllerRun
     steps: int = 1
     computed: int = 0  # case runs done now (the others were stored)
+    cpu_time: float = 0.0  # [s]: the workers' processor time of the case runs done now
 
     @property
     def success(self) -> bool:
@@ -342,6 +343,7 @@ def run_uncertainty(study: Study, pattern: str | None, store: CaseStore, runner=
         store.save(by_key[res.key], res)
         result.runs[owner[res.key]] = res.run
         result.computed += 1
+        result.cpu_time += res.cpu_time
         if progress is not None:
             progress(len(result.runs), len(tasks))
 
