@@ -54,6 +54,10 @@ def control(study, pattern, controllers, out, check, quiet, jobs, executor, sche
     turn and a torque-constant factor; feedforward, gravity tables, gains and the PD-LQR design always
     come from the nominal study, and control.json records both. Vibration suppression is timed from
     each step, as the thesis does (the coupler's oscillatory deflection back inside its band).
+    `control.disturbance` steps a force (or a payload's weight) on a link of the plant during a hold: the
+    summary gets each controller's recovery time into the 2 % band and its peak deviation.
+    The controllers run on a worker pool as `fbl sweep`'s (--jobs, --executor); -j 1 gives the same files.
+    With --uncertainty the study's `control.uncertainty` cases run instead (see --uncertainty).
 
     Each controller gets a status (the summary's `status`, the reason in `message`): ok (settled on
     every step, on the home branch, bounded, no limit cycle or growth in the last hold, saturated at
