@@ -325,8 +325,8 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         from fbl_cli.mechanism.sixbar import build_sixbar
 
         check_controllers(study, specs, build_sixbar(study, pattern, with_driver=False, motor_input=True))
-        runs = run_tasks(study, pattern, [s.name for s in specs], runner, progress)
-        tables = pose_tables(study)
+        tables = pose_tables(study)  # here once, pickled to the workers with each task
+        runs = run_tasks(study, pattern, [s.name for s in specs], runner, progress, tables)
     else:
         setup = NominalSetup.of(study, pattern)
         check_controllers(study, specs, setup.plant.built)
@@ -351,9 +351,10 @@ class NominalSetup:
     plants: dict = field(default_factory=dict)  # perturbed plants built so far (plant_for)
 
     @classmethod
-    def of(cls, study: Study, pattern: str) -> NominalSetup:
+    def of(cls, study: Study, pattern: str, tables: PoseTables | None = None) -> NominalSetup:
+        """Build it (``tables``: the study's rigid tables when already made, e.g. by the process that sent a task)."""
         cfg = study.control
-        return cls(study, pattern, build_plant(study, pattern), pose_tables(study),
+        return cls(study, pattern, build_plant(study, pattern), tables if tables is not None else pose_tables(study),
                    Actuator(study.motor, cfg.command, cfg.command_filter).limit)
 
     def plant_for(self, spec: PlantPerturbation, real: Study):

@@ -35,6 +35,7 @@ class ControlTask:
     built: object = None  # the controller built on the nominal study (pickled), or None: built in the worker
     series: bool = True  # keep the run's time series (False: metrics only, per-step peak torque added)
     hash: str = ""  # of everything the run depends on (uncertainty cases: what a stored run is checked against)
+    tables: object = None  # the nominal study's rigid tables (control.plant.PoseTables) when made already, or None
 
 
 @dataclass
@@ -50,14 +51,14 @@ class ControlTaskResult:
 _SETUPS: dict = {}  # in each worker process: (study hash, pattern) -> NominalSetup
 
 
-def _setup(study: Study, pattern: str):
+def _setup(study: Study, pattern: str, tables=None):
     from fbl_cli.control.run import NominalSetup
     from fbl_cli.schema.load import study_hash
 
     key = (study_hash(study), pattern)
     if key not in _SETUPS:
         _SETUPS.clear()  # one study at a time in a worker
-        _SETUPS[key] = NominalSetup.of(study, pattern)
+        _SETUPS[key] = NominalSetup.of(study, pattern, tables)
     return _SETUPS[key]
 
 
@@ -87,7 +88,7 @@ def run_control_task(task: ControlTask) -> ControlTaskResult:
 
     cpu = time.process_time()
     try:
-        setup = _setup(task.study, task.pattern)
+        setup = _setup(task.study, task.pattern, task.tables)
         spec = next(c for c in task.study.control.controllers if c.name == task.controller)
         case = task.study.model_copy(update={"control": task.study.control.model_copy(
             update={"plant": task.perturbation})})
@@ -119,10 +120,12 @@ def failed_task(task: ControlTask, message: str) -> ControlTaskResult:
 
 
 def run_tasks(study: Study, pattern: str, names: Sequence[str], runner,
-              progress: Callable[[str, float], None] | None = None) -> list:
+              progress: Callable[[str, float], None] | None = None, tables=None) -> list:
     """``fbl control``'s controllers as tasks on ``runner`` (``sweep.executors.open_runner``); their runs in the
-    order of ``names``. ``progress`` is called with (name, the run's duration) as each finishes."""
-    tasks = [ControlTask(name, k, study, pattern, name, study.control.plant) for k, name in enumerate(names)]
+    order of ``names``. ``progress`` is called with (name, the run's duration) as each finishes; ``tables``: the
+    study's rigid tables, made here, which the workers then need not make."""
+    tasks = [ControlTask(name, k, study, pattern, name, study.control.plant, tables=tables)
+             for k, name in enumerate(names)]
     done: dict[str, object] = {}
 
     def on_result(res: ControlTaskResult) -> None:

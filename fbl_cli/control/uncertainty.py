@@ -336,7 +336,7 @@ def run_uncertainty(study: Study, pattern: str | None, store: CaseStore, runner=
                     raise
                 except Exception:  # noqa: BLE001  a design that cannot be made: each case says why (built there)
                     built[c.name] = None
-        pending = [replace(t, built=built[t.controller]) for t in pending]
+        pending = [replace(t, built=built[t.controller], tables=setup.tables) for t in pending]
     by_key = {t.key: t for t in pending}
 
     def on_result(res: ControlTaskResult) -> None:
