@@ -241,3 +241,13 @@ def test_no_uncertainty_block_is_bad_input(tmp_path):
     res = CliRunner().invoke(main, ["control", str(path), "--uncertainty", "-o", str(tmp_path / "o"), "-q"])
     assert res.exit_code == 2 and "control.uncertainty" in res.output
     assert not (tmp_path / "o").exists()
+
+
+def test_a_controller_naming_an_unknown_sensor_is_bad_input(tmp_path):
+    data = _data({"controllers": ["x"]})
+    data["control"]["controllers"] = [{"name": "x", "type": "pd_lqr", "outputs": ["motor_angle", "nonexistent"]}]
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    res = CliRunner().invoke(main, ["control", str(path), "--uncertainty", "-o", str(tmp_path / "o"), "-q"])
+    assert res.exit_code == 2 and "nonexistent" in res.output and len(res.output.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()

@@ -142,6 +142,7 @@ def _uncertainty(st, path: str, pattern: str, out, jobs: int, executor: str, sch
     from fbl_cli.control.run import ControlError
     from fbl_cli.control.tasks import failed_task, run_control_task
     from fbl_cli.control.uncertainty import run_uncertainty, serial_runner
+    from fbl_cli.multibody import UnknownSensorError
     from fbl_cli.output import uncertainty_report as ur
     from fbl_cli.output.provenance import provenance
     from fbl_cli.schema.load import study_hash
@@ -164,7 +165,7 @@ def _uncertainty(st, path: str, pattern: str, out, jobs: int, executor: str, sch
         else:
             with open_runner(executor, jobs, scheduler, run_control_task, failed_task) as runner:
                 result = run_uncertainty(st, pattern, store, runner, progress=progress)
-    except ControlError as exc:
+    except (ControlError, UnknownSensorError) as exc:
         click.echo(f"error: {path}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     if not quiet and tty:
