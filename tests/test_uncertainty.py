@@ -15,7 +15,14 @@ from small_study import small_study_dict
 from fbl_cli.cli.main import main
 from fbl_cli.control.perturb import plant_study
 from fbl_cli.control.run import run_control
-from fbl_cli.control.uncertainty import case_plant, dimensions, draw, run_uncertainty, uncertainty_cases, worst_key
+from fbl_cli.control.uncertainty import (
+    case_plant,
+    dimensions,
+    draw,
+    run_uncertainty,
+    uncertainty_cases,
+    worst_key,
+)
 from fbl_cli.schema import Study
 from fbl_cli.schema.uncertainty import Range
 

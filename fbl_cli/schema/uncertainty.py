@@ -21,7 +21,7 @@ class Range(_Model):
         "uniform", description="How Monte Carlo draws it; corners take low and high whatever it is [-]")
 
     @model_validator(mode="after")
-    def _ordered(self) -> "Range":
+    def _ordered(self) -> Range:
         if not (math.isfinite(self.low) and math.isfinite(self.high)):
             raise ValueError(f"low and high must be finite numbers; got {self.low}, {self.high}")
         if self.low > self.high:
@@ -47,7 +47,7 @@ class FieldRange(Range):
     factor: bool = Field(False, description="low and high are factors on each field's nominal value [-]")
 
     @model_validator(mode="after")
-    def _factor_positive(self) -> "FieldRange":
+    def _factor_positive(self) -> FieldRange:
         if self.factor:
             self.positive(f"the factor on {', '.join(self.paths)}")
         return self
@@ -88,7 +88,7 @@ class Uncertainty(_Model):
         None, description="Encoder counts per turn, rounded to a whole count (as control.plant's) [-]")
 
     @model_validator(mode="after")
-    def _ranges(self) -> "Uncertainty":
+    def _ranges(self) -> Uncertainty:
         if self.measurement_delay is not None:
             self.measurement_delay.positive("measurement_delay", strict=False)
         if self.torque_constant_factor is not None:
