@@ -59,7 +59,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     from fbl_cli.output import sweep_store as sr
     from fbl_cli.output import sweep_text
     from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
-    from fbl_cli.sweep.executors import open_runner
+    from fbl_cli.sweep.executors import open_runner, run_configuration
     from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
     from fbl_cli.sweep.ranking import rigid_mass_note
     from fbl_cli.sweep.run import SweepInterrupted, run_sweep
@@ -114,7 +114,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
             click.echo(p.line(), err=True)
 
     try:
-        with open_runner(executor, jobs, scheduler, sr.SeriesWriter(out)) as runner:  # workers write the series
+        # local workers write their own series; Dask's (maybe on other machines) send them back whole
+        worker = sr.SeriesWriter(out) if executor == "local" else run_configuration
+        with open_runner(executor, jobs, scheduler, worker) as runner:
             sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
             result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
     except SweepError as exc:
