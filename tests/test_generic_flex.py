@@ -330,10 +330,10 @@ def test_curved_link_tip_against_castigliano():
     assert (moved[0][0] - out) / (moved[1][0] - out) == pytest.approx(4.0, rel=0.1)  # O(1/N^2)
 
 
-def test_sweep_and_control_of_a_generic_study_say_why_not(tmp_path):
-    """Not yet for generic studies: one line each, exit 2, nothing written."""
-    for args in (["sweep", str(SLIDER_CRANK), "-o", str(tmp_path / "s")],
-                 ["control", str(SLIDER_CRANK), "-o", str(tmp_path / "c")]):
+def test_control_of_a_generic_study_says_why_not(tmp_path):
+    """Not yet for generic studies: one line, exit 2, nothing written (`fbl sweep` runs them:
+    tests/test_generic_sweep.py)."""
+    for args in (["control", str(SLIDER_CRANK), "-o", str(tmp_path / "c")],):
         result = _runner().invoke(main, args)
         errors = [ln for ln in result.stderr.splitlines() if ln.lower().startswith("error")]
         assert result.exit_code == 2 and len(errors) == 1 and "six-bar" in errors[0], result.stderr

@@ -66,11 +66,6 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study)
-    if st.links is None:
-        click.echo(f"error: {study}: fbl sweep needs a six-bar study (`links:`): its summary columns, motor sizing "
-                   "and plots are the six-bar's five links; run a generic study's patterns one by one with "
-                   "`fbl simulate -p`", err=True)
-        sys.exit(EXIT_BAD_INPUT)
     cores = os.cpu_count() or 1
     if jobs is not None and jobs > cores and scheduler is None:
         click.echo(f"note: --jobs {jobs} is more than this machine's {cores} cores; running {cores}", err=True)
@@ -132,8 +127,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
                                              command_line(), svg)
     for res in result.failed:
         click.echo(f"failed: {res.key}: {res.message}", err=True)
-    click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds()),
-                                         thesis_study=st.name == "thesis"))
+    rigid_builds = st.links is not None and st.links.have_rigid_builds()  # a generic link has no `rigid:` build
+    click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(rigid_builds),
+                                         thesis_study=st.name == "thesis", six_bar=st.links is not None))
     click.echo(sweep_text.phase_line(result.results))
     click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
     if not result.success:

@@ -273,19 +273,29 @@ def cell_text(v: float) -> str:
     return f"{round(v, 2 - math.floor(math.log10(abs(v)))):.0f}"
 
 
+def table_links(table: pd.DataFrame) -> list[str]:
+    """The links a summary table has per-link columns of (``peak_deflection_<link> [m]``), in its column order:
+    the six-bar's a, b, c, r, r1, or a generic study's links in the order given (a pattern's letter order)."""
+    head, tail = "peak_deflection_", " [m]"
+    found = [c[len(head):-len(tail)] for c in table.columns if c.startswith(head) and c.endswith(tail)]
+    return found or list(LINK_NAMES)
+
+
 def plot_deflection_heatmap(table: pd.DataFrame, marked: dict[str, list[str]] | None = None):
-    """Per configuration and link: peak deflection, residual vibration and quasi-static drift, each on its own
-    colour scale (log where the values span decades), all in one unit (``common_unit``); R marks a rigid link."""
+    """Per configuration and link (``table_links``): peak deflection, residual vibration and quasi-static drift, each
+    on its own colour scale (log where the values span decades), all in one unit (``common_unit``); R marks a
+    rigid link."""
+    links = table_links(table)
     ok = table[table["status"] == "ok"]
     marked = marked or {}
     axes = axis_columns(table)
     n = len(ok)
     letters = [row["pattern"].replace("-", "") for _, row in ok.iterrows()]
-    rigid = np.array([[lt[j] == "R" for j in range(len(LINK_NAMES))] for lt in letters]).reshape(n, -1)
+    rigid = np.array([[lt[j] == "R" for j in range(len(links))] for lt in letters]).reshape(n, -1)
     fig, axs = plt.subplots(1, len(HEATMAP_METRICS), figsize=(13, min(13.0, 1.9 + 0.24 * max(1, n))), sharey=True,
                             squeeze=False, layout="constrained")
     missing = False
-    panels = [np.array([[float(row.get(f"{metric}_{link} [m]", math.nan)) for link in LINK_NAMES]
+    panels = [np.array([[float(row.get(f"{metric}_{link} [m]", math.nan)) for link in links]
                         for _, row in ok.iterrows()]).reshape(n, -1) for metric, _ in HEATMAP_METRICS]
     factor, unit = common_unit([np.where(rigid, np.nan, data) for data in panels])
     for ax, (metric, title), data in zip(axs[0], HEATMAP_METRICS, panels):
@@ -297,7 +307,7 @@ def plot_deflection_heatmap(table: pd.DataFrame, marked: dict[str, list[str]] | 
         im = ax.imshow(np.ma.masked_invalid(np.where(shown > 0, shown, np.nan) if log else shown), aspect="auto",
                        cmap=cmap, norm=norm, interpolation="nearest")
         for i in range(n if n <= ANNOTATED_ROWS else 0):
-            for j in range(len(LINK_NAMES)):
+            for j in range(len(links)):
                 v = shown[i, j]
                 if rigid[i, j]:
                     text, colour = "R", "0.45"
@@ -307,18 +317,20 @@ def plot_deflection_heatmap(table: pd.DataFrame, marked: dict[str, list[str]] | 
                     rgb = np.array(cmap(norm(v))[:3]) if v > 0 else np.ones(3)
                     text, colour = cell_text(v), "w" if rgb @ [0.299, 0.587, 0.114] < 0.5 else "k"
                 ax.text(j, i, text, ha="center", va="center", fontsize=6, color=colour, in_layout=False)  # in its cell
-        ax.set_xticks(range(len(LINK_NAMES)), [f"link {n_}" for n_ in LINK_NAMES], fontsize=8)
+        ax.set_xticks(range(len(links)), [f"link {n_}" for n_ in links], fontsize=8)
         fig.colorbar(im, ax=ax, location="bottom", shrink=0.9, pad=0.01,
                      label=f"[{unit}]" + (", log colour scale" if log else ""))
         ax.set_title(title, fontsize=9)
         for role, colour, inset in (("thesis", COLOURS["thesis"], 0.0), ("recommended", COLOURS["recommended"], 0.1)):
             rows_ = [i for i, c in enumerate(ok["config"]) if role in marked.get(c, [])
                      or (role == "thesis" and ok.iloc[i]["pattern"] == THESIS_CHOICE)]
-            _outline(ax, rows_, len(LINK_NAMES), colour, inset)
+            _outline(ax, rows_, len(links), colour, inset)
     _row_ticks(axs[0, 0], [short_label(row, axes) for _, row in ok.iterrows()])
     handles = [Rectangle((0, 0), 1, 1, fill=False, ec=COLOURS["thesis"], lw=1.6, label=f"thesis {THESIS_CHOICE}"),
                Rectangle((0, 0), 1, 1, fill=False, ec=COLOURS["recommended"], lw=1.6, label="recommended"),
                Rectangle((0, 0), 1, 1, fc="0.93", ec="0.7", label="R: rigid link")]
+    if links != list(LINK_NAMES):  # a generic study: the thesis's pattern is not one of its patterns
+        handles = handles[1:]
     if missing:
         handles.append(Rectangle((0, 0), 1, 1, fc="0.93", ec="0.7", label="n/a: not computed"))
     fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False)

@@ -26,7 +26,7 @@ import pandas as pd
 
 from fbl_cli.sweep.ranking import Ranking, rank
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask
-from fbl_cli.sweep.worker import PHASES, ConfigurationResult, run_configuration
+from fbl_cli.sweep.worker import PHASES, ConfigurationResult, run_configuration, summary_columns
 from fbl_cli.sweep.run import SweepResult, results_frame
 from fbl_cli.output.files import atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
@@ -224,12 +224,15 @@ def _rounded(value: float | str) -> float | str:
 
 
 def summary_table(results: Sequence[ConfigurationResult], weights: RankingWeights,
-                  settings: Sequence[tuple[str, object]] = ()) -> tuple[pd.DataFrame, Ranking]:
-    """One row per configuration (sweep order): keys, axis values, --set values, status, metrics, score, rank, Pareto."""
-    exact = results_frame(results, settings)  # ranked on the computed values; the table shows them rounded
+                  settings: Sequence[tuple[str, object]] = (),
+                  columns: Sequence[str] | None = None) -> tuple[pd.DataFrame, Ranking]:
+    """One row per configuration (sweep order): keys, axis values, --set values, status, metrics, score, rank, Pareto.
+
+    ``columns``: the metric columns (``sweep.worker.summary_columns`` of the study; default the six-bar's)."""
+    exact = results_frame(results, settings, columns=columns)  # ranked on the computed values; shown rounded
     ok = exact[exact["status"] == "ok"] if len(exact) else exact
     ranking = rank(ok, weights)
-    table = results_frame(results, settings, _rounded)
+    table = results_frame(results, settings, _rounded, columns)
     ranked = ranking.to_frame()
     for col in ("score [-]", "rank [-]", "pareto [-]"):
         table[col] = ranked[col] if len(ranked) else np.nan
@@ -289,11 +292,13 @@ def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, 
     from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
 
     definition = result.definition
-    table, ranking = summary_table(result.results, definition.weights, definition.settings)
+    study = definition.study
+    table, ranking = summary_table(result.results, definition.weights, definition.settings, summary_columns(study))
     written = [write_summary(table, out / "summary.csv")]
     best = table.loc[ranking.best, "config"] if ranking.success else None
     written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command))
-    written += write_plots(out, table, ranking, definition.study.motor, read_torques(out, table), svg, jobs)
+    motor = study.motor if study.links is not None else None  # a generic study has no motor (no limit drawn)
+    written += write_plots(out, table, ranking, motor, read_torques(out, table), svg, jobs)
     return table, ranking, written
 
 

@@ -52,13 +52,15 @@ def _sizing_warning(row: pd.Series, axes: Sequence[str]) -> list[str]:
 
 
 def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeights, mass_note: str = "",
-                   thesis_study: bool = True) -> str:
+                   thesis_study: bool = True, six_bar: bool = True) -> str:
     """The recommended configuration, the metrics that decided it, and the thesis's FFR-RR beside it.
 
     Infeasible configurations (a hard motor limit broken) are never recommended: they are
     listed with their reasons. ``mass_note`` says what the rigid_mass column measures. Only the
     thesis's own study (``thesis_study``: named ``thesis``) is said to agree or disagree with the
-    thesis; beside any other the thesis's FFR-RR is a reference.
+    thesis; beside any other the thesis's FFR-RR is a reference. A generic study (not ``six_bar``) has no
+    FFR-RR pattern: nothing is said of the thesis's choice. Objectives without a column in ``table`` (a
+    generic study's motor limit) are left out.
     """
     axes = axis_columns(table) if len(table) else []
     if not ranking.success:
@@ -73,8 +75,8 @@ def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeight
     lines.append(head + (f"{'thesis ' + THESIS_CHOICE:>16}" if tb is not None else ""))
     w = weights.model_dump()
     for name, col in OBJECTIVES.items():
-        if w[name] <= 0 and name not in ("rigid_mass", "peak_torque", "residual_vibration", "quasi_static_drift",
-                                         "peak_deflection"):
+        if col not in table.columns or w[name] <= 0 and name not in (
+                "rigid_mass", "peak_torque", "residual_vibration", "quasi_static_drift", "peak_deflection"):
             continue
         line = f"  {col:<30}{w[name]:>7.3g}{_fmt(best[col]):>14}"
         lines.append(line + (f"{_fmt(tb[col]):>16}" if tb is not None else ""))
@@ -89,6 +91,8 @@ def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeight
     if mass_note:
         lines.append(f"  ({mass_note})")
     lines += _infeasible_lines(table, ranking, axes)
+    if not six_bar:
+        return "\n".join(lines)
     verdict = _thesis_verdict(table, ranking, weights, best, tb, thesis, axes)
     if not thesis_study:  # the thesis chose FFR-RR for its own mechanism: beside another, a reference only
         verdict = [line.replace("the simulation disagrees with the thesis: ",

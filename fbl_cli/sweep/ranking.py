@@ -126,15 +126,17 @@ def normalise(values: np.ndarray, tie_below: float = 0.0, magnitude: float | Non
     return np.minimum(out, 1.0)
 
 
-def active_objectives(weights: RankingWeights) -> dict[str, float]:
-    """Objectives with a positive weight, in OBJECTIVES order."""
+def active_objectives(weights: RankingWeights, table: pd.DataFrame | None = None) -> dict[str, float]:
+    """Objectives with a positive weight, in OBJECTIVES order; with ``table`` only those it has a column of
+    (a generic study's summary has no motor-limit column, nor a torque one when driven along a slide)."""
     w = weights.model_dump()
-    return {name: float(w[name]) for name in OBJECTIVES if w[name] > 0}
+    return {name: float(w[name]) for name in OBJECTIVES
+            if w[name] > 0 and (table is None or OBJECTIVES[name] in table.columns)}
 
 
 def contributions(table: pd.DataFrame, weights: RankingWeights) -> pd.DataFrame:
     """Per row and active objective: weight * normalised value / sum of weights (they add up to the score)."""
-    active = active_objectives(weights)
+    active = active_objectives(weights, table)
     total = sum(active.values())
     columns = {}
     for name, w in active.items():
@@ -200,9 +202,9 @@ def rank(table: pd.DataFrame, weights: RankingWeights) -> Ranking:
     order = np.lexsort((np.arange(len(score)), score))
     ranks = np.empty(len(score), int)
     ranks[order] = np.arange(1, len(score) + 1)
-    names = list(active_objectives(weights))
+    names = list(active_objectives(weights, table))
     points = table[[OBJECTIVES[name] for name in names]].to_numpy(float)
     pareto = pareto_mask(points, [resolution(name, points[:, k]) for k, name in enumerate(names)])
     skipped = f"; {len(excluded)} infeasible, not ranked" if len(excluded) else ""
-    return Ranking(True, f"{len(score)} configurations ranked on {', '.join(active_objectives(weights))}{skipped}",
+    return Ranking(True, f"{len(score)} configurations ranked on {', '.join(names)}{skipped}",
                    table.index, score, ranks, pareto, contrib, excluded)

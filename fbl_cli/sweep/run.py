@@ -20,7 +20,7 @@ import pandas as pd
 
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask, axis_header, setting_header
 from fbl_cli.sweep.executors import Runner
-from fbl_cli.sweep.worker import CONTROL_COLUMNS, ConfigurationResult, metric_columns
+from fbl_cli.sweep.worker import CONTROL_COLUMNS, ConfigurationResult, metric_columns, summary_columns
 
 
 class SweepStore(Protocol):
@@ -71,12 +71,14 @@ class SweepProgress:
 
 
 def results_frame(results: Sequence[ConfigurationResult], settings: Sequence[tuple[str, object]] = (),
-                  value: Callable[[float | str], float | str] = lambda v: v) -> pd.DataFrame:
+                  value: Callable[[float | str], float | str] = lambda v: v,
+                  columns: Sequence[str] | None = None) -> pd.DataFrame:
     """One row per configuration (sweep order): config, pattern, axis values, settings, status, metrics, message.
 
     ``value`` maps each metric (e.g. rounding as a file shows it); a failed configuration's metrics are nan.
+    ``columns``: the metric columns (``worker.summary_columns`` of the study; default the six-bar's).
     """
-    metrics = metric_columns()
+    metrics = list(columns) if columns is not None else metric_columns()
     metrics += [c for c in CONTROL_COLUMNS if any(c in r.metrics for r in results)]  # `--control` ran
     rows = []
     for r in sorted(results, key=lambda r: r.order):
@@ -114,7 +116,8 @@ class SweepResult:
 
     def to_frame(self) -> pd.DataFrame:
         """One row per configuration (see ``results_frame``), metrics unrounded, no ranking."""
-        return results_frame(self.results, self.definition.settings)
+        return results_frame(self.results, self.definition.settings,
+                             columns=summary_columns(self.definition.study))
 
 
 class SweepInterrupted(KeyboardInterrupt):

@@ -92,6 +92,44 @@ def metric_columns(links: Sequence[str] = LINK_NAMES) -> list[str]:
     return cols
 
 
+NO_MOTOR = "n/a: no motor"
+"""``motor_sizing [-]`` of a generic study's configuration: the generic form has no `motor:` to size."""
+
+
+def generic_metric_columns(study: Study) -> list[str]:
+    """The summary's metric columns for a generic (`mechanism:`) study, in order, units in brackets.
+
+    As ``metric_columns`` where the quantity exists: masses of the study's links, the driving
+    load's peak and RMS (torque for a revolute driver, force for a prismatic one) and the energy
+    it handles, the deflection metrics overall and per link (the study's links, in the order
+    given), the modes at home and target. ``motor_sizing [-]`` names why there is no motor sizing
+    (``NO_MOTOR``); the six-bar's motor limit, hold-settling and r1 columns have no counterpart.
+    """
+    kinds = {j.name: j.type for j in study.mechanism.joints}
+    loads = sorted({"torque" if kinds[d.joint] == "revolute" else "force" for d in study.mechanism.drivers},
+                   key=["torque", "force"].index)
+    cols = ["moving_mass [kg]", "rigid_mass [kg]", "flexible_mass [kg]"]
+    for load in loads:
+        unit = "N m" if load == "torque" else "N"
+        cols += [f"peak_{load} [{unit}]", f"rms_{load} [{unit}]"]
+    cols += ["energy [J]"] if study.mechanism.drivers else []
+    cols += ["peak_deflection [m]", "rms_deflection [m]", "residual_vibration [m]", "quasi_static_drift [m]",
+             "settling_time [s]", "motor_sizing [-]"]
+    for link in study.mechanism.flexible_capable():
+        cols += [f"peak_deflection_{link} [m]", f"rms_deflection_{link} [m]", f"residual_vibration_{link} [m]",
+                 f"quasi_static_drift_{link} [m]", f"settling_time_{link} [s]"]
+    for pose in ("home", "target"):
+        cols += [f"f{k}_{pose} [Hz]" for k in range(1, MODE_COUNT + 1)]
+        cols += [f"unstable_poles_{pose} [-]", f"max_growth_rate_{pose} [1/s]"]
+    return cols
+
+
+def summary_columns(study: Study) -> list[str]:
+    """The summary's metric columns of ``study``'s sweep: the six-bar's (``metric_columns``) or a generic
+    study's (``generic_metric_columns``)."""
+    return metric_columns() if study.links is not None else generic_metric_columns(study)
+
+
 @dataclass
 class ConfigurationResult:
     """Outcome of one configuration: status, metrics (keys of metric_columns) and the time series."""
@@ -165,6 +203,40 @@ def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, refer
     return out
 
 
+def generic_configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, reference: Reference,
+                                  inverse: dict[str, float],
+                                  frequencies: dict[str, Modes | None]) -> dict[str, float | str]:
+    """Every summary metric of one inverse-dynamics run of a generic study (``generic_metric_columns``).
+
+    The driving load's and the deflection metrics are the run's own (``inverse.motion_metrics``, as
+    `fbl simulate` reports them); the energy is the integral of |load x the driven coordinate's
+    rate|, the rate the reference's (the driver prescribes the coordinate). Masses are of the
+    study's links (``LinkSpec.link_mass``), split by ``pattern``; a rigid link's deflection metrics
+    are 0, a flexible link's without sensors nan.
+    """
+    flex = dict(zip(study.mechanism.flexible_capable(), (letter == "F" for letter in pattern)))
+    masses = {x.name: x.link_mass() for x in study.mechanism.links}
+    out: dict[str, float | str] = {
+        "moving_mass [kg]": inverse["moving_mass [kg]"],
+        "rigid_mass [kg]": float(sum(m for n, m in masses.items() if not flex[n])),
+        "flexible_mass [kg]": float(sum(m for n, m in masses.items() if flex[n]))}
+    t = column_values(frame, "time")
+    for load, unit in (("torque", "N m"), ("force", "N")):
+        if f"peak_{load} [{unit}]" in inverse:
+            out.update({k: inverse[k] for k in (f"peak_{load} [{unit}]", f"rms_{load} [{unit}]")})
+            out["energy [J]"] = energy_drawn(t, column_values(frame, f"driving_{load}"), reference.evaluate(t)[1])
+    overall = [f"{name} [{'s' if name == 'settling_time' else 'm'}]" for name in DEFLECTION_SIZE + DEFLECTION_DWELL]
+    out.update({k: inverse[k] for k in overall})
+    out["motor_sizing [-]"] = NO_MOTOR
+    for link, flexible in flex.items():
+        for name in DEFLECTION_SIZE + DEFLECTION_DWELL:
+            key = f"{name}_{link} [{'s' if name == 'settling_time' else 'm'}]"
+            out[key] = float(inverse.get(key, math.nan if flexible else 0.0))
+    for pose in ("home", "target"):
+        out.update(modal_metrics(frequencies.get(pose), pose))
+    return out
+
+
 def modal_metrics(modes: Modes | None, pose: str) -> dict[str, float]:
     """f1..f3, unstable pole count and largest growth rate at one pose (see ``metric_columns``)."""
     f = modes.oscillatory_frequencies() if modes is not None else np.zeros(0)
@@ -223,12 +295,17 @@ def run_configuration(task: SweepTask, cache: bool = True) -> ConfigurationResul
             out = failed_result(task, res.message)
         else:
             start = time.perf_counter()
-            sizing = size_motor_run(res.frame, task.study.motor, ref)
-            phases["motor_sizing"] = time.perf_counter() - start
-            metrics = configuration_metrics(res.frame, task.study, task.pattern, ref, res.metrics, res.frequencies,
-                                            sizing)
-            phases["metrics"] += time.perf_counter() - start - phases["motor_sizing"]
-            bad = [k for k in ("peak_torque [N m]", "peak_deflection [m]") if not math.isfinite(metrics[k])]
+            if task.study.links is None:  # a generic study: no motor to size
+                metrics = generic_configuration_metrics(res.frame, task.study, task.pattern, ref, res.metrics,
+                                                        res.frequencies)
+            else:
+                sizing = size_motor_run(res.frame, task.study.motor, ref)
+                phases["motor_sizing"] = time.perf_counter() - start
+                metrics = configuration_metrics(res.frame, task.study, task.pattern, ref, res.metrics,
+                                                res.frequencies, sizing)
+            phases["metrics"] += time.perf_counter() - start - phases.get("motor_sizing", 0.0)
+            bad = [k for k in ("peak_torque [N m]", "peak_force [N]", "peak_deflection [m]")
+                   if k in metrics and not math.isfinite(metrics[k])]
             if task.controller and not bad:
                 start = time.perf_counter()
                 metrics.update(closed_loop_metrics(task))
