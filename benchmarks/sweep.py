@@ -2,6 +2,7 @@
 
     python benchmarks/sweep.py [--jobs N] [--out DIR]
     python benchmarks/sweep.py --plots DIR    # only the four sweep figures, redrawn from a stored sweep's DIR
+    python benchmarks/sweep.py --study studies/slider_crank_flexible.yaml   # another study, all its patterns
 
 Prints wall time, CPU time (this process and its worker processes) and the peak memory
 of the whole process tree (proportional set size: pages shared by forked workers counted once), then the recommendation. Target: <= 15 s wall on a
@@ -33,6 +34,7 @@ from fbl_cli.output import sweep_text  # noqa: E402
 from fbl_cli.sweep.grid import define_sweep  # noqa: E402
 from fbl_cli.sweep.executors import open_runner  # noqa: E402
 from fbl_cli.sweep.run import run_sweep  # noqa: E402
+from fbl_cli.sweep.worker import summary_columns  # noqa: E402
 from fbl_cli.schema.load import load_study  # noqa: E402
 
 
@@ -112,6 +114,8 @@ def main() -> None:
     parser.add_argument("--plots", type=Path, default=None,
                         help="only time the four figures, redrawn from the stored sweep in this folder")
     parser.add_argument("--repeat", type=int, default=1, help="with --plots: runs of each figure (best kept)")
+    parser.add_argument("--study", type=Path, default=ROOT / "studies" / "thesis.yaml",
+                        help="the study swept over all its patterns (a six-bar or a generic one)")
     args = parser.parse_args()
     if args.plots is not None:
         import matplotlib
@@ -123,7 +127,7 @@ def main() -> None:
         sweep_plots.plt.close(warm)
         figure_times(args.plots, args.repeat, args.jobs)
         return
-    study = load_study(ROOT / "studies" / "thesis.yaml")
+    study = load_study(args.study)
     sweep = define_sweep(study, "all")
     tasks = sweep.tasks
     out = args.out or Path(tempfile.mkdtemp(prefix="fbl-sweep-bench-"))
@@ -133,20 +137,23 @@ def main() -> None:
         with open_runner("local", args.jobs, worker=sr.SeriesWriter(out)) as runner:
             outcome = run_sweep(sweep, sr.SweepFolder(out), runner, resume=False)
         t_sweep = time.perf_counter() - t0
-        table, ranking = sr.summary_table(outcome.results, sweep.weights)
+        table, ranking = sr.summary_table(outcome.results, sweep.weights, columns=summary_columns(study))
         sr.write_summary(table, out / "summary.csv")
-        sweep_plots.write_plots(out, table, ranking, study.motor, sr.read_torques(out, table))
+        motor = study.motor if study.links is not None else None
+        sweep_plots.write_plots(out, table, ranking, motor, sr.read_torques(out, table))
         t_all = time.perf_counter() - t0
     me = os.getpid()
     cpu_children = sum(v for pid, v in mon.cpu.items() if pid != me)
     cpu = time.process_time() - cpu0 + cpu_children
-    print(f"thesis study, {len(tasks)} configurations, {args.jobs} jobs, {os.cpu_count()} cores: {outcome.message}")
+    print(f"{study.name} study, {len(tasks)} configurations, {args.jobs} jobs, {os.cpu_count()} cores: {outcome.message}")
     print(f"  wall time   {t_sweep:6.1f} s sweep, {t_all:6.1f} s with summary and plots")
     print(f"  CPU time    {cpu:6.1f} s (this process + workers; per configuration "
           f"{sum(r.cpu_time for r in outcome.results) / len(tasks):.2f} s mean)")
+    print(f"  per configuration: {sum(r.wall_time for r in outcome.results) / len(tasks):.3f} s wall mean, "
+          f"model of {study.model_bodies()} bodies with every link flexible")
     print(f"  peak memory {mon.peak / 2**20:6.0f} MiB (PSS of the process tree)")
     print(f"  results in {out}")
-    print(sweep_text.recommendation(table, ranking, sweep.weights))
+    print(sweep_text.recommendation(table, ranking, sweep.weights, six_bar=study.links is not None))
 
 
 if __name__ == "__main__":
