@@ -128,3 +128,16 @@ def test_six_bar_sweep_unchanged(tmp_path):
     alone = run_inverse_dynamics(load_study(THESIS), "RRR-RR", mode_count=3)
     write_series(alone.frame, tmp_path / "alone.csv")
     assert (tmp_path / "s" / "configs" / key / "timeseries.csv").read_bytes() == (tmp_path / "alone.csv").read_bytes()
+
+
+def test_fbl_report_reads_a_generic_sweep_folder(generic_sweep, tmp_path):
+    """`fbl report` on the generic sweep's folder: exit 0, a row per pattern, the recommendation without a
+    verdict on the six-bar thesis's FFR-RR."""
+    _, out, swept, _, _ = generic_sweep
+    assert swept.exit_code == 0
+    result = _runner().invoke(main, ["report", str(out), "-o", str(tmp_path / "report")])
+    assert result.exit_code == 0, result.output + (result.stderr or "")
+    text = (tmp_path / "report.md").read_text()
+    for pattern in ("RR", "RF", "FR", "FF"):
+        assert f"| {pattern} | ok |" in text
+    assert "recommended: " in text and "FFR-RR was not in this sweep" not in text

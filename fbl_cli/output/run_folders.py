@@ -116,11 +116,21 @@ def _read_csv(path: Path, needed: Sequence[str], **kwargs) -> pd.DataFrame:
     return table
 
 
+GENERIC_COLUMNS = ("moving_mass [kg]", "rigid_mass [kg]", "flexible_mass [kg]", "peak_deflection [m]",
+                   "residual_vibration [m]", "motor_sizing [-]")
+"""Metric columns every generic study's summary.csv has (``sweep.worker.generic_metric_columns``; its links'
+and its driving load's columns depend on the study)."""
+
+
 def read_summary(path: Path) -> pd.DataFrame:
-    """summary.csv as `sweep_store.summary_table` built it: text keys, integer rank, boolean Pareto."""
-    table = _read_csv(path, SUMMARY_COLUMNS + tuple(metric_columns()),
+    """summary.csv as `sweep_store.summary_table` built it: text keys, integer rank, boolean Pareto; a
+    generic study's (a ``motor_sizing [-]`` column) with its own columns."""
+    _whole(path)
+    generic = "motor_sizing [-]" in pd.read_csv(path, nrows=0).columns
+    table = _read_csv(path, SUMMARY_COLUMNS + (GENERIC_COLUMNS if generic else tuple(metric_columns())),
                       dtype={"config": str, "pattern": str, "status": str, "message": str,
-                             "infeasible_reason [-]": str}, keep_default_na=False, na_values=[""])
+                             "infeasible_reason [-]": str, "motor_sizing [-]": str},
+                      keep_default_na=False, na_values=[""])
     for col in ("message", "infeasible_reason [-]"):
         if col in table.columns:
             table[col] = table[col].fillna("")

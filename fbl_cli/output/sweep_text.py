@@ -52,14 +52,15 @@ def _sizing_warning(row: pd.Series, axes: Sequence[str]) -> list[str]:
 
 
 def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeights, mass_note: str = "",
-                   thesis_study: bool = True, six_bar: bool = True) -> str:
+                   thesis_study: bool = True, six_bar: bool | None = None) -> str:
     """The recommended configuration, the metrics that decided it, and the thesis's FFR-RR beside it.
 
     Infeasible configurations (a hard motor limit broken) are never recommended: they are
     listed with their reasons. ``mass_note`` says what the rigid_mass column measures. Only the
     thesis's own study (``thesis_study``: named ``thesis``) is said to agree or disagree with the
-    thesis; beside any other the thesis's FFR-RR is a reference. A generic study (not ``six_bar``) has no
-    FFR-RR pattern: nothing is said of the thesis's choice. Objectives without a column in ``table`` (a
+    thesis; beside any other the thesis's FFR-RR is a reference. A generic study (not ``six_bar``; None: read
+    from the table, whose ``motor_sizing [-]`` column only a generic study's summary has) has no FFR-RR
+    pattern: nothing is said of the thesis's choice. Objectives without a column in ``table`` (a
     generic study's motor limit) are left out.
     """
     axes = axis_columns(table) if len(table) else []
@@ -91,7 +92,7 @@ def recommendation(table: pd.DataFrame, ranking: Ranking, weights: RankingWeight
     if mass_note:
         lines.append(f"  ({mass_note})")
     lines += _infeasible_lines(table, ranking, axes)
-    if not six_bar:
+    if not (six_bar if six_bar is not None else "motor_sizing [-]" not in table.columns):
         return "\n".join(lines)
     verdict = _thesis_verdict(table, ranking, weights, best, tb, thesis, axes)
     if not thesis_study:  # the thesis chose FFR-RR for its own mechanism: beside another, a reference only
