@@ -141,3 +141,27 @@ def test_fbl_report_reads_a_generic_sweep_folder(generic_sweep, tmp_path):
     for pattern in ("RR", "RF", "FR", "FF"):
         assert f"| {pattern} | ok |" in text
     assert "recommended: " in text and "FFR-RR was not in this sweep" not in text
+
+
+def test_a_grid_axis_over_a_generic_studys_field(generic_sweep, tmp_path):
+    """`--grid mechanism.links.1.lpm_units=2,4` (the rod's units) beside the pattern: a row per pattern and
+    value; the 4-unit point is the study's own configuration (same key), with the same metrics as the sweep
+    without the axis, and the 2-unit rod's peak deflection differs from it."""
+    study, out, _, _, _ = generic_sweep
+    grid = tmp_path / "grid"
+    result = _runner().invoke(main, ["sweep", str(study), "--patterns", "RF", "--grid",
+                                     "mechanism.links.1.lpm_units=2,4", "-j", "1", "-o", str(grid)])
+    assert result.exit_code == 0, result.output + (result.stderr or "")
+    table = pd.read_csv(grid / "summary.csv")
+    assert table["mechanism.links.1.lpm_units [-]"].tolist() == [2, 4]
+    base = pd.read_csv(out / "summary.csv").set_index("pattern").loc["RF"]
+    four = table[table["mechanism.links.1.lpm_units [-]"] == 4].iloc[0]
+    assert four["config"] == base["config"]
+
+    def stored(folder: Path, key: str) -> dict:
+        return json.loads((folder / "configs" / key / "result.json").read_text())["metrics"]
+
+    assert stored(grid, four["config"]) == stored(out, base["config"])
+    two = table[table["mechanism.links.1.lpm_units [-]"] == 2].iloc[0]
+    assert stored(grid, two["config"])["peak_deflection_rod [m]"] != stored(out, base["config"])["peak_deflection_rod [m]"]
+
