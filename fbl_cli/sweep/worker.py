@@ -83,6 +83,12 @@ def metric_columns(links: Sequence[str] = LINK_NAMES) -> list[str]:
             "peak_deflection [m]", "rms_deflection [m]", "residual_vibration [m]", "quasi_static_drift [m]",
             "settling_time [s]", "hold_settled [-]", "coupler_creep_rate [rad/s]", "r1_tension_rate [N/s]"]
     cols += MOTOR_COLUMNS
+    return cols + link_and_mode_columns(links)
+
+
+def link_and_mode_columns(links: Sequence[str]) -> list[str]:
+    """The per-link deflection columns of ``links`` (in that order), then the modal columns at home and target."""
+    cols = []
     for link in links:
         cols += [f"peak_deflection_{link} [m]", f"rms_deflection_{link} [m]", f"residual_vibration_{link} [m]",
                  f"quasi_static_drift_{link} [m]", f"settling_time_{link} [s]"]
@@ -115,13 +121,7 @@ def generic_metric_columns(study: Study) -> list[str]:
     cols += ["energy [J]"] if study.mechanism.drivers else []
     cols += ["peak_deflection [m]", "rms_deflection [m]", "residual_vibration [m]", "quasi_static_drift [m]",
              "settling_time [s]", "motor_sizing [-]"]
-    for link in study.mechanism.flexible_capable():
-        cols += [f"peak_deflection_{link} [m]", f"rms_deflection_{link} [m]", f"residual_vibration_{link} [m]",
-                 f"quasi_static_drift_{link} [m]", f"settling_time_{link} [s]"]
-    for pose in ("home", "target"):
-        cols += [f"f{k}_{pose} [Hz]" for k in range(1, MODE_COUNT + 1)]
-        cols += [f"unstable_poles_{pose} [-]", f"max_growth_rate_{pose} [1/s]"]
-    return cols
+    return cols + link_and_mode_columns(study.mechanism.flexible_capable())
 
 
 def summary_columns(study: Study) -> list[str]:
@@ -193,10 +193,7 @@ def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, refer
     out.update(sizing.metrics())
     overall = [f"{name} [{'s' if name == 'settling_time' else 'm'}]" for name in DEFLECTION_SIZE + DEFLECTION_DWELL]
     out.update({k: inverse[k] for k in overall})
-    for link in LINK_NAMES:
-        for name in DEFLECTION_SIZE + DEFLECTION_DWELL:
-            key = f"{name}_{link} [{'s' if name == 'settling_time' else 'm'}]"
-            out[key] = float(inverse.get(key, math.nan if flex[link] else 0.0))
+    out.update(link_deflection_metrics(inverse, {n: flex[n] for n in LINK_NAMES}))
     out.update({k: inverse[k] for k in ("hold_settled [-]", "coupler_creep_rate [rad/s]", "r1_tension_rate [N/s]")})
     for pose in ("home", "target"):
         out.update(modal_metrics(frequencies.get(pose), pose))
@@ -228,12 +225,20 @@ def generic_configuration_metrics(frame: pd.DataFrame, study: Study, pattern: st
     overall = [f"{name} [{'s' if name == 'settling_time' else 'm'}]" for name in DEFLECTION_SIZE + DEFLECTION_DWELL]
     out.update({k: inverse[k] for k in overall})
     out["motor_sizing [-]"] = NO_MOTOR
-    for link, flexible in flex.items():
-        for name in DEFLECTION_SIZE + DEFLECTION_DWELL:
-            key = f"{name}_{link} [{'s' if name == 'settling_time' else 'm'}]"
-            out[key] = float(inverse.get(key, math.nan if flexible else 0.0))
+    out.update(link_deflection_metrics(inverse, flex))
     for pose in ("home", "target"):
         out.update(modal_metrics(frequencies.get(pose), pose))
+    return out
+
+
+def link_deflection_metrics(inverse: dict[str, float], flexible: dict[str, bool]) -> dict[str, float]:
+    """Each link's deflection metrics as the run gives them; a rigid link's 0, a flexible link's without
+    sensors nan (``flexible``: link -> built flexible, in column order)."""
+    out = {}
+    for link, flex in flexible.items():
+        for name in DEFLECTION_SIZE + DEFLECTION_DWELL:
+            key = f"{name}_{link} [{'s' if name == 'settling_time' else 'm'}]"
+            out[key] = float(inverse.get(key, math.nan if flex else 0.0))
     return out
 
 
