@@ -229,8 +229,9 @@ def plot_torque_overlay(table: pd.DataFrame, series: dict[str, tuple[np.ndarray,
     ax.set_ylabel("driving torque [N m]" + (f"\n(to scale within \u00b1{linear:.3g}; the axis broken beyond)"
                                              if far else ""))
     ax.grid(alpha=0.3)
-    ax.set_title(f"Driving torque of {len(series)} configuration{'s' if len(series) != 1 else ''} (inverse dynamics; "
-                 "the limits apply to the torque with the rotor's J N\u00b2 q\u0308 added)", fontsize=9)
+    note = "; the limits apply to the torque with the rotor's J N\u00b2 q\u0308 added" if limits else ""  # no motor: none
+    ax.set_title(f"Driving torque of {len(series)} configuration{'s' if len(series) != 1 else ''} (inverse dynamics"
+                 f"{note})", fontsize=9)
     fig.legend(loc="outside lower center", ncol=2, fontsize=8, frameon=False)
     return fig
 
@@ -501,9 +502,11 @@ def plot_pareto(table: pd.DataFrame, marked: dict[str, list[str]] | None = None,
     x = ok["rigid_mass [kg]"].to_numpy(float)
     drawn = [(ax, _pareto_panel(ax, x, ok[p[0]].to_numpy(float), p, m, torque_limit)) for ax, p in zip(axs[0], panels)]
     handles, labels = [], []
+    # a generic study's patterns are over its own links: the thesis's FFR-RR is none of them
+    unused = set() if table_links(table) == list(LINK_NAMES) else {f"thesis {THESIS_CHOICE}"}
     for ax in axs[0]:
         for h, lab in zip(*ax.get_legend_handles_labels()):
-            if lab not in labels:
+            if lab not in labels and lab not in unused:
                 handles.append(h)
                 labels.append(lab)
     fig.legend(handles, labels, loc="outside lower center", ncol=min(6, len(labels)), fontsize=8, frameon=False)
