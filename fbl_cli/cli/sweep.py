@@ -16,8 +16,9 @@ from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, M
 @click.command()
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--patterns", default=None,
-              help="'all' (the 32) or a comma list, e.g. FFR-RR,FRF-RR. Default: the study's sweep.patterns, "
-                   "else all.")
+              help="'all' (the six-bar's 32; every R/F combination of a generic study's links) or a comma list, "
+                   "e.g. FFR-RR,FRF-RR, or for a generic study one letter per link (RF,FF) or flexible link names "
+                   "joined by + (rod+crank). Default: the study's sweep.patterns, else all.")
 @click.option("--set", "settings", multiple=True, metavar="PATH=VALUE",
               help="Set a study field for every configuration, e.g. --set links.a.lpm_units=4 (repeatable).")
 @click.option("--grid", "grids", multiple=True, metavar="PATH=V1,V2,..|START:STOP:N",
@@ -52,7 +53,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     (patterns, grid, --set values) has its own default run folder. Writes summary.csv (a row
     per configuration, units in the header), manifest.json and the torque, deflection heatmap,
     Pareto and ranking plots (PNG; --svg adds SVG), and prints the recommended configuration next to
-    the thesis's FFR-RR. Exit code 1 if any configuration failed, 130 if interrupted.
+    the thesis's FFR-RR (a six-bar study). A generic study's patterns are over its links, its summary
+    has its links' columns and no motor sizing (motor_sizing 'n/a: no motor'). Exit code 1 if any
+    configuration failed, 130 if interrupted.
     """
     from fbl_cli.dynamics.trim import geometry_problem
     from fbl_cli.output import dynamics_report as report  # noqa: F401  (matplotlib backend before the sweep report)
