@@ -165,3 +165,27 @@ def test_a_grid_axis_over_a_generic_studys_field(generic_sweep, tmp_path):
     two = table[table["mechanism.links.1.lpm_units [-]"] == 2].iloc[0]
     assert stored(grid, two["config"])["peak_deflection_rod [m]"] != stored(out, base["config"])["peak_deflection_rod [m]"]
 
+
+
+def test_a_generic_study_without_links_is_refused_in_one_line(tmp_path):
+    """studies/fourbar.yaml gives bodies, no links: nothing to make rigid or flexible (exit 2, nothing written)."""
+    result = _runner().invoke(main, ["sweep", str(ROOT / "studies" / "fourbar.yaml"), "-o", str(tmp_path / "s")])
+    errors = [ln for ln in (result.stderr or result.output).splitlines() if ln.startswith("error")]
+    assert result.exit_code == 2 and len(errors) == 1 and "no links" in errors[0], result.output
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_slide_driven_generic_study_has_force_columns_and_ranks_without_torque():
+    """Driven along a prismatic joint, the driving load is a force: peak_force [N], rms_force [N], no torque
+    column; the ranking then weighs the objectives it has (rigid mass, residual vibration)."""
+    from fbl_cli.schema import RankingWeights, Study
+    from fbl_cli.sweep.ranking import rank
+
+    data = yaml.safe_load(SLIDER_CRANK.read_text())
+    data["mechanism"]["drivers"] = [{"name": "push", "joint": "rail"}]
+    cols = generic_metric_columns(Study.model_validate(data))
+    assert {"peak_force [N]", "rms_force [N]", "energy [J]"} <= set(cols) and "peak_torque [N m]" not in cols
+    table = pd.DataFrame({"rigid_mass [kg]": [0.0, 0.03], "residual_vibration [m]": [2e-6, 0.0],
+                          "peak_force [N]": [5.0, 4.0]})
+    ranking = rank(table, RankingWeights())
+    assert ranking.success and list(ranking.contributions.columns) == ["rigid_mass", "residual_vibration"]
