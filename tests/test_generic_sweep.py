@@ -189,3 +189,17 @@ def test_a_slide_driven_generic_study_has_force_columns_and_ranks_without_torque
                           "peak_force [N]": [5.0, 4.0]})
     ranking = rank(table, RankingWeights())
     assert ranking.success and list(ranking.contributions.columns) == ["rigid_mass", "residual_vibration"]
+
+
+def test_a_closed_loop_weight_without_control_is_refused_before_the_sweep(tmp_path):
+    """sweep.ranking.control_settling_time > 0 without --control: refused in one line naming the field (the
+    ranking would have no such column), exit 2, nothing written."""
+    data = yaml.safe_load(THESIS.read_text())
+    data.setdefault("sweep", {})["ranking"] = {"peak_torque": 1.0, "control_settling_time": 1.0}
+    path = tmp_path / "weighted.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = _runner().invoke(main, ["sweep", str(path), "--patterns", "RRR-RR", "-o", str(tmp_path / "s")])
+    errors = [ln for ln in (result.stderr or result.output).splitlines() if ln.startswith("error")]
+    assert result.exit_code == 2 and len(errors) == 1, result.output
+    assert "sweep.ranking.control_settling_time" in errors[0] and "--control" in errors[0]
+    assert not (tmp_path / "s").exists()

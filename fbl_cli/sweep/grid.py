@@ -476,6 +476,11 @@ def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
             raise SweepError("--control needs a six-bar study (links:)")
         tasks = tuple(replace(t, controller=controller, key=f"{t.pattern}-{_with(t.hash, controller)[:12]}",
                               hash=_with(t.hash, controller)) for t in tasks)
+    closed_loop = [k for k, v in (resolved.sweep or Sweep()).ranking.model_dump().items()
+                   if k.startswith("control_") and v > 0]
+    if closed_loop and controller is None:
+        raise SweepError(f"sweep.ranking.{closed_loop[0]}: weighs a closed-loop metric, which only "
+                         "`--control NAME` computes; give --control or set the weight to 0")
     points = [t.values for t in tasks if t.pattern == tasks[0].pattern] if tasks else []
     marks = canonical + ((("--control", controller),) if controller else ())
     return SweepDefinition(resolved, pats, tuple(all_axes), mode, canonical, tasks,
