@@ -16,8 +16,9 @@ from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, M
 @click.command()
 @click.argument("study", type=click.Path(dir_okay=False))
 @click.option("--patterns", default=None,
-              help="'all' (the 32) or a comma list, e.g. FFR-RR,FRF-RR. Default: the study's sweep.patterns, "
-                   "else all.")
+              help="'all' (the six-bar's 32; every R/F combination of a generic study's links) or a comma list, "
+                   "e.g. FFR-RR,FRF-RR, or for a generic study one letter per link (RF,FF) or flexible link names "
+                   "joined by + (rod+crank). Default: the study's sweep.patterns, else all.")
 @click.option("--set", "settings", multiple=True, metavar="PATH=VALUE",
               help="Set a study field for every configuration, e.g. --set links.a.lpm_units=4 (repeatable).")
 @click.option("--grid", "grids", multiple=True, metavar="PATH=V1,V2,..|START:STOP:N",
@@ -52,7 +53,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     (patterns, grid, --set values) has its own default run folder. Writes summary.csv (a row
     per configuration, units in the header), manifest.json and the torque, deflection heatmap,
     Pareto and ranking plots (PNG; --svg adds SVG), and prints the recommended configuration next to
-    the thesis's FFR-RR. Exit code 1 if any configuration failed, 130 if interrupted.
+    the thesis's FFR-RR (a six-bar study). A generic study's patterns are over its links, its summary
+    has its links' columns and no motor sizing (motor_sizing 'n/a: no motor'). Exit code 1 if any
+    configuration failed, 130 if interrupted.
     """
     from fbl_cli.dynamics.trim import geometry_problem
     from fbl_cli.output import dynamics_report as report  # noqa: F401  (matplotlib backend before the sweep report)
@@ -66,11 +69,6 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study)
-    if st.links is None:
-        click.echo(f"error: {study}: fbl sweep needs a six-bar study (`links:`): its summary columns, motor sizing "
-                   "and plots are the six-bar's five links; run a generic study's patterns one by one with "
-                   "`fbl simulate -p`", err=True)
-        sys.exit(EXIT_BAD_INPUT)
     cores = os.cpu_count() or 1
     if jobs is not None and jobs > cores and scheduler is None:
         click.echo(f"note: --jobs {jobs} is more than this machine's {cores} cores; running {cores}", err=True)
@@ -134,8 +132,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
                                              command_line(), svg)
     for res in result.failed:
         click.echo(f"failed: {res.key}: {res.message}", err=True)
-    click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(st.links.have_rigid_builds()),
-                                         thesis_study=st.name == "thesis"))
+    rigid_builds = st.links is not None and st.links.have_rigid_builds()  # a generic link has no `rigid:` build
+    click.echo(sweep_text.recommendation(table, ranking, definition.weights, rigid_mass_note(rigid_builds),
+                                         thesis_study=st.name == "thesis", six_bar=st.links is not None))
     click.echo(sweep_text.phase_line(result.results))
     click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
     if not result.success:
