@@ -26,6 +26,7 @@ from fbl_cli.mechanism.lpm import (
     add_link,
     centre_line,
 )
+from fbl_cli.mechanism.lpm import node_deflection_sensors as lpm_node_deflection_sensors
 from fbl_cli.schema import LINK_NAMES, Link, Study
 
 
@@ -62,8 +63,9 @@ def add_fe_link(model: mb.Model, name: str, link: Link, start, direction, alpha:
         The model to add the node bodies and elements to.
     name : str
         The link's name: nodes are ``name.k``, elements ``name.ek``.
-    link : Link
-        Geometry, section (width, thickness, E, EI) and mass.
+    link : Link or LinkSpec
+        Geometry, section (width, thickness, E, EI) and mass: the six-bar's ``Link`` or a generic ``LinkSpec``
+        (``lpm.add_link``'s fields, and ``elements``, ``youngs_modulus``, ``thickness``).
     start, direction : array (2,)
         The first pin [m] and the chord's direction.
     alpha : float
@@ -110,22 +112,31 @@ def add_modelled_link(model: mb.Model, name: str, link: Link, start, direction, 
     return add_link(model, name, link, start, direction, flexible, alpha, units, span, point_masses)
 
 
-def add_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
-    """The deflection sensors of a flexible link: for an FE chain every inner node's transverse deflection
-    from the pin-to-pin chord (``name_deflection_k``) and the x component of the midpoint's
-    (``name_horizontal_deflection``, at the node nearest the midpoint); an LPM chain's as ``lpm`` adds them."""
+def node_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
+    """Transverse deflection of every inner node from the pin-to-pin chord (``name_deflection_k``), their
+    names to ``out[name]``: an FE chain's beam nodes, an LPM chain's as ``lpm.node_deflection_sensors``."""
     if not isinstance(chain, NodeChain):
-        return _add_deflection_sensors(chain, sensors, out)
+        return lpm_node_deflection_sensors(chain, sensors, out)
     ends = [(chain.bodies[k], tuple(chain.centre_line(chain.nodes[k]))) for k in (0, -1)]
     names = []
     for k in range(1, len(chain.bodies) - 1):
         node = (chain.bodies[k], tuple(chain.centre_line(chain.nodes[k])))
         sensors.append(mb.ChordDeflection(f"{chain.name}_deflection_{k}", "m", *ends, node))
         names.append(sensors[-1].name)
+    out[chain.name] = names
+
+
+def add_deflection_sensors(chain: LinkChain, sensors: list, out: dict):
+    """The deflection sensors of a flexible link: for an FE chain every inner node's transverse deflection
+    from the pin-to-pin chord (``name_deflection_k``) and the x component of the midpoint's
+    (``name_horizontal_deflection``, at the node nearest the midpoint); an LPM chain's as ``lpm`` adds them."""
+    if not isinstance(chain, NodeChain):
+        return _add_deflection_sensors(chain, sensors, out)
+    node_deflection_sensors(chain, sensors, out)
+    ends = [(chain.bodies[k], tuple(chain.centre_line(chain.nodes[k]))) for k in (0, -1)]
     k = int(np.argmin(np.abs(chain.nodes - 0.5 * (chain.nodes[0] + chain.nodes[-1]))))
     mid = (chain.bodies[k], tuple(chain.centre_line(chain.nodes[k])))
     sensors.append(mb.ChordDeflection(f"{chain.name}_horizontal_deflection", "m", *ends, mid, "x"))
-    out[chain.name] = names
 
 
 def joined_chain(name: str, first: LinkChain, second: LinkChain, length: float) -> LinkChain:

@@ -7,7 +7,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from fbl_cli import multibody as mb
-from fbl_cli.mechanism.lpm import BuiltModel, LinkChain, add_link, node_deflection_sensors
+from fbl_cli.mechanism.fe import add_modelled_link, node_deflection_sensors
+from fbl_cli.mechanism.lpm import BuiltModel, LinkChain
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.multibody.model import Motion
 from fbl_cli.schema import Study
@@ -103,11 +104,12 @@ def build_generic(study: Study, reference: Reference | None = None,
 
 
 def _add_generic_link(model: mb.Model, link, flexible: bool) -> LinkChain:
-    """One link of the generic form through the six-bar's construction (``add_link``), with its hardware."""
+    """One link of the generic form through the six-bar's construction (``fe.add_modelled_link``: LPM units or
+    beam elements as its ``model`` says), with its hardware."""
     start, end = np.asarray(link.start, float), np.asarray(link.end, float)
     hardware = link.hardware()
-    chain = add_link(model, link.name, link, start, end - start, flexible, link.damping,
-                     point_masses=[(s, m) for s, m, _ in hardware])
+    chain = add_modelled_link(model, link.name, link, start, end - start, flexible, link.damping,
+                              point_masses=[(s, m) for s, m, _ in hardware])
     for s, _, inertia in hardware:
         model.bodies[model.body_index(chain.body_at(s))].inertia += inertia
     return chain

@@ -1,11 +1,12 @@
-"""The links of the generic `mechanism:` form: rigid or lumped-parameter flexible, between two points; named points."""
+"""The links of the generic `mechanism:` form: rigid, lumped-parameter or finite-element flexible, between two
+points; named points."""
 
 from __future__ import annotations
 
 import math
 from typing import Literal, Optional
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_serializer, model_validator
 
 from fbl_cli.schema.base import SafeName, _Model
 
@@ -27,7 +28,8 @@ class LinkMass(_Model):
 
 
 class LinkSpec(_Model):
-    """A link of a generic mechanism between two points: one rigid body, or a lumped-parameter (LPM) chain.
+    """A link of a generic mechanism between two points: one rigid body, a lumped-parameter (LPM) chain, or
+    co-rotational beam elements (``model: fe``, as the six-bar's links: needs the section for EA = E w t).
 
     The stiffness is EI: ``bending_stiffness``, else ``youngs_modulus`` times the strip's
     thickness * width^3 / 12. The mass is ``mass``, else ``mass_per_length`` times the
@@ -47,6 +49,13 @@ class LinkSpec(_Model):
         "left", description="Side of the chord the arc bulges to, looking from start to end [-]")
     flexible: bool = Field(True, description="Built as an LPM chain (true) or as one rigid body (false) [-]")
     lpm_units: int = Field(10, description="Number of LPM flexible units when flexible, at least 1 [-]")
+    model: Literal["lpm", "fe"] = Field(
+        "lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, k = EI/l) or "
+                           "fe (co-rotational beam elements, EA = E w t, lumped node masses) [-]"
+    )
+    elements: int = Field(
+        10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]"
+    )
     damping: float = Field(0.0, ge=0, description="LPM damping constant alpha, b_R = alpha*k_R [s]")
     width: Optional[float] = Field(None, gt=0, description="In-plane section width; also its rotary inertia "
                                                             "w^2/12 per unit mass [m]")
@@ -90,11 +99,23 @@ class LinkSpec(_Model):
         section = (self.width, self.thickness)
         if self.bending_stiffness is None and None in (*section, self.youngs_modulus):
             raise ValueError(f"{where}: no section: give width, thickness and youngs_modulus, or bending_stiffness")
+        if self.model == "fe" and None in (*section, self.youngs_modulus):
+            raise ValueError(f"{where}: model fe needs the section for its axial stiffness E w t: give width, "
+                             "thickness and youngs_modulus")
         if self.mass is not None and self.mass_per_length is not None:
             raise ValueError(f"{where}: give mass or mass_per_length, not both")
         if self.mass is None and self.mass_per_length is None and None in (*section, self.density):
             raise ValueError(f"{where}: no mass: give mass, mass_per_length, or width, thickness and density")
         return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `model` or `elements` in the dump at their defaults: the hash of a study without them is as before."""
+        data = handler(self)
+        for key, default in (("model", "lpm"), ("elements", 10)):
+            if isinstance(data, dict) and getattr(self, key) == default:
+                data.pop(key, None)
+        return data
 
     @property
     def length(self) -> float:
