@@ -67,6 +67,20 @@ def test_cantilever_statics_fe_against_the_elastica_and_the_lpm():
     assert lpm20[0] < drop < fe20[0] and fe20[0] - lpm20[0] < 1e-3
 
 
+def test_fe_statics_shape_is_read_at_the_nodes():
+    """The deformed shape of an FE link lists its 21 nodes (arc lengths 0, 0.05, ... 1 m), the last at the tip
+    point; the nodes' polyline keeps the beam's 1 m length to 5e-5 m (an inextensible elastica with EA/P = 1e6:
+    measured 6e-7 m; read at the piece boundaries, carried rigidly by the nodes, it was 4.2e-4 m long)."""
+    result = run_statics(_with_link(load_study(CANTILEVER), 0, model="fe", elements=20))
+    assert result.success, result.message
+    shape = result.to_frame()
+    assert shape["arc_length [m]"].to_numpy() == pytest.approx(np.linspace(0.0, 1.0, 21))
+    tip = shape.iloc[-1]
+    assert (tip["x [m]"], tip["y [m]"]) == pytest.approx((result.values["tip_x [m]"], result.values["tip_y [m]"]))
+    xy = shape[["x [m]", "y [m]"]].to_numpy()
+    assert np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() == pytest.approx(1.0, abs=5e-5)
+
+
 def test_arm_clamped_free_frequencies_fe_against_euler_bernoulli():
     """The flexible arm, hub held by its driver: FE f1 -0.65 % and -0.16 % of Euler-Bernoulli's at 10 and 20
     elements (lumped node masses: low, O(h^2), 4x per doubling), f2 within 1 % at 20."""

@@ -9,6 +9,7 @@ import pandas as pd
 
 from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build_generic
+from fbl_cli.mechanism.fe import shape_stations
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import Study
 
@@ -30,11 +31,11 @@ class StaticResult:
 
 
 def deformed_shape(built: BuiltModel, q: np.ndarray) -> pd.DataFrame:
-    """Each link's pins and LPM nodes (piece boundaries) at pose ``q``, next to their build-pose positions."""
+    """Each link's pins and nodes (``fe.shape_stations``) at pose ``q``, next to their build-pose positions."""
     rows = []
     Q, V = q[None], np.zeros((1, q.size))
     for name, chain in built.links.items():
-        for k, s in enumerate(chain.breaks):
+        for k, s in enumerate(shape_stations(chain)):
             body, at = chain.point(float(s))
             x, y = (mb.PointCoordinate("", body=body, at=at, axis=a).evaluate(built.model, Q, V, None)[0]
                     for a in (0, 1))

@@ -37,6 +37,12 @@ class NodeChain(LinkChain):
     nodes: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
+def shape_stations(chain: LinkChain) -> np.ndarray:
+    """Arc lengths [m] where a link's deformed shape is read: an FE chain's nodes, an LPM chain's pins and
+    unit joints (its piece boundaries)."""
+    return chain.nodes if isinstance(chain, NodeChain) else chain.breaks
+
+
 def node_stations(s_lo: float, s_hi: float, elements: int, stations=()) -> np.ndarray:
     """Arc lengths of the nodes: ``elements`` elements over [s_lo, s_hi], a node at every station inside it.
 
