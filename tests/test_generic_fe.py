@@ -16,6 +16,7 @@ import yaml
 from click.testing import CliRunner
 
 from fbl_cli.cli.main import main
+from fbl_cli.dynamics.history import deflection_columns, drawing
 from fbl_cli.dynamics.inverse import run_inverse_dynamics
 from fbl_cli.dynamics.modes import run_modes
 from fbl_cli.dynamics.static_load import run_statics
@@ -36,6 +37,10 @@ def _with_link(study: Study, index: int, **update) -> Study:
     links = list(study.mechanism.links)
     links[index] = links[index].model_copy(update=update)
     return study.model_copy(update={"mechanism": study.mechanism.model_copy(update={"links": tuple(links)})})
+
+
+def _rotation(angle: float) -> np.ndarray:
+    return np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
 
 
 def _runner() -> CliRunner:
@@ -98,7 +103,8 @@ def test_arm_clamped_free_frequencies_fe_against_euler_bernoulli():
 
 def test_fe_link_builds_nodes_elements_and_sensors():
     """The rod as 8 beam elements: 9 node bodies (its pins are end nodes), 8 elements, no LPM springs; a node
-    at mid-span, so its deflection sensor and the mid-span one read the same point."""
+    at mid-span, so its deflection sensor and the mid-span one read the same point; the drawing's points are the
+    nodes."""
     study = _with_link(load_study(SLIDER_CRANK), 1, model="fe", elements=8)
     built = build(study)
     assert built.links["rod"].bodies == [f"rod.{k}" for k in range(9)]
@@ -106,6 +112,15 @@ def test_fe_link_builds_nodes_elements_and_sensors():
     assert not [s for s in built.model.rotational_springs if s.name.startswith("rod.")]
     assert built.deflection_sensors["rod"] == [f"rod_deflection_{k}" for k in range(1, 8)]
     assert {"rod_mid_deflection", "rod_tip_deflection"} <= {s.name for s in built.sensors}
+    draw = drawing(built)  # drawn pin to pin through the nodes, each inner node with its own deflection column
+    rows = np.flatnonzero(draw.point_chain == draw.chain_names.index("rod"))
+    q0 = built.model.initial_coordinates()
+    drawn = [q0[3 * b:3 * b + 2] + _rotation(q0[3 * b + 2]) @ at for b, at in zip(draw.point_body[rows],
+                                                                                 draw.point_local[rows])]
+    assert np.array(drawn) == pytest.approx(np.stack([np.linspace(0.05, 0.2, 9), np.zeros(9)], -1), abs=1e-12)
+    columns = deflection_columns(built)
+    assert [columns[c] if c >= 0 else None for c in draw.point_node[rows]] == \
+        [None] + [f"rod_deflection_{k} [m]" for k in range(1, 8)] + [None]
 
 
 def test_slider_crank_with_an_fe_rod_through_the_cli(tmp_path):

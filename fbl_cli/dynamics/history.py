@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 
 from fbl_cli.mechanism import BuiltModel, LinkChain
+from fbl_cli.mechanism.fe import shape_stations
 from fbl_cli.multibody import Model
 
 MAX_BYTES = 1_000_000  # float32 payload (coordinates, deflections, signal) of one run's history
@@ -62,8 +63,8 @@ def _curved(chain: LinkChain) -> bool:
 
 
 def _chain_points(chain: LinkChain) -> list[tuple[str, np.ndarray, int]]:
-    """(body, build-pose point, node number or 0) along a link: pins and LPM nodes (the deflection sensors')."""
-    s, bodies = chain.breaks, chain.bodies
+    """(body, build-pose point, node number or 0) along a link: pins and nodes (the deflection sensors')."""
+    s, bodies = shape_stations(chain), chain.bodies
     out = [(bodies[0], np.asarray(chain.centre_line(s[0]), float), 0)]
     if len(bodies) == 1 and _curved(chain):  # a rigid arc: sampled, one body
         out += [(bodies[0], np.asarray(chain.centre_line(x), float), 0)
