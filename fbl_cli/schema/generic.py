@@ -195,7 +195,7 @@ class GenericMechanism(_Model):
 
     def body_count(self, every_link_flexible: bool = True) -> int:
         """Bodies of the model: the rigid ones plus each link's pieces (N + 1 flexible, 1 rigid)."""
-        return len(self.bodies) + sum(x.lpm_units + 1 if (x.flexible or every_link_flexible) else 1
+        return len(self.bodies) + sum(x.pieces + 1 if (x.flexible or every_link_flexible) else 1
                                       for x in self.links)
 
 

@@ -134,6 +134,11 @@ class LinkSpec(_Model):
             return self.bending_stiffness
         return self.youngs_modulus * self.thickness * self.width ** 3 / 12.0
 
+    @property
+    def pieces(self) -> int:
+        """What a flexible build cuts the link into: ``lpm_units`` (LPM) or ``elements`` (FE)."""
+        return self.elements if self.model == "fe" else self.lpm_units
+
     def link_mass(self) -> float:
         """Mass of the link without hardware [kg]: mass, mass_per_length * length, or density * w * t * length."""
         if self.mass is not None:

@@ -109,6 +109,11 @@ class Link(_Model):
         radius = self.length / (2.0 * math.sin(self.arc_angle / 2.0))
         return radius * self.arc_angle
 
+    @property
+    def pieces(self) -> int:
+        """What a flexible build cuts the link into: ``lpm_units`` (LPM) or ``elements`` (FE)."""
+        return self.elements if self.model == "fe" else self.lpm_units
+
     def link_mass(self) -> float:
         """Link mass [kg]: `mass` if given, else density*t*(w*centre-line length - two end holes).
 

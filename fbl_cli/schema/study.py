@@ -19,6 +19,11 @@ SIXBAR_ONLY = ("pattern", "base", "pins", "r1_spring", "lpm_damping", "motor", "
 """Top-level fields only the six-bar uses: refused in a generic study rather than ignored."""
 
 
+def _piece(link) -> str:
+    """What a flexible link is cut into, for messages."""
+    return "an FE element" if link.model == "fe" else "an LPM unit"
+
+
 class Study(_Model):
     """A complete simulation study: six-bar (`links`) or generic (`mechanism`) plus settings."""
 
@@ -125,14 +130,14 @@ class Study(_Model):
         """Bodies of the largest model the study builds: a six-bar with every link flexible, or the generic list."""
         if self.links is None:  # every link flexible: `-p` and a sweep may build any pattern
             return self.mechanism.body_count()
-        return sum(link_bodies(getattr(self.links, n).lpm_units, True, halves=n == "r1") for n in LINK_NAMES)
+        return sum(link_bodies(getattr(self.links, n).pieces, True, halves=n == "r1") for n in LINK_NAMES)
 
     def _body_masses(self) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
         """Candidates (field, mass [kg]) for the heaviest and the lightest body of any pattern's model."""
         if self.links is None:
             masses = [(f"mechanism.bodies.{k}.mass", b.mass) for k, b in enumerate(self.mechanism.bodies)]
             heavy = masses + [(f"mechanism.links.{k}", x.link_mass()) for k, x in enumerate(self.mechanism.links)]
-            light = masses + [(f"half an LPM unit of link {x.name}", x.link_mass() / (2 * x.lpm_units))
+            light = masses + [(f"half {_piece(x)} of link {x.name}", x.link_mass() / (2 * x.pieces))
                               for x in self.mechanism.links]
             return heavy, light
         heavy = [(f"pins.{k}", v) for k, v in self.pins.model_dump().items()]
@@ -141,7 +146,7 @@ class Study(_Model):
             link, share = getattr(self.links, n), 0.5 if n == "r1" else 1.0  # r1 is built as two halves
             field = f"links.{n}.mass" if link.mass is not None else f"links.{n}"
             heavy += [(field, share * link.link_mass()), (f"links.{n}.rigid", share * link.rigid_mass())]
-            light += [(f"half an LPM unit of link {n}", link.link_mass() / (2 * link.lpm_units)),
+            light += [(f"half {_piece(link)} of link {n}", link.link_mass() / (2 * link.pieces)),
                       (f"link {n} built rigid", share * link.rigid_mass())]
         return heavy, light
 
