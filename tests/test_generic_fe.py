@@ -7,6 +7,7 @@ LPM run, a second discretisation of the same beam.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -50,10 +51,16 @@ def _runner() -> CliRunner:
         return CliRunner()
 
 
-def _tip(study: Study) -> tuple[float, float]:
-    result = run_statics(study)
+def _tip(result) -> tuple[float, float]:
     assert result.success, result.message
     return -result.values["tip_y [m]"], 1.0 - result.values["tip_x [m]"]
+
+
+@functools.lru_cache(maxsize=None)
+def _fe_cantilever(elements: int):
+    """The cantilever statics study solved with its link as `elements` FE elements (once per count: the 20-element
+    solution serves two tests)."""
+    return run_statics(_with_link(load_study(CANTILEVER), 0, model="fe", elements=elements))
 
 
 def test_cantilever_statics_fe_against_the_elastica_and_the_lpm():
@@ -63,9 +70,8 @@ def test_cantilever_statics_fe_against_the_elastica_and_the_lpm():
     study = load_study(CANTILEVER)
     EI = 200e9 * 0.02 * 0.002 ** 3 / 12
     drop, shortening, _ = elastica_tip(8.0 * 1.0 ** 2 / EI)
-    fe10 = _tip(_with_link(study, 0, model="fe", elements=10))
-    fe20 = _tip(_with_link(study, 0, model="fe", elements=20))
-    lpm20 = _tip(study)
+    fe10, fe20 = _tip(_fe_cantilever(10)), _tip(_fe_cantilever(20))
+    lpm20 = _tip(run_statics(study))
     assert fe20[0] == pytest.approx(drop, abs=2e-4)
     assert fe20[1] == pytest.approx(shortening, abs=1e-4)
     assert (fe10[0] - drop) / (fe20[0] - drop) == pytest.approx(4.0, rel=0.1)
@@ -76,7 +82,7 @@ def test_fe_statics_shape_is_read_at_the_nodes():
     """The deformed shape of an FE link lists its 21 nodes (arc lengths 0, 0.05, ... 1 m), the last at the tip
     point; the nodes' polyline keeps the beam's 1 m length to 5e-5 m (an inextensible elastica with EA/P = 1e6:
     measured 6e-7 m; read at the piece boundaries, carried rigidly by the nodes, it was 4.2e-4 m long)."""
-    result = run_statics(_with_link(load_study(CANTILEVER), 0, model="fe", elements=20))
+    result = _fe_cantilever(20)
     assert result.success, result.message
     shape = result.to_frame()
     assert shape["arc_length [m]"].to_numpy() == pytest.approx(np.linspace(0.0, 1.0, 21))
