@@ -190,10 +190,10 @@ if tuple(inspect.signature(_residual).parameters) != STATE_ARGUMENTS + KernelArr
 residual = njit(cache=True)(_residual) if njit is not None else None
 
 
-def _newton_rhs(res, phi, beta_p):
-    """-[res / beta'; phi]: the scaled right-hand side, max |res| [N, N m] and max |phi| [m, rad]."""
+def _fill_newton_rhs(res, phi, beta_p, out):
+    """Write -[res / beta'; phi], the scaled right-hand side, into ``out``; return max |res| [N, N m] and
+    max |phi| [m, rad]."""
     n, m = res.shape[0], phi.shape[0]
-    out = np.empty(n + m)
     worst_res, worst_phi = 0.0, 0.0
     for k in range(n):
         out[k] = -res[k] / beta_p
@@ -201,6 +201,13 @@ def _newton_rhs(res, phi, beta_p):
     for k in range(m):
         out[n + k] = -phi[k]
         worst_phi = max(worst_phi, abs(phi[k]))
+    return worst_res, worst_phi
+
+
+def _newton_rhs(res, phi, beta_p):
+    """-[res / beta'; phi] in a new array, max |res| [N, N m] and max |phi| [m, rad] (``_fill_newton_rhs``)."""
+    out = np.empty(res.shape[0] + phi.shape[0])
+    worst_res, worst_phi = fill_newton_rhs(res, phi, beta_p, out)
     return out, worst_res, worst_phi
 
 
@@ -237,10 +244,11 @@ def _newton_update(q, v, qdd, lam, dx, gamma_p, beta_p, mass, tangent, scale, fo
 
 
 if njit is not None:
+    fill_newton_rhs = njit(cache=True)(_fill_newton_rhs)
     newton_rhs = njit(cache=True)(_newton_rhs)
     newton_update = njit(cache=True)(_newton_update)
 else:
-    newton_rhs, newton_update = _newton_rhs, _newton_update
+    fill_newton_rhs, newton_rhs, newton_update = _fill_newton_rhs, _newton_rhs, _newton_update
 
 
 # ------------------------------------------------------------------ the compiled Newton step
@@ -306,14 +314,7 @@ def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, to
                             pr_j, pr_pa, pr_pb, pr_normal, pr_angle, dr_i, dr_j, dr_offset, ds_i, ds_j, ds_pa, ds_pb,
                             ds_axis, ds_offset, rs_i, rs_j, rs_k, rs_c, rs_rest, ts_pa, ts_pb, ts_k, ts_c, ts_rest,
                             in_body, in_dir)
-        n, m = res.shape[0], phi.shape[0]
-        res_max, phi_max = 0.0, 0.0
-        for k in range(n):
-            rhs[k] = -res[k] / beta_p
-            res_max = max(res_max, abs(res[k]))
-        for k in range(m):
-            rhs[n + k] = -phi[k]
-            phi_max = max(phi_max, abs(phi[k]))
+        res_max, phi_max = fill_newton_rhs(res, phi, beta_p, rhs)
         lu_solve(rhs, perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val, scratch, dx)
         ratio, position, noise = newton_update(q, v, qdd, lam, dx, gamma_p, beta_p, mass, tangent, scale,
                                                force_tol, tol, rounding, resolution)
