@@ -537,6 +537,19 @@ def _thesis_curved_crank_bends(run):
     return {"torque.png", "deflection.png"}
 
 
+def _second_sixbar_moves_its_own_mass(run):
+    """The second geometry runs the thesis's move; its moving mass is its links' section masses plus the pins
+    (tests/test_rigid.py sweeps and controls it against independent references)."""
+    from fbl_cli.schema.load import load_study
+
+    metrics = _follows_quarter_turn_and_back(run("sixbar_large")[2])
+    study = load_study(ROOT / "studies" / "sixbar_large.yaml")
+    links = sum(getattr(study.links, k).link_mass() for k in ("a", "b", "c", "r", "r1"))
+    pins = study.pins.A + study.pins.C + study.pins.M + study.pins.R
+    assert metrics["moving_mass [kg]"] == pytest.approx(links + pins, rel=1e-9)
+    return {"torque.png", "deflection.png"}
+
+
 def _falls(frame, column: str, level: float) -> np.ndarray:
     x = frame[column].to_numpy() - level
     return np.nonzero((x[:-1] > 0) & (x[1:] <= 0))[0]
@@ -573,6 +586,7 @@ def _cantilever_drops_as_the_elastica(run):
 EXAMPLE_CHECKS = {"pendulum": _pendulum_swings_from_the_horizontal, "fourbar": _fourbar_turns_its_crank_once,
                   "cart_pendulum": _cart_stops_and_the_pendulum_swings_on, "thesis": _thesis,
                   "thesis_soft": _thesis_soft_deflects_more, "thesis_curved": _thesis_curved_crank_bends,
+                  "sixbar_large": _second_sixbar_moves_its_own_mass,
                   "flexible_arm": _arm_spins_and_stays_bounded, "slider_crank_flexible": _slider_strokes_and_rod_bends,
                   "cantilever_statics": _cantilever_drops_as_the_elastica}
 

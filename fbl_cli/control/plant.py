@@ -19,7 +19,7 @@ import numpy as np
 from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build_sixbar
 from fbl_cli.schema import Motor, Study
-from fbl_cli.control.rigid import RigidTable, identity_reference, tabulate_rigid
+from fbl_cli.control.rigid import REACH_MARGIN, RigidTable, identity_reference, rigid_reach, tabulate_rigid
 
 PoseTables = RigidTable  # the tables the controllers read: control.rigid's one rigid table
 
@@ -28,6 +28,13 @@ def pose_tables(study: Study, q_max: float = 1.9, points: int = 32, toggle_guard
     """The rigid six-bar's J, V', theta2 and theta4 along q in [-q_max, q_max] (``tabulate_rigid``,
     ``points`` Chebyshev angles on each side of the toggle, both computed); RuntimeError if it fails."""
     table = tabulate_rigid(study, q_max, points, toggle_guard)
+    if not table.success and "does not close" in table.message:  # a geometry that does not reach q_max
+        reach = rigid_reach(study, q_max, guard=toggle_guard)
+        motion = max(abs(study.reference.start), *(abs(s.target) for s in study.reference.segments))
+        if reach - REACH_MARGIN <= max(motion, toggle_guard):
+            raise RuntimeError(f"rigid six-bar table: the reference goes to |q| = {motion:.4g} rad but the rigid "
+                               f"six-bar closes only up to |q| = {reach:.4g} rad")
+        table = tabulate_rigid(study, reach - REACH_MARGIN, points, toggle_guard)
     if not table.success:
         raise RuntimeError(f"rigid six-bar table: {table.message}")
     return table

@@ -235,3 +235,40 @@ def tabulate_rigid(study: Study, q_max: float = 1.9, count: int = 32, guard: flo
     return RigidTable(True, f"{count} angles on each side of the toggle, [{guard:.4g}, {q_max:.4g}] rad",
                       np.concatenate([-side[::-1], side]), {n: np.concatenate(values[n]) for n in QUANTITIES},
                       np.concatenate(conds), q_max, guard, {n: tuple(fits[n]) for n in QUANTITIES})
+
+
+REACH_MARGIN = 0.05
+"""How far inside the rigid six-bar's reach a table shortened to it ends [rad]: at the reach the
+four-bar stops (dq/dphi = 0) and J(q) rises without bound, which no series on the table follows."""
+
+
+def rigid_reach(study: Study, q_max: float, step: float = 0.01, guard: float = 0.02) -> float:
+    """The largest |q| up to ``q_max`` at which the rigid six-bar closes on both sides of the toggle [rad].
+
+    Marches ``rigid_pose`` outward from a trim next to the toggle in steps of ``step`` and stops at
+    the first angle that does not close on the same assembly branch (the four-bar cannot place M at
+    r1 from R): a geometry other than the thesis's may not reach the table's default +-1.9 rad (e.g.
+    base 0.36, coupler 0.12, r 0.08, r1 0.16: 1.716 rad). Past the reach Newton can close the
+    loops on another branch (the coupler flipped); a closed pose that is not where the rigid
+    velocity predicts (off by more than half the predicted move) is taken as that jump. Near the
+    reach (a fold, q_max - q ~ x^2 in the crank's distance x from it) the test stops within about
+    ``step`` / 2 of it.
+    """
+    built = build_sixbar(study, RIGID, reference=identity_reference())
+    reach = q_max
+    for sign in (-1.0, 1.0):
+        _, eqm = trim_at(study, RIGID, sign * guard)
+        if not eqm.success:
+            raise RuntimeError(f"rigid six-bar trim at q = {sign * guard:.4g} rad: {eqm.message}")
+        q, last = eqm.q, guard
+        for angle in np.arange(guard + step, q_max + step / 2, step):
+            move = sign * step * rigid_velocity(built, q)[0]
+            try:
+                closed = rigid_pose(built, q + move, float(sign * angle))
+            except (mb.AssemblyError, np.linalg.LinAlgError):
+                break
+            if np.max(np.abs(closed - q - move)) > 0.5 * np.max(np.abs(move)):
+                break
+            q, last = closed, float(angle)
+        reach = min(reach, last)
+    return reach

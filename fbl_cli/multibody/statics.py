@@ -281,8 +281,10 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     Newton on [F(q, lam); Phi(q)] = 0 with the central-difference tangent, first on its own: it
     converges to the nearest equilibrium, stable or not. A step is kept by the natural monotonicity
     test (the next simplified Newton correction, in metres with rotations times the largest lever
-    arm, is shorter than this one), not by the force residual: near a toggle a stiff spring turns
-    the step's second-order stretch into a force far above the load, which the next step removes.
+    arm, is shorter than this one), not by a rise of the force residual: near a toggle a stiff spring
+    turns the step's second-order stretch into a force far above the load, which the next step
+    removes. A step that takes out 99 % of the force residual is kept too: with finite-element
+    links beside a toggle the soft mode makes the simplified correction grow while Newton converges.
     When Newton cannot go on (no equilibrium near, e.g. a toggle that an unbalanced load pushes
     through a fold), the solver goes down the potential: pseudo-transient continuation, K + mu*M
     kept positive definite on the constraint tangent space, each step projected back onto the
@@ -405,6 +407,11 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
                 if size > 1e-14 * lever:
                     simplified = np.linalg.norm(weight * la.lu_solve(lu, -tr)[:n])
                     ok = bool(np.isfinite(simplified) and simplified < (1 - step / 4) * size)
+                    # ... or the step took out 99 % of the force with the constraints closed: along a soft
+                    # mode (a beam's stiff EA beside a toggle's near-zero stiffness) the simplified
+                    # correction does not shrink though Newton converges
+                    ok = ok or bool(np.max(np.abs(tr[:n])) < 1e-2 * np.max(np.abs(r[:n]))
+                                    and np.max(np.abs(tr[n:])) < 1e-11)
                 else:  # the pose is right, only the multipliers move
                     ok = bool(np.linalg.norm(tr) < np.linalg.norm(r))
                 if ok and descending:
