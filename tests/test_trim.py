@@ -170,3 +170,23 @@ def test_a_spring_too_stiff_for_double_precision_is_refused(thesis):
     assert "too stiff to be resolved" in eqm.message and "1e+30 N/m" in eqm.message
     _, fine = trim_at(apply_values(thesis, [("r1_spring.stiffness", 1e10)]), "RRR-RR", 0.0)
     assert fine.success, fine.message
+
+
+def test_fe_sixbar_of_a_second_geometry_trims_as_virtual_work_says():
+    """studies/sixbar_large.yaml with FE a and b: Newton's first step takes out 99.98 % of the force, yet the
+    simplified correction grows along the toggle's soft mode; the step is kept and the trim converges (it
+    failed before). At q = 0.8 rad the holding torque is the rigid six-bar's V'(q) (the links' static
+    deflection moves it by ~1e-5)."""
+    from reference_sixbar import RigidSixBar
+
+    study = load_study("studies/sixbar_large.yaml")
+    study = apply_values(study, [("links.a.model", "fe"), ("links.b.model", "fe")])
+    _, home = trim_at(study, None, 0.0)
+    assert home.success, home.message
+    built, eqm = trim_at(study, None, 0.8)
+    assert eqm.success, eqm.message
+    L, pins = study.links, study.pins
+    ref = RigidSixBar(base=study.base.length, a=L.a.length, b=L.b.length, c=L.c.length, r=L.r.length,
+                      r1=L.r1.length, masses={k: getattr(L, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
+                      pins={"A": pins.A, "C": pins.C, "M": pins.M, "R": pins.R})
+    assert float(eqm.driver_loads(built.model)[0]) == pytest.approx(ref.dV(0.8), rel=1e-3)
