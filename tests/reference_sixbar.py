@@ -41,6 +41,14 @@ class RigidSixBar:
     pins: dict = field(default_factory=lambda: dict(THESIS_PINS))
     gravity: float = 9.81
 
+    @classmethod
+    def of_study(cls, study) -> "RigidSixBar":
+        """The reference for a six-bar study's geometry, link masses and pin masses (read as plain numbers)."""
+        L, pins = study.links, study.pins
+        return cls(base=study.base.length, a=L.a.length, b=L.b.length, c=L.c.length, r=L.r.length, r1=L.r1.length,
+                   masses={k: getattr(L, k).link_mass() for k in LINKS},
+                   pins={k: getattr(pins, k) for k in PINS}, gravity=abs(study.gravity[1]))
+
     def __post_init__(self):
         """Check that the home pose (coupler horizontal at r + r1, r-r1 in toggle) closes exactly."""
         H = self.r + self.r1

@@ -101,8 +101,7 @@ def test_rigid_sixbar_torque_matches_virtual_work(thesis):
     assert res.success and res.stats["max_constraint_residual [m]"] < 1e-8
     f = res.frame
     t = f["time [s]"].to_numpy()
-    ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
-                      pins={"A": thesis.pins.A, "C": thesis.pins.C, "M": thesis.pins.M, "R": thesis.pins.R})
+    ref = RigidSixBar.of_study(thesis)
     q, qd, qdd = Reference.from_schema(motion).evaluate(t)
     expected = np.array([ref.driving_torque(*x) for x in zip(q, qd, qdd)])
     got = f["driving_torque [N m]"].to_numpy()
@@ -113,8 +112,7 @@ def test_static_holding_torque_matches_virtual_work(thesis):
     """Trim of the rigid six-bar at q = 0.8 rad: holding torque equals V'(q)."""
     res = run_modes(thesis, "RRR-RR", 0.8)
     assert res.success
-    ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
-                      pins={"A": thesis.pins.A, "C": thesis.pins.C, "M": thesis.pins.M, "R": thesis.pins.R})
+    ref = RigidSixBar.of_study(thesis)
     assert res.holding_torque == pytest.approx(ref.dV(0.8), rel=1e-3)
 
 

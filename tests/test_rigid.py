@@ -98,10 +98,7 @@ def test_the_table_of_a_geometry_short_of_the_default_range_ends_inside_its_reac
     assert table.success
     assert table.q_max == pytest.approx(rigid_reach(large, 1.9) - REACH_MARGIN)
     assert table.q_max > math.pi / 2  # covers the move
-    L, pins = large.links, large.pins
-    ref = RigidSixBar(base=large.base.length, a=L.a.length, b=L.b.length, c=L.c.length, r=L.r.length, r1=L.r1.length,
-                      masses={k: getattr(L, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
-                      pins={"A": pins.A, "C": pins.C, "M": pins.M, "R": pins.R})
+    ref = RigidSixBar.of_study(large)
     for q in (0.4, 1.0, 1.5):
         assert table.gravity_torque(q) == pytest.approx(ref.dV(q), rel=2e-3, abs=1e-5)
 
@@ -128,10 +125,7 @@ def test_second_sixbar_swept_with_the_rigid_torque_of_virtual_work(large, tmp_pa
     t, got = f["time [s]"].to_numpy(), f["driving_torque [N m]"].to_numpy()
     q, qd, qdd = Reference.from_schema(large.reference).evaluate(t)
     away = (np.abs(q) > 0.1) & (np.arange(len(t)) % 10 == 0)  # every 7 ms: the reference is slow
-    L, pins = large.links, large.pins
-    ref = RigidSixBar(base=large.base.length, a=L.a.length, b=L.b.length, c=L.c.length, r=L.r.length, r1=L.r1.length,
-                      masses={k: getattr(L, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
-                      pins={"A": pins.A, "C": pins.C, "M": pins.M, "R": pins.R})
+    ref = RigidSixBar.of_study(large)
     expected = np.array([ref.driving_torque(*x) for x in zip(q[away], qd[away], qdd[away])])
     assert np.max(np.abs(got[away] - expected)) < 0.005 * np.max(np.abs(expected))  # 0.49 % measured
 

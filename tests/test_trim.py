@@ -185,8 +185,5 @@ def test_fe_sixbar_of_a_second_geometry_trims_as_virtual_work_says():
     assert home.success, home.message
     built, eqm = trim_at(study, None, 0.8)
     assert eqm.success, eqm.message
-    L, pins = study.links, study.pins
-    ref = RigidSixBar(base=study.base.length, a=L.a.length, b=L.b.length, c=L.c.length, r=L.r.length,
-                      r1=L.r1.length, masses={k: getattr(L, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
-                      pins={"A": pins.A, "C": pins.C, "M": pins.M, "R": pins.R})
+    ref = RigidSixBar.of_study(study)
     assert float(eqm.driver_loads(built.model)[0]) == pytest.approx(ref.dV(0.8), rel=1e-3)
