@@ -67,21 +67,133 @@ def test_core_force_tangent_of_beam_elements_is_the_derivative_of_their_force():
     assert K == pytest.approx(numeric, rel=1e-5, abs=1e-7 * np.abs(K).max())
 
 
-def fe_frequencies(elements: int) -> np.ndarray:
-    m, _ = cantilever("fe", elements)
+def fe_frequencies(elements: int, mass_matrix: str = "consistent") -> np.ndarray:
+    m, _ = cantilever("fe", elements, link=SLENDER.model_copy(update={"mass_matrix": mass_matrix}))
     return mb.modes(mb.linearize(m, mb.equilibrium(m)), 3).natural_frequency
 
 
-def test_fe_cantilever_frequencies_converge_to_euler_bernoulli_at_second_order():
-    """f1..f3 through the core's linearisation and modes. Lumped node masses (with the pieces' rotary
-    inertia) make the element second order, as the LPM: measured errors at 10, 20, 40 elements
-    -0.65/-2.8/-5.4 %, -0.16/-0.73/-1.4 %, -0.041/-0.19/-0.37 %, order 1.97-2.00 for f1."""
+@pytest.mark.parametrize("mass_matrix, sign, bound", [
+    ("consistent", [-1, 1, 1], [6e-5, 9e-4, 3e-3]), ("lumped", [-1, -1, -1], [6e-4, 2.5e-3, 5e-3])])
+def test_fe_cantilever_frequencies_converge_to_euler_bernoulli_at_second_order(mass_matrix, sign, bound):
+    """f1..f3 through the core's linearisation and modes, both element masses second order in the element
+    length. Measured errors at 10, 20, 40 elements: consistent -0.073/+1.08/+3.7 %, -0.018/+0.27/+0.95 %,
+    -0.0044/+0.067/+0.23 % (f1 from below, f2 and f3 from above: the linear-interpolation mass beside the cubic
+    stiffness is not a bound), order 2.01-2.06; lumped -0.65/-2.8/-5.4 %, -0.16/-0.73/-1.4 %,
+    -0.041/-0.19/-0.37 % (every one from below), order 1.96-2.00. At 40 elements the consistent mass is 9.3 times closer
+    for f1, 2.8 times for f2, 1.6 times for f3."""
     ref = clamped_free_frequencies(EI, RHO_A, L, 3)
-    errors = np.array([fe_frequencies(n) / ref - 1 for n in (10, 20, 40)])
+    errors = np.array([fe_frequencies(n, mass_matrix) / ref - 1 for n in (10, 20, 40)])
     order = np.log2(errors[:-1] / errors[1:])
-    assert np.all(errors < 0)  # a lumped mass underestimates every frequency
-    assert np.all(np.abs(errors[-1]) < [6e-4, 2.5e-3, 5e-3])
+    assert np.all(np.sign(errors) == sign)
+    assert np.all(np.abs(errors[-1]) < bound)
     assert order[-1] == pytest.approx([2.0, 2.0, 2.0], abs=0.1)
+
+
+def free_beam(elements: int, mass_matrix: str, gravity=(0.0, 0.0), link: Link = SLENDER) -> tuple[mb.Model, NodeChain]:
+    """The link alone along +x from the origin, nothing holding it."""
+    m = mb.Model(gravity=gravity)
+    chain = add_modelled_link(m, "beam", link.model_copy(update={"model": "fe", "mass_matrix": mass_matrix}),
+                              (0.0, 0.0), (1.0, 0.0), True, 0.0, elements)
+    return m.compile(), chain
+
+
+def rigid_motions(m: mb.Model, centre: float) -> np.ndarray:
+    """The nodes' rates (columns) under a unit x translation, y translation and rotation about (centre, 0)."""
+    q = m.initial_coordinates().reshape(-1, 3)
+    rates = np.zeros((3, len(q), 3))
+    rates[0, :, 0] = rates[1, :, 1] = 1.0
+    rates[2, :, 0], rates[2, :, 1], rates[2, :, 2] = -q[:, 1], q[:, 0] - centre, 1.0
+    return rates.reshape(3, -1).T
+
+
+@pytest.mark.parametrize("elements", [1, 4, 9])
+def test_assembled_mass_holds_the_links_mass_and_its_inertia_about_the_centre(elements):
+    """The core's mass matrix (bodies and beams' coupling, ``Model.mass_matrix``) under rigid motions: the kinetic
+    energy of a unit translation is rho A L, of a unit rotation about the centre the uniform bar's
+    rho A L (L^2 + w^2) / 12, exactly with the consistent mass whatever the mesh; the lumped mass has the mass
+    exactly and the inertia high by rho A L l^2 / 4 (each end node's half element sits l / 4 outside its centre
+    of mass, counted twice; l = L / elements), the closed form of the lumped nodes."""
+    w = SLENDER.width
+    for mass_matrix, excess in (("consistent", 0.0), ("lumped", RHO_A * L * (L / elements) ** 2 / 4)):
+        m, _ = free_beam(elements, mass_matrix)
+        V = rigid_motions(m, 0.5 * L)
+        T = V.T @ m.mass_matrix().toarray() @ V  # twice the kinetic energy of each motion and their couplings
+        assert np.diag(T)[:2] == pytest.approx([RHO_A * L] * 2, rel=1e-12)
+        assert T[2, 2] == pytest.approx(RHO_A * L * (L ** 2 + w ** 2) / 12 + excess, rel=1e-12)
+        assert np.abs(T - np.diag(np.diag(T))).max() < 1e-12 * RHO_A * L  # the centre is the centre of mass
+    m, _ = free_beam(elements, "consistent")  # the assembly is the elements' consistent masses, summed
+    assembled = np.zeros((m.n_coordinates, m.n_coordinates))
+    for k in range(elements):
+        dofs = np.r_[3 * k:3 * k + 6]
+        le = L / elements
+        pair = np.array([[2.0, 1.0], [1.0, 2.0]]) * RHO_A * le / 6
+        for c, factor in ((0, 1.0), (1, 1.0), (2, w ** 2 / 12)):
+            assembled[np.ix_(dofs[c::3], dofs[c::3])] += factor * pair
+    assert m.mass_matrix().toarray() == pytest.approx(assembled, rel=1e-12, abs=1e-15 * RHO_A * L)
+
+
+@pytest.mark.parametrize("mass_matrix, sign", [("consistent", 1), ("lumped", -1)])
+def test_free_free_beam_has_three_rigid_modes_and_its_first_bending_frequency(mass_matrix, sign):
+    """Nothing holding the link: the undamped problem K phi = w^2 M phi through the core's linearisation has
+    three zero eigenvalues (two translations and a rotation; the linearisation's central differences leave them
+    within 1e-4 of w1^2, measured 4e-6 to 1.5e-5: 0.1 Hz beside f1 = 42 Hz), then the free-free beam's
+    f1 = 4.7300^2 / (2 pi L^2) sqrt(EI / rho A) (Blevins, table 8-1) at second order: measured at 10, 20, 40
+    elements consistent +1.00/+0.25/+0.061 % (from above, order 1.99, 2.05), lumped -4.8/-1.27/-0.32 % (from
+    below, order 1.93, 1.97)."""
+    ref = 4.730040745 ** 2 / (2 * math.pi * L ** 2) * math.sqrt(EI / RHO_A)
+    errors = []
+    for elements in (20, 40):
+        m, _ = free_beam(elements, mass_matrix)
+        w2 = mb.modes(mb.linearize(m, mb.equilibrium(m))).omega_squared
+        assert np.all(np.abs(w2[:3]) < 1e-4 * w2[3])
+        errors.append(math.sqrt(w2[3]) / (2 * math.pi) / ref - 1)
+    assert np.all(np.sign(errors) == sign) and abs(errors[-1]) < [1e-3, 4e-3][sign < 0]
+    assert math.log2(errors[0] / errors[1]) == pytest.approx(2.0, abs=0.1)
+
+
+@pytest.mark.parametrize("mass_matrix", ["consistent", "lumped"])
+def test_flexible_pendulum_swinging_free_keeps_its_energy_at_rho_inf_1(mass_matrix):
+    """The link pinned at one end, released horizontal under gravity, swings down through half a turn: kinetic +
+    gravity + strain energy (``dynamics.forward.mechanical_energy``, which reads the mass coupling) is kept to
+    1e-4 of m g L / 2 at rho_inf = 1, where the integrator has no numerical dissipation (measured, h = 4e-3 and
+    2e-3 s: consistent 2.6e-5 / 3.5e-5, lumped 7.0e-5 / 8.4e-5, not shrinking with the step: the exchange with the
+    stiff axial and bending modes the step does not resolve). With rho_inf = 0 the integrator's dissipation
+    moves it 5 times as far at least (measured 8.7e-4 consistent, 1.2e-3 lumped)."""
+    from fbl_cli.dynamics.forward import mechanical_energy
+
+    m, chain = free_beam(6, mass_matrix, gravity=(0.0, -9.81))
+    m.add(mb.Revolute("pin", mb.GROUND, chain.bodies[0], (0.0, 0.0)))
+    m.compile()
+    scale = RHO_A * L * 9.81 * L / 2
+    drift = {}
+    for rho in (1.0, 0.0):
+        res = mb.simulate(m, 0.6, 4e-3, rho_inf=rho)
+        assert res.success, res.message
+        energy = mechanical_energy(m, res.q, res.v)
+        drift[rho] = np.max(np.abs(energy - energy[0])) / scale
+        assert res.q[-1, 2] < -2.5  # the whole link has swung past the bottom (-pi/2) towards the far side
+    assert eq.beam_strain_energy(m, res.q).max() > 0
+    assert drift[1.0] < 1e-4 and drift[0.0] > 5 * drift[1.0]
+
+
+def test_statics_do_not_depend_on_the_mass_matrix():
+    """The consistent mass's rows sum to the lumped node masses, so the weights, and every equilibrium, are the
+    same: a cantilever under its own weight sits where the lumped one does (to 1e-12 of the deflection), and
+    its tip deflection is the uniform load's rho A g L^4 / (8 EI) (small deflection, measured +0.1 % at 12
+    elements, the axial and geometric effects of the 0.4 mm sag included)."""
+    poses = {}
+    for mass_matrix in ("consistent", "lumped"):
+        m = mb.Model(gravity=(0.0, -9.81))
+        chain = add_modelled_link(m, "beam", SLENDER.model_copy(update={"model": "fe", "mass_matrix": mass_matrix}),
+                                  (0.0, 0.0), (1.0, 0.0), True, 0.0, 12)
+        m.add(mb.Revolute("root", mb.GROUND, chain.bodies[0], (0.0, 0.0)))
+        m.add(mb.Driver("clamp", "root", motion=lambda t: (0.0, 0.0, 0.0)))
+        eqm = mb.equilibrium(m.compile())
+        assert eqm.success, eqm.message
+        poses[mass_matrix] = eqm.q
+    sag = RHO_A * 9.81 * L ** 4 / (8 * EI)
+    assert np.abs(poses["consistent"] - poses["lumped"]).max() < 1e-12 * sag
+    assert -poses["consistent"][-2] == pytest.approx(sag, rel=3e-3)
 
 
 def tip(model: str, count: int, load: float) -> np.ndarray:
@@ -162,7 +274,8 @@ def test_beam_spun_up_on_a_hub_stays_bounded_and_fe_agrees_with_lpm():
 
 @pytest.mark.parametrize("field, value, named", [
     ("elements", 0, "links.b.elements"), ("elements", -3, "links.b.elements"),
-    ("youngs_modulus", 0.0, "links.b.youngs_modulus"), ("model", "beam", "links.b.model")])
+    ("youngs_modulus", 0.0, "links.b.youngs_modulus"), ("model", "beam", "links.b.model"),
+    ("mass_matrix", "diagonal", "links.b.mass_matrix")])
 def test_bad_fe_link_is_refused_in_one_line_and_nothing_is_written(tmp_path, field, value, named):
     from small_study import small_study_dict
     from test_cli import _stderr, invoke, write_study

@@ -207,6 +207,9 @@ def mechanical_energy(model: mb.Model, Q: np.ndarray, V: np.ndarray) -> np.ndarr
     m, g = model.mass_diagonal, model.gravity
     kinetic = 0.5 * (m * V ** 2).sum(axis=1)
     gravity = -(m[0::3] * (g[0] * Q[:, 0::3] + g[1] * Q[:, 1::3])).sum(axis=1)
+    if model.mass_coupling is not None:  # the beams' consistent mass: v^T M_c v / 2, and its weight (M_c g) q
+        kinetic = kinetic + 0.5 * np.einsum("ij,ij->i", V, (model.mass_coupling @ V.T).T)
+        gravity = gravity - Q @ (model.mass_coupling @ np.tile([*g, 0.0], model.n_bodies))
     theta = np.column_stack([Q[:, 2::3], np.zeros(len(Q))])  # ground's angle last, as its index
     phi = theta[:, model.rs_j] - theta[:, model.rs_i] - model.rs_rest
     springs = elastic_energy(model.rs_k, phi).sum(axis=1)

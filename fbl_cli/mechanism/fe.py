@@ -2,14 +2,21 @@
 
 A flexible link of N elements is N + 1 node bodies, each at its node (x, y, theta), joined by N
 ``multibody.Beam`` elements (EA = E w t, EI as the LPM's, damping alpha K as the LPM's b = alpha k).
-The mass is lumped: each node carries the centre-line piece around it (half an element each side,
-the end nodes half an element), with that piece's rotary inertia about the node, and the point masses
-on it. Nodes sit where point masses are (the pins), so a joint meets a node exactly.
+Nodes sit where point masses are (the pins), so a joint meets a node exactly. The link's ``mass_matrix``
+chooses the elements' mass:
 
-The lumped mass keeps the core's mass matrix constant and diagonal; the consistent mass of the
-co-rotational element (``beam.consistent_mass``) rotates with the chord and would need a
-configuration-dependent mass in the integrator. With it the cantilever's frequencies converge at
-second order in the element length, as the LPM's (``tests/test_fe.py`` measures both).
+- ``consistent`` (the default): the constant consistent mass of linear interpolation of the nodes'
+  displacements and rotation (``beam.linear_consistent_mass``; Crisfield, Galvanetto & Jelenic 1997; Le,
+  Battini & Hjiaj 2011), each element's mass rho A l_e on its chord and its section's rotary inertia
+  rho A l_e w^2 / 12. The node bodies carry the lumped share (``beam.lumped_mass``) and the point masses,
+  each element the difference as the core's mass coupling (``Beam.added_mass``), so the mass matrix is the
+  consistent one, still constant. It holds each element's mass and its inertia about its centre exactly.
+- ``lumped``: each node carries the centre-line piece around it (half an element each side, the end nodes
+  half an element), with that piece's rotary inertia about the node, and the point masses on it; a
+  diagonal mass matrix.
+
+``tests/test_fe.py`` measures the cantilever's frequencies with both against Euler-Bernoulli, and their
+convergence order.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ from fbl_cli.mechanism.lpm import (
     centre_line,
 )
 from fbl_cli.mechanism.lpm import node_deflection_sensors as lpm_node_deflection_sensors
+from fbl_cli.multibody.beam import linear_consistent_mass, lumped_mass
 from fbl_cli.schema import LINK_NAMES, Link, Study
 
 
@@ -89,21 +97,61 @@ def add_fe_link(model: mb.Model, name: str, link: Link, start, direction, alpha:
     nodes = node_stations(s_lo, s_hi, elements or link.elements, [s for s, _ in point_masses])
     breaks = np.concatenate([[s_lo], 0.5 * (nodes[1:] + nodes[:-1]), [s_hi]])
     density = link.link_mass() / Lc
+    if link.mass_matrix == "consistent":
+        bodies, added = _consistent_nodes(model, name, p, Lc, nodes, breaks, density, link.width or 0.0,
+                                          point_masses)
+        return _add_elements(model, name, link, alpha, bodies, added, breaks, p, Lc, nodes)
     bodies = []
     for k, s in enumerate(nodes):
         a, b = breaks[k], breaks[k + 1]
         pms = [(p(sm), m) for sm, m in point_masses if a <= sm <= b and not (k > 0 and sm == a)]
         mass, com, inertia, _ = _piece_properties(p, a, b, density, link.width, pms)
         at = p(s)
-        tangent = p(min(s + 1e-6 * Lc, Lc)) - p(max(s - 1e-6 * Lc, 0.0))
         about_node = inertia + mass * float(np.sum((com - at) ** 2))  # the piece's mass lumped at its node
         bname = f"{name}.{k}"
-        model.add(mb.Body(bname, mass, about_node, tuple(at), float(np.arctan2(tangent[1], tangent[0]))))
+        model.add(mb.Body(bname, mass, about_node, tuple(at), _node_angle(p, s, Lc)))
         bodies.append(bname)
+    return _add_elements(model, name, link, alpha, bodies, [None] * (len(bodies) - 1), breaks, p, Lc, nodes)
+
+
+def _node_angle(p, s: float, length: float) -> float:
+    """The centre line's tangent angle at arc length s [rad]."""
+    tangent = p(min(s + 1e-6 * length, length)) - p(max(s - 1e-6 * length, 0.0))
+    return float(np.arctan2(tangent[1], tangent[0]))
+
+
+def _consistent_nodes(model: mb.Model, name: str, p, Lc: float, nodes: np.ndarray, breaks: np.ndarray,
+                      density: float, width: float, point_masses) -> tuple[list[str], list[np.ndarray]]:
+    """Node bodies carrying the elements' lumped shares and the point masses, and each element's consistent
+    mass less its lumped share (``Beam.added_mass``): together the consistent mass matrix."""
+    ends = np.array([p(s) for s in nodes]).reshape(-1, 2)
+    element_mass = density * np.diff(nodes)  # rho A times the element's centre-line length
+    chord = np.hypot(*np.diff(ends, axis=0).T)
+    rotary = element_mass * width ** 2 / 12.0  # rho I l_e of the strip's section, in the plane
+    lumped = [np.diag(lumped_mass(m, le, j)) for m, le, j in zip(element_mass, chord, rotary)]
+    added = [linear_consistent_mass(m, j) - np.diag(d) for m, j, d in zip(element_mass, rotary, lumped)]
+    share = np.zeros((len(nodes), 3))
+    for k, d in enumerate(lumped):
+        share[k] += d[:3]
+        share[k + 1] += d[3:]
+    bodies = []
+    for k, s in enumerate(nodes):
+        a, b = breaks[k], breaks[k + 1]
+        pms = [(p(sm), m) for sm, m in point_masses if a <= sm <= b and not (k > 0 and sm == a)]
+        mass = share[k, 0] + sum(m for _, m in pms)
+        inertia = share[k, 2] + sum(m * float(np.sum((at - ends[k]) ** 2)) for at, m in pms)
+        model.add(mb.Body(f"{name}.{k}", mass, inertia, tuple(ends[k]), _node_angle(p, s, Lc)))
+        bodies.append(f"{name}.{k}")
+    return bodies, added
+
+
+def _add_elements(model: mb.Model, name: str, link: Link, alpha: float, bodies: list[str], added: list,
+                  breaks: np.ndarray, p, Lc: float, nodes: np.ndarray) -> NodeChain:
+    """The beam elements between consecutive nodes (EA = E w t, EI the link's), with their added masses."""
     EA = link.youngs_modulus * link.width * link.thickness
     EI = link.flexural_rigidity()
     for k in range(len(bodies) - 1):
-        model.add(mb.Beam(f"{name}.e{k}", bodies[k], bodies[k + 1], EA, EI, alpha))
+        model.add(mb.Beam(f"{name}.e{k}", bodies[k], bodies[k + 1], EA, EI, alpha, added[k]))
     return NodeChain(name, bodies, breaks, p, Lc, nodes)
 
 

@@ -10,6 +10,12 @@ Battini & Pacoste 2002).
 
 Pure functions of plain arrays; the core adds the element's force to its residual (a force element
 between two bodies, like a spring) and its tangent to the iteration matrix.
+
+The element's mass (``linear_consistent_mass``) is the constant consistent mass of linear interpolation of
+the nodes' displacements and rotation (Simo & Vu-Quoc 1986; Crisfield, Galvanetto & Jelenic 1997; Le,
+Battini & Hjiaj 2011, Comput. Mech. 48, 153-161, who show that this constant "Timoshenko-type" mass gives
+results close to the full cubic co-rotational inertia): constant in global coordinates, so it has no
+gyroscopic terms and the core's mass matrix stays constant. ``lumped_mass`` is the diagonal alternative.
 """
 
 from __future__ import annotations
@@ -164,3 +170,32 @@ def consistent_mass(section: BeamSection, mass_per_length: float, chord_angle: f
     R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # global -> local, per node
     T = np.kron(np.eye(2), R)
     return T.T @ local @ T
+
+
+def linear_consistent_mass(mass, rotary_inertia) -> np.ndarray:
+    """The constant consistent mass (6, 6) of an element on (x1, y1, theta1, x2, y2, theta2).
+
+    Linear interpolation of x, y and theta between the nodes: m / 6 [[2, 1], [1, 2]] for x and for y,
+    J / 6 [[2, 1], [1, 2]] for theta, with m = rho A L the element's mass [kg] and J = rho I L its section's
+    rotary inertia [kg m^2] (Le, Battini & Hjiaj 2011, eq. 40; Crisfield, Galvanetto & Jelenic 1997). The same
+    in every orientation of the chord, so constant. It holds the element's mass m and, about its centre,
+    the rotational inertia m L^2 / 12 + J of the uniform bar exactly.
+
+    Examples
+    --------
+    >>> M = linear_consistent_mass(6.0, 0.6)
+    >>> float(M[0, 0]), float(M[0, 3]), float(M[2, 5])
+    (2.0, 1.0, 0.1)
+    """
+    pair = np.array([[2.0, 1.0], [1.0, 2.0]]) / 6.0
+    return np.kron(pair, np.diag([mass, mass, rotary_inertia]))
+
+
+def lumped_mass(mass, length, rotary_inertia) -> np.ndarray:
+    """The lumped mass (6, 6, diagonal) of an element on (x1, y1, theta1, x2, y2, theta2): each node holds the
+    half element next to it, m / 2, with that half's rotational inertia about the node, m L^2 / 24 + J / 2
+    (m [kg], L [m], J = rho I L [kg m^2] as ``linear_consistent_mass``). Exact for the mass, not for the
+    rotational inertia of the element about its centre (m L^2 / 3 + J instead of m L^2 / 12 + J: each half
+    counts its offset from the centre and its inertia about its node), an O(L^2) error of the assembly."""
+    node = [0.5 * mass, 0.5 * mass, mass * length ** 2 / 24.0 + 0.5 * rotary_inertia]
+    return np.diag(node + node)

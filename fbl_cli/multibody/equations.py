@@ -2,6 +2,8 @@
 
     M q'' + Phi_q(q)^T lam = Q(q, v, t, u)        Phi(q, t) = 0
 
+M is constant: the bodies' masses (diagonal) and the beam elements' mass coupling (``Model.mass_coupling``).
+
 Constraint rows, in order: revolute x rows, revolute y rows (the joint's two
 points coincide), prismatic normal rows (no offset normal to the axis),
 prismatic angle rows, driver rows.
@@ -310,6 +312,8 @@ def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u,
     res = model.mass_diagonal * qdd - model.constant_force + np.bincount(idx, vals, minlength=n + 3)[:n]
     if len(model.be_i):
         res += beam_internal_force(model, k, v)
+        if model.mass_coupling is not None:  # the consistent part of the beams' mass
+            res += model.mass_coupling @ qdd
     return res, constraints(model, q, drive, k)
 
 

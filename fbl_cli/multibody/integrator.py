@@ -68,10 +68,12 @@ def consistent_acceleration(model: Model, t: float, q: np.ndarray, v: np.ndarray
     n = model.n_coordinates
     Q = eq.applied_forces(model, q, v, t, u)
     if not model.n_constraints:
+        if model.mass_coupling is not None:
+            return _factor(model.mass_matrix().tocsc(), "mass matrix", t).solve(Q), np.zeros(0)
         return Q / model.mass_diagonal, np.zeros(0)
     jac = eq.JacobianAssembler(model)
     G = jac.matrix(jac.values(model, q))
-    A = sp.bmat([[sp.diags(model.mass_diagonal), G.T], [G, None]], format="csc")
+    A = sp.bmat([[model.mass_matrix(), G.T], [G, None]], format="csc")
     rhs = np.concatenate([Q, eq.acceleration_rhs(model, q, v, eq.driver_values(model, t))])
     sol = _factor(A, "mass and constraint matrix", t).solve(rhs)
     return sol[:n], sol[n:]
@@ -81,8 +83,19 @@ def constraint_velocity(model: Model, q: np.ndarray, rate: np.ndarray) -> np.nda
     """The mass-weighted smallest dv with Phi_q dv = rate: M^-1 Phi_q^T (Phi_q M^-1 Phi_q^T)^-1 rate."""
     jac = eq.JacobianAssembler(model)
     G = jac.matrix(jac.values(model, q)).tocsc()
+    if model.mass_coupling is not None:
+        return coupled_constraint_velocity(model, G, rate)
     Minv = sp.diags(1.0 / model.mass_diagonal)
     return Minv @ (G.T @ splu((G @ Minv @ G.T).tocsc()).solve(rate))
+
+
+def coupled_constraint_velocity(model: Model, G: sp.spmatrix, rate: np.ndarray) -> np.ndarray:
+    """``constraint_velocity`` for a mass matrix that is not diagonal (beams' mass coupling): dv from the
+    saddle-point system [M, Phi_q^T; Phi_q, 0] (dv, -y) = (0, rate), which gives dv = M^-1 Phi_q^T y with
+    Phi_q dv = rate. Raises RuntimeError where it is singular, as the Schur complement's LU does."""
+    n = model.n_coordinates
+    A = sp.bmat([[model.mass_matrix(), G.T], [G, None]], format="csc")
+    return splu(A).solve(np.concatenate([np.zeros(n), rate]))[:n]
 
 
 def consistent_state(model: Model, t: float, q: np.ndarray, v: np.ndarray, u: np.ndarray) -> State:
@@ -188,6 +201,12 @@ class GeneralizedAlpha:
         self._scale = coordinate_scales(model, state.q)
         self._zero_q, self._zero_lam = np.zeros(model.n_coordinates), np.zeros(model.n_constraints)
         self._mass_max = float(np.max(model.mass_diagonal))
+        # the beams' mass coupling (consistent element masses) as (rows, cols, values) of the iteration matrix's
+        # mass block, and the mass matrix's diagonal for Newton's tests (the bodies' alone without it)
+        coupling = sp.coo_matrix(model.mass_coupling) if model.mass_coupling is not None else None
+        self._mass_entries = ((coupling.row, coupling.col, coupling.data) if coupling is not None
+                              else (np.zeros(0, int), np.zeros(0, int), np.zeros(0)))
+        self._mass_scale = model.mass_diagonal + (coupling.diagonal() if coupling is not None else 0.0)
         self._zero_drive = np.zeros((len(model.driver_rows), 3))
         self._u = np.zeros(len(model.inputs))  # the inputs of the last step
         self._force = max(_largest(model.constant_force), self._forces_of(state, self._u))
@@ -208,7 +227,7 @@ class GeneralizedAlpha:
         not used, a singular pose leaves them undetermined and large.
         """
         applied, _ = self.residual(state.q, state.v, self._zero_q, self._zero_lam, state.t, u, self._zero_drive)
-        return max(_largest(applied), _largest(self.model.mass_diagonal * state.qdd))
+        return max(_largest(applied), _largest(self.model.mass_times(state.qdd)))
 
     @property
     def t(self) -> float:
@@ -271,6 +290,11 @@ class GeneralizedAlpha:
         G = self.jac.matrix(self.jac.values(model, q)).tocsc()
         rate = G @ x
         scale = _largest(rate)
+        if model.mass_coupling is not None:  # a direct solve (this runs only where the step changes)
+            try:
+                return coupled_constraint_velocity(model, G, rate)
+            except RuntimeError:
+                return np.zeros_like(x)
         dv = np.zeros_like(x)
         for attempt in range(2):
             try:
@@ -290,9 +314,10 @@ class GeneralizedAlpha:
         model, jac, n = self.model, self.jac, self.model.n_coordinates
         kr, kc, _, _ = eq.force_tangent_entries(model, q, v)
         gi, _ = eq.constraint_stiffness_entries(model, q, lam)
+        mr, mc, _ = self._mass_entries
         diag = np.arange(n)
-        rows = np.concatenate([diag, kr, gi, n + jac.rows, jac.cols])
-        cols = np.concatenate([diag, kc, gi, jac.cols, n + jac.rows])
+        rows = np.concatenate([diag, mr, kr, gi, n + jac.rows, jac.cols])
+        cols = np.concatenate([diag, mc, kc, gi, jac.cols, n + jac.rows])
         size = n + model.n_constraints
         keys, self._slot = np.unique(cols * size + rows, return_inverse=True)
         self._on_diagonal = (rows == cols) & (rows < n)  # entries of the force block's diagonal
@@ -325,7 +350,8 @@ class GeneralizedAlpha:
         if self._slot is None:
             self._iteration_pattern(q, v, lam)
         kv, cv, gv, g = self._tangent_entries(q, v, lam)
-        data = np.concatenate([self.model.mass_diagonal, (gamma_p * cv + kv) / beta_p, gv / beta_p, g, g])
+        data = np.concatenate([self.model.mass_diagonal, self._mass_entries[2], (gamma_p * cv + kv) / beta_p,
+                               gv / beta_p, g, g])
         values = np.bincount(self._slot, data, minlength=len(self._indices))
         n = self.model.n_coordinates
         self._tangent = beta_p * np.bincount(self._diagonal, data[self._on_diagonal], minlength=n)[:n]
@@ -406,7 +432,7 @@ class GeneralizedAlpha:
             res, phi = self.residual(q, v, qdd, lam, t1, u, drive)
             rhs, res_max, self._phi_max = kernel.newton_rhs(res, phi, beta_p)
             ratio, position, noise = kernel.newton_update(
-                q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p, model.mass_diagonal, self._tangent,
+                q, v, qdd, lam, self._lu.solve(rhs), gamma_p, beta_p, self._mass_scale, self._tangent,
                 self._scale, force_tol, self.newton_tol, ROUNDING, RESOLUTION)
             balanced = res_max <= force_tol + noise  # the equations of motion hold (before this correction)
             err = max(ratio, 0.0 if balanced else res_max / (force_tol + noise))  # <= 1: within tolerance

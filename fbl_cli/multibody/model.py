@@ -1,7 +1,8 @@
 """Planar multibody model in absolute coordinates.
 
 Each body has the coordinates (x, y, theta) of its centre of mass, so the
-mass matrix is constant and diagonal. Joints are algebraic constraints
+mass matrix is constant and diagonal; beam elements may add a constant mass coupling
+between their two node bodies (a consistent element mass), which keeps it constant. Joints are algebraic constraints
 Phi(q, t) = 0 with Lagrange multipliers; springs, gravity and applied loads
 are generalized forces Q(q, v, t, u). Ground is a body with index
 ``GROUND`` whose coordinates are fixed at zero.
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+import scipy.sparse as sp
 
 from fbl_cli.multibody.kernel import KernelArrays
 
@@ -104,7 +106,9 @@ class TranslationalSpring:
 @dataclass
 class Beam:
     """A co-rotational Euler-Bernoulli beam element (``beam.py``) whose two nodes are the reference points
-    (x, y, theta) of bodies i and j; the bodies carry the element's mass (lumped, the link builder's choice).
+    (x, y, theta) of bodies i and j; the bodies carry the element's mass, and ``added_mass`` (6, 6), if
+    given, is added to the mass matrix on (x_i, y_i, theta_i, x_j, y_j, theta_j) [kg, kg m^2]: the
+    consistent mass less the lumped share the bodies carry (the link builder's choice).
 
     Stress-free in the initial pose. ``damping`` is stiffness-proportional: the end forces
     B^T (damping D) B q' on the deformation rates, as the LPM's b = alpha k.
@@ -116,6 +120,7 @@ class Beam:
     axial_stiffness: float  # EA
     bending_stiffness: float  # EI
     damping: float = 0.0  # alpha
+    added_mass: np.ndarray | None = None  # constant (6, 6) mass coupling of the two nodes; None: none
 
 
 @dataclass
@@ -317,11 +322,14 @@ class Model:
             raise ValueError("translational springs need distinct end points (rest length > 0)")
 
         self._compile_beams(q0)
+        self._compile_mass()
 
         # loads: constant part, and the coordinate index of every state-dependent term
         self.constant_force = np.zeros(self.n_coordinates)
         self.constant_force[0::3] = self.mass_diagonal[0::3] * self.gravity[0]
         self.constant_force[1::3] = self.mass_diagonal[1::3] * self.gravity[1]
+        if self.mass_coupling is not None:  # the weight of the coupled masses: M g (zero for a consistent mass)
+            self.constant_force += self.mass_coupling @ np.tile([*self.gravity, 0.0], nb)
         for tq in self.torques:
             if tq.value is not None and not callable(tq.value) and tq.body != GROUND:
                 self.constant_force[3 * idx(tq.body) + 2] += tq.direction * tq.value
@@ -358,3 +366,37 @@ class Model:
                 raise ValueError(f"beam {e.name!r}: needs distinct nodes, EA > 0, EI > 0 and damping >= 0")
         self.be_dofs = np.concatenate([3 * self.be_i[:, None] + np.arange(3),
                                        3 * self.be_j[:, None] + np.arange(3)], 1).reshape(-1, 6)
+
+    def _compile_mass(self):
+        """The beams' constant mass coupling (``Beam.added_mass``) as a sparse matrix, None without any; the
+        whole mass matrix must stay positive definite."""
+        n = self.n_coordinates
+        blocks = [(dofs, np.asarray(e.added_mass, float)) for e, dofs in zip(self.beams, self.be_dofs)
+                  if e.added_mass is not None]
+        self.mass_coupling = None
+        if not blocks:
+            return
+        for e, (_, block) in zip([e for e in self.beams if e.added_mass is not None], blocks):
+            if block.shape != (6, 6) or not np.allclose(block, block.T, rtol=0, atol=1e-14 * np.abs(block).max()):
+                raise ValueError(f"beam {e.name!r}: added_mass must be a symmetric 6 x 6 matrix")
+        rows = np.concatenate([np.repeat(d, 6) for d, _ in blocks])
+        cols = np.concatenate([np.tile(d, 6) for d, _ in blocks])
+        vals = np.concatenate([b.ravel() for _, b in blocks])
+        keep = (rows < n) & (cols < n)  # a node on ground holds nothing
+        self.mass_coupling = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
+        try:
+            np.linalg.cholesky(self.mass_matrix().toarray())
+        except np.linalg.LinAlgError:
+            raise ValueError("the beam elements' added masses leave the mass matrix not positive definite") from None
+
+    def mass_matrix(self) -> sp.csr_matrix:
+        """The constant mass matrix M (n, n): the bodies' masses and inertias, and the beams' mass coupling."""
+        M = sp.diags(self.mass_diagonal, format="csr")
+        return M if self.mass_coupling is None else (M + self.mass_coupling).tocsr()
+
+    def mass_times(self, x: np.ndarray) -> np.ndarray:
+        """M x for a vector (n,) or the rows of an array (k, n) of coordinates' rates or accelerations."""
+        out = self.mass_diagonal * x
+        if self.mass_coupling is not None:
+            out = out + (self.mass_coupling @ np.asarray(x).T).T
+        return out

@@ -51,10 +51,16 @@ class LinkSpec(_Model):
     lpm_units: int = Field(10, description="Number of LPM flexible units when flexible, at least 1 [-]")
     model: Literal["lpm", "fe"] = Field(
         "lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, k = EI/l) or "
-                           "fe (co-rotational beam elements, EA = E w t, lumped node masses) [-]"
+                           "fe (co-rotational beam elements, EA = E w t, mass as mass_matrix says) [-]"
     )
     elements: int = Field(
         10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]"
+    )
+    mass_matrix: Literal["consistent", "lumped"] = Field(
+        "consistent", description="Mass of the beam elements when the model is fe: consistent (the constant "
+                                  "consistent mass of linear interpolation, rho A l / 6 [[2, 1], [1, 2]] for x and y "
+                                  "and rho I l / 6 [[2, 1], [1, 2]] for the rotation) or lumped (node masses with "
+                                  "their pieces' rotary inertia) [-]"
     )
     damping: float = Field(0.0, ge=0, description="LPM damping constant alpha, b_R = alpha*k_R [s]")
     width: Optional[float] = Field(None, gt=0, description="In-plane section width; also its rotary inertia "
@@ -110,9 +116,10 @@ class LinkSpec(_Model):
 
     @model_serializer(mode="wrap")
     def _dump(self, handler) -> dict:
-        """No `model` or `elements` in the dump at their defaults: the hash of a study without them is as before."""
+        """No `model`, `elements` or `mass_matrix` in the dump at their defaults: the hash of a study without them
+        is as before."""
         data = handler(self)
-        for key, default in (("model", "lpm"), ("elements", 10)):
+        for key, default in (("model", "lpm"), ("elements", 10), ("mass_matrix", "consistent")):
             if isinstance(data, dict) and getattr(self, key) == default:
                 data.pop(key, None)
         return data

@@ -60,10 +60,16 @@ class Link(_Model):
     )
     model: Literal["lpm", "fe"] = Field(
         "lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, k = EI/l) or "
-                           "fe (co-rotational beam elements, EA = E w t, lumped node masses) [-]"
+                           "fe (co-rotational beam elements, EA = E w t, mass as mass_matrix says) [-]"
     )
     elements: int = Field(
         10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]"
+    )
+    mass_matrix: Literal["consistent", "lumped"] = Field(
+        "consistent", description="Mass of the beam elements when the model is fe: consistent (the constant "
+                                  "consistent mass of linear interpolation, rho A l / 6 [[2, 1], [1, 2]] for x and y "
+                                  "and rho I l / 6 [[2, 1], [1, 2]] for the rotation) or lumped (node masses with "
+                                  "their pieces' rotary inertia) [-]"
     )
     rigid: Optional[RigidVariant] = Field(
         None, description="Section or mass of the link when built rigid; None: the same build as the "
