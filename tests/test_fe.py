@@ -179,8 +179,8 @@ def test_flexible_pendulum_swinging_free_keeps_its_energy_at_rho_inf_1(mass_matr
 def test_statics_do_not_depend_on_the_mass_matrix():
     """The consistent mass's rows sum to the lumped node masses, so the weights, and every equilibrium, are the
     same: a cantilever under its own weight sits where the lumped one does (to 1e-12 of the deflection), and
-    its tip deflection is the uniform load's rho A g L^4 / (8 EI) (small deflection, measured +0.1 % at 12
-    elements, the axial and geometric effects of the 0.4 mm sag included)."""
+    its tip deflection is the uniform load's rho A g L^4 / (8 EI) (small deflection theory; measured +0.21 % at 12
+    elements: the weights act at the nodes, without end moments, and the 8.9 mm sag is 1.8 % of L)."""
     poses = {}
     for mass_matrix in ("consistent", "lumped"):
         m = mb.Model(gravity=(0.0, -9.81))
