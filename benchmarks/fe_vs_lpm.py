@@ -60,17 +60,19 @@ def _bending(link) -> float:
     return link.flexural_rigidity() / link.stiffness_scale
 
 
-def with_count(study: Study, count: int, axial_scale: float = 1.0) -> Study:
-    """Every link with ``count`` LPM units and ``count`` elements, its E (so EA) times ``axial_scale``, EI kept."""
+def with_count(study: Study, count: int, axial_scale: float = 1.0, mass_matrix: str = "consistent") -> Study:
+    """Every link with ``count`` LPM units and ``count`` elements (their ``mass_matrix``), its E (so EA) times
+    ``axial_scale``, EI kept."""
     links = {n: getattr(study.links, n).model_copy(update={
         "lpm_units": count, "elements": count, "youngs_modulus": axial_scale * getattr(study.links, n).youngs_modulus,
-        "bending_stiffness": _bending(getattr(study.links, n))}) for n in LINK_NAMES}
+        "bending_stiffness": _bending(getattr(study.links, n)), "mass_matrix": mass_matrix}) for n in LINK_NAMES}
     return study.model_copy(update={"links": study.links.model_copy(update=links)})
 
 
-def run(study: Study, pattern: str, model: str, count: int, axial_scale: float = 1.0) -> dict:
+def run(study: Study, pattern: str, model: str, count: int, axial_scale: float = 1.0,
+        mass_matrix: str = "consistent") -> dict:
     """Peak torque [N m], coupler peak deflection [m], wall time [s] and s per simulated s of one run."""
-    st = with_link_model(with_count(study, count, axial_scale), model)
+    st = with_link_model(with_count(study, count, axial_scale, mass_matrix), model)
     start = time.perf_counter()
     res = run_inverse_dynamics(st, pattern)
     wall = time.perf_counter() - start
@@ -133,6 +135,9 @@ def main():
     parser.add_argument("--axial-scale", type=float, default=1.0,
                         help="multiply every link's E (so the FE links' EA) by this, EI kept: how much of the "
                              "FE-LPM difference is the FE links' axial compliance (the LPM's links are rigid axially)")
+    parser.add_argument("--mass-matrix", choices=["consistent", "lumped"], default="consistent",
+                        help="the FE links' element mass (the LPM's is lumped by construction)")
+    parser.add_argument("--models", nargs="+", choices=["lpm", "fe"], default=["lpm", "fe"])
     parser.add_argument("--ranking", type=Path, default=None, metavar="SUMMARY",
                         help="compare the LPM and FE rankings of this sweep summary.csv instead (see above)")
     parser.add_argument("--study", type=Path, default=STUDY, help="the study (its ranking weights)")
@@ -142,10 +147,10 @@ def main():
         return compare_rankings(args.ranking, study)
     for pattern in args.patterns:
         finest = {}
-        for model in ("lpm", "fe"):
+        for model in args.models:
             rows = []
             for count in args.counts:
-                r = run(study, pattern, model, count, args.axial_scale)
+                r = run(study, pattern, model, count, args.axial_scale, args.mass_matrix)
                 rows.append(r)
                 if "failed" in r:
                     print(f"{pattern} {model:3} {count:3}: failed: {r['failed']}", flush=True)
@@ -160,7 +165,7 @@ def main():
             else:
                 print(f"{pattern} {model:3}: {n['count']} per link for 1 % of its finest run "
                       f"({n['per_second']:.2f} s per simulated s)")
-        lpm, fe = finest["lpm"], finest["fe"]
+        lpm, fe = finest.get("lpm"), finest.get("fe")
         if lpm and fe:
             print(f"{pattern} finest fe / lpm - 1: peak torque {fe['torque'] / lpm['torque'] - 1:+.2%}, "
                   f"coupler deflection {fe['deflection'] / lpm['deflection'] - 1:+.2%}")

@@ -92,18 +92,21 @@ def test_fe_statics_shape_is_read_at_the_nodes():
     assert np.linalg.norm(np.diff(xy, axis=0), axis=1).sum() == pytest.approx(1.0, abs=5e-5)
 
 
-def test_arm_clamped_free_frequencies_fe_against_euler_bernoulli():
-    """The flexible arm, hub held by its driver: FE f1 -0.65 % and -0.16 % of Euler-Bernoulli's at 10 and 20
-    elements (lumped node masses: low, O(h^2), 4x per doubling), f2 within 1 % at 20."""
+@pytest.mark.parametrize("mass_matrix, f1_bound, f2_bound", [("consistent", 3e-4, 4e-3), ("lumped", 2e-3, 1e-2)])
+def test_arm_clamped_free_frequencies_fe_against_euler_bernoulli(mass_matrix, f1_bound, f2_bound):
+    """The flexible arm, hub held by its driver, through ``run_modes``: FE f1 low at O(h^2) (4x per doubling) with
+    both element masses; measured at 10 and 20 elements, consistent f1 -0.073 / -0.018 %, f2 +1.09 / +0.28 %;
+    lumped f1 -0.65 / -0.16 %, f2 -2.8 / -0.73 %."""
     exact = clamped_free_frequencies(14000.0, 1.2, 10.0, 2)
     errors = []
     for elements in (10, 20):
-        result = run_modes(_with_link(load_study(ARM), 0, model="fe", elements=elements, **ARM_SECTION), None, 0.0, 3)
+        study = _with_link(load_study(ARM), 0, model="fe", elements=elements, mass_matrix=mass_matrix, **ARM_SECTION)
+        result = run_modes(study, None, 0.0, 3)
         assert result.success and result.modes.stable, result.message
         frame = result.to_frame()
         f = frame.loc[frame["kind"] == "oscillatory", "natural_frequency [Hz]"].to_numpy()[:2]
         errors.append(f / exact - 1)
-    assert -7e-3 < errors[0][0] < 0 and -2e-3 < errors[1][0] < 0 and abs(errors[1][1]) < 1e-2
+    assert -f1_bound < errors[1][0] < 0 and abs(errors[1][1]) < f2_bound
     assert errors[0][0] / errors[1][0] == pytest.approx(4.0, rel=0.1)
 
 
@@ -173,13 +176,13 @@ def test_bad_fe_input_is_one_line_exit_2_nothing_written(tmp_path, change, needl
 
 
 def test_link_model_at_its_defaults_leaves_the_dump_alone():
-    """``model: lpm`` and ``elements: 10`` written out dump as a link without them (the study hash is unchanged);
-    an FE link keeps both keys and round-trips."""
+    """``model: lpm``, ``elements: 10`` and ``mass_matrix: consistent`` written out dump as a link without them
+    (the study hash is unchanged); an FE link keeps the keys it changes and round-trips."""
     study = load_study(SLIDER_CRANK)
-    explicit = _with_link(study, 1, model="lpm", elements=10)
+    explicit = _with_link(study, 1, model="lpm", elements=10, mass_matrix="consistent")
     assert explicit.model_dump(mode="json") == study.model_dump(mode="json")
-    assert not {"model", "elements"} & set(study.model_dump(mode="json")["mechanism"]["links"][1])
-    fe = _with_link(study, 1, model="fe", elements=8)
+    assert not {"model", "elements", "mass_matrix"} & set(study.model_dump(mode="json")["mechanism"]["links"][1])
+    fe = _with_link(study, 1, model="fe", elements=8, mass_matrix="lumped")
     dumped = fe.model_dump(mode="json")["mechanism"]["links"][1]
-    assert (dumped["model"], dumped["elements"]) == ("fe", 8)
+    assert (dumped["model"], dumped["elements"], dumped["mass_matrix"]) == ("fe", 8, "lumped")
     assert Study.model_validate(fe.model_dump(mode="json")) == fe
