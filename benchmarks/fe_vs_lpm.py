@@ -19,20 +19,30 @@ each other (the FE links stretch, the LPM's are axially rigid).
 each discretisation's configurations are ranked alone with the study's weights, then Kendall's tau of the
 two rankings over the patterns both ranked, and every pattern whose rank changes.
 
-Measured (2-core machine shared with other jobs, nice 10; wall times are noisy to ~30 %):
+Measured (2-core machine shared with other jobs, nice 10; wall times are noisy to ~30 %), FE with the default
+consistent element mass (``--mass-matrix consistent``), 2026-12-20:
 
     pattern  model  count  peak torque [N m]  coupler deflection [um]  s per simulated s
-    FFR-RR   lpm     4/8/16/32  0.8327/0.8850/0.8899/0.8894  28.56/29.73/30.03/30.10  0.87/0.71/0.72/0.88
+    FFR-RR   lpm     4/8/16/32  0.8327/0.8850/0.8899/0.8894  28.56/29.73/30.03/30.10  1.37/0.57/0.73/1.06
+    FFR-RR   fe      4/8/16/32  0.9363/0.9363/0.9363/0.9363  30.37/30.37/30.37/30.37  7.5/8.3/12.0/19.5
+    FFF-FF   lpm     4/8/16/32  0.8241/0.8675/0.8881/0.8915  28.53/29.70/30.00/30.07  0.49/0.76/1.28/2.42
+    FFF-FF   fe      4/8/16/32  1.0952/1.0955/1.0955/1.0956  30.94/30.94/30.94/30.94  8.0/10.8/10.7/18.0
+
+For 1 % of its own finest run: the LPM needs 16 per link (0.73 and 1.28 s per simulated s), FE 4 (7.5 and
+8.0 s per simulated s; within 0.03 % of its finest already): the FE model costs 6-10x more at equal accuracy
+(it runs through the numpy residual; the compiled kernel has no beam elements). The finest FE against the
+finest LPM: peak torque +5.3 % (FFR-RR) and +22.9 % (FFF-FF), coupler deflection +0.9 % and +2.9 %.
+With --axial-scale 10 at 8 elements FE gives 0.8950 (FFR-RR, +0.6 %) and 0.9025 N m (FFF-FF, +1.2 %; lumped
+mass: +1.4 % and +2.6 %): the gap is the FE links' axial compliance, which the LPM does not model (EA / L of a
+link, 3e7-5e7 N/m, is of the order of the r1 spring's 1e7 N/m at the toggle).
+
+With the lumped element mass (``--mass-matrix lumped``, measured before the consistent mass, same machine):
+
     FFR-RR   fe      4/8/16/32  0.9538/0.9423/0.9379/0.9367  30.53/30.42/30.38/30.37  4.6/6.8/7.7/9.7
-    FFF-FF   lpm     4/8/16/32  0.8241/0.8675/0.8881/0.8915  28.53/29.70/30.00/30.07  1.1/1.3/1.7/2.8
     FFF-FF   fe      4/8/16/32  1.1250/1.0903/1.0931/1.0950  31.45/31.01/30.96/30.94  8.5/8.1/6.5/21.4
 
-For 1 % of its own finest run: the LPM needs 16 per link (0.72 and 1.73 s per simulated s), FE 8 (6.8 and
-8.1 s per simulated s): the FE model costs 4.7-9x more at equal accuracy (it runs through the numpy residual;
-the compiled kernel has no beam elements). The finest FE against the finest LPM: peak torque +5.3 % (FFR-RR)
-and +22.8 % (FFF-FF), coupler deflection +0.9 % and +2.9 %. With --axial-scale 10 at 8 elements FE gives
-0.9017 (FFR-RR, +1.4 %) and 0.9149 N m (FFF-FF, +2.6 %): the gap is the FE links' axial compliance, which the
-LPM does not model (EA / L of a link, 3e7-5e7 N/m, is of the order of the r1 spring's 1e7 N/m at the toggle).
+it needs 8 elements for 1 % and converges to the same values (the finest runs agree to 0.05 % in torque,
+0.01 % in deflection): the consistent mass needs at most half the elements (4 is the coarsest count tried).
 
 The thesis sweep (32 patterns x lpm/fe zipped over the five links, fe at 10 elements; 401 s with -j 1):
 Kendall tau 0.976; ten patterns move by one or two places (FFF-FF 11 -> 13, FFR-RR 27 -> 28, RRR-RR 22 -> 20:

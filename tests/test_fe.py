@@ -196,6 +196,24 @@ def test_statics_do_not_depend_on_the_mass_matrix():
     assert -poses["consistent"][-2] == pytest.approx(sag, rel=3e-3)
 
 
+def test_core_refuses_an_added_mass_that_is_not_symmetric_or_leaves_the_mass_matrix_indefinite():
+    """``Beam.added_mass`` is checked when the model compiles: a 6 x 6 symmetric matrix, and bodies plus
+    coupling positive definite (a coupling that takes more than the bodies hold is named)."""
+    def model(added):
+        m = mb.Model(gravity=(0.0, 0.0))
+        m.add(mb.Body("n0", 1.0, 1.0, (0.0, 0.0)))
+        m.add(mb.Body("n1", 1.0, 1.0, (1.0, 0.0)))
+        m.add(mb.Beam("e", "n0", "n1", 1e6, 1e3, 0.0, added))
+        return m
+
+    pair = np.array([[-1.0, 1.0], [1.0, -1.0]])
+    assert model(np.kron(pair, np.eye(3)) / 3).compile().mass_coupling is not None  # 1/3, 2/3: still definite
+    with pytest.raises(ValueError, match="symmetric 6 x 6"):
+        model(np.triu(np.ones((6, 6)))).compile()
+    with pytest.raises(ValueError, match="not positive definite"):
+        model(np.kron(pair, np.eye(3)) * 0.6).compile()
+
+
 def tip(model: str, count: int, load: float) -> np.ndarray:
     """(deflection / L, shortening / L, tip rotation) of the cantilever at static equilibrium under the dead
     tip load P = load EI / L^2. The FE link is axially stiff (EA L^2 / EI = 3e6), so its equilibrium is
@@ -260,8 +278,8 @@ def spun_tip_deflection(model: str, count: int, t_end: float = 16.0, step: float
 def test_beam_spun_up_on_a_hub_stays_bounded_and_fe_agrees_with_lpm():
     """Geometric stiffening: the tip lags by at most the quasi-static deflection under the inertial load
     rho A alpha x without stiffening, and by less where the hub already turns (measured 0.94 of it at the peak,
-    -0.58 m at t = 6.8 s); after the spin-up it rings at a few mm. FE and LPM (12 each) agree to 2 %
-    (measured 0.5 %)."""
+    -0.58 m at t = 6.8 s); after the spin-up it rings at a few mm. FE (consistent mass) and LPM (12 each) agree
+    to 2 % of the peak (measured 1.2 %; 0.5 % with the lumped FE mass, the LPM's kind)."""
     t, fe = spun_tip_deflection("fe", 12)
     _, lpm = spun_tip_deflection("lpm", 12)
     peak = int(np.argmin(fe))
@@ -303,10 +321,11 @@ def test_odd_fe_r1_is_refused_as_its_lpm_units_are(tmp_path):
 
 def test_thesis_six_bar_with_fe_links_runs_and_agrees_with_the_lpm():
     """The short thesis move (0.3 rad in 0.1 s from the toggle), FFR-RR, a and b as 8 elements against 16 LPM
-    units: the coupler's peak deflection agrees to 1 % (measured 0.4 %). The peak torque is 4.4 % higher with
-    FE links (4.667 against 4.468 N m): they stretch (EA L / (E w t) of a is 3.3e7 N/m, beside the r1 spring's
-    1e7 N/m at the toggle) where the LPM's are axially rigid. With ten times their EA (EI kept) the gap
-    shrinks (measured 1.1 %): the difference is the axial compliance, not the bending discretisation."""
+    units: the coupler's peak deflection agrees to 1 % (measured -0.64 %; -0.37 % with the lumped FE mass). The
+    peak torque is 4.5 % higher with FE links (4.671 against 4.468 N m; lumped 4.667): they stretch (E w t / L
+    of a is 3.3e7 N/m, beside the r1 spring's 1e7 N/m at the toggle) where the LPM's are axially rigid. With ten
+    times their EA (EI kept) the gap shrinks (measured +0.20 %): the difference is the axial compliance, not the
+    bending discretisation."""
     from small_study import small_study_dict
 
     from fbl_cli.dynamics.inverse import run_inverse_dynamics
@@ -346,8 +365,8 @@ def test_validate_shows_both_discretisations_at_home_and_target(tmp_path):
     assert [ln.split(" at ")[1].split()[0] for ln in lines] == ["home", "target"] * 2
     for line in lines:  # three frequencies each
         assert line.endswith(" Hz") and len(line.split(": ")[1].split(", ")) == 3
-    # the first: 1040.8 / 116.7 Hz (LPM) against 1022.3 / 109.5 Hz (FE), the FE links' axial compliance
-    # (which the LPM lacks) lowering the loop's mode at 0.3 rad by 6 %
+    # the first: 1040.8 / 116.7 Hz (LPM) against 1062.5 / 109.8 Hz (FE, consistent mass), the FE links' axial
+    # compliance (which the LPM lacks) lowering the loop's mode at 0.3 rad by 6 %
     first = [float(ln.split(": ")[1].split(",")[0]) for ln in lines]
     assert first[2] == pytest.approx(first[0], rel=0.03) and first[3] == pytest.approx(first[1], rel=0.1)
 
@@ -356,7 +375,7 @@ def test_free_fe_cantilever_keeps_its_energy_and_its_strain_energy_is_the_work_o
     """Energy balance, two ways. Statics: the strain energy under a small tip load P equals half its work,
     P delta / 2 (Clapeyron). Dynamics: the undamped cantilever set swinging (a velocity field along it) keeps
     kinetic + strain energy (dynamics.forward.mechanical_energy) to 1e-6 over five periods with
-    rho_inf = 1 (the trapezoidal rule; measured 7e-8)."""
+    rho_inf = 1 (the trapezoidal rule; measured 6e-8 with the consistent mass)."""
     from fbl_cli.dynamics.forward import mechanical_energy
 
     m, chain = cantilever("fe", 6, tip_load=1e-3 * EI / L ** 2)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Literal, Optional
 
-from pydantic import Field, model_validator
+from pydantic import Field, model_serializer, model_validator
 
 from fbl_cli.schema.base import LINK_NAMES, _Model
 
@@ -94,6 +94,14 @@ class Link(_Model):
             raise ValueError(f"hole_diameter ({self.hole_diameter}) must be smaller than rigid.width "
                              f"({self.rigid.width})")
         return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `mass_matrix` in the dump at its default: the hash of a study without it is as before."""
+        data = handler(self)
+        if isinstance(data, dict) and self.mass_matrix == "consistent":
+            data.pop("mass_matrix", None)
+        return data
 
     def second_moment_of_area(self) -> float:
         """In-plane second moment of area [m^4]: the given value, else t*w^3/12."""
