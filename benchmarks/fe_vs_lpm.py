@@ -44,8 +44,9 @@ With the lumped element mass (``--mass-matrix lumped``, measured before the cons
 it needs 8 elements for 1 % and converges to the same values (the finest runs agree to 0.05 % in torque,
 0.01 % in deflection): the consistent mass needs at most half the elements (4 is the coarsest count tried).
 
-The thesis sweep (32 patterns x lpm/fe zipped over the five links, fe at 10 elements; 401 s with -j 1):
-Kendall tau 0.976; ten patterns move by one or two places (FFF-FF 11 -> 13, FFR-RR 27 -> 28, RRR-RR 22 -> 20:
+The thesis sweep (32 patterns x lpm/fe zipped over the five links, fe at 10 elements; 401 s with -j 1 with the
+lumped mass on an idle machine, 688 s with the consistent mass on the loaded one): Kendall tau 0.976 with
+either mass, the same moves; ten patterns move by one or two places (FFF-FF 11 -> 13, FFR-RR 27 -> 28, RRR-RR 22 -> 20:
 an all-rigid pattern has the same metrics in both, its rank moves with the others' scores).
 """
 
