@@ -214,6 +214,25 @@ def test_core_refuses_an_added_mass_that_is_not_symmetric_or_leaves_the_mass_mat
         model(np.kron(pair, np.eye(3)) * 0.6).compile()
 
 
+@pytest.mark.parametrize("mass_matrix", ["consistent", "lumped"])
+def test_integrator_rings_at_the_linear_first_frequency_with_either_mass(mass_matrix):
+    """The cantilever started along its first mode shape (``modes``' linearisation, with the mass coupling) rings,
+    through the integrator's own mass assembly, at that f1 less the trapezoidal rule's period elongation
+    (omega h)^2 / 12 at rho_inf = 1 (the trapezoidal rule's relative period error, Hughes, The Finite Element Method, ch. 9): 200 steps a period,
+    -8.22e-5; measured -8.23e-5 with both masses, whose f1 differ by 1.6 % (6.566 against 6.463 Hz)."""
+    m, _ = cantilever("fe", 6, link=SLENDER.model_copy(update={"mass_matrix": mass_matrix}))
+    found = mb.modes(mb.linearize(m, mb.equilibrium(m)), 1)
+    f1, shape = found.natural_frequency[0], found.shapes[:, 0]
+    v0 = 1e-3 * 2 * math.pi * f1 * shape / np.max(np.abs(shape[1::3]))  # a 1 mm tip amplitude
+    res = mb.simulate(m, 4 / f1, 1 / (200 * f1), v0=v0, rho_inf=1.0)
+    assert res.success, res.message
+    y, t = res.q[:, -2], res.t  # the tip node's transverse displacement
+    k = np.nonzero(np.diff(np.sign(y)) != 0)[0]
+    crossings = t[k] - y[k] * (t[k + 1] - t[k]) / (y[k + 1] - y[k])
+    ringing = 1 / (2 * np.mean(np.diff(crossings)))
+    assert ringing / f1 - 1 == pytest.approx(-(2 * math.pi / 200) ** 2 / 12, rel=0.05)
+
+
 def tip(model: str, count: int, load: float) -> np.ndarray:
     """(deflection / L, shortening / L, tip rotation) of the cantilever at static equilibrium under the dead
     tip load P = load EI / L^2. The FE link is axially stiff (EA L^2 / EI = 3e6), so its equilibrium is
