@@ -217,8 +217,8 @@ def test_core_refuses_an_added_mass_that_is_not_symmetric_or_leaves_the_mass_mat
 @pytest.mark.parametrize("mass_matrix", ["consistent", "lumped"])
 def test_integrator_rings_at_the_linear_first_frequency_with_either_mass(mass_matrix):
     """The cantilever started along its first mode shape (``modes``' linearisation, with the mass coupling) rings,
-    through the integrator's own mass assembly, at that f1 less the trapezoidal rule's period elongation
-    (omega h)^2 / 12 at rho_inf = 1 (the trapezoidal rule's relative period error, Hughes, The Finite Element Method, ch. 9): 200 steps a period,
+    through the integrator's own mass assembly, at that f1 less the trapezoidal rule's relative period
+    elongation (omega h)^2 / 12 at rho_inf = 1 (Hughes, The Finite Element Method, ch. 9): 200 steps a period,
     -8.22e-5; measured -8.23e-5 with both masses, whose f1 differ by 1.6 % (6.566 against 6.463 Hz)."""
     m, _ = cantilever("fe", 6, link=SLENDER.model_copy(update={"mass_matrix": mass_matrix}))
     found = mb.modes(mb.linearize(m, mb.equilibrium(m)), 1)
