@@ -233,6 +233,21 @@ def test_integrator_rings_at_the_linear_first_frequency_with_either_mass(mass_ma
     assert ringing / f1 - 1 == pytest.approx(-(2 * math.pi / 200) ** 2 / 12, rel=0.05)
 
 
+def test_six_bar_link_mass_matrix_at_its_default_leaves_the_dump_alone():
+    """``mass_matrix: consistent`` (the default) is not dumped, so the study hash (provenance, the sweep's resume
+    key) of a six-bar study is as before the field; ``lumped`` is, and round-trips."""
+    from small_study import small_study_dict
+
+    from fbl_cli.schema import Study
+
+    study = Study.model_validate(small_study_dict())
+    assert not any("mass_matrix" in link for link in study.model_dump(mode="json")["links"].values())
+    lumped = study.model_copy(update={"links": study.links.model_copy(
+        update={"b": study.links.b.model_copy(update={"mass_matrix": "lumped"})})})
+    dumped = lumped.model_dump(mode="json")
+    assert dumped["links"]["b"]["mass_matrix"] == "lumped" and Study.model_validate(dumped) == lumped
+
+
 def tip(model: str, count: int, load: float) -> np.ndarray:
     """(deflection / L, shortening / L, tip rotation) of the cantilever at static equilibrium under the dead
     tip load P = load EI / L^2. The FE link is axially stiff (EA L^2 / EI = 3e6), so its equilibrium is
