@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Literal, Optional
 
-from pydantic import Field, model_validator
+from pydantic import Field, model_serializer, model_validator
 
 from fbl_cli.schema.base import LINK_NAMES, _Model
 
@@ -60,10 +60,16 @@ class Link(_Model):
     )
     model: Literal["lpm", "fe"] = Field(
         "lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, k = EI/l) or "
-                           "fe (co-rotational beam elements, EA = E w t, lumped node masses) [-]"
+                           "fe (co-rotational beam elements, EA = E w t, mass as mass_matrix says) [-]"
     )
     elements: int = Field(
         10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]"
+    )
+    mass_matrix: Literal["consistent", "lumped"] = Field(
+        "consistent", description="Mass of the beam elements when the model is fe: consistent (the constant "
+                                  "consistent mass of linear interpolation, rho A l / 6 [[2, 1], [1, 2]] for x and y "
+                                  "and rho I l / 6 [[2, 1], [1, 2]] for the rotation) or lumped (node masses with "
+                                  "their pieces' rotary inertia) [-]"
     )
     rigid: Optional[RigidVariant] = Field(
         None, description="Section or mass of the link when built rigid; None: the same build as the "
@@ -88,6 +94,14 @@ class Link(_Model):
             raise ValueError(f"hole_diameter ({self.hole_diameter}) must be smaller than rigid.width "
                              f"({self.rigid.width})")
         return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `mass_matrix` in the dump at its default: the hash of a study without it is as before."""
+        data = handler(self)
+        if isinstance(data, dict) and self.mass_matrix == "consistent":
+            data.pop("mass_matrix", None)
+        return data
 
     def second_moment_of_area(self) -> float:
         """In-plane second moment of area [m^4]: the given value, else t*w^3/12."""
