@@ -131,3 +131,39 @@ def build_plant(study: Study, pattern: str | None = None, payloads=()) -> Plant:
     hold = float(home.driver_loads(held.model)[0])
     free = build_sixbar(study, pattern, with_driver=False, motor_input=True, reflected_inertia=jr, payloads=payloads)
     return Plant(free, home.q, hold, jr)
+
+
+@dataclass
+class JointPlant(Plant):
+    """A generic study's plant: its pattern with a torque input at the driven joint (``torque_driven``)."""
+
+    joint: str = ""
+    pivot: tuple[float, float] = (0.0, 0.0)  # the driven joint's point, build pose [m]
+
+    def motor_link_inertia(self) -> float:
+        """Inertia about the driven joint of the body the motor turns, rotor excluded [kg m^2]."""
+        m = self.built.model
+        jt = next(j for j in m.revolutes if j.name == self.joint)
+        body = m.bodies[m.body_index(jt.body_j if jt.body_i == mb.GROUND else jt.body_i)]
+        arm = np.subtract(body.position, self.pivot)
+        return body.inertia - self.reflected_inertia + body.mass * float(arm @ arm)
+
+
+def build_joint_plant(study: Study, joint: str) -> JointPlant:
+    """A generic study (its links' ``flexible`` as the pattern) with a torque input at ``joint`` and the rotor's
+    J N^2 on the body it turns, in static equilibrium at the build pose (the joint held at 0 by its driver)."""
+    from fbl_cli.mechanism.generic import build_generic, torque_driven
+
+    ref = identity_reference()
+    drivers = {d.joint: d.name for d in study.mechanism.drivers}
+    held = () if joint in drivers else ((joint, lambda t: ref.evaluate(t)),)
+    built = build_generic(study, reference=ref, held=held)
+    home = mb.equilibrium(built.model, t=0.0)
+    if not home.success:
+        raise RuntimeError(f"static equilibrium at the build pose: {home.message}")
+    rows = [d.name for d in built.model.driver_rows]
+    hold = float(home.driver_loads(built.model)[rows.index(drivers.get(joint, f"held {joint}"))])
+    jr = study.motor.reflected_inertia()
+    free = torque_driven(build_generic(study, reference=ref, held=held), joint, jr)
+    pivot = next(j.at for j in study.mechanism.joints if j.name == joint)
+    return JointPlant(free, home.q, hold, jr, joint, tuple(pivot))

@@ -235,3 +235,142 @@ def tabulate_rigid(study: Study, q_max: float = 1.9, count: int = 32, guard: flo
     return RigidTable(True, f"{count} angles on each side of the toggle, [{guard:.4g}, {q_max:.4g}] rad",
                       np.concatenate([-side[::-1], side]), {n: np.concatenate(values[n]) for n in QUANTITIES},
                       np.concatenate(conds), q_max, guard, {n: tuple(fits[n]) for n in QUANTITIES})
+
+
+# --- any one-degree-of-freedom generic study (`mechanism:`), every link rigid, its driven joint the coordinate ---
+
+GENERIC_QUANTITIES = ("inertia", "gravity_torque")
+_CONTINUATION_STEP = 0.05  # rad: the largest step of the driven joint between two assembled poses
+
+
+@dataclass
+class JointTable:
+    """J(q), V'(q) and the named sensors of a generic study's rigid version along its driven joint's coordinate q.
+
+    One Chebyshev series per quantity on [lo, hi] (no toggle to bridge: the rigid velocity system is solved by
+    least squares and its condition recorded). ``at``/``slope``/``inertia``/``gravity_torque``/``potential`` read
+    as ``RigidTable``'s do; ``aliases`` map the names the controllers read (``coupler_angle``: the study's
+    ``control.sensor``) to the study's sensor names.
+    """
+
+    success: bool
+    message: str
+    angles: np.ndarray
+    values: dict[str, np.ndarray]
+    condition: np.ndarray
+    lo: float
+    hi: float
+    fits: dict[str, Chebyshev] = field(default_factory=dict)
+    aliases: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def q_max(self) -> float:
+        """The largest |q| the table covers on both sides of the build pose q = 0 [rad]."""
+        return min(-self.lo, self.hi)
+
+    def _fit(self, name: str) -> Chebyshev:
+        if not self.success:
+            raise ValueError(f"no rigid table: {self.message}")
+        name = self.aliases.get(name, name)
+        if name not in self.fits:
+            raise ValueError(f"no rigid table quantity {name!r}; there are {', '.join(self.fits)}")
+        return self.fits[name]
+
+    def at(self, name: str, q):
+        """The quantity ``name`` at q (held at its end values outside [lo, hi])."""
+        out = self._fit(name)(np.clip(np.asarray(q, float), self.lo, self.hi))
+        return out if np.ndim(out) else float(out)
+
+    def slope(self, name: str, q):
+        """d(quantity)/dq at q (0 outside the table)."""
+        q = np.asarray(q, float)
+        out = np.where((q >= self.lo) & (q <= self.hi), self._fit(name).deriv()(np.clip(q, self.lo, self.hi)), 0.0)
+        return out if out.ndim else float(out)
+
+    def inertia(self, q):
+        """J(q) [kg m^2] of the mechanism about its driven joint (rotor excluded)."""
+        return self.at("inertia", q)
+
+    def gravity_torque(self, q):
+        """V'(q) [N m], the static holding torque at the driven joint."""
+        return self.at("gravity_torque", q)
+
+    def potential(self, q):
+        """V(q) - V(0) [J], the antiderivative of ``gravity_torque``."""
+        integral = self._fit("gravity_torque").integ(lbnd=0.0)
+        out = integral(np.clip(np.asarray(q, float), self.lo, self.hi))
+        return out if np.ndim(out) else float(out)
+
+    def to_frame(self) -> pd.DataFrame:
+        units = {"inertia": "kg m^2", "gravity_torque": "N m"}
+        cols = {f"{n} [{units.get(n, '-')}]": v for n, v in self.values.items()}
+        return pd.DataFrame({"joint_coordinate [rad]": self.angles, **cols, "condition [-]": self.condition})
+
+
+def joint_rate_ratios(built: BuiltModel, q: np.ndarray, driver: str) -> tuple[np.ndarray, float]:
+    """Rates of all coordinates per unit rate of ``driver``'s joint (the others held), and the system's condition.
+
+    Solves Phi_q v = e (1 on the driver's row, 0 on every other row) in the least-squares sense, so that
+    redundant loop rows do not stop it; ValueError when the rows leave the mechanism more than one freedom.
+    """
+    model = built.model
+    jac = eq.JacobianAssembler(model)
+    G = jac.matrix(jac.values(model, q)).toarray()
+    rhs = np.zeros(G.shape[0])
+    rows = [d.name for d in model.driver_rows]
+    rhs[model.n_constraints - len(rows) + rows.index(driver)] = 1.0
+    v, _, rank, sv = np.linalg.lstsq(G, rhs, rcond=None)
+    if rank < G.shape[1]:
+        raise ValueError(f"the rigid mechanism with its driven joint held keeps {G.shape[1] - rank} degree(s) of "
+                         "freedom; the control table needs one")
+    return v, float(sv[0] / sv[rank - 1])
+
+
+def tabulate_joint(study: Study, joint: str, lo: float, hi: float, sensors: tuple[str, ...] = (),
+                   count: int = 24) -> JointTable:
+    """The generic study's rigid version (every link rigid) tabulated along ``joint``'s coordinate on [lo, hi].
+
+    The joint is driven by its driver (or one added, 'held <joint>') along q(t) = t; the build pose is
+    assembled at q = 0 and each Chebyshev node reached by continuation outward from it. At each pose
+    v = ``joint_rate_ratios`` gives J = v^T M v and, by virtual work, V' = -v^T Q (gravity, springs and
+    constant torques at rest); ``sensors`` (the study's sensor names, e.g. a joint angle) are read there.
+    A pose that cannot be closed gives a table with ``success`` False.
+    """
+    from fbl_cli.mechanism.generic import build_generic
+
+    if not lo < 0.0 < hi:
+        raise ValueError(f"need lo < 0 < hi, got [{lo:g}, {hi:g}]")
+    ref = identity_reference()
+    drivers = {d.joint: d.name for d in study.mechanism.drivers}
+    held = () if joint in drivers else ((joint, lambda t: ref.evaluate(t)),)
+    rigid = "R" * len(study.mechanism.links)
+    built = build_generic(study, reference=ref, held=held, pattern=rigid or None)
+    driver = drivers.get(joint, f"held {joint}")
+    model = built.model
+    named = mb.sensors_named(built.sensors, sensors, "control table")
+    nodes = chebyshev_points(lo, hi, count)
+    poses, cond = np.empty((count, model.n_coordinates)), np.empty(count)
+    J, hold = np.empty(count), np.empty(count)
+    rest, no_input = np.zeros(model.n_coordinates), np.zeros(len(model.inputs))
+    try:
+        start = mb.assemble(model, None, 0.0)
+        for side in (nodes >= 0.0, nodes < 0.0):
+            q, last = start, 0.0
+            for i in sorted(np.flatnonzero(side), key=lambda k: abs(nodes[k])):
+                substeps = max(1, math.ceil(abs(nodes[i] - last) / _CONTINUATION_STEP))
+                for angle in np.linspace(last, nodes[i], substeps + 1)[1:]:
+                    q = mb.assemble(model, q, float(angle))
+                last = nodes[i]
+                v, cond[i] = joint_rate_ratios(built, q, driver)
+                poses[i], J[i] = q, float(v @ (model.mass_diagonal * v))
+                hold[i] = -float(v @ eq.applied_forces(model, q, rest, float(nodes[i]), no_input))
+    except (mb.AssemblyError, ValueError, np.linalg.LinAlgError) as exc:
+        nan = np.full(count, np.nan)
+        return JointTable(False, str(exc), nodes, {n: nan for n in GENERIC_QUANTITIES + tuple(sensors)}, nan, lo, hi)
+    zeros, lam = np.zeros_like(poses), np.zeros((count, model.n_constraints))
+    values = {"inertia": J, "gravity_torque": hold}
+    values.update({n: np.asarray(s.evaluate(model, poses, zeros, lam), float) for n, s in named.items()})
+    degree = min(count - 1, _MAX_DEGREE)
+    fits = {n: Chebyshev.fit(nodes, v, degree, domain=[lo, hi]) for n, v in values.items()}
+    return JointTable(True, f"{count} angles of joint {joint} on [{lo:.4g}, {hi:.4g}] rad", nodes, values, cond,
+                      lo, hi, fits)

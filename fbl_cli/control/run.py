@@ -246,7 +246,12 @@ def check_control(study: Study, pattern: str | None = None) -> None:
     """What `fbl control` refuses of the study's control block before it runs, without a trim (ControlError)."""
     from fbl_cli.mechanism.sixbar import build_sixbar
 
-    if study.links is None:
+    if study.links is None:  # a generic study: what its control block names (control.generic)
+        from fbl_cli.control.generic import generic_problem
+
+        problem = generic_problem(study, study.control.controllers)
+        if problem:
+            raise ControlError(problem)
         return
     free = build_sixbar(study, pattern or study.pattern, with_driver=False, motor_input=True)
     check_controllers(study, study.control.controllers, free)
@@ -268,9 +273,10 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
     Parameters
     ----------
     study : Study
-        A six-bar study with a ``control:`` block (steps, sample time, controllers).
+        A six-bar study with a ``control:`` block (steps, sample time, controllers), or a generic one
+        (``control.generic.run_generic_control``: its links' ``flexible`` is the pattern).
     pattern : str, optional
-        Rigid/flexible pattern of the plant (default: the study's).
+        Rigid/flexible pattern of the six-bar plant (default: the study's).
     names : list of str, optional
         The controllers to run (default: all of the study's, in order).
     progress : callable, optional
@@ -297,8 +303,8 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
     Raises
     ------
     ControlError
-        The study cannot be controlled as asked (a generic mechanism, an unknown controller name, a
-        ``control.plant`` entry that cannot be applied).
+        The study cannot be controlled as asked (an unknown controller name, a ``control.plant`` entry that
+        cannot be applied, a generic study's control block that names what it cannot run).
 
     Examples
     --------
@@ -308,9 +314,6 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
     >>> row["status"], bool(row["step1_rise_time [s]"] <= 0.1)
     ('ok', True)
     """
-    if study.links is None:
-        raise ControlError("fbl control needs a six-bar study (links:), not a generic mechanism")
-    pattern = pattern or study.pattern
     specs = study.control.controllers
     if names:
         known = {c.name for c in specs}
@@ -319,6 +322,11 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
             raise ControlError(f"--controller: no controller named {', '.join(unknown)} in the study; "
                                f"it has {', '.join(sorted(known))}")
         specs = [c for c in specs if c.name in names]
+    if study.links is None:  # a generic study: its driven joint and named sensors (control.generic), serial
+        from fbl_cli.control.generic import run_generic_control
+
+        return run_generic_control(study, names, progress)
+    pattern = pattern or study.pattern
     try:
         real = plant_study(study)  # the plant's study: the nominal one with control.plant.fields applied
     except PlantError as exc:

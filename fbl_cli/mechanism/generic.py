@@ -145,3 +145,32 @@ def _initial_relative_angle(model: mb.Model, body_i: str, body_j: str) -> float:
     th = lambda b: 0.0 if b == mb.GROUND else q0[3 * model.body_index(b) + 2]
     return th(body_j) - th(body_i)
 
+
+
+def torque_driven(built: BuiltModel, joint: str, reflected_inertia: float = 0.0) -> BuiltModel:
+    """``built`` (``build_generic``) with the driver of ``joint`` replaced by a torque input across it, as a plant.
+
+    The input (positive along the joint's coordinate, theta_j - theta_i) acts on the joint's moving side (one
+    side must be ground: a motor on the frame); ``reflected_inertia`` [kg m^2] (the rotor's J N^2) is added to
+    that body. The sensors gain ``motor_angle`` and ``motor_rate``, the joint's coordinate (0 in the build pose)
+    and its rate, and lose the driver's load. The model is recompiled; ``built`` is not kept.
+    """
+    model = built.model
+    jt = next(j for j in model.revolutes if j.name == joint)
+    if mb.GROUND not in (jt.body_i, jt.body_j):
+        raise ValueError(f"joint '{joint}' joins two moving bodies; a torque input needs the motor on the frame "
+                         "(one side ground)")
+    body, direction = (jt.body_j, 1.0) if jt.body_i == mb.GROUND else (jt.body_i, -1.0)
+    drivers = [d for d in model.drivers if d.joint == joint]
+    offset = _initial_relative_angle(model, jt.body_i, jt.body_j)
+    for d in drivers:
+        model.drivers.remove(d)
+    model.bodies[model.body_index(body)].inertia += reflected_inertia
+    model.add(mb.Torque("motor_torque", body, None, direction=direction))
+    model.compile()
+    gone = {d.name for d in drivers}
+    sensors = [s for s in built.sensors if getattr(s, "driver", None) not in gone]
+    sensors += [mb.JointAngle("motor_angle", "rad", joint=joint, offset=offset),
+                mb.JointAngle("motor_rate", "rad/s", joint=joint, rate=True)]
+    return BuiltModel(model, sensors, None, built.reference, built.links, built.pattern, built.moving_mass,
+                      built.deflection_sensors)

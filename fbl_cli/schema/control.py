@@ -237,6 +237,17 @@ class Control(_Model):
     uncertainty: Optional[Uncertainty] = Field(
         None, description="Ranges of the plant's perturbations for `fbl control --uncertainty` (units per "
                           "Uncertainty); default: none")
+    joint: Optional[SafeName] = Field(
+        None, description="Generic study: the revolute joint the motor turns (its driver, if any, becomes a torque "
+                          "input across it; one side must be ground); the steps' targets are its angle from the "
+                          "build pose. None: the joint of the study's driver [-]")
+    sensor: Optional[SafeName] = Field(
+        None, description="Generic study: the sensor a PD with feedback 'coupler' and the designed controller's "
+                          "second loop measure (e.g. a joint's angle, <joint>_angle), its reference read along "
+                          "the joint's angle on the study's rigid version. None: no second measurement [-]")
+    branch_joint: Optional[SafeName] = Field(
+        None, description="Generic study: the revolute joint whose angle the branch check compares, at the end of "
+                          "each run, with the rigid version's at the final joint angle. None: no branch check [-]")
 
     @field_validator("steps", "controllers")
     @classmethod

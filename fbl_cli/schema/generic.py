@@ -372,3 +372,48 @@ def parse_generic_pattern(text: object, mechanism: GenericMechanism) -> str:
         raise ValueError(f"pattern: no link '{unknown[0]}'; give one R/F letter per link ({', '.join(names)}) "
                          "or the flexible links' names separated by commas")
     return "".join("F" if n in chosen else "R" for n in names)
+
+
+def pose_sensor_names(mechanism: GenericMechanism) -> tuple[str, ...]:
+    """The sensors of a generic mechanism that its rigid version has along a pose: each revolute's ``<joint>_angle``,
+    each prismatic's ``<joint>_slide``, each body's and point's ``<name>_x`` and ``<name>_y``."""
+    out = [f"{j.name}_angle" for j in mechanism.joints if j.type == "revolute"]
+    out += [f"{j.name}_slide" for j in mechanism.joints if j.type == "prismatic"]
+    out += [f"{b.name}_{c}" for b in tuple(mechanism.bodies) + tuple(mechanism.points) for c in "xy"]
+    return tuple(out)
+
+
+def control_joint(control, mechanism: GenericMechanism) -> str | None:
+    """The joint a generic study's ``control`` turns: ``control.joint``, else its driver's, else None."""
+    if control.joint is not None:
+        return control.joint
+    return mechanism.drivers[0].joint if mechanism.drivers else None
+
+
+def check_generic_control(control, mechanism: GenericMechanism) -> None:
+    """Raise ValueError naming the field when a generic study's ``control:`` block names a joint or sensor the
+    mechanism lacks (``control.joint`` a revolute on the frame, the driver's if it has one; ``control.sensor``
+    one of ``pose_sensor_names``; ``control.branch_joint`` another revolute)."""
+    joints = {j.name: j for j in mechanism.joints}
+    revolutes = sorted(n for n, j in joints.items() if j.type == "revolute")
+    if control.joint is not None:
+        j = joints.get(control.joint)
+        if j is None or j.type != "revolute":
+            raise ValueError(f"control.joint: no revolute joint '{control.joint}'; the mechanism has "
+                             f"{', '.join(revolutes) or 'none'}")
+        if mechanism.drivers and mechanism.drivers[0].joint != control.joint:
+            raise ValueError(f"control.joint: '{control.joint}' is not the joint the study's driver moves "
+                             f"('{mechanism.drivers[0].joint}'); the motor is there")
+        if GROUND not in (j.body_i, j.body_j):
+            raise ValueError(f"control.joint: '{control.joint}' joins two moving bodies; the motor needs one side "
+                             "on the frame (ground)")
+    if control.sensor is not None and control.sensor not in pose_sensor_names(mechanism):
+        raise ValueError(f"control.sensor: no sensor '{control.sensor}' of the rigid pose; there are "
+                         f"{', '.join(pose_sensor_names(mechanism))}")
+    if control.branch_joint is not None:
+        if control.branch_joint not in revolutes:
+            raise ValueError(f"control.branch_joint: no revolute joint '{control.branch_joint}'; the mechanism "
+                             f"has {', '.join(revolutes)}")
+        if control.branch_joint == control_joint(control, mechanism):
+            raise ValueError(f"control.branch_joint: '{control.branch_joint}' is the driven joint itself; name a "
+                             "joint of the loop it closes")

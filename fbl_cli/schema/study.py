@@ -9,14 +9,17 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from fbl_cli.schema.base import LINK_NAMES, SafeName, _Model, parse_pattern
 from fbl_cli.schema.control import Control
-from fbl_cli.schema.generic import GenericMechanism, InitialConditions, Statics, check_initial, check_statics
+from fbl_cli.schema.generic import (GenericMechanism, InitialConditions, Statics, check_generic_control, check_initial,
+                                    check_statics)
 from fbl_cli.schema.sixbar import (AxialSpring, Base, Integrator, Links, Motor, PinMasses, ReferenceMotion,
                                    step_problem)
 from fbl_cli.schema.size import bodies_problem, link_bodies, mass_spread_problem, run_problem
 from fbl_cli.schema.sweep import Sweep
 
-SIXBAR_ONLY = ("pattern", "base", "pins", "r1_spring", "lpm_damping", "motor", "residual_band", "sweep", "control")
+SIXBAR_ONLY = ("pattern", "base", "pins", "r1_spring", "lpm_damping", "residual_band", "sweep")
 """Top-level fields only the six-bar uses: refused in a generic study rather than ignored."""
+CONTROL_FIELDS = ("motor", "control")
+"""Fields a generic study uses only for `fbl control`: left out of its dump when they are the defaults."""
 
 
 def _piece(link) -> str:
@@ -86,6 +89,9 @@ class Study(_Model):
         if self.links is None and isinstance(data, dict):
             for key in SIXBAR_ONLY:
                 data.pop(key, None)
+            for key in CONTROL_FIELDS:  # as before a generic study could take them: study hashes unchanged
+                if getattr(self, key) == type(getattr(self, key))():
+                    data.pop(key, None)
         if self.statics is None and isinstance(data, dict):  # as before statics existed: study hashes unchanged
             data.pop("statics", None)
         return data
@@ -120,6 +126,11 @@ class Study(_Model):
             if self.mechanism is None:
                 raise ValueError("statics: static loads are for a generic `mechanism:`")
             check_statics(self.statics, self.mechanism)
+        if self.mechanism is not None:
+            check_generic_control(self.control, self.mechanism)
+        elif any(getattr(self.control, k) is not None for k in ("joint", "sensor", "branch_joint")):
+            raise ValueError("control: joint, sensor and branch_joint are for a generic `mechanism:`; the six-bar's "
+                             "are the motor, the coupler angle and the four-bar")
         return self
 
     def link(self, name: str):

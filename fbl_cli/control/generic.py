@@ -1,0 +1,244 @@
+"""`fbl control` on a generic study (`mechanism:`): the controllers on the driven joint and the sensors it names.
+
+The plant is the study's pattern with a torque input at ``control.joint`` (the driver's joint) and the rotor's
+J N^2 on the body it turns (``plant.build_joint_plant``); the rigid table is the study's rigid version along the
+joint's angle (``rigid.tabulate_joint``): J(q) and V'(q) for gravity compensation, feedforward and the
+minimum-time bound, and ``control.sensor`` / ``control.branch_joint``'s angle along q for the second
+measurement and the branch check. The PD and designed controllers run as on the six-bar, reading
+``motor_angle`` (the driven joint's angle) and ``coupler_angle`` (the plant's copy of ``control.sensor``).
+Nothing here touches the disk.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from fbl_cli.multibody import SolverOptions, sensors_named
+from fbl_cli.schema import Study
+from fbl_cli.schema.generic import control_joint
+
+TABLE_MARGIN = 0.3  # rad: the rigid table reaches this far beyond the steps' targets (and the build pose)
+SENSOR_ALIAS = "coupler_angle"  # the name the controllers read the second measurement by
+
+
+def generic_problem(study: Study, specs) -> str | None:
+    """Why the generic study's control block cannot be run with the controllers ``specs`` (one line), or None."""
+    mech, cfg = study.mechanism, study.control
+    joint = control_joint(cfg, mech)
+    if joint is None:
+        return "control.joint: the study has no driver; name the revolute joint the motor turns"
+    if next(j for j in mech.joints if j.name == joint).type != "revolute":
+        return f"control.joint: the driver moves '{joint}', a {next(j.type for j in mech.joints if j.name == joint)} "\
+               "joint; the motor of `fbl control` turns a revolute joint"
+    if cfg.plant.perturbed or cfg.disturbance is not None or cfg.uncertainty is not None:
+        return "control.plant, control.disturbance and control.uncertainty are for a six-bar study (`links:`) so far"
+    for k, spec in enumerate(cfg.controllers):
+        if spec not in specs:
+            continue
+        where = f"control.controllers[{k}] ({spec.name})"
+        if spec.type == "pd_lqr":
+            return (f"{where}: PD-LQR needs the six-bar's linear plant and estimator outputs; on a generic study "
+                    "run the PD or the designed controller")
+        if spec.gravity_compensation == "thesis":
+            return f"{where}.gravity_compensation: 'thesis' is the six-bar's eq. 4.12; use 'exact' or 'none'"
+        if spec.type == "pd" and spec.feedback == "coupler" and cfg.sensor is None:
+            return f"{where}.feedback: 'coupler' measures control.sensor, which the study does not name"
+        if spec.type == "designed" and cfg.sensor is None and (spec.coupler_gain or spec.coupler_damping):
+            return (f"{where}: its second loop measures control.sensor, which the study does not name; name one "
+                    "or set coupler_gain and coupler_damping to 0")
+    return None
+
+
+def table_range(study: Study) -> tuple[float, float]:
+    """[lo, hi] of the rigid table: the build pose q = 0 and every step's target, with ``TABLE_MARGIN``."""
+    targets = [0.0] + [s.target for s in study.control.steps]
+    return min(targets) - TABLE_MARGIN, max(targets) + TABLE_MARGIN
+
+
+def table_sensors(study: Study) -> tuple[str, ...]:
+    """The study sensors the rigid table carries: ``control.sensor`` and the branch joint's angle."""
+    cfg = study.control
+    names = [cfg.sensor] if cfg.sensor else []
+    if cfg.branch_joint:
+        names.append(f"{cfg.branch_joint}_angle")
+    return tuple(dict.fromkeys(names))
+
+
+def joint_tables(study: Study):
+    """The rigid table of the study along its driven joint (``rigid.tabulate_joint``); RuntimeError if it fails."""
+    from fbl_cli.control.rigid import tabulate_joint
+
+    table = tabulate_joint(study, control_joint(study.control, study.mechanism), *table_range(study),
+                           table_sensors(study))
+    if not table.success:
+        raise RuntimeError(f"rigid table of the generic study: {table.message}")
+    if study.control.sensor:
+        table.aliases[SENSOR_ALIAS] = study.control.sensor
+    return table
+
+
+def joint_plant(study: Study):
+    """The plant (``build_joint_plant``) with ``coupler_angle``, a copy of ``control.sensor``, among its sensors."""
+    from fbl_cli.control.plant import build_joint_plant
+
+    plant = build_joint_plant(study, control_joint(study.control, study.mechanism))
+    if study.control.sensor:
+        named = sensors_named(plant.built.sensors, (study.control.sensor,), "control.sensor")
+        plant.built.sensors.append(replace(named[study.control.sensor], name=SENSOR_ALIAS))
+    return plant
+
+
+def generic_metrics(frame, study: Study, tables, limit: float) -> dict[str, object]:
+    """Step metrics of the driven joint's angle, torque use, the branch check on ``control.branch_joint``, and per
+    flexible link its deflection size and the vibration suppression time of its tip deflection after each step.
+
+    As ``run.run_metrics`` on the six-bar: the branch check compares the branch joint's final angle with the
+    rigid version's at the final joint angle (``BRANCH_TOLERANCE``); no branch joint, no check (True).
+    """
+    from fbl_cli.control.response import saturation_time, torque_within_limit, vibration_suppression_time
+    from fbl_cli.control.run import BRANCH_TOLERANCE, meets_targets, reference_step_metrics
+    from fbl_cli.dynamics.inverse import quasi_static_cutoff
+    from fbl_cli.dynamics.metrics import deflection_size, load_metrics, quasi_static
+
+    cfg = study.control
+    t = frame["time [s]"].to_numpy(float)
+    q = frame["motor_angle [rad]"].to_numpy(float)
+    u = frame["applied_torque [N m]"].to_numpy(float)
+    dt = 1.5 * float(np.max(np.diff(t))) if len(t) > 1 else 0.0
+    steps = reference_step_metrics(t, q, cfg.steps, duration=cfg.duration - dt)
+    out: dict[str, object] = {}
+    windows = []
+    for k, m in enumerate(steps, start=1):
+        out.update({f"step{k}_{key}": val for key, val in m.to_dict("rad").items()
+                    if key.split(" [")[0] in ("rise_time", "settling_time", "overshoot", "steady_state_error",
+                                              "settled", "risen")})
+        intended = cfg.steps[k].at - dt if k < len(steps) else cfg.duration - dt
+        windows.append((m.step_time, m.end_time, t[-1] >= intended - 1e-9))
+        if not windows[-1][2]:
+            out[f"step{k}_overshoot [%]"] = out[f"step{k}_steady_state_error [rad]"] = math.nan
+    out.update(load_metrics(t, u, "applied_torque", "N m"))
+    command = frame["saturated_command [-]"].to_numpy(float)
+    out["time_saturated [s]"] = saturation_time(t, command, limit if cfg.command == "torque"
+                                                else study.motor.supply_voltage)
+    out["torque_within_limit [-]"] = torque_within_limit(u, limit, 1e-9)
+    if cfg.branch_joint:
+        name = f"{cfg.branch_joint}_angle"
+        final = float(frame[f"{name} [rad]"].to_numpy(float)[-1])
+        error = final - float(tables.at(name, q[-1]))
+        out[f"final_{name} [rad]"] = final
+        out["branch_error [rad]"] = error
+        out["right_branch [-]"] = bool(abs(error) <= BRANCH_TOLERANCE)
+    else:
+        out["right_branch [-]"] = True
+    worst = {}
+    for link in study.mechanism.links:
+        col = f"{link.name}_tip_deflection [m]"
+        if not link.flexible or col not in frame.columns:
+            continue
+        nodes = [c for c in frame.columns if c.startswith(f"{link.name}_deflection_")]
+        if nodes:
+            out.update(deflection_size(t, frame[nodes].to_numpy(float), link.name))
+        tip = frame[col].to_numpy(float)
+        wobble = tip - quasi_static(t, tip[:, None], quasi_static_cutoff(link, t))[:, 0]
+        for k, (a, b, whole) in enumerate(windows, start=1):
+            w = (t >= a) & (t <= b)
+            key = f"step{k}_vibration_suppression_time_{link.name} [s]"
+            if np.count_nonzero(w) < 2 or not whole:
+                out[key], worst[link.name] = math.nan, math.inf
+                continue
+            s = vibration_suppression_time(t[w], wobble[w], a, study.residual_band * float(np.max(np.abs(tip[w]))))
+            out[key] = s.time
+            worst[link.name] = max(worst.get(link.name, 0.0), s.time if s.settled else math.inf)
+    out["vibration_suppression_time [s]"] = max(worst.values(), default=0.0)
+    out["meets_thesis_targets [-]"] = meets_targets(out, len(steps))
+    return out
+
+
+def generic_bounds(study: Study, tables, limit: float) -> dict[str, float]:
+    """The fastest first move the motor allows on the rigid version (``bounds.bang_bang``, rotor included), with the
+    torque limit read at the output and at the motor shaft, as ``run.move_bounds``."""
+    from fbl_cli.control.bounds import bang_bang
+
+    target, m = study.control.steps[0].target, study.motor
+    rotor = m.reflected_inertia()
+    out = {}
+    for reading, lim in (("output", m.torque_limit), ("motor_shaft", m.torque_limit * m.gear_ratio * m.gear_efficiency)):
+        bb = bang_bang(lambda q: tables.inertia(q) + rotor, tables.gravity_torque, tables.potential, 0.0, target,
+                       lim) if target != 0.0 else None
+        out[f"minimum_time_arrival_{reading}_reading [s]"] = bb.arrival_time if bb and bb.success else math.inf
+        out[f"minimum_time_rise_{reading}_reading [s]"] = bb.rise_time if bb and bb.success else math.inf
+    return out
+
+
+def run_generic_control(study: Study, names: list[str] | None = None,
+                        progress: Callable[[str, float], None] | None = None):
+    """Run a generic study's controllers (all, or those named) closed loop on its plant, as ``fbl control``.
+
+    Parameters
+    ----------
+    study : Study
+        A generic study (`mechanism:`, its links' ``flexible`` the pattern) with a ``control:`` block.
+    names : list of str, optional
+        The controllers to run (default: all of the study's, in order).
+    progress : callable, optional
+        Called with (controller name, simulated time [s]) as each run advances.
+
+    Returns
+    -------
+    run.ControlResult
+        As on the six-bar (``success``, ``message``, ``runs``, ``bounds``, ``to_frame()``); no loop analysis.
+
+    Raises
+    ------
+    run.ControlError
+        The control block cannot be run on this study (``generic_problem``: one line naming the field).
+    """
+    from fbl_cli.control.controllers import PD, Designed, step_reference
+    from fbl_cli.control.closed_loop import simulate_closed_loop
+    from fbl_cli.control.perturb import plant_record
+    from fbl_cli.control.plant import Actuator
+    from fbl_cli.control.run import RUNAWAY, ControlError, ControlResult, ControllerRun, with_sample_time
+    from fbl_cli.control.status import judge
+
+    cfg = study.control
+    specs = [c for c in cfg.controllers if not names or c.name in names]
+    problem = generic_problem(study, specs)
+    if problem:
+        raise ControlError(problem)
+    limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
+    tables, plant = joint_tables(study), joint_plant(study)
+    ref = step_reference(cfg.steps)
+    runs = []
+    for spec in specs:
+        spec = with_sample_time(spec, study)
+        wall = time.perf_counter()
+        try:
+            ctl = PD(spec, study, tables, ref) if spec.type == "pd" else \
+                Designed(spec, study, tables, cfg.steps, limit, plant.motor_link_inertia())
+        except Exception as exc:  # a design that cannot be made is that controller's failure
+            runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}", status="error",
+                                      reason=f"design: {exc}"))
+            continue
+        res = simulate_closed_loop(plant, ctl, Actuator(study.motor, cfg.command, cfg.command_filter),
+                                   lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
+                                   SolverOptions.of(study.integrator), noise=cfg.noise, seed=cfg.seed,
+                                   bounds={"motor_angle": RUNAWAY},
+                                   progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)))
+        frame = res.to_frame(plant)
+        metrics = generic_metrics(frame, study, tables, limit)
+        if hasattr(ctl, "move_time"):
+            metrics["shaped_move_time [s]"] = ctl.move_time
+        judged = {**metrics, "coupler_branch_error [rad]": metrics.get("branch_error [rad]", 0.0)}
+        status, reason = judge(res.success, res.message, frame, judged, cfg.steps, cfg.duration, limit)
+        if not metrics["right_branch [-]"]:
+            reason = reason.replace("the coupler ends", f"joint {cfg.branch_joint} ends")
+        rest = (res.trajectory.q[-1].copy(), float(res.trajectory.u[-1, 0])) if res.success else None
+        runs.append(ControllerRun(spec.name, spec.type, res.success, res.message, frame, metrics, {},
+                                  time.perf_counter() - wall, status, "" if status == "ok" else reason, rest))
+    return ControlResult(study.mechanism.default_pattern() or "generic", limit, study.motor.torque_limit_at, runs,
+                         generic_bounds(study, tables, limit), plant_record(study), None)
