@@ -39,9 +39,12 @@ integrator:
   step: 5.0e-3
 
 # `fbl control`: a motor on the hub (a torque input replaces the driver), 0 -> 1 rad and back. The rigid arm's
-# inertia about the hub is m L^2/3 + hub = 12 kg x 100 m^2/3 + 20 = 420 kg m^2, plus the rotor's 0.005 x 100^2
-# = 50 kg m^2: J = 470 kg m^2. The PD's Kp 470 N m/rad, Kd 470 N m s/rad give the rigid loop
-# wn = sqrt(Kp/J) = 1 rad/s and zeta = Kd/(2 sqrt(Kp J)) = 0.5 (tests/test_generic_control.py checks that).
+# inertia about the hub is m L^2/3 + hub = 12 kg x 100 m^2/3 + 20 = 420 kg m^2, plus the rotor's
+# 0.005 x 100^2 = 50 kg m^2: J = 470 kg m^2. The PD's Kp 470 N m/rad and Kd 470 N m s/rad (on the measured
+# rate, filtered at N = 20 1/s: no kick at the step) give the rigid loop wn = sqrt(Kp/J) = 1 rad/s and
+# zeta = Kd/(2 sqrt(Kp J)) = 0.5. The designed controller's shaped move and rigid feedforward leave the beam
+# less to ring (tests/test_generic_control.py checks the rigid table and the PD against closed forms, the
+# tip's ringing against beam theory).
 motor:
   gear_ratio: 100.0
   rotor_inertia: 5.0e-3
@@ -49,13 +52,13 @@ motor:
   torque_limit_at: output
 control:
   joint: hub
-  sensor: tip_y
   steps:
     - {at: 0.0, target: 1.0}
-    - {at: 12.0, target: 0.0}
-  duration: 24.0
+    - {at: 8.0, target: 0.0}
+  duration: 16.0
   command_filter: false
   controllers:
-    - {name: pd_hub, type: pd, kp: 470.0, kd: 470.0, derivative_filter: 200.0, gravity_compensation: none}
-    - {name: designed, type: designed, target_rise_time: 2.0, bandwidth: 0.3, damping_ratio: 0.9,
+    - {name: pd_hub, type: pd, kp: 470.0, kd: 470.0, derivative_filter: 20.0, derivative_on: measurement,
+       gravity_compensation: none}
+    - {name: designed, type: designed, target_rise_time: 2.0, bandwidth: 0.5, damping_ratio: 0.9,
        derivative_filter: 200.0, coupler_gain: 0.0, coupler_damping: 0.0, lead_ratio: 1.0, coupler_span: null}

@@ -393,11 +393,11 @@ def test_non_finite_in_generic_mechanism_and_initial_conditions(tmp_path):
         load_study(_write(tmp_path, data))
 
 
-@pytest.mark.parametrize("key, value", [("pattern", "FFF-RR"), ("motor", {"gear_ratio": 10.0}),
-                                        ("r1_spring", {"stiffness": 1e6}), ("lpm_damping", 0.0),
-                                        ("control", {"duration": 1.0})])
+@pytest.mark.parametrize("key, value", [("pattern", "FFF-RR"), ("r1_spring", {"stiffness": 1e6}),
+                                        ("lpm_damping", 0.0), ("sweep", {"patterns": "all"})])
 def test_generic_study_refuses_six_bar_fields(tmp_path, key, value):
-    """A generic mechanism would ignore them: refused, naming the field."""
+    """A generic mechanism would ignore them: refused, naming the field (`motor` and `control` it takes, for
+    `fbl control`: tests/test_generic_control.py)."""
     data = yaml.safe_load((STUDIES / "fourbar.yaml").read_text())
     data[key] = value
     with pytest.raises(StudyError, match=rf"s\.yaml: {key}: only a six-bar study \(`links:`\)"):

@@ -227,13 +227,6 @@ def _closed(study, pattern, path, reference=None):
         sys.exit(EXIT_BAD_INPUT)
 
 
-def _sixbar_only(study, path):
-    if study.links is None:
-        click.echo(f"error: {path}: this command needs a six-bar study (`links:`); "
-                   "the study gives a generic `mechanism:`", err=True)
-        sys.exit(EXIT_BAD_INPUT)
-
-
 def _sweep_options(executor: str, scheduler: str | None, jobs: int | None) -> None:
     """Refuse sweep options that would be ignored: --scheduler without dask, --jobs with a remote scheduler."""
     if scheduler is not None and executor != "dask":

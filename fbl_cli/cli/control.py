@@ -8,8 +8,9 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _output_folder, _sixbar_only, _study,
-                                _sweep_options, command_line, pattern_option, svg_option, worker_count)
+from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _output_folder, _refuse, _study,
+                                _sweep_options, command_line, generic_pattern, pattern_option, svg_option,
+                                worker_count)
 
 
 @click.command()
@@ -86,9 +87,12 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study, pattern)
-    _sixbar_only(st, study)
-    pat = pattern or st.pattern
-    _closed(st, pat, study)
+    if st.links is None:  # a generic study: the pattern is its links' `flexible` (control.generic)
+        st, pattern = generic_pattern(st, pattern), None
+        if uncertainty:
+            _refuse(f"{study}: --uncertainty: control.uncertainty is for a six-bar study (`links:`) so far")
+    pat = (pattern or st.pattern) if st.links is not None else (st.mechanism.default_pattern() or "generic")
+    _closed(st, pattern if st.links is None else pat, study)
     if uncertainty:
         if controllers:
             click.echo("error: --controller: with --uncertainty the controllers are control.uncertainty.controllers",
@@ -124,7 +128,7 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
         sys.exit(EXIT_BAD_INPUT)
     if not quiet and tty:
         click.echo("", err=True)
-    links = [l for l, f in flexible_links(pat).items() if f]
+    links = [l for l, f in flexible_links(pat).items() if f] if st.links is not None else []  # generic: no midpoint
     folder = stage_folder(out)
     origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
     written = control_report.write_control(result, folder, links, origin, svg)

@@ -60,10 +60,16 @@ def table_range(study: Study) -> tuple[float, float]:
     return min(targets) - TABLE_MARGIN, max(targets) + TABLE_MARGIN
 
 
+def second_sensor(study: Study) -> str:
+    """The sensor the controllers read as ``coupler_angle``: ``control.sensor``, else the driven joint's own angle
+    (the designed controller's second loop then has zero gains: ``generic_problem``)."""
+    return study.control.sensor or f"{control_joint(study.control, study.mechanism)}_angle"
+
+
 def table_sensors(study: Study) -> tuple[str, ...]:
-    """The study sensors the rigid table carries: ``control.sensor`` and the branch joint's angle."""
+    """The study sensors the rigid table carries: ``second_sensor`` and the branch joint's angle."""
     cfg = study.control
-    names = [cfg.sensor] if cfg.sensor else []
+    names = [second_sensor(study)]
     if cfg.branch_joint:
         names.append(f"{cfg.branch_joint}_angle")
     return tuple(dict.fromkeys(names))
@@ -77,28 +83,29 @@ def joint_tables(study: Study):
                            table_sensors(study))
     if not table.success:
         raise RuntimeError(f"rigid table of the generic study: {table.message}")
-    if study.control.sensor:
-        table.aliases[SENSOR_ALIAS] = study.control.sensor
+    table.aliases[SENSOR_ALIAS] = second_sensor(study)
     return table
 
 
 def joint_plant(study: Study):
-    """The plant (``build_joint_plant``) with ``coupler_angle``, a copy of ``control.sensor``, among its sensors."""
+    """The plant (``build_joint_plant``) with ``coupler_angle``, a copy of ``second_sensor``, among its sensors."""
     from fbl_cli.control.plant import build_joint_plant
 
     plant = build_joint_plant(study, control_joint(study.control, study.mechanism))
-    if study.control.sensor:
-        named = sensors_named(plant.built.sensors, (study.control.sensor,), "control.sensor")
-        plant.built.sensors.append(replace(named[study.control.sensor], name=SENSOR_ALIAS))
+    name = second_sensor(study)
+    plant.built.sensors.append(replace(sensors_named(plant.built.sensors, (name,), "control.sensor")[name],
+                                       name=SENSOR_ALIAS))
     return plant
 
 
 def generic_metrics(frame, study: Study, tables, limit: float) -> dict[str, object]:
     """Step metrics of the driven joint's angle, torque use, the branch check on ``control.branch_joint``, and per
-    flexible link its deflection size and the vibration suppression time of its tip deflection after each step.
+    flexible link its deflection size and the vibration suppression time after each step.
 
     As ``run.run_metrics`` on the six-bar: the branch check compares the branch joint's final angle with the
-    rigid version's at the final joint angle (``BRANCH_TOLERANCE``); no branch joint, no check (True).
+    rigid version's at the final joint angle (``BRANCH_TOLERANCE``); no branch joint, no check (True). The
+    vibration is the link's ``vibration_sensor`` less its quasi-static part, timed from each step into the
+    ``residual_band`` of that step's peak.
     """
     from fbl_cli.control.response import saturation_time, torque_within_limit, vibration_suppression_time
     from fbl_cli.control.run import BRANCH_TOLERANCE, meets_targets, reference_step_metrics
@@ -137,7 +144,7 @@ def generic_metrics(frame, study: Study, tables, limit: float) -> dict[str, obje
         out["right_branch [-]"] = True
     worst = {}
     for link in study.mechanism.links:
-        col = f"{link.name}_tip_deflection [m]"
+        col = f"{link.name}_{vibration_sensor(link, study.mechanism)} [m]"
         if not link.flexible or col not in frame.columns:
             continue
         nodes = [c for c in frame.columns if c.startswith(f"{link.name}_deflection_")]
@@ -157,6 +164,13 @@ def generic_metrics(frame, study: Study, tables, limit: float) -> dict[str, obje
     out["vibration_suppression_time [s]"] = max(worst.values(), default=0.0)
     out["meets_thesis_targets [-]"] = meets_targets(out, len(steps))
     return out
+
+
+def vibration_sensor(link, mechanism) -> str:
+    """Which deflection of a flexible link its vibration is timed on: ``tip_deflection`` (from the root's tangent)
+    when its second end is free, ``mid_deflection`` (from the chord) when a joint holds it there."""
+    held = any(math.dist(j.at, link.end) <= 1e-9 * max(1.0, link.centre_line_length()) for j in mechanism.joints)
+    return "mid_deflection" if held else "tip_deflection"
 
 
 def generic_bounds(study: Study, tables, limit: float) -> dict[str, float]:
@@ -230,6 +244,8 @@ def run_generic_control(study: Study, names: list[str] | None = None,
                                    bounds={"motor_angle": RUNAWAY},
                                    progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)))
         frame = res.to_frame(plant)
+        unit = frame.columns[frame.columns.str.startswith(f"{SENSOR_ALIAS} [")][0].split(" [")[1]
+        frame.insert(2, f"{SENSOR_ALIAS}_reference [{unit}", tables.at(SENSOR_ALIAS, frame["reference [rad]"]))
         metrics = generic_metrics(frame, study, tables, limit)
         if hasattr(ctl, "move_time"):
             metrics["shaped_move_time [s]"] = ctl.move_time

@@ -94,7 +94,8 @@ def plot_tracking(result: ControlResult):
         t, columns = _series(run, "time"), pixel_columns(fig)  # lines thinned to what the pixels show, peaks kept
         ax_q.plot(*decimate_minmax(t, _series(run, "motor_angle"), columns), color=f"C{k % 10}", lw=1.2,
                   label=_run_label(run))
-        ax_c.plot(*decimate_minmax(t, _series(run, "coupler_angle"), columns), color=f"C{k % 10}", lw=1.2)
+        if _series(run, "coupler_angle") is not None:  # a generic study without control.sensor has none
+            ax_c.plot(*decimate_minmax(t, _series(run, "coupler_angle"), columns), color=f"C{k % 10}", lw=1.2)
     ax_q.set_ylabel("motor angle q [rad]")
     ax_c.set_ylabel("coupler angle \u03b82 [rad]")
     ax_c.set_xlabel("time [s]")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_serializer, model_validator
 
 from fbl_cli.schema.base import SafeName, _Model
 from fbl_cli.schema.uncertainty import Uncertainty
@@ -133,6 +133,8 @@ def _thesis_controllers() -> tuple:
             DesignedController(name="designed"))
 
 
+GENERIC_CONTROL_FIELDS = ("joint", "sensor", "branch_joint")  # Control's fields only a generic study gives
+
 FACTOR_PREFIX = "x"  # a plant field given as "x0.7" is the nominal value times 0.7
 
 
@@ -244,10 +246,20 @@ class Control(_Model):
     sensor: Optional[SafeName] = Field(
         None, description="Generic study: the sensor a PD with feedback 'coupler' and the designed controller's "
                           "second loop measure (e.g. a joint's angle, <joint>_angle), its reference read along "
-                          "the joint's angle on the study's rigid version. None: no second measurement [-]")
+                          "the joint's angle on the study's rigid version. None: the driven joint's own angle (the designed "
+                          "controller's coupler_gain and coupler_damping must then be 0) [-]")
     branch_joint: Optional[SafeName] = Field(
         None, description="Generic study: the revolute joint whose angle the branch check compares, at the end of "
                           "each run, with the rigid version's at the final joint angle. None: no branch check [-]")
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No generic-study field (joint, sensor, branch_joint) in the dump when unset: study hashes as before."""
+        data = handler(self)
+        for key in GENERIC_CONTROL_FIELDS:
+            if isinstance(data, dict) and data.get(key) is None:
+                data.pop(key, None)
+        return data
 
     @field_validator("steps", "controllers")
     @classmethod

@@ -1,0 +1,297 @@
+"""`fbl control` on generic studies (control/generic.py, the rigid table ``rigid.tabulate_joint``, the plant
+``plant.build_joint_plant``), each figure against a reference computed here, with nothing of fbl in it:
+
+- the flexible arm's rigid inertia about the hub, m L^2/3 + hub, and its gravity torque m g L/2 cos(q);
+- the crank-rocker four-bar's rocker and joint-B angles, J(q) and V'(q) from its closed-form kinematics (circle
+  intersection, velocities by central differences of the closed-form positions);
+- the PD on the rigid arm against the continuous closed loop J s^2 q = Kp (r - q) - Kd N s/(s + N) q (the
+  second-order wn = sqrt(Kp/J), zeta = Kd/(2 sqrt(Kp J)) as N -> infinity);
+- the tip's ringing after a move under a stiff PD against Euler-Bernoulli beam theory: a beam pinned at a hub
+  of inertia J_h held by a rotational spring Kp, free at the tip (its characteristic determinant);
+- the branch check: the four-bar's crossed branch (the other circle intersection) is flagged.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+from click.testing import CliRunner
+from scipy import signal
+from scipy.optimize import brentq
+
+from fbl_cli.cli.main import main
+from fbl_cli.control.generic import generic_metrics, joint_plant, joint_tables, run_generic_control
+from fbl_cli.control.rigid import tabulate_joint
+from fbl_cli.schema.control import PDController
+from fbl_cli.schema.load import load_study
+
+ROOT = Path(__file__).resolve().parents[1]
+ARM = ROOT / "studies" / "flexible_arm.yaml"
+FOURBAR = ROOT / "studies" / "fourbar_control.yaml"
+L, EI, RHO_A, J_HUB = 10.0, 14000.0, 1.2, 20.0  # the arm as the study gives it
+ROTOR = 5.0e-3 * 100.0 ** 2  # the arm study's rotor_inertia * gear_ratio^2 [kg m^2]
+O2, O4 = np.array([0.0, 0.0]), np.array([0.15, 0.0])  # the four-bar's ground pivots
+A0, B0 = np.array([0.0, 0.05]), np.array([0.166296, 0.118888])  # its build pose
+
+
+def _runner() -> CliRunner:
+    try:
+        return CliRunner(mix_stderr=False)
+    except TypeError:
+        return CliRunner()
+
+
+def _with_control(study, **update):
+    return study.model_copy(update={"control": study.control.model_copy(update=update)})
+
+
+# --- the rigid table ---------------------------------------------------------------------------------------
+
+
+def test_arm_rigid_inertia_is_m_l2_over_3_plus_the_hub():
+    table = tabulate_joint(load_study(ARM), "hub", -1.0, 2.0)
+    assert table.success, table.message
+    q = np.linspace(-0.9, 1.9, 7)
+    assert table.inertia(q) == pytest.approx(RHO_A * L * L ** 2 / 3 + J_HUB, rel=1e-9)
+    assert np.max(np.abs(table.gravity_torque(q))) < 1e-9  # the study's plane is horizontal
+
+
+def test_arm_rigid_gravity_torque_is_m_g_l_over_2_cos_q():
+    arm = load_study(ARM)
+    table = tabulate_joint(arm.model_copy(update={"gravity": (0.0, -9.81)}), "hub", -1.0, 2.0, ("tip_y",))
+    q = np.linspace(-0.9, 1.9, 7)
+    weight = RHO_A * L * 9.81  # the hub's 5 kg sits on the axis
+    assert table.gravity_torque(q) == pytest.approx(weight * L / 2 * np.cos(q), rel=1e-6)
+    assert table.potential(q) == pytest.approx(weight * L / 2 * np.sin(q), rel=1e-6, abs=1e-9)
+    assert table.at("tip_y", q) == pytest.approx(L * np.sin(q), rel=1e-9, abs=1e-12)
+
+
+def _circle_b(a: np.ndarray, branch: float) -> np.ndarray:
+    """Joint B of the four-bar with A at ``a``: the intersection of |B - A| = 0.18 and |B - O4| = 0.12 on the
+    side ``branch`` (+1 or -1) of the line A -> O4."""
+    b, c = np.linalg.norm(B0 - A0), np.linalg.norm(B0 - O4)
+    d = np.linalg.norm(O4 - a)
+    along = (b ** 2 - c ** 2 + d ** 2) / (2 * d)
+    e = (O4 - a) / d
+    return a + along * e + branch * math.sqrt(b ** 2 - along ** 2) * np.array([-e[1], e[0]])
+
+
+def _fourbar_pose(q: float, branch: float = None):
+    """(A, B) at crank angle q from the build pose, on the build pose's branch unless ``branch`` is given."""
+    a = 0.05 * np.array([math.cos(math.pi / 2 + q), math.sin(math.pi / 2 + q)])
+    if branch is None:
+        branch = 1.0 if np.linalg.norm(_circle_b(A0, 1.0) - B0) < 1e-5 else -1.0
+    return a, _circle_b(a, branch)
+
+
+def _angle(p, r):
+    return math.atan2(r[1] - p[1], r[0] - p[0])
+
+
+def _fourbar_closed_form(q: float, masses: dict, h: float = 1e-6):
+    """Rocker angle and joint-B angle from the build pose, J(q) and V'(q) from the closed-form kinematics:
+    J = sum m |v_c|^2 + I w^2, V' = d/dq sum m g y_c, rates per unit crank rate by central differences."""
+    def centres(x):
+        a, b = _fourbar_pose(x)
+        return {"crank": (a / 2, _angle(O2, a)), "coupler": ((a + b) / 2, _angle(a, b)),
+                "rocker": ((O4 + b) / 2, _angle(O4, b))}
+    up, down, here = centres(q + h), centres(q - h), centres(q)
+    J = V = 0.0
+    for name, (m, inertia) in masses.items():
+        v = (up[name][0] - down[name][0]) / (2 * h)
+        w = (up[name][1] - down[name][1]) / (2 * h)
+        J += m * float(v @ v) + inertia * w ** 2
+        V += m * 9.81 * v[1]
+    rocker0, coupler0 = _angle(O4, B0), _angle(A0, B0)
+    rocker, coupler = here["rocker"][1], here["coupler"][1]
+    return rocker - rocker0, (rocker - coupler) - (rocker0 - coupler0), J, V
+
+
+def test_fourbar_rigid_table_matches_the_closed_form_kinematics():
+    study = load_study(FOURBAR)
+    table = joint_tables(study)
+    rigid = joint_plant(study.model_copy(update={"mechanism": study.mechanism.with_pattern("RRR")})).built.model
+    masses = {b.name: (b.mass, b.inertia) for b in rigid.bodies}  # one body per rigid link
+    assert set(masses) == {"crank", "coupler", "rocker"}
+    masses["crank"] = (masses["crank"][0], masses["crank"][1] - study.motor.reflected_inertia())  # the rotor's
+    for q in (-0.25, 0.0, 0.4, 0.9, 1.25):
+        rocker, b_angle, J, V = _fourbar_closed_form(q, masses)
+        assert table.at("O4_angle", q) == pytest.approx(rocker, abs=2e-6)
+        assert table.at("B_angle", q) == pytest.approx(b_angle, abs=2e-6)
+        assert table.at("coupler_angle", q) == pytest.approx(rocker, abs=2e-6)  # control.sensor, as read
+        assert table.inertia(q) == pytest.approx(J, rel=1e-5)
+        assert table.gravity_torque(q) == pytest.approx(V, rel=1e-5, abs=1e-8)
+
+
+# --- the closed loop ---------------------------------------------------------------------------------------
+
+
+def test_pd_on_the_rigid_arm_is_the_closed_form_loop():
+    """Arm rigid, one step 0 -> 1 rad, PD on the hub angle (derivative on the measurement, filter N): the run
+    against the continuous loop q/r = Kp (s + N) / (J s^3 + J N s^2 + (Kd N + Kp) s + Kp N), J = 420 + 50."""
+    arm = load_study(ARM)
+    pd_spec = arm.control.controllers[0].model_copy(update={"derivative_filter": 20.0})
+    study = arm.model_copy(update={"mechanism": arm.mechanism.with_pattern("R"),
+                                   "integrator": arm.integrator.model_copy(update={"step": 1e-3})})
+    study = _with_control(study, controllers=(pd_spec,), steps=arm.control.steps[:1], duration=8.0)
+    plant = joint_plant(study)
+    J = RHO_A * L ** 3 / 3 + J_HUB + ROTOR
+    assert plant.motor_link_inertia() + plant.reflected_inertia == pytest.approx(J, rel=1e-12)
+    run = run_generic_control(study).runs[0]
+    assert run.status == "ok", run.reason
+    t = run.frame["time [s]"].to_numpy(float)
+    q = run.frame["motor_angle [rad]"].to_numpy(float)
+    kp, kd, N = pd_spec.kp, pd_spec.kd, pd_spec.derivative_filter
+    _, closed = signal.step(signal.lti([kp, kp * N], [J, J * N, kd * N + kp, kp * N]), T=t)
+    assert np.max(np.abs(q - closed)) < 6e-3  # the sampled loop (1 ms) against the continuous one
+    overshoot = 100 * (closed.max() - 1.0)
+    assert run.metrics["step1_overshoot [%]"] == pytest.approx(overshoot, abs=0.6)
+    wn, zeta = math.sqrt(kp / J), kd / (2 * math.sqrt(kp * J))  # the N -> infinity limit: 1 rad/s, 0.5
+    assert (wn, zeta) == pytest.approx((1.0, 0.5))
+    assert overshoot == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta ** 2)), abs=1.5)
+
+
+def hub_spring_roots(J: float, k: float, count: int) -> np.ndarray:
+    """Natural frequencies [rad/s] of a uniform beam pinned at a hub of inertia J held by a rotational spring k,
+    free at the tip: phi = A (cosh - cos) + B sinh + D sin (beta x), phi(0) = 0; the hub
+    EI phi''(0) = (k - J w^2) phi'(0); the free tip phi''(L) = phi'''(L) = 0."""
+    def det(w):
+        b = (w * w * RHO_A / EI) ** 0.25
+        x, stiff = b * L, k - J * w * w
+        return np.linalg.det(np.array([[2 * EI * b * b, -stiff * b, -stiff * b],
+                                       [math.cosh(x) + math.cos(x), math.sinh(x), -math.sin(x)],
+                                       [math.sinh(x) - math.sin(x), math.cosh(x), -math.cos(x)]]))
+    ws = np.linspace(0.2, 40.0, 4000)
+    v = [det(w) for w in ws]
+    return np.array([brentq(det, ws[i], ws[i + 1]) for i in range(len(ws) - 1) if np.sign(v[i]) != np.sign(v[i + 1])][:count])
+
+
+def test_hub_spring_roots_reach_the_clamped_and_pinned_free_beams():
+    """The reference itself: k = 0, J = 0 is the pinned-free beam (beta L 3.9266), J -> infinity clamped-free."""
+    scale = math.sqrt(EI / (RHO_A * L ** 4))
+    assert hub_spring_roots(0.0, 0.0, 1)[0] == pytest.approx(3.926602 ** 2 * scale, rel=1e-5)
+    assert hub_spring_roots(1e9, 0.0, 1)[0] == pytest.approx(1.875104 ** 2 * scale, rel=1e-5)
+
+
+def test_tip_rings_down_at_the_beam_frequency_after_a_move():
+    """Flexible arm, stiff PD (Kp 4700, Kd 300), 0 -> 0.1 rad: after the move the tip's deflection from the hub's
+    line rings at the first mode of the beam on a hub of J_hub + rotor held by Kp (2.485 rad/s), and decays."""
+    arm = load_study(ARM)
+    stiff = PDController(name="stiff", kp=4700.0, kd=300.0, derivative_filter=200.0, derivative_on="measurement",
+                         gravity_compensation="none")
+    study = _with_control(arm, controllers=(stiff,), duration=12.0,
+                          steps=(arm.control.steps[0].model_copy(update={"target": 0.1}),))
+    run = run_generic_control(study).runs[0]
+    assert run.success, run.message
+    f = run.frame
+    t, hub = f["time [s]"].to_numpy(float), f["motor_angle [rad]"].to_numpy(float)
+    tip = -f["tip_x [m]"].to_numpy(float) * np.sin(hub) + f["tip_y [m]"].to_numpy(float) * np.cos(hub)
+    after = t > 4.0
+    ring = tip[after] - tip[after].mean()
+    crossings = t[after][1:][np.sign(ring[1:]) != np.sign(ring[:-1])]
+    measured = math.pi / float(np.mean(np.diff(crossings)))
+    expected = hub_spring_roots(J_HUB + ROTOR, stiff.kp, 1)[0]
+    assert expected == pytest.approx(2.485, abs=2e-3)
+    assert measured == pytest.approx(expected, rel=0.01)  # 10 LPM units, damped by Kd
+    half = len(ring) // 2
+    assert np.max(np.abs(ring[half:])) < 0.7 * np.max(np.abs(ring[:half]))
+
+
+@pytest.fixture(scope="module")
+def fourbar_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fourbar") / "control"
+    result = _runner().invoke(main, ["control", str(FOURBAR), "-o", str(out), "-j", "1", "-q"])
+    return result, out
+
+
+def test_fbl_control_runs_the_fourbar_end_to_end(fourbar_run):
+    result, out = fourbar_run
+    assert result.exit_code == 0, result.output
+    summary = pd.read_csv(out / "control_summary.csv")
+    assert list(summary["controller"]) == ["pd_crank", "pd_rocker", "designed"]
+    assert (summary["status"] == "ok").all(), summary["message"].tolist()
+    assert summary["right_branch [-]"].all()
+    assert (summary["branch_error [rad]"].abs() < 1e-3).all()  # back at the build pose, on its branch
+    for name in summary["controller"]:
+        frame = pd.read_csv(out / f"{name}_timeseries.csv")
+        assert {"O4_angle [rad]", "B_angle [rad]", "coupler_mid_deflection [m]"} <= set(frame.columns)
+    assert {"tracking.png", "torque.png", "control.json"} <= {p.name for p in out.iterdir()}
+
+
+def test_the_branch_check_flags_the_crossed_fourbar(fourbar_run):
+    """The run's final joint-B angle replaced by the crossed branch's (the other circle intersection, closed
+    form) at the final crank angle: the branch check says so."""
+    _, out = fourbar_run
+    study = load_study(FOURBAR)
+    frame = pd.read_csv(out / "pd_crank_timeseries.csv")
+    q = float(frame["motor_angle [rad]"].iloc[-1])
+    a, b = _fourbar_pose(q)
+    _, crossed = _fourbar_pose(q, branch=-1.0 if np.linalg.norm(_circle_b(A0, 1.0) - B0) < 1e-5 else 1.0)
+    bend = lambda bb: _angle(O4, bb) - _angle(a, bb)  # noqa: E731
+    frame.loc[frame.index[-1], "B_angle [rad]"] = float(frame["B_angle [rad]"].iloc[-1]) + bend(crossed) - bend(b)
+    tables = joint_tables(study)
+    limit = study.motor.output_torque_limit()
+    assert generic_metrics(pd.read_csv(out / "pd_crank_timeseries.csv"), study, tables, limit)["right_branch [-]"]
+    bad = generic_metrics(frame, study, tables, limit)
+    assert not bad["right_branch [-]"] and abs(bad["branch_error [rad]"]) > 0.5
+
+
+def test_fbl_control_runs_the_flexible_arm_end_to_end(tmp_path):
+    out = tmp_path / "arm"
+    result = _runner().invoke(main, ["control", str(ARM), "-o", str(out), "-j", "1", "-q"])
+    assert result.exit_code == 0, result.output
+    summary = pd.read_csv(out / "control_summary.csv").set_index("controller")
+    assert (summary["status"] == "ok").all()
+    # the shaped move with its rigid feedforward rings the beam less than the PD's step response
+    assert summary.loc["designed", "peak_deflection_arm [m]"] < 0.5 * summary.loc["pd_hub", "peak_deflection_arm [m]"]
+    assert summary.loc["pd_hub", "step1_overshoot [%]"] == pytest.approx(15.0, abs=1.0)  # zeta 0.5, filtered
+
+
+# --- bad input: one line, exit 2, nothing written ------------------------------------------------------------
+
+
+def _edited(tmp_path: Path, path: Path, edit) -> Path:
+    data = yaml.safe_load(path.read_text())
+    edit(data)
+    out = tmp_path / path.name
+    out.write_text(yaml.safe_dump(data))
+    return out
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda d: d["control"].update(joint="O9"), "control.joint: no revolute joint 'O9'"),
+    (lambda d: d["control"].update(joint="O4"), "control.joint: 'O4' is not the joint the study's driver moves"),
+    (lambda d: d["control"].update(sensor="rocker_angle"), "control.sensor: no sensor 'rocker_angle'"),
+    (lambda d: d["control"].update(branch_joint="C"), "control.branch_joint: no revolute joint 'C'"),
+    (lambda d: d["control"].update(branch_joint="O2"), "control.branch_joint: 'O2' is the driven joint"),
+    (lambda d: d["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr"}),
+     "PD-LQR needs the six-bar's linear plant"),
+    (lambda d: d["control"]["controllers"][0].update(gravity_compensation="thesis"), "'thesis' is the six-bar's"),
+])
+def test_a_bad_generic_control_block_is_one_line_exit_2(tmp_path, edit, words):
+    study = _edited(tmp_path, FOURBAR, edit)
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["control", str(study), "-o", str(out), "-j", "1", "-q"])
+    assert result.exit_code == 2, result.output
+    lines = [x for x in (result.stderr or result.output).splitlines() if x.startswith("error:")]
+    assert len(lines) == 1 and words in lines[0], lines
+    assert not out.exists()
+
+
+def test_a_generic_study_without_a_control_block_loads_and_dumps_as_before():
+    """A generic study that gives no `control:` or `motor:` dumps without them (its study hash unchanged)."""
+    fourbar = load_study(ROOT / "studies" / "fourbar.yaml")
+    assert "control" not in fourbar.model_dump() and "motor" not in fourbar.model_dump()
+    assert "control" in load_study(FOURBAR).model_dump()
+
+
+def test_the_six_bar_refuses_the_generic_control_fields(tmp_path):
+    study = _edited(tmp_path, ROOT / "studies" / "thesis.yaml", lambda d: d.setdefault("control", {}).update(joint="O_r"))
+    result = _runner().invoke(main, ["validate", str(study)])
+    assert result.exit_code == 2
+    assert "joint, sensor and branch_joint are for a generic" in (result.stderr or result.output)
