@@ -8,7 +8,8 @@
   second-order wn = sqrt(Kp/J), zeta = Kd/(2 sqrt(Kp J)) as N -> infinity);
 - the tip's ringing after a move under a stiff PD against Euler-Bernoulli beam theory: a beam pinned at a hub
   of inertia J_h held by a rotational spring Kp, free at the tip (its characteristic determinant);
-- the branch check: the four-bar's crossed branch (the other circle intersection) is flagged.
+- the branch check: the four-bar's crossed branch (the other circle intersection) is flagged;
+- the linear plant PD-LQR designs on: the beam pinned on a free hub (beam theory).
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ from scipy import signal
 from scipy.optimize import brentq
 
 from fbl_cli.cli.main import main
-from fbl_cli.control.generic import generic_metrics, joint_plant, joint_tables, run_generic_control
+from fbl_cli.control.generic import (generic_metrics, joint_operating_point, joint_plant, joint_tables,
+                                     run_generic_control)
 from fbl_cli.control.rigid import tabulate_joint
-from fbl_cli.schema.control import PDController
+from fbl_cli.schema.control import PDController, PDLQRController
 from fbl_cli.schema.load import load_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -202,6 +204,43 @@ def test_tip_rings_down_at_the_beam_frequency_after_a_move():
     assert np.max(np.abs(ring[half:])) < 0.7 * np.max(np.abs(ring[:half]))
 
 
+def _damped_arm(alpha: float):
+    arm = load_study(ARM)
+    links = tuple(x.model_copy(update={"damping": alpha}) for x in arm.mechanism.links)
+    return arm.model_copy(update={"mechanism": arm.mechanism.model_copy(update={"links": links})})
+
+
+def _pd_lqr(study, **update):
+    base = study.control.controllers[0]
+    spec = PDLQRController(name="pd_lqr", **{**base.model_dump(exclude={"type", "name"}), "operating_angle": 0.5,
+                                              "outputs": ("motor_angle", "arm_tip_deflection"), **update})
+    return _with_control(study, controllers=(base, spec))
+
+
+def test_pd_lqr_linearisation_of_the_arm_is_the_beam_on_a_free_hub():
+    """The generic plant PD-LQR designs on, released at the hub (lightly damped): its lowest poles are the rigid
+    rotation (a double pole at 0) and the pinned-free beam on a hub of J_hub + rotor (beam theory)."""
+    op = joint_operating_point(_damped_arm(1e-4), 0.5, ["motor_angle", "arm_tip_deflection"])
+    assert op.success, op.message
+    poles = np.linalg.eigvals(np.asarray(op.linear.state_space().A))
+    assert np.sum(np.abs(poles) < 1e-4) == 2
+    frequencies = np.sort(np.abs(poles.imag[poles.imag > 1e-3]))[:2]
+    assert frequencies == pytest.approx(hub_spring_roots(J_HUB + ROTOR, 0.0, 2), rel=1e-2)  # 0.07 %, 0.8 %
+
+
+def test_pd_lqr_on_the_damped_arm_runs_and_damps_the_tip():
+    runs = run_generic_control(_pd_lqr(_damped_arm(1e-3), order=4)).runs
+    assert runs[1].status in ("ok", "degraded") and runs[1].success, runs[1].message  # bounded to the end
+    assert runs[1].metrics["linear_closed_loop_stable [-]"]
+    assert runs[1].metrics["peak_deflection_arm [m]"] < 0.6 * runs[0].metrics["peak_deflection_arm [m]"]
+
+
+def test_pd_lqr_on_the_undamped_arm_says_why_in_one_line():
+    """Every mode of the undamped arm is neutral: nothing for the balanced reduction to reduce."""
+    run = run_generic_control(_pd_lqr(load_study(ARM), order=4)).runs[1]
+    assert run.status == "error" and "no stable part to reduce" in run.reason and "\n" not in run.reason
+
+
 @pytest.fixture(scope="module")
 def fourbar_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("fourbar") / "control"
@@ -269,8 +308,11 @@ def _edited(tmp_path: Path, path: Path, edit) -> Path:
     (lambda d: d["control"].update(sensor="rocker_angle"), "control.sensor: no sensor 'rocker_angle'"),
     (lambda d: d["control"].update(branch_joint="C"), "control.branch_joint: no revolute joint 'C'"),
     (lambda d: d["control"].update(branch_joint="O2"), "control.branch_joint: 'O2' is the driven joint"),
-    (lambda d: d["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr"}),
-     "PD-LQR needs the six-bar's linear plant"),
+    (lambda d: ([x.update(flexible=False) for x in d["mechanism"]["links"]],
+                d["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr"})),
+     "this pattern has no flexible link"),
+    (lambda d: d["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr", "outputs": ["tip_angle"]}),
+     "no sensor tip_angle"),
     (lambda d: d["control"]["controllers"][0].update(gravity_compensation="thesis"), "'thesis' is the six-bar's"),
 ])
 def test_a_bad_generic_control_block_is_one_line_exit_2(tmp_path, edit, words):

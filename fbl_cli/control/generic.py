@@ -41,9 +41,9 @@ def generic_problem(study: Study, specs) -> str | None:
         if spec not in specs:
             continue
         where = f"control.controllers[{k}] ({spec.name})"
-        if spec.type == "pd_lqr":
-            return (f"{where}: PD-LQR needs the six-bar's linear plant and estimator outputs; on a generic study "
-                    "run the PD or the designed controller")
+        if spec.type == "pd_lqr" and not any(x.flexible for x in mech.links):
+            return (f"{where}: PD-LQR's estimator and LQR are for the flexible links' vibration; this pattern has "
+                    "no flexible link (run the PD or the designed controller)")
         if spec.gravity_compensation == "thesis":
             return f"{where}.gravity_compensation: 'thesis' is the six-bar's eq. 4.12; use 'exact' or 'none'"
         if spec.type == "pd" and spec.feedback == "coupler" and cfg.sensor is None:
@@ -87,15 +87,31 @@ def joint_tables(study: Study):
     return table
 
 
-def joint_plant(study: Study):
-    """The plant (``build_joint_plant``) with ``coupler_angle``, a copy of ``second_sensor``, among its sensors."""
+def joint_plant(study: Study, angle: float = 0.0):
+    """The plant (``build_joint_plant``, at rest with the joint held at ``angle``) with ``coupler_angle``, a copy
+    of ``second_sensor``, among its sensors."""
     from fbl_cli.control.plant import build_joint_plant
 
-    plant = build_joint_plant(study, control_joint(study.control, study.mechanism))
+    plant = build_joint_plant(study, control_joint(study.control, study.mechanism), angle)
     name = second_sensor(study)
     plant.built.sensors.append(replace(sensors_named(plant.built.sensors, (name,), "control.sensor")[name],
                                        name=SENSOR_ALIAS))
     return plant
+
+
+def joint_operating_point(study: Study, angle: float, outputs: list[str]):
+    """``trim.operating_point`` of a generic study: the plant at rest with the joint held at ``angle`` [rad], the
+    joint released with its holding torque as the input's operating value, linearised to ``outputs`` (the
+    plant's sensor names, ``coupler_angle`` among them)."""
+    from fbl_cli import multibody as mb
+    from fbl_cli.dynamics.trim import OperatingPoint
+
+    plant = joint_plant(study, angle)
+    model, hold = plant.built.model, plant.holding_torque
+    released = plant.equilibrium()
+    chosen = list(sensors_named(plant.built.sensors, outputs, "pd_lqr outputs").values())
+    return OperatingPoint(True, released.message, plant.built, released, hold,
+                          mb.linearize(model, released, outputs=chosen))
 
 
 def generic_metrics(frame, study: Study, tables, limit: float) -> dict[str, object]:
@@ -189,6 +205,38 @@ def generic_bounds(study: Study, tables, limit: float) -> dict[str, float]:
     return out
 
 
+def check_outputs(study: Study, specs, plant) -> None:
+    """Refuse, before anything runs, a PD-LQR whose outputs the plant lacks (UnknownSensorError) or whose order is
+    above the linear model's states (ControlError), as ``run.check_controllers`` on the six-bar."""
+    from fbl_cli.control.run import ControlError
+
+    model = plant.built.model
+    states = 2 * (model.n_coordinates - model.n_constraints)
+    for k, spec in enumerate(study.control.controllers):
+        if spec not in specs or spec.type != "pd_lqr":
+            continue
+        where = f"control.controllers[{k}] ({spec.name})"
+        sensors_named(plant.built.sensors, spec.outputs, f"{where}.outputs")
+        if spec.order is not None and spec.order > states:
+            raise ControlError(f"{where}.order: {spec.order} is above the linear model's {states} states")
+        tracked = SENSOR_ALIAS if spec.feedback == "coupler" else "motor_angle"
+        if spec.form == "deviation" and tracked not in spec.outputs:
+            raise ControlError(f"{where}.outputs: the deviation form needs the fed-back angle {tracked}")
+
+
+def _controller(spec, study: Study, tables, ref, plant, limit: float, designs: dict):
+    """The controller of ``spec`` on the generic study's table and plant (as ``run._controller``)."""
+    from fbl_cli.control.controllers import PD, Designed
+
+    if spec.type == "pd":
+        return PD(spec, study, tables, ref)
+    if spec.type == "designed":
+        return Designed(spec, study, tables, study.control.steps, limit, plant.motor_link_inertia())
+    from fbl_cli.control.pd_lqr import PDLQR
+
+    return PDLQR(spec, study, tables, ref, plant, limit, designs)
+
+
 def run_generic_control(study: Study, names: list[str] | None = None,
                         progress: Callable[[str, float], None] | None = None):
     """Run a generic study's controllers (all, or those named) closed loop on its plant, as ``fbl control``.
@@ -212,11 +260,11 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     run.ControlError
         The control block cannot be run on this study (``generic_problem``: one line naming the field).
     """
-    from fbl_cli.control.controllers import PD, Designed, step_reference
+    from fbl_cli.control.controllers import step_reference
     from fbl_cli.control.closed_loop import simulate_closed_loop
     from fbl_cli.control.perturb import plant_record
     from fbl_cli.control.plant import Actuator
-    from fbl_cli.control.run import RUNAWAY, ControlError, ControlResult, ControllerRun, with_sample_time
+    from fbl_cli.control.run import RUNAWAY, ControlError, ControlResult, ControllerRun, design_metrics, with_sample_time
     from fbl_cli.control.status import judge
 
     cfg = study.control
@@ -226,14 +274,14 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         raise ControlError(problem)
     limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
     tables, plant = joint_tables(study), joint_plant(study)
+    check_outputs(study, specs, plant)
     ref = step_reference(cfg.steps)
-    runs = []
+    runs, designs = [], {}
     for spec in specs:
         spec = with_sample_time(spec, study)
         wall = time.perf_counter()
         try:
-            ctl = PD(spec, study, tables, ref) if spec.type == "pd" else \
-                Designed(spec, study, tables, cfg.steps, limit, plant.motor_link_inertia())
+            ctl = _controller(spec, study, tables, ref, plant, limit, designs)
         except Exception as exc:  # a design that cannot be made is that controller's failure
             runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}", status="error",
                                       reason=f"design: {exc}"))
@@ -249,12 +297,15 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         metrics = generic_metrics(frame, study, tables, limit)
         if hasattr(ctl, "move_time"):
             metrics["shaped_move_time [s]"] = ctl.move_time
+        design = getattr(ctl, "design", {})
+        metrics.update(design_metrics(design))
         judged = {**metrics, "coupler_branch_error [rad]": metrics.get("branch_error [rad]", 0.0)}
         status, reason = judge(res.success, res.message, frame, judged, cfg.steps, cfg.duration, limit)
         if not metrics["right_branch [-]"]:
             reason = reason.replace("the coupler ends", f"joint {cfg.branch_joint} ends")
         rest = (res.trajectory.q[-1].copy(), float(res.trajectory.u[-1, 0])) if res.success else None
-        runs.append(ControllerRun(spec.name, spec.type, res.success, res.message, frame, metrics, {},
+        message = "; ".join([res.message] + list(design.get("warnings", [])))
+        runs.append(ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason, rest))
     return ControlResult(study.mechanism.default_pattern() or "generic", limit, study.motor.torque_limit_at, runs,
                          generic_bounds(study, tables, limit), plant_record(study), None)

@@ -21,7 +21,7 @@ from fbl_cli.schema import PDLQRController, Study
 from fbl_cli.control.controllers import PD
 from fbl_cli.control.estimation import DiscreteEstimatorLQR, lqr_gain, reference_steady_state
 from fbl_cli.control.plant import Plant, PoseTables
-from fbl_cli.control.reduction import (REPRESENTED, balanced_reduction, channel_errors, discretise,
+from fbl_cli.control.reduction import (MARGIN, REPRESENTED, balanced_reduction, channel_errors, discretise,
                                        frequency_response_comparison, step_comparison)
 from fbl_cli.dynamics.trim import operating_point
 
@@ -30,8 +30,14 @@ MICRO = 1e6  # deflection outputs enter the design in micrometres, angles in rad
 
 def reduced_plant(study: Study, pattern: str, spec: PDLQRController, rotor: float):
     """Trim at the operating angle, release the motor, linearise to the outputs (deflections in um) and
-    reduce: (holding torque, output values there, output scales, full model, ReductionResult)."""
-    op = operating_point(study, pattern, spec.operating_angle, list(spec.outputs), rotor)
+    reduce: (holding torque, output values there, output scales, full model, ReductionResult). A generic
+    study's operating angle is its driven joint's (``control.generic.joint_operating_point``)."""
+    if study.links is None:  # a generic study: its plant with the driven joint held there (control.generic)
+        from fbl_cli.control.generic import joint_operating_point
+
+        op = joint_operating_point(study, spec.operating_angle, list(spec.outputs))
+    else:
+        op = operating_point(study, pattern, spec.operating_angle, list(spec.outputs), rotor)
     if not op.success:
         raise ValueError(f"trim at q = {spec.operating_angle:g} rad: {op.message}")
     sensors = {s.name: s for s in op.built.sensors}
@@ -43,7 +49,14 @@ def reduced_plant(study: Study, pattern: str, spec: PDLQRController, rotor: floa
     full = type(full)(full.A, full.B, scale[:, None] * full.C, scale[:, None] * full.D)
     if spec.order is not None and spec.order > full.nstates:
         raise ValueError(f"controllers.{spec.name}.order {spec.order} exceeds the model's {full.nstates} states")
-    red = balanced_reduction(full, order=spec.order, threshold=spec.hsv_threshold)
+    try:
+        red = balanced_reduction(full, order=spec.order, threshold=spec.hsv_threshold)
+    except ValueError:
+        if np.all(np.linalg.eigvals(np.asarray(full.A)).real >= -MARGIN):  # e.g. a generic study's undamped links
+            raise ValueError(f"balanced reduction: none of the linear model's {full.nstates} states decays faster "
+                             f"than {MARGIN:g} 1/s (undamped or unstable), so there is no stable part to reduce; "
+                             "give the flexible links damping") from None
+        raise
     if not red.success:
         raise ValueError(f"balanced reduction: {red.message}")
     return op.holding_torque, y_op, scale, full, red

@@ -139,6 +139,12 @@ class JointPlant(Plant):
 
     joint: str = ""
     pivot: tuple[float, float] = (0.0, 0.0)  # the driven joint's point, build pose [m]
+    multipliers: np.ndarray | None = None  # the released model's Lagrange multipliers at q0 (the held ones less the driver's)
+
+    def equilibrium(self) -> mb.Equilibrium:
+        """The released plant's static equilibrium at q0 with the input at ``holding_torque``: the held one, its
+        driver's row taken out (no second solve: without gravity there is no load to converge against)."""
+        return mb.Equilibrium(True, f"held at joint {self.joint}, released", self.q0, self.multipliers, 0.0, 0)
 
     def motor_link_inertia(self) -> float:
         """Inertia about the driven joint of the body the motor turns, rotor excluded [kg m^2]."""
@@ -149,21 +155,24 @@ class JointPlant(Plant):
         return body.inertia - self.reflected_inertia + body.mass * float(arm @ arm)
 
 
-def build_joint_plant(study: Study, joint: str) -> JointPlant:
+def build_joint_plant(study: Study, joint: str, angle: float = 0.0) -> JointPlant:
     """A generic study (its links' ``flexible`` as the pattern) with a torque input at ``joint`` and the rotor's
-    J N^2 on the body it turns, in static equilibrium at the build pose (the joint held at 0 by its driver)."""
+    J N^2 on the body it turns, in static equilibrium with the joint held at ``angle`` [rad] from the build pose
+    (by its driver; default 0, the build pose), the holding torque its input's value there."""
     from fbl_cli.mechanism.generic import build_generic, torque_driven
 
     ref = identity_reference()
     drivers = {d.joint: d.name for d in study.mechanism.drivers}
     held = () if joint in drivers else ((joint, lambda t: ref.evaluate(t)),)
     built = build_generic(study, reference=ref, held=held)
-    home = mb.equilibrium(built.model, t=0.0)
+    home = mb.equilibrium(built.model, t=float(angle))
     if not home.success:
-        raise RuntimeError(f"static equilibrium at the build pose: {home.message}")
+        raise RuntimeError(f"static equilibrium with joint {joint} at {angle:g} rad: {home.message}")
     rows = [d.name for d in built.model.driver_rows]
-    hold = float(home.driver_loads(built.model)[rows.index(drivers.get(joint, f"held {joint}"))])
+    k = rows.index(drivers.get(joint, f"held {joint}"))
+    hold = float(home.driver_loads(built.model)[k])
+    lam = np.delete(home.lam, built.model.n_constraints - len(rows) + k)
     jr = study.motor.reflected_inertia()
     free = torque_driven(build_generic(study, reference=ref, held=held), joint, jr)
     pivot = next(j.at for j in study.mechanism.joints if j.name == joint)
-    return JointPlant(free, home.q, hold, jr, joint, tuple(pivot))
+    return JointPlant(free, home.q, hold, jr, joint, tuple(pivot), lam)
