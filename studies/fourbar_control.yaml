@@ -45,7 +45,9 @@ control:
     - {at: 0.0, target: 1.0}
     - {at: 1.0, target: 0.0}
   duration: 2.0
-  controllers:
-    - {name: pd_crank, type: pd, feedback: actuator, kp: 0.5, kd: 0.015, derivative_filter: 300.0}
-    - {name: pd_rocker, type: pd, feedback: coupler, kp: 1.0, kd: 0.03, derivative_filter: 300.0}
+  controllers:   # derivative on the measured angle: no kick at the steps
+    - {name: pd_crank, type: pd, feedback: actuator, kp: 1.0, kd: 0.04, derivative_filter: 300.0,
+       derivative_on: measurement}
+    - {name: pd_rocker, type: pd, feedback: coupler, kp: 1.0, kd: 0.04, derivative_filter: 300.0,
+       derivative_on: measurement}
     - {name: designed, type: designed, coupler_gain: 0.0, coupler_damping: 0.0, coupler_span: null}

@@ -39,7 +39,8 @@ from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _ou
                    "the worst case, uncertainty_cases.csv and uncertainty.png.")
 @svg_option
 def control(study, pattern, controllers, out, check, quiet, margins, jobs, executor, scheduler, uncertainty, svg):
-    """Closed-loop control of the six-bar: the study's controllers on the nonlinear plant with the motor.
+    """Closed-loop control of the six-bar (or of a generic study's driven joint): the study's controllers on the
+    nonlinear plant with the motor.
 
     The plant is the pattern's flexible six-bar with the motor torque as input, the rotor's
     reflected inertia J N^2 on link r, the torque saturated at the study's limit (read at the
@@ -64,6 +65,12 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     summary gets each controller's recovery time into the 2 % band and its peak deviation.
     The controllers run on a worker pool as `fbl sweep`'s (--jobs, --executor); -j 1 gives the same files.
     With --uncertainty the study's `control.uncertainty` cases run instead (see --uncertainty).
+
+    A generic study (`mechanism:`) is controlled at `control.joint` (its driver's joint; the motor's torque
+    replaces the driver), `control.sensor` is the second measurement (PD feedback 'coupler', the designed
+    controller's second loop) and `control.branch_joint` the joint of the branch check; gravity compensation and
+    feedforward come from its rigid version (every link rigid). Its controllers run here one after another; the
+    loop analysis, `control.plant`, `control.disturbance` and --uncertainty are for the six-bar so far.
 
     Each controller gets a status (the summary's `status`, the reason in `message`): ok (settled on
     every step, on the home branch, bounded, no limit cycle or growth in the last hold, saturated at
@@ -117,7 +124,11 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     jobs = worker_count(jobs, scheduler)
     runs = len(set(controllers)) or len(st.control.controllers)
     try:
-        if min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
+        if st.links is None:  # a generic study's controllers run here, one after another (control.generic)
+            if margins and not quiet:
+                click.echo("note: the loop analysis (--margins) is for a six-bar study so far; not run", err=True)
+            result = run_control(st, pat, list(controllers) or None, progress=progress, margins=False)
+        elif min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
             result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
         else:
             with open_runner(executor, min(jobs, runs), scheduler, run_control_task, failed_task) as runner:

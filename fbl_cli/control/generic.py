@@ -120,8 +120,8 @@ def generic_metrics(frame, study: Study, tables, limit: float) -> dict[str, obje
 
     As ``run.run_metrics`` on the six-bar: the branch check compares the branch joint's final angle with the
     rigid version's at the final joint angle (``BRANCH_TOLERANCE``); no branch joint, no check (True). The
-    vibration is the link's ``vibration_sensor`` less its quasi-static part, timed from each step into the
-    ``residual_band`` of that step's peak.
+    vibration is the link's ``vibration_sensor`` less its quasi-static part (filtered over each step's window
+    alone), timed from each step into the ``residual_band`` of that step's peak.
     """
     from fbl_cli.control.response import saturation_time, torque_within_limit, vibration_suppression_time
     from fbl_cli.control.run import BRANCH_TOLERANCE, meets_targets, reference_step_metrics
@@ -166,15 +166,17 @@ def generic_metrics(frame, study: Study, tables, limit: float) -> dict[str, obje
         nodes = [c for c in frame.columns if c.startswith(f"{link.name}_deflection_")]
         if nodes:
             out.update(deflection_size(t, frame[nodes].to_numpy(float), link.name))
-        tip = frame[col].to_numpy(float)
-        wobble = tip - quasi_static(t, tip[:, None], quasi_static_cutoff(link, t))[:, 0]
+        tip, cutoff = frame[col].to_numpy(float), quasi_static_cutoff(link, t)
         for k, (a, b, whole) in enumerate(windows, start=1):
             w = (t >= a) & (t <= b)
             key = f"step{k}_vibration_suppression_time_{link.name} [s]"
-            if np.count_nonzero(w) < 2 or not whole:
+            if np.count_nonzero(w) < 8 or not whole:
                 out[key], worst[link.name] = math.nan, math.inf
                 continue
-            s = vibration_suppression_time(t[w], wobble[w], a, study.residual_band * float(np.max(np.abs(tip[w]))))
+            # the quasi-static part of this step's window alone: the zero-phase filter over the whole record
+            # would carry the next step's ringing back into the end of this one
+            wobble = tip[w] - quasi_static(t[w], tip[w][:, None], cutoff)[:, 0]
+            s = vibration_suppression_time(t[w], wobble, a, study.residual_band * float(np.max(np.abs(tip[w]))))
             out[key] = s.time
             worst[link.name] = max(worst.get(link.name, 0.0), s.time if s.settled else math.inf)
     out["vibration_suppression_time [s]"] = max(worst.values(), default=0.0)
