@@ -542,6 +542,19 @@ def _falls(frame, column: str, level: float) -> np.ndarray:
     return np.nonzero((x[:-1] > 0) & (x[1:] <= 0))[0]
 
 
+def _fourbar_control_turns_and_its_coupler_bends(run):
+    """The crank-rocker of fourbar.yaml with a flexible coupler: one crank turn, the rocker's Grashof swing (as
+    ``_fourbar_turns_its_crank_once``; its O4 joint measures the other way round), the coupler bending a little
+    (`fbl control` on it: tests/test_generic_control.py)."""
+    f = pd.read_csv(run("fourbar_control")[2] / "timeseries.csv")
+    assert f["O2_angle [rad]"].iloc[-1] == pytest.approx(2 * np.pi, abs=1e-7)
+    coupler, rocker = np.hypot(0.166296, 0.068888), np.hypot(0.016296, 0.118888)
+    at_O4 = lambda r: np.arccos((0.15 ** 2 + rocker ** 2 - r ** 2) / (2 * 0.15 * rocker))  # noqa: E731
+    assert np.ptp(f["O4_angle [rad]"]) == pytest.approx(at_O4(coupler + 0.05) - at_O4(coupler - 0.05), abs=1e-4)
+    assert 1e-7 < f["coupler_mid_deflection [m]"].abs().max() < 1e-3
+    return {"torque.png", "deflection.png"}
+
+
 def _arm_spins_and_stays_bounded(run):
     """60 rad of hub turn; the tip deflection stays below 1 m (0.73 m measured; tests/test_generic_flex.py checks
     it against the stiffened one-mode model)."""
@@ -574,7 +587,8 @@ EXAMPLE_CHECKS = {"pendulum": _pendulum_swings_from_the_horizontal, "fourbar": _
                   "cart_pendulum": _cart_stops_and_the_pendulum_swings_on, "thesis": _thesis,
                   "thesis_soft": _thesis_soft_deflects_more, "thesis_curved": _thesis_curved_crank_bends,
                   "flexible_arm": _arm_spins_and_stays_bounded, "slider_crank_flexible": _slider_strokes_and_rod_bends,
-                  "cantilever_statics": _cantilever_drops_as_the_elastica}
+                  "cantilever_statics": _cantilever_drops_as_the_elastica,
+                  "fourbar_control": _fourbar_control_turns_and_its_coupler_bends}
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "studies").glob("*.yaml")), ids=lambda p: p.stem)

@@ -170,7 +170,8 @@ def hub_spring_roots(J: float, k: float, count: int) -> np.ndarray:
                                        [math.sinh(x) - math.sin(x), math.cosh(x), -math.cos(x)]]))
     ws = np.linspace(0.2, 40.0, 4000)
     v = [det(w) for w in ws]
-    return np.array([brentq(det, ws[i], ws[i + 1]) for i in range(len(ws) - 1) if np.sign(v[i]) != np.sign(v[i + 1])][:count])
+    roots = [brentq(det, ws[i], ws[i + 1]) for i in range(len(ws) - 1) if np.sign(v[i]) != np.sign(v[i + 1])]
+    return np.array(roots[:count])
 
 
 def test_hub_spring_roots_reach_the_clamped_and_pinned_free_beams():
@@ -314,6 +315,7 @@ def _edited(tmp_path: Path, path: Path, edit) -> Path:
     (lambda d: d["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr", "outputs": ["tip_angle"]}),
      "no sensor tip_angle"),
     (lambda d: d["control"]["controllers"][0].update(gravity_compensation="thesis"), "'thesis' is the six-bar's"),
+    (lambda d: d["control"].update(duration=1e7), "control.duration: too long a run"),
 ])
 def test_a_bad_generic_control_block_is_one_line_exit_2(tmp_path, edit, words):
     study = _edited(tmp_path, FOURBAR, edit)
@@ -333,7 +335,18 @@ def test_a_generic_study_without_a_control_block_loads_and_dumps_as_before():
 
 
 def test_the_six_bar_refuses_the_generic_control_fields(tmp_path):
-    study = _edited(tmp_path, ROOT / "studies" / "thesis.yaml", lambda d: d.setdefault("control", {}).update(joint="O_r"))
+    study = _edited(tmp_path, ROOT / "studies" / "thesis.yaml",
+                    lambda d: d.setdefault("control", {}).update(joint="O_r"))
     result = _runner().invoke(main, ["validate", str(study)])
     assert result.exit_code == 2
     assert "joint, sensor and branch_joint are for a generic" in (result.stderr or result.output)
+
+
+def test_fbl_validate_checks_a_generic_control_block_for_the_pattern(tmp_path):
+    """PD-LQR with every link rigid (-p RRR) is refused by `fbl validate` as by `fbl control`; with the study's
+    pattern (a flexible coupler) it is valid; a generic study without a control block is not checked."""
+    study = _edited(tmp_path, FOURBAR, lambda d: d["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr"}))
+    assert _runner().invoke(main, ["validate", str(study)]).exit_code == 0
+    result = _runner().invoke(main, ["validate", str(study), "-p", "RRR"])
+    assert result.exit_code == 2 and "this pattern has no flexible link" in (result.stderr or result.output)
+    assert _runner().invoke(main, ["validate", str(ROOT / "studies" / "fourbar.yaml")]).exit_code == 0

@@ -331,8 +331,8 @@ def test_curved_link_tip_against_castigliano():
 
 
 def test_control_of_a_generic_study_says_why_not(tmp_path):
-    """Not yet for generic studies: one line, exit 2, nothing written (`fbl sweep` runs them:
-    tests/test_generic_sweep.py)."""
+    """A generic study without a `control:` block: one line, exit 2, nothing written (with one, `fbl control`
+    runs it: tests/test_generic_control.py)."""
     for args in (["control", str(SLIDER_CRANK), "-o", str(tmp_path / "c")],):
         result = _runner().invoke(main, args)
         errors = [ln for ln in result.stderr.splitlines() if ln.lower().startswith("error")]

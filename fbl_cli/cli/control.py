@@ -139,7 +139,7 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
         sys.exit(EXIT_BAD_INPUT)
     if not quiet and tty:
         click.echo("", err=True)
-    links = [l for l, f in flexible_links(pat).items() if f] if st.links is not None else []  # generic: no midpoint
+    links = [n for n, f in flexible_links(pat).items() if f] if st.links is not None else []  # generic: no midpoint
     folder = stage_folder(out)
     origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
     written = control_report.write_control(result, folder, links, origin, svg)

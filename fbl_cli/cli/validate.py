@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from fbl_cli.cli.common import EXIT_FAILED, _closed, _reference, _refuse, _study, pattern_option
+from fbl_cli.cli.common import EXIT_FAILED, _closed, _reference, _refuse, _study, generic_pattern, pattern_option
 
 
 @click.command()
@@ -41,6 +41,11 @@ def validate(study, pattern, max_configurations):
             sweep_size = check_grid(st, max_configurations or MAX_CONFIGURATIONS)
             check_control(st)  # the study's own pattern, which `fbl control` runs without -p
         except (SweepError, ControlError, UnknownSensorError) as exc:
+            _refuse(f"{study}: {exc}")
+    else:  # a generic study's control block, as `fbl control` refuses it before running
+        try:
+            check_control(generic_pattern(st, pattern))
+        except ControlError as exc:
             _refuse(f"{study}: {exc}")
     built = build(st, pattern, reference=ref)
     m = built.model

@@ -29,6 +29,9 @@ SENSOR_ALIAS = "coupler_angle"  # the name the controllers read the second measu
 def generic_problem(study: Study, specs) -> str | None:
     """Why the generic study's control block cannot be run with the controllers ``specs`` (one line), or None."""
     mech, cfg = study.mechanism, study.control
+    if "control" not in study.model_fields_set:
+        return ("control: the study gives no `control:` block; a generic study needs its own steps and controllers "
+                "(the defaults are the six-bar thesis's)")
     joint = control_joint(cfg, mech)
     if joint is None:
         return "control.joint: the study has no driver; name the revolute joint the motor turns"
@@ -199,7 +202,8 @@ def generic_bounds(study: Study, tables, limit: float) -> dict[str, float]:
     target, m = study.control.steps[0].target, study.motor
     rotor = m.reflected_inertia()
     out = {}
-    for reading, lim in (("output", m.torque_limit), ("motor_shaft", m.torque_limit * m.gear_ratio * m.gear_efficiency)):
+    shaft = m.torque_limit * m.gear_ratio * m.gear_efficiency
+    for reading, lim in (("output", m.torque_limit), ("motor_shaft", shaft)):
         bb = bang_bang(lambda q: tables.inertia(q) + rotor, tables.gravity_torque, tables.potential, 0.0, target,
                        lim) if target != 0.0 else None
         out[f"minimum_time_arrival_{reading}_reading [s]"] = bb.arrival_time if bb and bb.success else math.inf
@@ -266,7 +270,8 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     from fbl_cli.control.closed_loop import simulate_closed_loop
     from fbl_cli.control.perturb import plant_record
     from fbl_cli.control.plant import Actuator
-    from fbl_cli.control.run import RUNAWAY, ControlError, ControlResult, ControllerRun, design_metrics, with_sample_time
+    from fbl_cli.control.run import (RUNAWAY, ControlError, ControllerRun, ControlResult, design_metrics,
+                                     with_sample_time)
     from fbl_cli.control.status import judge
 
     cfg = study.control

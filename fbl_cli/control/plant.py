@@ -139,7 +139,7 @@ class JointPlant(Plant):
 
     joint: str = ""
     pivot: tuple[float, float] = (0.0, 0.0)  # the driven joint's point, build pose [m]
-    multipliers: np.ndarray | None = None  # the released model's Lagrange multipliers at q0 (the held ones less the driver's)
+    multipliers: np.ndarray | None = None  # the released model's multipliers at q0: the held ones less the driver's
 
     def equilibrium(self) -> mb.Equilibrium:
         """The released plant's static equilibrium at q0 with the input at ``holding_torque``: the held one, its

@@ -86,8 +86,20 @@ def chebyshev_points(lo: float, hi: float, count: int) -> np.ndarray:
     return 0.5 * (lo + hi) - 0.5 * (hi - lo) * np.cos((2 * k + 1) * np.pi / (2 * count))
 
 
+class _Table:
+    """What every rigid table reads the same way from its ``at``."""
+
+    def inertia(self, q):
+        """J(q) [kg m^2] of the mechanism about its driven joint (rotor excluded)."""
+        return self.at("inertia", q)
+
+    def gravity_torque(self, q):
+        """V'(q) [N m], the static holding torque at the driven joint."""
+        return self.at("gravity_torque", q)
+
+
 @dataclass
-class RigidTable:
+class RigidTable(_Table):
     """J(q), V'(q), theta2(q) and theta4(q) of the rigid six-bar on [-q_max, q_max] (SI, q the motor angle).
 
     Each side of the toggle is tabulated on its own Chebyshev points in [guard, q_max] (mirrored:
@@ -153,14 +165,6 @@ class RigidTable:
         inside = np.abs(np.asarray(q, float)) <= self.q_max
         out = np.where(inside, self._piecewise(q, neg.deriv(), self._bridges[name].derivative(), pos.deriv()), 0.0)
         return out if out.ndim else float(out)
-
-    def inertia(self, q):
-        """J(q) [kg m^2] of the mechanism alone (rotor excluded)."""
-        return self.at("inertia", q)
-
-    def gravity_torque(self, q):
-        """V'(q) [N m], the static holding torque."""
-        return self.at("gravity_torque", q)
 
     def potential(self, q):
         """V(q) - V(0) [J], the antiderivative of ``gravity_torque``."""
@@ -244,7 +248,7 @@ _CONTINUATION_STEP = 0.05  # rad: the largest step of the driven joint between t
 
 
 @dataclass
-class JointTable:
+class JointTable(_Table):
     """J(q), V'(q) and the named sensors of a generic study's rigid version along its driven joint's coordinate q.
 
     One Chebyshev series per quantity on [lo, hi] (no toggle to bridge: the rigid velocity system is solved by
@@ -286,14 +290,6 @@ class JointTable:
         q = np.asarray(q, float)
         out = np.where((q >= self.lo) & (q <= self.hi), self._fit(name).deriv()(np.clip(q, self.lo, self.hi)), 0.0)
         return out if out.ndim else float(out)
-
-    def inertia(self, q):
-        """J(q) [kg m^2] of the mechanism about its driven joint (rotor excluded)."""
-        return self.at("inertia", q)
-
-    def gravity_torque(self, q):
-        """V'(q) [N m], the static holding torque at the driven joint."""
-        return self.at("gravity_torque", q)
 
     def potential(self, q):
         """V(q) - V(0) [J], the antiderivative of ``gravity_torque``."""

@@ -246,8 +246,11 @@ def check_control(study: Study, pattern: str | None = None) -> None:
     """What `fbl control` refuses of the study's control block before it runs, without a trim (ControlError)."""
     from fbl_cli.mechanism.sixbar import build_sixbar
 
-    if study.links is None:  # a generic study: what its control block names (control.generic)
+    if study.links is None:  # a generic study: what its control block, if it gives one, names (control.generic)
         from fbl_cli.control.generic import generic_problem
+
+        if "control" not in study.model_fields_set:
+            return
 
         problem = generic_problem(study, study.control.controllers)
         if problem:

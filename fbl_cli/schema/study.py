@@ -201,7 +201,7 @@ class Study(_Model):
         if problem is None and self.reference.segments:
             end = sum(s.duration + s.hold for s in self.reference.segments)
             problem = run_problem(bodies, end, step, out, "reference.segments")
-        if problem is None and self.links is not None:
+        if problem is None and (self.links is not None or "control" in self.model_fields_set):  # generic: if given
             problem = run_problem(bodies, self.control.duration, step, None, "control.duration")
         if problem:
             raise ValueError(problem)
