@@ -5,6 +5,9 @@ inertia J(q), the static holding torque V'(q), the coupler angle theta2(q) and t
 theta4(q), on both sides of the toggle q = 0, each side computed (never mirrored: a != c, or any
 unsymmetric mass, makes the two sides differ). Gravity compensation, the coupler reference, the
 feedforward and the minimum-time bound all read this one table.
+
+A generic study's rigid version (every link rigid) is tabulated along its driven joint instead
+(``tabulate_joint``, a ``JointTable``: J, V' and the sensors its control block names).
 """
 
 from __future__ import annotations
