@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from fbl_cli import multibody as mb
-from fbl_cli.mechanism.fe import add_modelled_link, node_deflection_sensors
+from fbl_cli.mechanism.fe import add_deflection_sensors, add_modelled_link, joined_chain, node_deflection_sensors
 from fbl_cli.mechanism.lpm import BuiltModel, LinkChain
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.multibody.model import Motion
@@ -29,6 +29,8 @@ def build_generic(study: Study, reference: Reference | None = None,
     ``statics`` forces and gravity (as a force on each body's centre of mass), scaled by the time t
     read as the load factor (0 to 1).
     A fixed joint is a revolute whose angle a driver '<joint>.fixed' holds (after the study's drivers).
+    A mechanism that names its ``sensors`` gets those (``named_sensors``), in its order, instead of the default set.
+    ``BuiltModel.links`` holds the chains built: a link's own, a link with an axial spring's two halves.
     """
     spec = study.mechanism
     reference = reference or Reference.from_schema(study.reference)
@@ -37,12 +39,14 @@ def build_generic(study: Study, reference: Reference | None = None,
     model = mb.Model(gravity=(0.0, 0.0) if statics else tuple(study.gravity))  # statics: gravity ramped, below
     for bd in spec.bodies:
         model.add(mb.Body(bd.name, bd.mass, bd.inertia, tuple(bd.position), bd.angle))
-    chains = {link.name: _add_generic_link(model, link, letter == "F") for link, letter in zip(spec.links, pattern)}
+    parts: dict[str, LinkChain] = {}  # the chains built: a link's own, or its two halves
+    chains = {link.name: _add_generic_link(model, link, letter == "F", parts)
+              for link, letter in zip(spec.links, pattern)}
     carrier = lambda name, at: _carrier(chains, name, at)
     for j in spec.joints:
-        bi, bj = carrier(j.body_i, j.at), carrier(j.body_j, j.at)
+        bi, bj = carrier(j.body_i, j.at), carrier(j.body_j, j.at if j.at_j is None else j.at_j)
         if j.type != "prismatic":
-            model.add(mb.Revolute(j.name, bi, bj, tuple(j.at)))
+            model.add(mb.Revolute(j.name, bi, bj, tuple(j.at), None if j.at_j is None else tuple(j.at_j)))
         else:
             model.add(mb.Prismatic(j.name, bi, bj, tuple(j.at), tuple(j.axis)))
     joints = {j.name: j for j in model.revolutes + model.prismatics}
@@ -55,15 +59,17 @@ def build_generic(study: Study, reference: Reference | None = None,
                                              carrier(s.body_j, s.point_j), tuple(s.point_j),
                                              s.stiffness, s.damping, s.rest))
     for tq in spec.torques:
-        model.add(mb.Torque(tq.name, chains[tq.body].bodies[0] if tq.body in chains else tq.body, tq.value))
+        model.add(mb.Torque(tq.name, chains[tq.body].bodies[0] if tq.body in chains else tq.body, tq.value,
+                            direction=-1.0 if tq.input == "clockwise" else 1.0))
     sensors: list[mb.Sensor] = []
     driver = None
     kinds = {j.name: j.type for j in spec.joints}
     for d in spec.drivers:
-        model.add(mb.Driver(d.name, d.joint, motion=lambda t: reference.evaluate(t)))
+        model.add(mb.Driver(d.name, d.joint, motion=lambda t: reference.evaluate(t), offset=d.offset))
         driver = d.name
-        sensors.append(mb.DriverLoad("driving_torque", "N m", driver=d.name) if kinds[d.joint] == "revolute"
-                       else mb.DriverLoad("driving_force", "N", driver=d.name))
+        if spec.sensors is None:
+            sensors.append(mb.DriverLoad("driving_torque", "N m", driver=d.name) if kinds[d.joint] == "revolute"
+                           else mb.DriverLoad("driving_force", "N", driver=d.name))
     for j in spec.joints:
         if j.type == "fixed":
             model.add(mb.Driver(f"{j.name}.fixed", j.name, motion=_held_still))
@@ -78,6 +84,12 @@ def build_generic(study: Study, reference: Reference | None = None,
             model.add(mb.Force(f"gravity {bd.name}", bd.name, tuple(bd.position),
                                lambda t, w=(bd.mass * gx, bd.mass * gy): (t * w[0], t * w[1])))
     model.compile()
+    deflections: dict[str, list[str]] = {}
+    if spec.sensors is not None:
+        flexible = {link.name: letter == "F" for link, letter in zip(spec.links, pattern)}
+        sensors += named_sensors(spec, model, chains, flexible, deflections)
+        return BuiltModel(model, sensors, driver, reference, parts, pattern, sum(bd.mass for bd in model.bodies),
+                          deflections)
     for j in spec.joints:
         if j.type == "revolute":
             jt = joints[j.name]
@@ -94,25 +106,84 @@ def build_generic(study: Study, reference: Reference | None = None,
         body = carrier(pt.body, pt.at)
         sensors += [mb.PointCoordinate(f"{pt.name}_{c}", "m", body=body, at=tuple(pt.at), axis=k)
                     for k, c in enumerate("xy")]
-    deflections: dict[str, list[str]] = {}
-    for chain in chains.values():
-        if len(chain.bodies) > 1:
+    for chain, letter in zip(chains.values(), pattern):
+        if letter == "F":
             node_deflection_sensors(chain, sensors, deflections)
             sensors += link_deflection_sensors(chain)
     moving = sum(bd.mass for bd in model.bodies)
-    return BuiltModel(model, sensors, driver, reference, chains, pattern, moving, deflections)
+    return BuiltModel(model, sensors, driver, reference, parts, pattern, moving, deflections)
 
 
-def _add_generic_link(model: mb.Model, link, flexible: bool) -> LinkChain:
+def _add_generic_link(model: mb.Model, link, flexible: bool, parts: dict) -> LinkChain:
     """One link of the generic form through the six-bar's construction (``fe.add_modelled_link``: LPM units or
-    beam elements as its ``model`` says), with its hardware."""
+    beam elements as its ``model`` says), with its hardware; its chains go to ``parts``.
+
+    A link with an ``axial_spring`` is two halves (``<name>a``, ``<name>b``, half the units each, the
+    hardware on the half holding it) joined at mid-length by a slide along the chord (``<name>.slide``) and the
+    spring between the link's start and end points (``<name>.spring``); it returns the halves read as one."""
     start, end = np.asarray(link.start, float), np.asarray(link.end, float)
     hardware = link.hardware()
-    chain = add_modelled_link(model, link.name, link, start, end - start, flexible, link.damping,
-                              point_masses=[(s, m) for s, m, _ in hardware])
+    if link.axial_spring is None:
+        parts[link.name] = add_modelled_link(model, link.name, link, start, end - start, flexible, link.damping,
+                                             point_masses=[(s, m) for s, m, _ in hardware])
+        halves = [parts[link.name]]
+    else:
+        Lc, units = link.centre_line_length(), max(1, link.pieces // 2)
+        halves = []
+        for h, (lo, hi) in zip("ab", ((0.0, Lc / 2), (Lc / 2, Lc))):
+            held = [(s, m) for s, m, _ in hardware if (s < Lc / 2) == (h == "a")]
+            parts[link.name + h] = add_modelled_link(model, link.name + h, link, start, end - start, flexible,
+                                                     link.damping, units=units, span=(lo, hi), point_masses=held)
+            halves.append(parts[link.name + h])
+        first, second = halves
+        axis = tuple(first.centre_line(Lc) - first.centre_line(0.0))
+        model.add(mb.Prismatic(f"{link.name}.slide", first.bodies[-1], second.bodies[0],
+                               tuple(first.centre_line(Lc / 2)), axis))
+        model.add(mb.TranslationalSpring(f"{link.name}.spring", first.bodies[-1], tuple(link.start),
+                                         second.bodies[0], tuple(link.end), link.axial_spring.stiffness,
+                                         link.axial_spring.damping))
     for s, _, inertia in hardware:
-        model.bodies[model.body_index(chain.body_at(s))].inertia += inertia
-    return chain
+        half = halves[0] if len(halves) == 1 or s < halves[0].breaks[-1] else halves[1]
+        model.bodies[model.body_index(half.body_at(s))].inertia += inertia
+    return halves[0] if len(halves) == 1 else joined_chain(link.name, *halves, link.centre_line_length())
+
+
+def named_sensors(spec, model: mb.Model, chains: dict[str, LinkChain], flexible: dict[str, bool],
+                  deflections: dict[str, list[str]]) -> list[mb.Sensor]:
+    """The sensors a mechanism names (``sensors:``), in its order; a flexible link's deflection names go to
+    ``deflections``.
+
+    Parameters
+    ----------
+    spec : GenericMechanism
+        The mechanism, with ``sensors`` given.
+    model : Model
+        Its compiled model.
+    chains : dict
+        Each link's chain by link name (a link with an axial spring: its halves read as one).
+    flexible : dict
+        Whether the pattern builds each link flexible.
+    deflections : dict
+        Filled with each flexible link's node-deflection sensor names.
+    """
+    kinds = {j.name: j.type for j in spec.joints}
+    translational = {s.name for s in model.translational_springs}
+    driven = {d.name: kinds[d.joint] for d in spec.drivers}
+    out: list[mb.Sensor] = []
+    for x in spec.sensors:
+        if x.type in ("joint_angle", "joint_rate"):
+            rate = x.type == "joint_rate"
+            out.append(mb.JointAngle(x.name, "rad/s" if rate else "rad", joint=x.joint, offset=x.offset, rate=rate))
+        elif x.type == "driver_load":
+            out.append(mb.DriverLoad(x.name, "N m" if driven[x.driver] == "revolute" else "N", driver=x.driver))
+        elif x.type == "chord_angle":
+            chain = chains[x.link]
+            out.append(mb.ChordAngle(x.name, "rad", chain.point(0.0), chain.point(chain.length)))
+        elif x.type == "spring_load":
+            out.append(mb.SpringLoad(x.name, "N" if x.spring in translational else "N m", spring=x.spring))
+        elif flexible[x.link]:
+            add_deflection_sensors(chains[x.link], out, deflections)
+    return out
 
 
 def link_deflection_sensors(chain: LinkChain) -> list[mb.Sensor]:

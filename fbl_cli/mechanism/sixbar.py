@@ -2,20 +2,26 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
-from fbl_cli import multibody as mb
-from fbl_cli.mechanism.fe import add_deflection_sensors, joined_chain
-from fbl_cli.mechanism.fe import add_modelled_link as add_link
-from fbl_cli.mechanism.lpm import BuiltModel
+from fbl_cli.mechanism.generic import build_generic
+from fbl_cli.mechanism.lpm import BuiltModel, centre_line
 from fbl_cli.mechanism.motion import Reference
-from fbl_cli.schema import Study, flexible_links
+from fbl_cli.schema import LINK_NAMES, Study, flexible_links
+from fbl_cli.schema.generic import DriverSpec, GenericMechanism, JointSpec, SensorSpec, TorqueSpec
+from fbl_cli.schema.generic_link import LinkAxialSpring, LinkMass, LinkSpec
+
+CHAIN_ORDER = ("a", "b", "c", "r", "r1a", "r1b")
+"""The six-bar's chains in ``BuiltModel.links``, as the analyses read them."""
 
 
 def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = True,
                  motor_input: bool = False, reference: Reference | None = None,
                  reflected_inertia: float = 0.0, payloads=()) -> BuiltModel:
-    """The thesis six-bar for a pattern (default: the study's), home pose q = 0 as the build pose.
+    """The thesis six-bar for a pattern (default: the study's), home pose q = 0 as the build pose: the study
+    in the generic form (``sixbar_as_generic``) built by ``build_generic``.
 
     With ``with_driver`` the motor angle follows the reference (inverse dynamics);
     with ``motor_input`` a torque input acts at the motor (positive along q).
@@ -24,74 +30,83 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
     masses are (on the centre line, in the body of the piece that holds that point).
     """
     pattern = pattern or study.pattern
-    ref = reference or Reference.from_schema(study.reference)
+    spec = sixbar_as_generic(study, pattern, with_driver, motor_input, reflected_inertia, payloads)
+    generic = study.model_copy(update={"links": None, "mechanism": spec})
+    built = build_generic(generic, reference or Reference.from_schema(study.reference))
+    return replace(built, links={n: built.links[n] for n in CHAIN_ORDER}, pattern=pattern)
+
+
+def sixbar_as_generic(study: Study, pattern: str | None = None, with_driver: bool = True, motor_input: bool = False,
+                      reflected_inertia: float = 0.0, payloads=()) -> GenericMechanism:
+    """The six-bar of a ``links:`` study for a pattern in the generic ``mechanism:`` form (see ``build_sixbar``).
+
+    The links in build order r, b, a, c, r1, each from its first pin towards the geometric second one
+    with its own chord length (a link whose length does not quite close meets its joint's other pin
+    ``at_j`` away; the assembly closes it); r1 as two halves with the axial spring-damper between them;
+    the pins, payloads and the reflected rotor inertia as link masses; the motor a driver of O_r (motor
+    angle q = theta_ground - theta_r + pi/2) and/or a clockwise torque input on r; the six-bar's sensors.
+    """
+    pattern = pattern or study.pattern
     flex = flexible_links(pattern)
     L, pins = study.links.as_built(flex), study.pins  # a rigid link takes its rigid build's section and mass
-    alpha = study.lpm_damping
-    model = mb.Model(gravity=tuple(study.gravity))
     half = study.base.length / 2
     O_a, O_c, O_r = np.array([-half, 0.0]), np.array([half, 0.0]), np.zeros(2)
     R = O_r + [0.0, L.r.length]
     M = R + [0.0, L.r1.length]
     A, C = M - [L.b.length / 2, 0.0], M + [L.b.length / 2, 0.0]
-
-    extra = {n: [] for n in ("a", "b", "c", "r", "r1")}
+    ends = {"r": (O_r, R), "b": (A, C), "a": (O_a, A), "c": (O_c, C), "r1": (R, M)}
+    masses = {n: [] for n in LINK_NAMES}
+    masses["r"] = [LinkMass(at=1.0, mass=pins.R)]
+    masses["b"] = [LinkMass(at=0.0, mass=pins.A), LinkMass(at=0.5, mass=pins.M), LinkMass(at=1.0, mass=pins.C)]
     for link, at, mass in payloads:
-        extra[link].append((at * getattr(L, link).centre_line_length(), mass))
-    r = add_link(model, "r", L.r, O_r, R - O_r, flex["r"], alpha,
-                 point_masses=[(L.r.centre_line_length(), pins.R)] + extra["r"])
-    model.bodies[model.body_index(r.bodies[0])].inertia += reflected_inertia  # spins with r about O_r
-    Lb = L.b.centre_line_length()
-    b = add_link(model, "b", L.b, A, C - A, flex["b"], alpha,
-                 point_masses=[(0.0, pins.A), (Lb / 2, pins.M), (Lb, pins.C)] + extra["b"])
-    a = add_link(model, "a", L.a, O_a, A - O_a, flex["a"], alpha, point_masses=extra["a"])
-    c = add_link(model, "c", L.c, O_c, C - O_c, flex["c"], alpha, point_masses=extra["c"])
-    # r1 is two halves joined by a prismatic joint along its axis with the axial spring-damper
-    L1 = L.r1.centre_line_length()
-    n1 = max(1, (L.r1.elements if L.r1.model == "fe" else L.r1.lpm_units) // 2)
-    r1a = add_link(model, "r1a", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(0.0, L1 / 2),
-                   point_masses=[(s, m) for s, m in extra["r1"] if s < L1 / 2])
-    r1b = add_link(model, "r1b", L.r1, R, M - R, flex["r1"], alpha, units=n1, span=(L1 / 2, L1),
-                   point_masses=[(s, m) for s, m in extra["r1"] if s >= L1 / 2])
-    mid = tuple(r1a.centre_line(L1 / 2))
-    axis = tuple(r1a.centre_line(L1) - r1a.centre_line(0.0))
-    model.add(mb.Prismatic("r1.slide", r1a.bodies[-1], r1b.bodies[0], mid, axis))
-    model.add(mb.TranslationalSpring("r1.spring", r1a.bodies[-1], tuple(R), r1b.bodies[0], tuple(M),
-                                     study.r1_spring.stiffness, study.r1_spring.damping))
+        masses[link].append(LinkMass(at=at, mass=mass))
+    if reflected_inertia:  # spins with r about O_r
+        masses["r"].append(LinkMass(at=0.0, mass=0.0, inertia=reflected_inertia))
+    links = [_link_spec(n, getattr(L, n), *ends[n], flex[n], study.lpm_damping, masses[n],
+                        LinkAxialSpring(**study.r1_spring.model_dump()) if n == "r1" else None)
+             for n in ("r", "b", "a", "c", "r1")]
+    pin = {n: _point(getattr(L, n), *ends[n], getattr(L, n).centre_line_length()) for n in ("a", "c", "r", "r1")}
+    mid_b = _point(L.b, A, C, L.b.centre_line_length() / 2)
+    joints = [_pin("O_r", "r", "ground", O_r), _pin("O_a", "a", "ground", O_a), _pin("O_c", "c", "ground", O_c),
+              _pin("A", "a", "b", pin["a"], A), _pin("C", "c", "b", pin["c"], C), _pin("R", "r", "r1", pin["r"], R),
+              _pin("M", "r1", "b", pin["r1"], mid_b)]
+    # joint O_r measures theta_ground - theta_r; the offset makes the coordinate the motor angle q
+    drivers = [DriverSpec(name="motor", joint="O_r", offset=-np.pi / 2)] if with_driver else []
+    torques = [TorqueSpec(name="motor_torque", body="r", input="clockwise")] if motor_input else []
+    sensors = [SensorSpec(type="joint_angle", name="motor_angle", joint="O_r", offset=-np.pi / 2),
+               SensorSpec(type="joint_rate", name="motor_rate", joint="O_r")]
+    sensors += [SensorSpec(type="driver_load", name="driving_torque", driver="motor")] if with_driver else []
+    sensors += [SensorSpec(type="chord_angle", name=f"{what}_angle", link=n)
+                for what, n in (("coupler", "b"), ("crank", "a"), ("rocker", "c"))]
+    sensors += [SensorSpec(type="spring_load", name="r1_spring_tension", spring="r1.spring")]
+    sensors += [SensorSpec(type="deflections", link=n) for n in LINK_NAMES]
+    return GenericMechanism(links=tuple(links), joints=tuple(joints), torques=tuple(torques),
+                            drivers=tuple(drivers), sensors=tuple(sensors))
 
-    model.add(mb.Revolute("O_r", r.bodies[0], mb.GROUND, tuple(O_r)))
-    model.add(mb.Revolute("O_a", a.bodies[0], mb.GROUND, tuple(O_a)))
-    model.add(mb.Revolute("O_c", c.bodies[0], mb.GROUND, tuple(O_c)))
-    model.add(mb.Revolute("A", a.bodies[-1], b.bodies[0], tuple(a.centre_line(L.a.centre_line_length())), tuple(A)))
-    model.add(mb.Revolute("C", c.bodies[-1], b.bodies[-1], tuple(c.centre_line(L.c.centre_line_length())), tuple(C)))
-    model.add(mb.Revolute("R", r.bodies[-1], r1a.bodies[0], tuple(r.centre_line(L.r.centre_line_length())), tuple(R)))
-    model.add(mb.Revolute("M", r1b.bodies[-1], b.body_at(Lb / 2), tuple(r1b.centre_line(L1)), tuple(b.centre_line(Lb / 2))))
-    if with_driver:
-        # joint O_r measures theta_ground - theta_r; its offset makes the coordinate the motor angle q
-        model.add(mb.Driver("motor", "O_r", motion=lambda t: ref.evaluate(t), offset=-np.pi / 2))
-    if motor_input:
-        model.add(mb.Torque("motor_torque", r.bodies[0], None, direction=-1.0))
-    model.compile()
 
-    sensors: list[mb.Sensor] = [
-        mb.JointAngle("motor_angle", "rad", joint="O_r", offset=-np.pi / 2),
-        mb.JointAngle("motor_rate", "rad/s", joint="O_r", rate=True),
-        mb.ChordAngle("coupler_angle", "rad", b.point(0.0), b.point(Lb)),
-        mb.ChordAngle("crank_angle", "rad", a.point(0.0), a.point(L.a.centre_line_length())),
-        mb.ChordAngle("rocker_angle", "rad", c.point(0.0), c.point(L.c.centre_line_length())),
-        mb.SpringLoad("r1_spring_tension", "N", spring="r1.spring"),
-    ]
-    if with_driver:
-        sensors.insert(2, mb.DriverLoad("driving_torque", "N m", driver="motor"))
-    deflections: dict[str, list[str]] = {}
-    # r1's halves read as one link from R to M (the slide point counts as a node)
-    r1 = joined_chain("r1", r1a, r1b, L1)
-    for name, chain in (("a", a), ("b", b), ("c", c), ("r", r), ("r1", r1)):
-        if flex[name]:
-            add_deflection_sensors(chain, sensors, deflections)
-    moving = sum(bd.mass for bd in model.bodies)
-    chains = {"a": a, "b": b, "c": c, "r": r, "r1a": r1a, "r1b": r1b}
-    return BuiltModel(model, sensors, "motor" if with_driver else None, ref, chains, pattern, moving, deflections)
+def _link_spec(name: str, link, start, end, flexible: bool, alpha: float, masses, axial) -> LinkSpec:
+    """A six-bar ``Link`` as a generic link from ``start`` towards ``end`` with its own chord length, EI and mass."""
+    return LinkSpec(name=name, start=_xy(start), end=_xy(end), chord_length=link.length,
+                    centre_line=link.centre_line, arc_angle=link.arc_angle, arc_side=link.arc_side,
+                    flexible=flexible, lpm_units=link.lpm_units, model=link.model, elements=link.elements,
+                    damping=alpha, width=link.width, thickness=link.thickness, youngs_modulus=link.youngs_modulus,
+                    bending_stiffness=link.flexural_rigidity(), mass=link.link_mass(), masses=tuple(masses),
+                    axial_spring=axial)
+
+
+def _point(link, start, end, s: float) -> np.ndarray:
+    """The centre-line point at arc length ``s`` [m] of a link laid from ``start`` towards ``end``."""
+    return centre_line(link, np.asarray(start, float), np.asarray(end, float) - np.asarray(start, float))(s)
+
+
+def _pin(name: str, body_i: str, body_j: str, at, at_j=None) -> JointSpec:
+    """A revolute joint; ``at_j``: body_j's pin when it is not at ``at``."""
+    return JointSpec(name=name, type="revolute", body_i=body_i, body_j=body_j, at=_xy(at),
+                     at_j=None if at_j is None else _xy(at_j))
+
+
+def _xy(p) -> tuple[float, float]:
+    return float(p[0]), float(p[1])
 
 
 def r1_extension(built: BuiltModel, q: np.ndarray) -> float:

@@ -8,7 +8,8 @@ from typing import Literal, Optional
 from pydantic import ConfigDict, Field, field_validator, model_serializer, model_validator
 
 from fbl_cli.schema.base import GROUND, SafeName, _Model
-from fbl_cli.schema.generic_link import LinkSpec, PointSpec, _name_field
+from fbl_cli.schema.generic_link import LinkSpec, PointSpec, _name_field, drop_unset
+from fbl_cli.schema.size import link_bodies
 
 
 class BodySpec(_Model):
@@ -44,6 +45,10 @@ class JointSpec(_Model):
     axis: Optional[tuple[float, float]] = Field(
         None, description="Sliding direction, global, prismatic only; normalised on load [-]"
     )
+    at_j: Optional[tuple[float, float]] = Field(
+        None, description="Revolute only: body_j's pin in the build pose when it is not at `at` (lengths that do not "
+                          "quite close; the assembly brings the two together), global; None = at `at` [m]"
+    )
 
     @field_validator("axis")
     @classmethod
@@ -65,7 +70,14 @@ class JointSpec(_Model):
             raise ValueError(f"joint '{self.name}': axis is only for prismatic joints")
         if self.body_i == self.body_j:
             raise ValueError(f"joint '{self.name}': body_i and body_j must differ")
+        if self.type != "revolute" and self.at_j is not None:
+            raise ValueError(f"joint '{self.name}': at_j is only for revolute joints")
         return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `at_j` in the dump when not given: the hash of a study without it is as before."""
+        return drop_unset(handler(self), self, {"at_j": None})
 
 
 class SpringSpec(_Model):
@@ -111,7 +123,23 @@ class TorqueSpec(_Model):
 
     name: SafeName = _name_field("torque")
     body: str = Field(..., min_length=1, description="Body receiving the torque [-]")
-    value: float = Field(..., description="Torque, counter-clockwise positive [N m]")
+    value: Optional[float] = Field(None, description="Torque, counter-clockwise positive; None with `input` [N m]")
+    input: Optional[Literal["counter-clockwise", "clockwise"]] = Field(
+        None, description="The torque is the model's input u (a motor for the closed loop), positive in this sense, "
+                          "instead of a constant `value`; None = the constant [-]"
+    )
+
+    @model_validator(mode="after")
+    def _value_or_input(self) -> "TorqueSpec":
+        """A torque is a constant value or an input, not both."""
+        if (self.value is None) == (self.input is None):
+            raise ValueError(f"torque '{self.name}': give exactly one of 'value' (a constant) or 'input'")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `input` in the dump when not given (nor `value` for an input): study hashes as before."""
+        return drop_unset(handler(self), self, {"input": None, "value": None})
 
 
 class DriverSpec(_Model):
@@ -119,6 +147,56 @@ class DriverSpec(_Model):
 
     name: SafeName = _name_field("driver")
     joint: str = Field(..., min_length=1, description="Driven joint [-]")
+    offset: Optional[float] = Field(
+        None, description="The driven coordinate is theta_j - theta_i - offset (revolute) or the slide - offset "
+                          "(prismatic); None = its build-pose value, so the coordinate is 0 there [rad or m]"
+    )
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:
+        """No `offset` in the dump when not given: the hash of a study without it is as before."""
+        return drop_unset(handler(self), self, {"offset": None})
+
+
+SENSOR_NEEDS = {"joint_angle": "joint", "joint_rate": "joint", "driver_load": "driver", "chord_angle": "link",
+                "spring_load": "spring", "deflections": "link"}
+"""The field each sensor type reads."""
+
+
+class SensorSpec(_Model):
+    """A measurement the run reports as a time-series column, for a mechanism that names its own (`sensors:`).
+
+    joint_angle: theta_j - theta_i - offset of a revolute joint [rad]; joint_rate: its rate [rad/s];
+    driver_load: a driver's torque [N m] or force [N]; chord_angle: the angle from +x of a link's chord, start
+    to end [rad]; spring_load: a spring's tension [N] or torque [N m]; deflections: a flexible link's node
+    deflections from its chord (<link>_deflection_k) and the x component of its mid-span deflection
+    (<link>_horizontal_deflection) [m], none when the pattern builds it rigid.
+    """
+
+    type: Literal["joint_angle", "joint_rate", "driver_load", "chord_angle", "spring_load", "deflections"] = Field(
+        ..., description="What is measured (see SensorSpec) [-]")
+    name: Optional[SafeName] = Field(None, description="Column name; not for deflections (named after the link) [-]")
+    joint: Optional[str] = Field(None, description="joint_angle, joint_rate: the revolute joint [-]")
+    offset: float = Field(0.0, description="joint_angle: subtracted from theta_j - theta_i [rad]")
+    driver: Optional[str] = Field(None, description="driver_load: the driver [-]")
+    link: Optional[str] = Field(None, description="chord_angle, deflections: the link [-]")
+    spring: Optional[str] = Field(None, description="spring_load: the spring, or a link's axial spring "
+                                                    "<link>.spring [-]")
+
+    @model_validator(mode="after")
+    def _fields_of_type(self) -> "SensorSpec":
+        """Each type names what it reads and nothing else; every type but deflections has a name."""
+        needs = SENSOR_NEEDS[self.type]
+        given = [k for k in set(SENSOR_NEEDS.values()) if getattr(self, k) is not None]
+        where = f"sensor '{self.name or self.link}'"
+        if given != [needs]:
+            raise ValueError(f"{where}: a {self.type} sensor takes '{needs}' (and no "
+                             f"{', '.join(sorted(set(given) - {needs})) or 'other'})")
+        if (self.name is None) != (self.type == "deflections"):
+            raise ValueError(f"{where}: {'deflections are named after the link' if self.name else 'give a name'}")
+        if self.offset and self.type != "joint_angle":
+            raise ValueError(f"{where}: offset is only for joint_angle")
+        return self
 
 
 class GenericMechanism(_Model):
@@ -134,6 +212,10 @@ class GenericMechanism(_Model):
         (), max_length=1, description="At most one motion driver (units per DriverSpec)"
     )
     points: tuple[PointSpec, ...] = Field((), description="Points whose position is reported (units per PointSpec)")
+    sensors: Optional[tuple[SensorSpec, ...]] = Field(
+        None, description="The run's sensors, in this order; None = every driver's load, revolute's angle, "
+                          "prismatic's slide, body's and point's position and flexible link's node, mid-span and "
+                          "tip deflections (units per SensorSpec)")
 
     @model_validator(mode="after")
     def _check_references(self) -> "GenericMechanism":
@@ -165,6 +247,13 @@ class GenericMechanism(_Model):
                                  "revolute or prismatic joint")
         for point in self.points:
             _require_known("body", point.body, bodies, f"point '{point.name}'")
+        halves = [f"{x.name}{h}" for x in self.links if x.axial_spring is not None for h in "ab"]
+        clash = next((h for h in halves if h in bodies), None)
+        if clash is not None:
+            raise ValueError(f"link '{clash[:-1]}' has an axial_spring: its halves are named '{clash[:-1]}a' and "
+                             f"'{clash[:-1]}b', and '{clash}' names a body or link already")
+        if self.sensors is not None:
+            _check_sensor_refs(self)
         return self
 
     @model_serializer(mode="wrap")
@@ -174,7 +263,7 @@ class GenericMechanism(_Model):
         for key in ("links", "points"):
             if isinstance(data, dict) and not getattr(self, key):
                 data.pop(key, None)
-        return data
+        return drop_unset(data, self, {"sensors": None})
 
     def link(self, name: str) -> LinkSpec:
         """The link called ``name``."""
@@ -195,8 +284,8 @@ class GenericMechanism(_Model):
 
     def body_count(self, every_link_flexible: bool = True) -> int:
         """Bodies of the model: the rigid ones plus each link's pieces (N + 1 flexible, 1 rigid)."""
-        return len(self.bodies) + sum(x.pieces + 1 if (x.flexible or every_link_flexible) else 1
-                                      for x in self.links)
+        return len(self.bodies) + sum(link_bodies(x.pieces, x.flexible or every_link_flexible,
+                                                  halves=x.axial_spring is not None) for x in self.links)
 
 
 def _require_unique(kind: str, names: list[str]) -> None:
@@ -212,6 +301,22 @@ def _require_known(kind: str, name: str, known: set[str], where: str) -> None:
     """Raise ValueError if `name` is not among `known`, naming the referrer."""
     if name not in known:
         raise ValueError(f"{where} refers to unknown {kind} '{name}'")
+
+
+def _check_sensor_refs(mechanism: GenericMechanism) -> None:
+    """Raise ValueError if a sensor names an unknown joint, driver, link or spring, or two sensors share a name."""
+    joints = {j.name: j.type for j in mechanism.joints}
+    known = {"joint": {n for n, t in joints.items() if t == "revolute"}, "driver": {d.name for d in mechanism.drivers},
+             "link": {x.name for x in mechanism.links},
+             "spring": {s.name for s in mechanism.springs} | {f"{x.name}.spring" for x in mechanism.links
+                                                              if x.axial_spring is not None}}
+    kinds = {"joint": "revolute joint"}
+    for sensor in mechanism.sensors:
+        field = SENSOR_NEEDS[sensor.type]
+        _require_known(kinds.get(field, field), getattr(sensor, field), known[field],
+                       f"sensor '{sensor.name or sensor.link}'")
+    _require_unique("sensor", [x.name for x in mechanism.sensors if x.name is not None]
+                    + [f"deflections of {x.link}" for x in mechanism.sensors if x.name is None])
 
 
 def _check_spring_refs(spring: SpringSpec, bodies: set[str], joints: dict[str, JointSpec]) -> None:

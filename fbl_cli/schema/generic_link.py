@@ -27,6 +27,23 @@ class LinkMass(_Model):
                                                   "rotor) [kg m^2]")
 
 
+class LinkAxialSpring(_Model):
+    """An axial spring-damper inside a link: the link is built as two halves joined at its middle by a slide
+    along its chord (``<link>.slide``) and this spring between its start and end points (``<link>.spring``)."""
+
+    stiffness: float = Field(..., gt=0, description="Axial stiffness [N/m]")
+    damping: float = Field(0.0, ge=0, description="Axial damping [N s/m]")
+
+
+def drop_unset(data, model, defaults: dict) -> dict:
+    """A model's dump without the fields at the given defaults (fields added later: study hashes unchanged)."""
+    if isinstance(data, dict):
+        for key, default in defaults.items():
+            if getattr(model, key) == default:
+                data.pop(key, None)
+    return data
+
+
 class LinkSpec(_Model):
     """A link of a generic mechanism between two points: one rigid body, a lumped-parameter (LPM) chain, or
     co-rotational beam elements (``model: fe``, as the six-bar's links: needs the section for EA = E w t).
@@ -42,6 +59,9 @@ class LinkSpec(_Model):
     name: SafeName = _name_field("link")
     start: tuple[float, float] = Field(..., description="First end of the centre line in the build pose, global [m]")
     end: tuple[float, float] = Field(..., description="Second end of the centre line in the build pose, global [m]")
+    chord_length: Optional[float] = Field(
+        None, gt=0, description="Chord length laid off from start towards end, when it is not their distance (lengths "
+                                "that do not quite close: the assembly closes the joints); None = the distance [m]")
     centre_line: Literal["straight", "arc"] = Field(
         "straight", description="Centre-line shape: straight, or a circular arc through both ends [-]")
     arc_angle: Optional[float] = Field(None, description="Angle the arc subtends; arc only [rad]")
@@ -68,6 +88,9 @@ class LinkSpec(_Model):
     mass: Optional[float] = Field(None, gt=0, description="Total mass of the link without its hardware [kg]")
     pins: tuple[float, float] = Field((0.0, 0.0), description="Hardware masses of the pins at start and end [kg]")
     masses: tuple[LinkMass, ...] = Field((), description="Further hardware on the link (units per LinkMass)")
+    axial_spring: Optional[LinkAxialSpring] = Field(
+        None, description="Built as two halves with this axial spring-damper between them (chains <name>a, <name>b; "
+                          "even lpm_units or elements); None = one piece (units per LinkAxialSpring)")
 
     @field_validator("lpm_units")
     @classmethod
@@ -89,7 +112,7 @@ class LinkSpec(_Model):
     def _check_link(self) -> "LinkSpec":
         """Distinct ends, arc_angle exactly for arcs, a stiffness and a mass."""
         where = f"link '{self.name}'"
-        if self.length == 0.0:
+        if self.start == self.end:
             raise ValueError(f"{where}: start and end coincide")
         if self.centre_line == "arc":
             if self.arc_angle is None or not 0.0 < self.arc_angle < 2.0 * math.pi:
@@ -106,20 +129,23 @@ class LinkSpec(_Model):
             raise ValueError(f"{where}: give mass or mass_per_length, not both")
         if self.mass is None and self.mass_per_length is None and None in (*section, self.density):
             raise ValueError(f"{where}: no mass: give mass, mass_per_length, or width, thickness and density")
+        if self.axial_spring is not None and (self.lpm_units % 2 or (self.model == "fe" and self.elements % 2)):
+            raise ValueError(f"{where}: a link with an axial_spring is two halves: give an even number of "
+                             f"{'elements' if self.model == 'fe' else 'lpm_units'}")
         return self
 
     @model_serializer(mode="wrap")
     def _dump(self, handler) -> dict:
-        """No `model` or `elements` in the dump at their defaults: the hash of a study without them is as before."""
-        data = handler(self)
-        for key, default in (("model", "lpm"), ("elements", 10)):
-            if isinstance(data, dict) and getattr(self, key) == default:
-                data.pop(key, None)
-        return data
+        """No `model`, `elements`, `chord_length` or `axial_spring` in the dump at their defaults: the hash of a
+        study without them is as before."""
+        return drop_unset(handler(self), self, {"model": "lpm", "elements": 10, "chord_length": None,
+                                                "axial_spring": None})
 
     @property
     def length(self) -> float:
-        """Chord length from start to end [m]."""
+        """Chord length [m]: ``chord_length``, else the distance from start to end."""
+        if self.chord_length is not None:
+            return self.chord_length
         return math.hypot(self.end[0] - self.start[0], self.end[1] - self.start[1])
 
     def centre_line_length(self) -> float:
