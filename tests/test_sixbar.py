@@ -41,6 +41,9 @@ def test_translated_sixbar_validates_as_a_generic_study(thesis):
     study = Study.model_validate(data)  # a study file of the generic form would load the same
     assert study.mechanism == spec
     assert GenericMechanism.model_validate(spec.model_dump()) == spec
+    # build_sixbar takes the translation without re-validating it: the same fields
+    assert sixbar_as_generic(thesis, "FFR-RF", motor_input=True, reflected_inertia=J_ROTOR,
+                             payloads=[("b", 0.25, 0.01), ("r1", 0.75, 0.002)], validate=False) == spec
     assert [x.name for x in spec.links] == ["r", "b", "a", "c", "r1"]
     assert spec.default_pattern() == "RFFRF"  # r, b, a, c, r1 of FFR-RF
     built = build_sixbar(thesis, "FFR-RF", motor_input=True, reflected_inertia=J_ROTOR)

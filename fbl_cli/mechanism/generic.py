@@ -206,8 +206,13 @@ def _carrier(chains: dict[str, LinkChain], name: str, at) -> str:
     chain = chains.get(name)
     if chain is None or len(chain.bodies) == 1:
         return chain.bodies[0] if chain is not None else name
-    s = np.linspace(chain.breaks[0], chain.breaks[-1], _NEAREST_SAMPLES)
-    k = int(np.argmin(np.linalg.norm(np.atleast_2d(chain.centre_line(s)) - np.asarray(at, float), axis=1)))
+    lo, hi, at = chain.breaks[0], chain.breaks[-1], np.asarray(at, float)
+    # a point within a quarter of the sample spacing of an end has that end's sample nearest: no search
+    ends = np.hypot(*(chain.end_points - at).T)
+    if ends.min() < 0.25 * (hi - lo) / (_NEAREST_SAMPLES - 1):
+        return chain.bodies[0] if ends[0] <= ends[1] else chain.bodies[-1]  # body_at(lo), body_at(hi)
+    s = np.linspace(lo, hi, _NEAREST_SAMPLES)
+    k = int(np.argmin(np.linalg.norm(np.atleast_2d(chain.centre_line(s)) - at, axis=1)))
     return chain.body_at(float(s[k]))
 
 

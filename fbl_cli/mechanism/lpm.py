@@ -11,6 +11,7 @@ P L^3/(3 EI) * (1 - 1/(4 N^2)).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import Link
 
 _SAMPLES = 64  # centre-line samples per piece for its mass properties
+_MIDPOINTS = np.arange(_SAMPLES) + 0.5  # their places in the piece, in sample lengths
 
 
 @dataclass
@@ -30,6 +32,11 @@ class LinkChain:
     breaks: np.ndarray  # arc lengths of the piece boundaries, len(bodies) + 1
     centre_line: callable
     length: float
+
+    @cached_property
+    def end_points(self) -> np.ndarray:
+        """The centre line's first and last point in the build pose, global [m] (2 x 2)."""
+        return np.atleast_2d(self.centre_line(np.array([self.breaks[0], self.breaks[-1]])))
 
     def body_at(self, s: float) -> str:
         k = int(np.clip(np.searchsorted(self.breaks, s, side="right") - 1, 0, len(self.bodies) - 1))
@@ -78,22 +85,23 @@ def centre_line(link: Link, start: np.ndarray, direction: np.ndarray):
 def _piece_properties(p, s0, s1, line_density, width, point_masses):
     """Mass, centre of mass, centroidal inertia and chord angle of the centre-line piece [s0, s1]."""
     ds = (s1 - s0) / _SAMPLES
-    s = s0 + (np.arange(_SAMPLES) + 0.5) * ds
-    mid, ends = np.atleast_2d(p(s)), 0.5 * (np.atleast_2d(p(s - ds / 2)) + np.atleast_2d(p(s + ds / 2)))
+    s = s0 + _MIDPOINTS * ds
+    at = np.atleast_2d(p(np.concatenate([s, s - ds / 2, s + ds / 2, [s0, s1]])))  # one call: each point as alone
+    mid, ends = at[:_SAMPLES], 0.5 * (at[_SAMPLES:2 * _SAMPLES] + at[2 * _SAMPLES:3 * _SAMPLES])
     # each sample stands for a short element; its centroid sits 2/3 of the way from its chord to
     # its midpoint (a circular segment's, to O(ds^4)); for a straight element that is the midpoint
     pts = ends + 2.0 / 3.0 * (mid - ends)
     w = np.full(_SAMPLES, line_density * (s1 - s0) / _SAMPLES)
-    for at, m in point_masses:
-        pts = np.vstack([pts, at])
-        w = np.append(w, m)
+    if point_masses:
+        pts = np.vstack([pts] + [at for at, _ in point_masses])
+        w = np.concatenate([w, [m for _, m in point_masses]])
     mass = w.sum()
     com = (w[:, None] * pts).sum(0) / mass
     # each sample is a short straight element of length ds with its own ds^2/12 (exact for a straight
     # piece), and the strip's width adds w^2/12: I = m (L^2 + w^2)/12 for a uniform bar
     own = line_density * (s1 - s0) * (width ** 2 + ds ** 2) / 12
     inertia = float((w * ((pts - com) ** 2).sum(1)).sum() + own)
-    d = p(s1) - p(s0)
+    d = at[-1] - at[-2]
     return mass, com, inertia, float(np.arctan2(d[1], d[0]))
 
 
