@@ -1,5 +1,5 @@
 """The links of the generic `mechanism:` form: rigid, lumped-parameter or finite-element flexible, between two
-points; named points."""
+points; named points; the sensors a mechanism may name."""
 
 from __future__ import annotations
 
@@ -187,3 +187,43 @@ class PointSpec(_Model):
     body: str = Field(..., min_length=1, description="Body or link carrying the point [-]")
     at: tuple[float, float] = Field(..., description="The point in the build pose, global [m]")
 
+
+SENSOR_NEEDS = {"joint_angle": "joint", "joint_rate": "joint", "driver_load": "driver", "chord_angle": "link",
+                "spring_load": "spring", "deflections": "link"}
+"""The field each sensor type reads."""
+
+
+class SensorSpec(_Model):
+    """A measurement the run reports as a time-series column, for a mechanism that names its own (`sensors:`).
+
+    joint_angle: theta_j - theta_i - offset of a revolute joint [rad]; joint_rate: its rate [rad/s];
+    driver_load: a driver's torque [N m] or force [N]; chord_angle: the angle from +x of a link's chord, start
+    to end [rad]; spring_load: a spring's tension [N] or torque [N m]; deflections: a flexible link's node
+    deflections from its chord (<link>_deflection_k) and the x component of its mid-span deflection
+    (<link>_horizontal_deflection) [m], none when the pattern builds it rigid.
+    """
+
+    type: Literal["joint_angle", "joint_rate", "driver_load", "chord_angle", "spring_load", "deflections"] = Field(
+        ..., description="What is measured (see SensorSpec) [-]")
+    name: Optional[SafeName] = Field(None, description="Column name; not for deflections (named after the link) [-]")
+    joint: Optional[str] = Field(None, description="joint_angle, joint_rate: the revolute joint [-]")
+    offset: float = Field(0.0, description="joint_angle: subtracted from theta_j - theta_i [rad]")
+    driver: Optional[str] = Field(None, description="driver_load: the driver [-]")
+    link: Optional[str] = Field(None, description="chord_angle, deflections: the link [-]")
+    spring: Optional[str] = Field(None, description="spring_load: the spring, or a link's axial spring "
+                                                    "<link>.spring [-]")
+
+    @model_validator(mode="after")
+    def _fields_of_type(self) -> "SensorSpec":
+        """Each type names what it reads and nothing else; every type but deflections has a name."""
+        needs = SENSOR_NEEDS[self.type]
+        given = [k for k in set(SENSOR_NEEDS.values()) if getattr(self, k) is not None]
+        where = f"sensor '{self.name or self.link}'"
+        if given != [needs]:
+            raise ValueError(f"{where}: a {self.type} sensor takes '{needs}' (and no "
+                             f"{', '.join(sorted(set(given) - {needs})) or 'other'})")
+        if (self.name is None) != (self.type == "deflections"):
+            raise ValueError(f"{where}: {'deflections are named after the link' if self.name else 'give a name'}")
+        if self.offset and self.type != "joint_angle":
+            raise ValueError(f"{where}: offset is only for joint_angle")
+        return self
