@@ -24,7 +24,7 @@ def validate(study, pattern, max_configurations):
     if the study is refused (one line naming the field; redundant joints are named with the real
     degrees of freedom), 1 if the trim fails.
     """
-    from fbl_cli.control.run import ControlError, check_control
+    from fbl_cli.control.checks import ControlError, check_control
     from fbl_cli.dynamics.modes import run_modes
     from fbl_cli.mechanism import build
     from fbl_cli.multibody import UnknownSensorError
@@ -77,12 +77,17 @@ def validate(study, pattern, max_configurations):
         else:  # the study is valid, but its modes could not be computed: a failed computation
             click.echo(f"error: natural frequencies at q = {ref.start:.4g} rad: trim failed: {res.message}", err=True)
             sys.exit(EXIT_FAILED)
-        _discretisation_lines(st, pattern, ref)
+        _discretisation_lines(st, pattern, ref, res)
 
 
-def _discretisation_lines(st, pattern, ref):
-    """The first frequencies of the flexible links as LPM units and as finite elements, at home and target."""
-    from fbl_cli.dynamics.study_facts import pose_modes, target_angle
+def _discretisation_lines(st, pattern, ref, res):
+    """The first frequencies of the flexible links as LPM units and as finite elements, at home and target.
+
+    ``res``: the study's own modes at home (``run_modes`` at the reference's start), reused for the
+    discretisation the study already has; each target's trim starts from its model's home equilibrium.
+    """
+    from fbl_cli.dynamics.modes import run_modes
+    from fbl_cli.dynamics.study_facts import summarise_modes, target_angle
     from fbl_cli.mechanism.fe import with_link_model
     from fbl_cli.schema import LINK_NAMES, flexible_links
 
@@ -92,7 +97,11 @@ def _discretisation_lines(st, pattern, ref):
     click.echo("first natural frequencies by discretisation of the flexible links (motor held):")
     for model, count in (("lpm", "lpm_units"), ("fe", "elements")):
         sizes = ", ".join(f"{n} {getattr(getattr(st.links, n), count)}" for n in LINK_NAMES if n in flex)
+        own = all(getattr(st.links, n).model == model for n in LINK_NAMES)  # the study's discretisation
+        study, home = with_link_model(st, model), None
         for pose, angle in (("home", ref.start), ("target", target_angle(ref))):
-            pm = pose_modes(with_link_model(st, model), pattern, pose, angle)
+            modal = res if own and angle == ref.start else run_modes(study, pattern, angle, count=None, home=home)
+            home = modal.home
+            pm = summarise_modes(modal, pose)
             f = ", ".join(f"{x:.1f}" for x in pm.frequencies) + " Hz" if pm.success else f"not computed: {pm.message}"
             click.echo(f"  {model} ({sizes}) at {pose} q = {angle:.4g} rad: {f}")

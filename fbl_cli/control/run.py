@@ -15,9 +15,10 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from fbl_cli.multibody import SolverOptions, sensors_named
+from fbl_cli.multibody import SolverOptions
 from fbl_cli.schema import LINK_NAMES, Study, flexible_links
 from fbl_cli.control.bounds import minimum_time_move
+from fbl_cli.control.checks import ControlError, check_control, check_controllers  # noqa: F401 (their home before)
 from fbl_cli.control.closed_loop import simulate_closed_loop
 from fbl_cli.dynamics.inverse import quasi_static_cutoff
 from fbl_cli.dynamics.metrics import deflection_size, load_metrics, quasi_static
@@ -33,10 +34,6 @@ THESIS_TARGETS = {"rise_time [s]": 0.1, "settling_time [s]": 0.2, "overshoot [%]
                   "vibration_suppression_time [s]": 0.06}
 RUNAWAY = 2 * math.pi  # rad: a motor angle beyond a turn either way ends the run as unstable
 BRANCH_TOLERANCE = 0.1  # rad: the other assembly branch sits ~0.8 rad away in coupler angle at q ~ 0
-
-
-class ControlError(ValueError):
-    """A controller or control setting that cannot be run as given (bad input)."""
 
 
 @dataclass
@@ -219,41 +216,6 @@ def meets_targets(m: dict[str, object], steps: int) -> bool:
         ok &= settle <= THESIS_TARGETS["settling_time [s]"]
         ok &= m[f"step{k}_overshoot [%]"] <= THESIS_TARGETS["overshoot [%]"]
     return bool(ok and m["vibration_suppression_time [s]"] <= THESIS_TARGETS["vibration_suppression_time [s]"])
-
-
-def check_controllers(study: Study, specs, built) -> None:
-    """Refuse, before anything runs, what a controller names that the plant does not have (ControlError;
-    an unknown sensor name UnknownSensorError, the multibody core's one check).
-
-    ``built``: the released plant's mechanism (``Plant.built``, or ``build_sixbar(.., with_driver=False,
-    motor_input=True)``, which ``check_control`` builds without a trim).
-    """
-    model = built.model
-    states = 2 * (model.n_coordinates - model.n_constraints)  # the released plant's linear model
-    for k, spec in enumerate(study.control.controllers):
-        if spec not in specs or spec.type != "pd_lqr":
-            continue
-        where = f"control.controllers[{k}] ({spec.name})"
-        sensors_named(built.sensors, spec.outputs, f"{where}.outputs (pattern {built.pattern})")
-        if spec.order is not None and spec.order > states:
-            raise ControlError(f"{where}.order: {spec.order} is above the linear model's {states} states")
-        tracked = "coupler_angle" if spec.feedback == "coupler" else "motor_angle"
-        if spec.form == "deviation" and tracked not in spec.outputs:
-            raise ControlError(f"{where}.outputs: the deviation form needs the fed-back angle {tracked}")
-
-
-def check_control(study: Study, pattern: str | None = None) -> None:
-    """What `fbl control` refuses of the study's control block before it runs, without a trim (ControlError)."""
-    from fbl_cli.mechanism.sixbar import build_sixbar
-
-    if study.links is None:
-        return
-    free = build_sixbar(study, pattern or study.pattern, with_driver=False, motor_input=True)
-    check_controllers(study, study.control.controllers, free)
-    try:
-        plant_study(study)  # control.plant.fields: known paths, factors on numbers, valid plant values
-    except PlantError as exc:
-        raise ControlError(str(exc)) from None
 
 
 def run_control(study: Study, pattern: str | None = None, names: list[str] | None = None,

@@ -5,12 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 
 from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build
 from fbl_cli.schema import Study
-from fbl_cli.dynamics.trim import ramp_reference, trim
+from fbl_cli.dynamics.trim import home_equilibrium, ramp_reference, trim
 
 
 @dataclass
@@ -25,27 +24,34 @@ class ModalResult:
     modes: mb.Modes | None
     built: BuiltModel | None
     q: np.ndarray | None
+    home: mb.Equilibrium | None = None  # the trim's start (motor at q = 0), for another angle of the same study
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_frame(self) -> "pd.DataFrame":  # noqa: F821
         """One row per mode: kind, natural and damped frequency, damping ratio, growth rate (``Modes.to_frame``)."""
+        import pandas as pd
+
         return pd.DataFrame() if self.modes is None else self.modes.to_frame()
 
 
-def run_modes(study: Study, pattern: str | None = None, angle: float = 0.0, count: int | None = 6) -> ModalResult:
+def run_modes(study: Study, pattern: str | None = None, angle: float = 0.0, count: int | None = 6,
+              home: mb.Equilibrium | None = None) -> ModalResult:
     """Static equilibrium with the motor held at ``angle``, then the ``count`` lowest modes (None: all).
 
     The stability (``modes.stable``, ``modes.unstable_poles``) is over every pole, whatever ``count``.
+    ``home``: the home equilibrium of the same study and pattern (``ModalResult.home`` of an earlier
+    call), which the trim then starts from instead of solving it again.
     """
     built = build(study, pattern, reference=ramp_reference(angle))
     model = built.model
     try:
-        eqm = trim(built, angle)
+        home = home_equilibrium(built) if home is None else home
+        eqm = trim(built, angle, home=home)
     except mb.AssemblyError as exc:
         return ModalResult(False, str(exc), built.pattern, angle, float("nan"), None, built, None)
     if not eqm.success:
         return ModalResult(False, f"trim at q = {angle:.4g} rad: {eqm.message}", built.pattern, angle,
-                           float("nan"), None, built, eqm.q)
+                           float("nan"), None, built, eqm.q, home)
     lin = mb.linearize(model, eqm)
     md = mb.modes(lin, count)
     hold = float(eqm.driver_loads(model)[0]) if model.drivers else 0.0
-    return ModalResult(True, eqm.message, built.pattern, angle, hold, md, built, eqm.q)
+    return ModalResult(True, eqm.message, built.pattern, angle, hold, md, built, eqm.q, home)

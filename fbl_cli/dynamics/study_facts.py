@@ -8,14 +8,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pandas as pd
-
-from fbl_cli.dynamics.modes import run_modes
+from fbl_cli.dynamics.modes import ModalResult, run_modes
 from fbl_cli.mechanism import build
 from fbl_cli.mechanism.motion import Reference
 from fbl_cli.schema import LINK_NAMES, Study, flexible_links
 from fbl_cli.schema.load import study_hash
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass
@@ -54,6 +56,8 @@ def links_table(study: Study, pattern: str) -> pd.DataFrame:
     """A row per link: role in the pattern, length, mass, EI, LPM units, section."""
     if study.links is None:
         return _generic_links_table(study, pattern)
+    import pandas as pd
+
     flex = flexible_links(pattern)
     rows = []
     for name in LINK_NAMES:
@@ -69,6 +73,8 @@ def links_table(study: Study, pattern: str) -> pd.DataFrame:
 
 def _generic_links_table(study: Study, pattern: str) -> pd.DataFrame:
     """A row per link of a generic mechanism (the same columns; a section not given is left empty)."""
+    import pandas as pd
+
     rows = []
     for link, letter in zip(study.mechanism.links, pattern):
         rows.append({"link": link.name, "in the pattern": "flexible" if letter == "F" else "rigid",
@@ -81,7 +87,13 @@ def _generic_links_table(study: Study, pattern: str) -> pd.DataFrame:
 
 
 def pose_modes(study: Study, pattern: str, name: str, angle: float, count: int = 3) -> PoseModes:
-    res = run_modes(study, pattern, angle, count=None)
+    """The ``count`` first natural frequencies and the stability with the motor held at ``angle``."""
+    return summarise_modes(run_modes(study, pattern, angle, count=None), name, count)
+
+
+def summarise_modes(res: ModalResult, name: str, count: int = 3) -> PoseModes:
+    """A ``run_modes`` result (every mode) as the pose's first ``count`` frequencies and its stability."""
+    angle = res.angle
     if not res.success:
         return PoseModes(name, angle, False, res.message)
     md = res.modes
@@ -105,7 +117,8 @@ def study_facts(study: Study, path: Path, reference: Reference, pattern: str | N
     size = {"bodies [-]": m.n_bodies, "coordinates [-]": m.n_coordinates, "constraints [-]": m.n_constraints,
             "degrees of freedom, motor held [-]": m.n_coordinates - m.n_constraints,
             "moving mass [kg]": built.moving_mass}
-    poses = [pose_modes(study, pattern, "home", ref.start if built.driver or study.links is not None else 0.0)]
-    if built.driver is not None:
-        poses.append(pose_modes(study, pattern, "target", target_angle(ref)))
+    home = run_modes(study, pattern, ref.start if built.driver or study.links is not None else 0.0, count=None)
+    poses = [summarise_modes(home, "home")]
+    if built.driver is not None:  # the target's trim starts from the home equilibrium found for the first
+        poses.append(summarise_modes(run_modes(study, pattern, target_angle(ref), count=None, home=home.home), "target"))
     return StudyFacts(path, study, study_hash(study), built.pattern, links_table(study, built.pattern), size, poses)

@@ -26,7 +26,7 @@ def ramp_reference(angle: float) -> Reference:
 
 
 def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7, 2.0),
-         step: float = 1e-3) -> mb.Equilibrium:
+         step: float = 1e-3, home: mb.Equilibrium | None = None) -> mb.Equilibrium:
     """Static equilibrium with the motor held at ``angle`` (the model's reference must be ``ramp_reference``).
 
     A generic mechanism follows the driven path in steps of at most GENERIC_TRIM_STEP (its
@@ -38,10 +38,12 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
     ``closure_error``), which is not taken. Then the motor is driven there slowly (1 s quintic),
     held while the model's own dampers settle it, and Newton polishes the result after each
     stretch of ``settle`` seconds. Just off the toggle the mechanism mode is slow and barely
-    damped, so there the later, longer stretches are what it takes.
+    damped, so there the later, longer stretches are what it takes. ``home``: the equilibrium at the
+    home pose (t = 0) when it is known already (``home_equilibrium`` of the same mechanism: the ramp's
+    target does not change the model at t = 0), so that it is not solved again.
     """
     model = built.model
-    home = mb.equilibrium(model, t=0.0)
+    home = home_equilibrium(built) if home is None else home
     if not home.success or angle == 0.0:
         return home
     if "r1a" not in built.links:  # generic: no closure test tells a far branch, so follow the driven path
@@ -64,6 +66,11 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
         if result.success:
             return result
     return result
+
+
+def home_equilibrium(built: BuiltModel) -> mb.Equilibrium:
+    """Static equilibrium at the home pose: the motor held at q = 0 (t = 0 of ``ramp_reference``), where ``trim`` starts."""
+    return mb.equilibrium(built.model, t=0.0)
 
 
 def trim_at(study: Study, pattern: str | None, angle: float) -> tuple[BuiltModel, mb.Equilibrium]:

@@ -13,13 +13,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pandas as pd
 import scipy.linalg as la
 
 from fbl_cli.multibody import equations as eq
 from fbl_cli.multibody.model import Model
 from fbl_cli.multibody.sensors import DriverLoad, Sensor
-from fbl_cli.multibody.statics import Equilibrium, load_residual_function, static_tangent
+from fbl_cli.multibody.statics import (Equilibrium, coupled_bodies, grouped_differences, load_residual_function,
+                                      static_tangent)
 
 NEUTRAL_RATE = 1e-3
 """[1/s] A pole with |lambda| below this is neutral (a free coordinate): a time constant over
@@ -122,8 +122,10 @@ class Modes:
         """Natural frequencies [Hz] of the oscillatory modes, lowest first."""
         return self.natural_frequency[self.kind == "oscillatory"]
 
-    def to_frame(self) -> pd.DataFrame:
+    def to_frame(self) -> "pd.DataFrame":  # noqa: F821
         """One row per mode; no nan: a real or neutral mode's frequencies are 0 or its corner, by kind."""
+        import pandas as pd
+
         return pd.DataFrame({
             "mode [-]": np.arange(1, len(self.pole) + 1),
             "kind": self.kind,
@@ -189,11 +191,8 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
     v0 = np.zeros(n)
     nu = len(model.inputs)
     u0 = np.zeros(nu)
-    C = np.empty((n, n))
-    for k in range(n):  # C = -dQ/dv = dF/dv
-        dv = np.zeros(n)
-        dv[k] = step
-        C[:, k] = (F(q0, dv, lam, u0) - F(q0, -dv, lam, u0)) / (2 * step)
+    # C = -dQ/dv = dF/dv, the columns of uncoupled bodies together (the same numbers as column by column)
+    C = grouped_differences(lambda v: F(q0, v, lam, u0), v0, step, coupled_bodies(model, q0))
     base = F(q0, v0, lam, u0)
     # B = dQ/du = -dF/du (F is linear in u)
     B = np.column_stack([base - F(q0, v0, lam, np.eye(nu)[k]) for k in range(nu)]) if nu else np.zeros((n, 0))

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
-import pandas as pd
 
 from fbl_cli.multibody.integrator import GeneralizedAlpha, SimulationError, State, StepStats, consistent_state
 from fbl_cli.multibody.model import Model
@@ -84,8 +83,10 @@ class SimulationResult:
     def sensor(self, model: Model, sensor: Sensor) -> np.ndarray:
         return sensor.evaluate(model, self.q, self.v, self.lam)
 
-    def to_frame(self, model: Model, sensors: list[Sensor]) -> pd.DataFrame:
+    def to_frame(self, model: Model, sensors: list[Sensor]) -> "pd.DataFrame":  # noqa: F821
         """Time series of the sensors; column names carry the units, e.g. ``time [s]``."""
+        import pandas as pd
+
         cols = {"time [s]": self.t}
         for s in sensors:
             cols[f"{s.name} [{s.unit}]" if s.unit else s.name] = self.sensor(model, s)

@@ -186,18 +186,62 @@ def force_residual_function(model: Model, t: float, u: np.ndarray):
     return lambda q, lam: F(q, zeros, lam, u)
 
 
+def coupled_bodies(model: Model, q: np.ndarray) -> np.ndarray:
+    """Which bodies' forces can depend on which bodies' coordinates: (n_bodies, n_bodies) booleans, True on
+    the diagonal and for every pair that a joint (a constraint row), a spring or a beam element joins.
+
+    The pattern of the residual F(q, v, lam) = Phi_q^T lam - Q, body by body: a body's force rows read
+    only its own coordinates and those of the bodies it is joined to (the loads on a body read its own).
+    """
+    nb = model.n_bodies
+    coupled = np.eye(nb + 1, dtype=bool)  # ground (index nb) dropped at the end
+    rows, cols = eq.jacobian_pattern(model)
+    members = np.zeros((model.n_constraints, nb + 1), dtype=bool)
+    members[rows, cols // 3] = True
+    coupled |= (members.T.astype(int) @ members.astype(int)) > 0
+    kr, kc, _, _ = eq.force_tangent_entries(model, q, np.zeros(model.n_coordinates))
+    coupled[kr // 3, kc // 3] = True
+    coupled[kc // 3, kr // 3] = True
+    return coupled[:nb, :nb]
+
+
+def difference_groups(coupled: np.ndarray) -> list[np.ndarray]:
+    """Coordinates that can be perturbed together in a central difference of the residual: no force row
+    reads two of a group (their bodies are at least three joins apart; greedy colouring of the bodies
+    on the square of ``coupled``), each body's x, y, rotation in three groups of each colour."""
+    nb = coupled.shape[0]
+    near = (coupled.astype(int) @ coupled.astype(int)) > 0
+    colour = np.full(nb, -1)
+    for b in range(nb):
+        taken = set(colour[near[b]].tolist())
+        colour[b] = next(c for c in range(nb) if c not in taken)
+    return [3 * np.flatnonzero(colour == c) + d for c in range(colour.max(initial=-1) + 1) for d in range(3)]
+
+
+def grouped_differences(fun, x: np.ndarray, step: float, coupled: np.ndarray) -> np.ndarray:
+    """d fun / dx by central differences, the columns of a group (``difference_groups``) from one pair of
+    calls: the same numbers as one pair per column (a row not read by a perturbed coordinate is
+    computed from the same inputs, so it cancels exactly), in 6 to 12 pairs instead of len(x)."""
+    n = len(x)
+    D = np.zeros((n, n))
+    rows_of = [np.flatnonzero(np.repeat(coupled[:, b], 3)) for b in range(n // 3)]
+    for group in difference_groups(coupled):
+        dx = np.zeros(n)
+        dx[group] = step
+        diff = (fun(x + dx) - fun(x - dx)) / (2 * step)
+        for k in group:
+            rows = rows_of[k // 3]
+            D[rows, k] = diff[rows]
+    return D
+
+
 def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
                    u: np.ndarray | None = None, step: float = 1e-7) -> np.ndarray:
-    """Tangent stiffness dF/dq = K + d(Phi_q^T lam)/dq by central differences (dense; error ~1e-9 relative)."""
+    """Tangent stiffness dF/dq = K + d(Phi_q^T lam)/dq by central differences (dense; error ~1e-9 relative),
+    the columns of uncoupled bodies together (``grouped_differences``)."""
     u = np.zeros(len(model.inputs)) if u is None else u
     F = force_residual_function(model, t, u)
-    n = len(q)
-    K = np.empty((n, n))
-    for k in range(n):
-        dq = np.zeros(n)
-        dq[k] = step
-        K[:, k] = (F(q + dq, lam) - F(q - dq, lam)) / (2 * step)
-    return K
+    return grouped_differences(lambda x: F(x, lam), q, step, coupled_bodies(model, q))
 
 
 def _least_squares_multipliers(model: Model, q, t, u, jac) -> np.ndarray:

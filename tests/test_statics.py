@@ -1,0 +1,91 @@
+"""The residual's derivatives by grouped central differences (multibody.statics) against one pair of
+calls per column, the plain central difference they stand for, and the tangent against a hand derivation."""
+
+import numpy as np
+import pytest
+
+from fbl_cli import multibody as mb
+from fbl_cli.dynamics.trim import ramp_reference
+from fbl_cli.mechanism import build
+from fbl_cli.mechanism.fe import with_link_model
+from fbl_cli.multibody import statics
+from fbl_cli.schema.load import load_study
+
+
+def column_by_column(fun, x, step):
+    """The reference: one pair of calls per column."""
+    n = len(x)
+    D = np.empty((n, n))
+    for k in range(n):
+        dx = np.zeros(n)
+        dx[k] = step
+        D[:, k] = (fun(x + dx) - fun(x - dx)) / (2 * step)
+    return D
+
+
+def perturbed_state(model, seed=1):
+    """An assembled pose moved off it, multipliers and velocities at random: every term of F in play."""
+    rng = np.random.default_rng(seed)
+    q = mb.assemble(model) + 1e-3 * rng.standard_normal(model.n_coordinates)
+    return q, rng.standard_normal(model.n_constraints), rng.standard_normal(model.n_coordinates)
+
+
+@pytest.mark.parametrize("link_model", ["lpm", "fe"])
+@pytest.mark.parametrize("pattern", ["FFR-RR", "FFF-FF", "RRR-RR", "RFR-FR"])
+def test_grouped_differences_are_the_column_differences(link_model, pattern):
+    """Bit for bit the numbers of one pair of calls per column, for dF/dq and dF/dv of the thesis six-bar
+    (LPM: rotational springs, compiled residual; FE: beam elements, numpy residual; the r1 spring)."""
+    study = with_link_model(load_study("studies/thesis.yaml"), link_model)
+    model = build(study, pattern, reference=ramp_reference(1.0)).model
+    q, lam, v = perturbed_state(model)
+    F = statics.load_residual_function(model, 0.5)
+    u = np.zeros(len(model.inputs))
+    coupled = statics.coupled_bodies(model, q)
+    K = statics.static_tangent(model, q, lam, 0.5)
+    assert np.array_equal(K, column_by_column(lambda x: F(x, v * 0, lam, u), q, 1e-7))
+    C = statics.grouped_differences(lambda x: F(q, x, lam, u), v, 1e-7, coupled)
+    assert np.array_equal(C, column_by_column(lambda x: F(q, x, lam, u), v, 1e-7))
+    groups = statics.difference_groups(coupled)
+    assert sorted(np.concatenate(groups).tolist()) == list(range(model.n_coordinates))  # each column once
+    assert len(groups) < model.n_coordinates / 5 if model.n_coordinates > 100 else True
+
+
+def test_groups_never_share_a_row():
+    """No body's force rows read two coordinates of one group: a chain of five bodies (each joined to the
+    next) needs bodies three joins apart, so three colours, nine groups."""
+    m = mb.Model(gravity=(0.0, -9.81))
+    names = [f"b{k}" for k in range(5)]
+    for k, name in enumerate(names):
+        m.add(mb.Body(name, 1.0, 0.1, position=(k + 0.5, 0.0)))
+        m.add(mb.Revolute(f"j{k}", mb.GROUND if k == 0 else names[k - 1], name, at=(float(k), 0.0)))
+        if k:
+            m.add(mb.RotationalSpring(f"s{k}", names[k - 1], name, 10.0, 0.1))
+    m.compile()
+    q, lam, _ = perturbed_state(m)
+    coupled = statics.coupled_bodies(m, q)
+    assert np.array_equal(coupled, np.abs(np.subtract.outer(range(5), range(5))) <= 1)
+    groups = statics.difference_groups(coupled)
+    assert len(groups) == 9
+    share = (coupled.astype(int) @ coupled.astype(int)) > 0  # two bodies whose coordinates one row reads
+    for g in groups:
+        bodies = g // 3
+        assert not np.any(share[np.ix_(bodies, bodies)] & ~np.eye(len(bodies), dtype=bool))
+
+
+def test_tangent_of_a_torsion_spring_pendulum():
+    """The hand-derived tangent of a pinned rod on a torsion spring, with the pin's multipliers at
+    equilibrium: d/dtheta of (k theta + m g l/2 cos theta) is k - m g (l/2) sin theta."""
+    k, mass, length = 3.0, 2.0, 1.0
+    m = mb.Model(gravity=(0.0, -9.81))
+    m.add(mb.Body("rod", mass, mass * length ** 2 / 12, position=(0.5, 0.0), angle=0.0))
+    m.add(mb.Revolute("pivot", mb.GROUND, "rod", at=(0.0, 0.0)))
+    m.add(mb.RotationalSpring("spring", mb.GROUND, "rod", k, 0.0))
+    m.compile()
+    eqm = mb.equilibrium(m)
+    assert eqm.success
+    theta = eqm.q[2]
+    assert k * theta + mass * 9.81 * length / 2 * np.cos(theta) == pytest.approx(0.0, abs=1e-9)  # balance
+    K = statics.static_tangent(m, eqm.q, eqm.lam)
+    N = mb.linearize(m, eqm).basis[:, 0]  # the one motion the pin allows
+    reduced = N @ K @ N / (N[2] ** 2)
+    assert reduced == pytest.approx(k - mass * 9.81 * length / 2 * np.sin(theta), rel=1e-6)
