@@ -58,7 +58,6 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     configuration failed, 130 if interrupted.
     """
     from fbl_cli.dynamics.trim import geometry_problem
-    from fbl_cli.output import dynamics_report as report  # noqa: F401  (matplotlib backend before the sweep report)
     from fbl_cli.output import sweep_store as sr
     from fbl_cli.output import sweep_text
     from fbl_cli.schema.load import StudyError, load_motion_table, study_hash

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 
 def peak(y: np.ndarray) -> float:
@@ -47,6 +46,8 @@ def quasi_static(t: np.ndarray, y: np.ndarray, cutoff: float) -> np.ndarray:
     right = np.polynomial.polynomial.polyfit(tu[-fit:] - tu[-1], yu[-fit:], deg)
     padded = np.vstack([np.polynomial.polynomial.polyval(-s[::-1], left).T.reshape(pad, -1), yu,
                         np.polynomial.polynomial.polyval(s, right).T.reshape(pad, -1)])
+    from scipy.signal import butter, sosfiltfilt  # here: importing scipy.signal takes ~0.4 s
+
     sos = butter(4, cutoff * 2.0 * h, output="sos")
     smooth = sosfiltfilt(sos, padded, axis=0, padlen=0)
     grid = np.concatenate([tu[0] - s[::-1], tu, tu[-1] + s])

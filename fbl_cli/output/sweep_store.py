@@ -31,6 +31,7 @@ from fbl_cli.sweep.run import SweepResult, results_frame
 from fbl_cli.output.files import atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
 from fbl_cli.output.provenance import provenance
+from fbl_cli.output.sweep_labels import FIGURES
 from fbl_cli.schema import RankingWeights
 
 FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
@@ -193,7 +194,6 @@ def definition_clash(out: Path, definition: SweepDefinition) -> str | None:
 
 def clear_sweep(out: Path) -> None:
     """Remove what a sweep wrote into ``out`` (configs/, summary.csv, manifest.json, its figures); nothing else."""
-    from fbl_cli.output.sweep_plots import FIGURES  # matplotlib only where a figure is named: not in a worker
 
     shutil.rmtree(out / "configs", ignore_errors=True)
     for name in ("summary.csv", "manifest.json", *(f"{f}.{ext}" for f in FIGURES for ext in ("png", "svg"))):
@@ -258,12 +258,13 @@ def write_summary(table: pd.DataFrame, path: Path) -> Path:
 
 
 def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: str, jobs: int,
-                   recommended: str | None, command: str = "") -> Path:
+                   recommended: str | None, command: str = "", figure_inputs: str = "") -> Path:
     """manifest.json: provenance, the sweep's definition (patterns, axes, --set values), times, each configuration.
 
     ``wall_time [s]`` is this run's (a resumed sweep's is short); ``compute_time [s]`` sums every
     configuration's own wall time, whichever run computed it: what the results cost; ``phase_time [s]``
     sums each phase (``sweep.worker.PHASES``) over the configurations, as their result.json files record it.
+    ``figure_inputs``: ``figure_inputs_hash`` of the figures in the folder (``FIGURE_INPUTS``).
     """
     definition = result.definition
     compute = sum(r.wall_time for r in result.results)
@@ -271,6 +272,7 @@ def write_manifest(path: Path, result: SweepResult, study_hash: str, executor: s
            **provenance(command, result.started, result.started + result.wall_time, compute),
            "executor": executor, "jobs": jobs, "recommended": recommended,
            "phase_time [s]": {k: round(v, 3) for k, v in phase_totals(result.results).items()},
+           FIGURE_INPUTS: figure_inputs,
            "configurations": [{"key": r.key, "pattern": r.pattern, "values": [list(v) for v in r.values],
                                "hash": r.hash, "status": r.status, "message": r.message,
                                "computed_this_run": r.key in result.computed,
@@ -286,20 +288,70 @@ def phase_totals(results: Sequence[ConfigurationResult]) -> dict[str, float]:
     return {k: sum(r.phases.get(k, 0.0) for r in results) for k in PHASES if any(k in r.phases for r in results)}
 
 
+FIGURE_INPUTS = "figure_inputs [sha256]"
+"""manifest.json's hash of what the folder's figures were drawn from (``figure_inputs_hash``)."""
+
+FIGURE_SOURCES = ("sweep_plots", "sweep_heatmap", "sweep_pareto", "sweep_labels", "decimate", "files", "glyphs")
+"""The modules (of ``fbl_cli.output``) whose code draws the sweep figures: part of their inputs."""
+
+
+def figure_inputs_hash(table: pd.DataFrame, result: SweepResult, motor, svg: bool) -> str:
+    """SHA-256 of everything the sweep figures show: the summary (metrics, scores, ranks), each configuration's
+    key and input hash (its stored torque series), the motor's limits, the formats, and the code that draws them."""
+    import hashlib
+    import importlib.metadata
+    import importlib.util
+
+    from fbl_cli import __version__
+
+    h = hashlib.sha256(summary_csv(table).encode())
+    for r in result.results:
+        h.update(f"{r.key} {r.hash} {r.status}\n".encode())
+    h.update(json.dumps(motor.model_dump(mode="json") if motor is not None else None, sort_keys=True).encode())
+    h.update(f"svg={svg} fbl={__version__} matplotlib={importlib.metadata.version('matplotlib')}".encode())
+    for name in FIGURE_SOURCES:
+        spec = importlib.util.find_spec(f"fbl_cli.output.{name}")
+        if spec is not None and spec.origin:
+            h.update(Path(spec.origin).read_bytes())
+    return h.hexdigest()
+
+
+def kept_figures(out: Path, table: pd.DataFrame, inputs: str, svg: bool) -> list[Path] | None:
+    """The figures already in ``out`` when its manifest says they were drawn from ``inputs`` (a resumed sweep
+    whose results did not change) and every one is there, in drawing order; else None (draw them)."""
+    try:
+        previous = json.loads((out / "manifest.json").read_text()).get(FIGURE_INPUTS)
+    except (OSError, ValueError):
+        return None
+    if previous != inputs or not (table["status"] == "ok").any():
+        return None
+    paths = [out / f"{name}.{ext}" for name in FIGURES for ext in (("png", "svg") if svg else ("png",))]
+    if not all(p.is_file() for p in paths):
+        return None
+    return paths
+
+
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
                 svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
-    """summary.csv, manifest.json and the plots of a finished sweep; the table, ranking and files written."""
-    from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
+    """summary.csv, the plots and manifest.json of a finished sweep; the table, ranking and files written.
 
+    The figures are drawn again only when what they show changed (``figure_inputs_hash`` against the
+    manifest's; a resumed sweep keeps its figures); the manifest is written after them, so that it names
+    figures that are there."""
     definition = result.definition
     study = definition.study
     table, ranking = summary_table(result.results, definition.weights, definition.settings, summary_columns(study))
     written = [write_summary(table, out / "summary.csv")]
     best = table.loc[ranking.best, "config"] if ranking.success else None
-    written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command))
     motor = study.motor if study.links is not None else None  # a generic study has no motor (no limit drawn)
-    written += write_plots(out, table, ranking, motor, read_torques(out, table), svg, jobs)
-    return table, ranking, written
+    inputs = figure_inputs_hash(table, result, motor, svg)
+    figures = kept_figures(out, table, inputs, svg)
+    if figures is None:
+        from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
+
+        figures = write_plots(out, table, ranking, motor, read_torques(out, table), svg, jobs)
+    written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command, inputs))
+    return table, ranking, written + figures
 
 
 def written_list(out: Path, written: Sequence[Path]) -> str:

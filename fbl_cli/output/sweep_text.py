@@ -7,7 +7,7 @@ from typing import Sequence
 
 import pandas as pd
 
-from fbl_cli.output.sweep_plots import axis_columns
+from fbl_cli.output.sweep_labels import axis_columns
 from fbl_cli.output.sweep_store import _fmt, phase_totals
 from fbl_cli.schema import RankingWeights
 from fbl_cli.sweep.ranking import OBJECTIVES, THESIS_CHOICE, Ranking, resolution

@@ -35,6 +35,8 @@ OnResult = Callable[[ConfigurationResult], None]
 Runner = Callable[[Sequence[SweepTask], OnResult], None]
 DIED = "worker process died abruptly (killed, crashed or out of memory), twice"
 PARENT_POLL = 0.2  # s: how often a worker checks its parent where the OS cannot tell it
+PRELOAD = ["fbl_cli.sweep.worker", "scipy.signal"]  # imported once in the forkserver, inherited by every worker
+# (scipy.signal: the metrics' filter, imported where it is used so that the commands that never filter skip it)
 
 
 def _context() -> multiprocessing.context.BaseContext:
@@ -47,7 +49,7 @@ def _context() -> multiprocessing.context.BaseContext:
         from multiprocessing import forkserver
 
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["fbl_cli.sweep.worker"])
+        ctx.set_forkserver_preload(PRELOAD)
         with _sigint_ignored():  # a few milliseconds: the server is spawned, not waited for
             forkserver.ensure_running()
         return ctx
