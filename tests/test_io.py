@@ -275,3 +275,22 @@ def test_the_lock_is_released_when_its_holder_is_killed(tmp_path):
         proc.wait()
     with fio.run_lock(folder):  # the stale lock file is there, but nobody holds it
         pass
+
+
+def test_numeric_csv_text_is_the_text_pandas_writes():
+    """The row-by-row CSV of a time series, byte for byte pandas' to_csv with the same float format: extremes,
+    negative zero, integers, headers that need quoting; anything else (nan, text, booleans) is left to pandas."""
+    import numpy as np
+    import pandas as pd
+
+    from fbl_cli.output.files import CSV_FLOAT, numeric_csv_text
+
+    rng = np.random.default_rng(3)
+    frame = pd.DataFrame({"time [s]": np.linspace(0.0, 2.0, 501), "tiny [m]": 1e-300 * rng.standard_normal(501),
+                          "huge [N]": 1e300 * rng.standard_normal(501), 'a "quoted", name': -0.0,
+                          "count [-]": np.arange(501), "rounded": np.round(rng.standard_normal(501), 3),
+                          "Δ unicode [rad]": rng.standard_normal(501) * 10.0 ** rng.integers(-20, 20, 501)})
+    assert numeric_csv_text(frame) == frame.to_csv(index=False, float_format=CSV_FLOAT)
+    for other in (frame.assign(gap=np.where(np.arange(501) % 7, 1.0, np.nan)), frame.assign(kind="x"),
+                  frame.assign(flag=True), pd.DataFrame()):
+        assert numeric_csv_text(other) is None

@@ -619,3 +619,16 @@ def test_workers_that_write_their_series_store_the_same_files(tiny, tmp_path):
         with np.load(a / "coordinates.npz") as x, np.load(b / "coordinates.npz") as y:
             assert sorted(x.files) == sorted(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files)
         assert "writing" in json.loads((b / "result.json").read_text())["phase_time [s]"]
+
+
+def test_the_forkserver_preload_loads_every_compiled_function_the_integration_calls():
+    """sweep.preload drives the kernel once (a fast-driven crank with both kinds of spring), so the workers
+    forked from it inherit the machine code instead of loading numba's cache each."""
+    pytest.importorskip("numba")
+    from fbl_cli.multibody import kernel
+    from fbl_cli.sweep import executors, preload
+
+    assert executors.PRELOAD == ["fbl_cli.sweep.preload"]
+    assert preload.warm_kernel()
+    for name in ("residual", "predict", "newton_step", "tangent_values", "refactor"):
+        assert getattr(kernel, name).signatures, name

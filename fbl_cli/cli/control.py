@@ -127,7 +127,7 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     links = [l for l, f in flexible_links(pat).items() if f]
     folder = stage_folder(out)
     origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
-    written = control_report.write_control(result, folder, links, origin, svg)
+    written = control_report.write_control(result, folder, links, origin, svg, jobs)  # figures on the cores here
     publish(folder)
     click.echo(control_report.summary_text(result, result.bounds))
     click.echo(f"wrote {out}/" + ", ".join(written))

@@ -61,7 +61,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     from fbl_cli.output import sweep_store as sr
     from fbl_cli.output import sweep_text
     from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
-    from fbl_cli.sweep.executors import open_runner, run_configuration
+    from fbl_cli.sweep.executors import open_runner, run_configuration, start_workers_early
     from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
     from fbl_cli.sweep.ranking import rigid_mass_note
     from fbl_cli.sweep.run import SweepInterrupted, run_sweep
@@ -82,6 +82,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     except (SweepError, StudyError) as exc:
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
+    folder = Path(out) if out else Path("results") / st.name / definition.folder_name
+    if not resume or not all((sr.config_dir(folder, t.key) / sr.RESULT_FILE).is_file() for t in definition.tasks):
+        start_workers_early(executor)  # something to compute: the workers' shared loading starts on another core
     problem = geometry_problem(definition.study, definition.patterns[0])
     if problem:
         click.echo(f"error: {study}: geometry: {problem}", err=True)

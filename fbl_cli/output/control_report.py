@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ from fbl_cli.control.reduction import REPRESENTED
 from fbl_cli.control.run import THESIS_TARGETS, ControlResult
 import matplotlib.pyplot as plt
 from fbl_cli.output.decimate import decimate_minmax, pixel_columns
+from fbl_cli.output.figure_pool import draw_in_processes
 from fbl_cli.output.files import save_figure, write_csv, write_json
 from fbl_cli.output.glyphs import drawable
 
@@ -300,39 +302,51 @@ def loop_json(result: ControlResult) -> dict:
 
 
 def write_control(result: ControlResult, out: Path, links: list[str], origin: dict | None = None,
-                  svg: bool = False) -> list[str]:
+                  svg: bool = False, jobs: int = 1) -> list[str]:
     """Every file of a control run into ``out``; returns the names written.
 
     ``origin``: the run's provenance and study hash (``output.provenance``), recorded in control.json.
+    With ``jobs`` > 1 the figures are drawn in up to that many forked processes while this one writes
+    the CSV and JSON files (``output.figure_pool``): the same files as one after the other.
     """
     out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for run in result.runs:
-        if not run.frame.empty:
-            write_csv(run.frame, out / f"{run.name}_timeseries.csv")
-            written.append(f"{run.name}_timeseries.csv")
-    write_csv(result.to_frame(), out / "control_summary.csv")
-    write_json({"pattern": result.pattern, "torque_limit [N m]": result.torque_limit,
-                "torque_limit_at": result.torque_limit_at, "bounds": result.bounds, "plant": result.plant,
-                "design": {r.name: {k: v for k, v in r.design.items() if np.ndim(v) == 0}
-                           for r in result.runs}, **loop_json(result), **(origin or {})}, out / "control.json")
-    written += ["control_summary.csv", "control.json"]
     analysis = result.loop_analysis
-    if analysis is not None and analysis.margins:
-        write_csv(analysis.to_frame(), out / "loop_margins.csv")
-        write_csv(analysis.bode_frame(), out / "loop_bode.csv")
-        written += ["loop_margins.csv", "loop_bode.csv"]
-    figures = {"tracking": plot_tracking(result), "torque": plot_torque(result)}
+    margins = analysis is not None and bool(analysis.margins)
+    figures = {"tracking": lambda: plot_tracking(result), "torque": lambda: plot_torque(result)}
     if links:
-        figures["deflection"] = plot_deflections(result, links)
+        figures["deflection"] = lambda: plot_deflections(result, links)
     for run in result.runs:
         if "hankel_singular_values" in run.design:
-            figures[f"{run.name}_design"] = plot_design(run)
-    if analysis is not None and analysis.margins:
+            figures[f"{run.name}_design"] = partial(plot_design, run)
+    if margins:
         from fbl_cli.output.loop_plots import plot_loop_margins
-        figures["loop_margins"] = plot_loop_margins(analysis)
-    for name, fig in figures.items():
-        save_figure(fig, out / name, svg)
-        plt.close(fig)
-        written.append(f"{name}.png" + ("/svg" if svg else ""))
-    return written
+        figures["loop_margins"] = partial(plot_loop_margins, analysis)
+    order = sorted(figures, key=lambda name: name != "loop_margins")  # the longest to draw first
+    written = []
+
+    def tables():
+        for run in result.runs:
+            if not run.frame.empty:
+                write_csv(run.frame, out / f"{run.name}_timeseries.csv")
+                written.append(f"{run.name}_timeseries.csv")
+        write_csv(result.to_frame(), out / "control_summary.csv")
+        write_json({"pattern": result.pattern, "torque_limit [N m]": result.torque_limit,
+                    "torque_limit_at": result.torque_limit_at, "bounds": result.bounds, "plant": result.plant,
+                    "design": {r.name: {k: v for k, v in r.design.items() if np.ndim(v) == 0}
+                               for r in result.runs}, **loop_json(result), **(origin or {})}, out / "control.json")
+        written.extend(["control_summary.csv", "control.json"])
+        if margins:
+            write_csv(analysis.to_frame(), out / "loop_margins.csv")
+            write_csv(analysis.bode_frame(), out / "loop_bode.csv")
+            written.extend(["loop_margins.csv", "loop_bode.csv"])
+
+    draw_in_processes([partial(_save, figures[name], out / name, svg) for name in order], jobs, tables)
+    return written + [f"{name}.png" + ("/svg" if svg else "") for name in figures]
+
+
+def _save(draw, path: Path, svg: bool) -> list[Path]:
+    """Draw one figure and write it (PNG, and SVG with ``svg``); the files written."""
+    fig = draw()
+    files = save_figure(fig, path, svg)
+    plt.close(fig)
+    return files

@@ -254,11 +254,46 @@ def atomic_write_text(path: PathLike, text: str, encoding: str = "utf-8") -> Non
     atomic_write_bytes(path, text.encode(encoding))
 
 
+CSV_FLOAT = "%.10g"
+
+
 def write_csv(frame: pd.DataFrame, path: Path) -> Path:
     """Tidy CSV, full float precision, written to a temporary file and renamed."""
+    text = numeric_csv_text(frame)
     with atomic_path(path) as tmp:
-        frame.to_csv(tmp, index=False, float_format="%.10g")
+        if text is None:
+            frame.to_csv(tmp, index=False, float_format=CSV_FLOAT)
+        else:
+            Path(tmp).write_text(text, encoding="utf-8")
     return path
+
+
+def numeric_csv_text(frame: pd.DataFrame) -> str | None:
+    """The CSV text ``frame.to_csv(index=False, float_format=CSV_FLOAT)`` writes, formatted row by row (~3x
+    faster), for a frame of finite float64 and int64 columns only (a time series); None for any other."""
+    import csv
+    import io
+
+    import numpy as np
+
+    if frame.empty or frame.columns.nlevels != 1 or not frame.columns.is_unique:
+        return None
+    formats = []
+    for dtype in frame.dtypes:
+        if dtype == np.float64:
+            formats.append(CSV_FLOAT)
+        elif dtype == np.int64:
+            formats.append("%d")
+        else:
+            return None
+    floats = frame.select_dtypes(np.float64).to_numpy()
+    if floats.size and not np.isfinite(floats).all():  # pandas' empty field for nan: left to pandas
+        return None
+    head = io.StringIO()
+    csv.writer(head, lineterminator=os.linesep).writerow([str(c) for c in frame.columns])
+    row = ",".join(formats)
+    columns = [frame[c].tolist() for c in frame.columns]
+    return head.getvalue() + "".join(row % r + os.linesep for r in zip(*columns))
 
 
 def write_json(data: dict, path: Path) -> Path:

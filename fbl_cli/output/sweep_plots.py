@@ -11,9 +11,8 @@ draws and writes them all.
 
 from __future__ import annotations
 
-import gc
 import math
-import os
+from functools import partial
 from pathlib import Path
 from typing import Sequence
 
@@ -23,6 +22,7 @@ import pandas as pd
 from matplotlib.ticker import MaxNLocator
 
 from fbl_cli.output.decimate import decimate_minmax, minmax_indices, pixel_columns
+from fbl_cli.output.figure_pool import draw_in_processes
 from fbl_cli.output.files import save_figure
 from fbl_cli.output.sweep_heatmap import (ANNOTATED_ROWS, HEATMAP_METRICS, cell_text, common_unit,  # noqa: F401
                                           plot_deflection_heatmap, table_links)
@@ -242,41 +242,20 @@ def plot_ranking(table: pd.DataFrame, ranking: Ranking, marked: dict[str, list[s
 
 
 LONGEST_FIRST = ("deflection_heatmap", "pareto", "ranking", "torque")  # drawn in parallel: the longest started first
-_DRAWING: dict[str, object] = {}  # the figures' inputs, inherited by the drawing processes (fork), never pickled
 
 
-def _draw_one(name: str) -> list[Path]:
-    """Draw and write one sweep figure from ``_DRAWING``; the files written."""
-    d = _DRAWING
-    table, marked, motor = d["table"], d["marked"], d["motor"]
+def _draw_one(name: str, out: Path, table: pd.DataFrame, ranking: Ranking, motor: Motor | None,
+              series: dict[str, tuple[np.ndarray, np.ndarray]], svg: bool, marked: dict[str, list[str]]) -> list[Path]:
+    """Draw and write one sweep figure; the files written."""
     if name == "torque":
-        fig = plot_torque_overlay(table, d["series"], torque_limit_lines(motor) if motor else {}, marked)
+        fig = plot_torque_overlay(table, series, torque_limit_lines(motor) if motor else {}, marked)
     elif name == "deflection_heatmap":
         fig = plot_deflection_heatmap(table, marked)
     elif name == "pareto":
         fig = plot_pareto(table, marked, motor.output_torque_limit() if motor else None)
     else:
-        fig = plot_ranking(table, d["ranking"], marked)
-    return save_figure(fig, d["out"] / name, d["svg"])
-
-
-def _draw_all(names: Sequence[str], jobs: int) -> dict[str, list[Path]]:
-    """name -> files of each figure, drawn in up to ``jobs`` processes forked from this one (matplotlib and the
-    data already loaded: nothing to import or send), or here one after the other where fork is not available."""
-    import multiprocessing as mp
-
-    jobs = min(jobs, len(names), os.cpu_count() or 1)
-    if jobs < 2 or "fork" not in mp.get_all_start_methods():
-        return {name: _draw_one(name) for name in names}
-    from concurrent.futures import ProcessPoolExecutor
-
-    order = sorted(names, key=LONGEST_FIRST.index)
-    gc.freeze()  # the children's collector leaves the inherited objects alone: their pages stay shared, uncopied
-    try:
-        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("fork")) as pool:
-            return dict(zip(order, pool.map(_draw_one, order)))
-    finally:
-        gc.unfreeze()
+        fig = plot_ranking(table, ranking, marked)
+    return save_figure(fig, out / name, svg)
 
 
 def write_plots(out: Path, table: pd.DataFrame, ranking: Ranking, motor: Motor | None,
@@ -290,12 +269,11 @@ def write_plots(out: Path, table: pd.DataFrame, ranking: Ranking, motor: Motor |
     """
     ok = table[table["status"] == "ok"]
     names = (["torque"] if series else []) + (["deflection_heatmap", "pareto", "ranking"] if len(ok) else [])
-    _DRAWING.update(out=out, table=table, ranking=ranking, motor=motor, series=series, svg=svg,
-                    marked=roles(table, ranking))
-    try:
-        drawn = _draw_all(names, jobs)
-    finally:
-        _DRAWING.clear()
+    marked = roles(table, ranking)
+    order = sorted(names, key=LONGEST_FIRST.index)
+    files = draw_in_processes([partial(_draw_one, name, out, table, ranking, motor, series, svg, marked)
+                               for name in order], jobs)
+    drawn = dict(zip(order, files))
     paths = [path for name in names for path in drawn[name]]
     for stale in (out / f"{name}.{ext}" for name in FIGURES for ext in ("png", "svg")):
         if stale not in paths:

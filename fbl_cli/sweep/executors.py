@@ -35,8 +35,8 @@ OnResult = Callable[[ConfigurationResult], None]
 Runner = Callable[[Sequence[SweepTask], OnResult], None]
 DIED = "worker process died abruptly (killed, crashed or out of memory), twice"
 PARENT_POLL = 0.2  # s: how often a worker checks its parent where the OS cannot tell it
-PRELOAD = ["fbl_cli.sweep.worker", "scipy.signal"]  # imported once in the forkserver, inherited by every worker
-# (scipy.signal: the metrics' filter, imported where it is used so that the commands that never filter skip it)
+PRELOAD = ["fbl_cli.sweep.preload"]  # imported once in the forkserver, inherited by every worker: the worker
+# module, scipy.signal and the compiled kernel loaded (``sweep.preload``)
 
 
 def _context() -> multiprocessing.context.BaseContext:
@@ -54,6 +54,13 @@ def _context() -> multiprocessing.context.BaseContext:
             forkserver.ensure_running()
         return ctx
     return multiprocessing.get_context("spawn")
+
+
+def start_workers_early(executor: str) -> None:
+    """Start the local pool's forkserver now, so that it loads what the workers share (``PRELOAD``) on
+    another core while this process prepares the sweep; the pool, opened later, forks from it."""
+    if executor == "local":
+        _context()
 
 
 def _parent_alive(parent: int) -> bool:

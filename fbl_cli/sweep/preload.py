@@ -1,0 +1,38 @@
+"""What the sweep's forkserver loads once for every worker it forks: the worker module, scipy.signal (the
+metrics' filter) and the compiled kernel's machine code.
+
+numba loads each compiled function from its cache on the function's first call, in each process
+(~0.3 s on an idle core for the integrator's); driven once here, on a two-body model with every kind of
+element the kernel has, the functions are loaded in the forkserver and every worker inherits them.
+Imported for that effect by ``sweep.executors``' forkserver (``PRELOAD``); nothing else imports it.
+"""
+
+from __future__ import annotations
+
+import scipy.signal  # noqa: F401
+
+import fbl_cli.sweep.worker  # noqa: F401
+from fbl_cli import multibody as mb
+
+
+def warm_kernel() -> bool:
+    """A static equilibrium and 300 integration steps (a few milliseconds) of a fast-driven crank with a
+    rotational and a point spring: every compiled function of a sweep's integration called once (the
+    refactorisation too). False (and nothing raised) if it could not run."""
+    m = mb.Model(gravity=(0.0, -9.81))
+    m.add(mb.Body("crank", 0.1, 1e-4, position=(0.05, 0.0)))
+    m.add(mb.Body("arm", 0.1, 1e-4, position=(0.15, 0.0)))
+    m.add(mb.Revolute("pivot", mb.GROUND, "crank", at=(0.0, 0.0)))
+    m.add(mb.Revolute("elbow", "crank", "arm", at=(0.1, 0.0)))
+    m.add(mb.RotationalSpring("flex", "crank", "arm", 10.0, 0.01))
+    m.add(mb.TranslationalSpring("pull", mb.GROUND, (0.2, 0.1), "arm", (0.05, 0.0), 100.0, 0.1))
+    m.add(mb.Driver("motor", "pivot", motion=lambda t: (20.0 * t * t, 40.0 * t, 40.0)))  # fast: it refactors
+    try:
+        m.compile()
+        mb.equilibrium(m)
+        return bool(mb.simulate(m, 0.3, step=1e-3).success)
+    except Exception:  # noqa: BLE001 - a warm-up that fails costs the workers their first call, nothing else
+        return False
+
+
+warm_kernel()
