@@ -44,6 +44,7 @@ def simulate(study, pattern, out, quiet, svg):
     from fbl_cli.mechanism import build
     from fbl_cli.output import dynamics_report as report
     from fbl_cli.output import files
+    from fbl_cli.output.figure_pool import draw_in_processes
     from fbl_cli.output.files import publish, stage_folder
     from fbl_cli.output.provenance import provenance
     from fbl_cli.schema.load import study_hash
@@ -86,10 +87,10 @@ def simulate(study, pattern, out, quiet, svg):
     kinds = "png/svg" if svg else "png"
     origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
     sizing = size_motor_run(result.frame, st.motor, ref) if st.links is not None else None
-    files.write_csv(result.to_frame(), folder / "timeseries.csv")
-    files.write_npz(result.history.to_arrays(), folder / "coordinates.npz")  # for `fbl animate`
-    written = ["timeseries.csv", "coordinates.npz", "metrics.json"]
     if forward:
+        files.write_csv(result.to_frame(), folder / "timeseries.csv")
+        files.write_npz(result.history.to_arrays(), folder / "coordinates.npz")  # for `fbl animate`
+        written = ["timeseries.csv", "coordinates.npz", "metrics.json"]
         files.write_json({"analysis": "forward dynamics", "initial": {"from": result.start,
                            "adjusted": list(result.adjusted)}, "metrics": result.metrics, "solver": result.stats, **origin},
                           folder / "metrics.json")
@@ -98,18 +99,26 @@ def simulate(study, pattern, out, quiet, svg):
         click.echo(report.forward_summary(result))
         click.echo(f"wrote {out}/" + ", ".join(written + [f"motion.{kinds}"]))
         return
-    files.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats,
-                       **({"motor_sizing": sizing.metrics()} if sizing is not None else {}), **origin},
-                      folder / "metrics.json")
+    drawings, figures = [], []  # drawn in forked processes while the CSV, coordinates and metrics are written
     if built.driver is not None:
         limit = st.motor.output_torque_limit() if st.links is not None else None
         kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"
-        files.save_figure(report.plot_torque(result, limit, st.name), folder / kind, svg)
-        written.append(f"{kind}.{kinds}")
+        drawings.append(lambda: files.save_figure(report.plot_torque(result, limit, st.name), folder / kind, svg))
+        figures.append(f"{kind}.{kinds}")
     if st.links is not None or built.deflection_sensors:  # every six-bar run, all-rigid included, so outputs line up
-        files.save_figure(report.plot_deflections(result, built.deflection_sensors, st.name), folder / "deflection",
-                          svg)
-        written.append(f"deflection.{kinds}")
+        drawings.append(lambda: files.save_figure(report.plot_deflections(result, built.deflection_sensors, st.name),
+                                                  folder / "deflection", svg))
+        figures.append(f"deflection.{kinds}")
+
+    def tables():
+        files.write_csv(result.to_frame(), folder / "timeseries.csv")
+        files.write_npz(result.history.to_arrays(), folder / "coordinates.npz")  # for `fbl animate`
+        files.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats,
+                          **({"motor_sizing": sizing.metrics()} if sizing is not None else {}), **origin},
+                         folder / "metrics.json")
+
+    draw_in_processes(drawings, len(drawings), tables)  # at most the cores
+    written = ["timeseries.csv", "coordinates.npz", "metrics.json"] + figures
     publish(folder)
     click.echo(report.inverse_summary(result))
     if sizing is not None:
