@@ -122,9 +122,26 @@ def _failing_to_csv(*args, **kwargs):
     raise OSError("disk full")
 
 
-def test_write_csv_failure_creates_nothing(tmp_path, monkeypatch):
-    frame = sample_frame()
-    monkeypatch.setattr(frame, "to_csv", _failing_to_csv)
+def _failing_frame(monkeypatch, writer: str, seed: int = 0) -> pd.DataFrame:
+    """A frame whose CSV write fails half-way: through pandas (a text column) or row by row (all numeric,
+    ``files.numeric_csv_text``: the text written part way, then the failure)."""
+    if writer == "pandas":
+        frame = sample_frame(seed=seed).assign(note="x")
+        monkeypatch.setattr(frame, "to_csv", _failing_to_csv)
+        return frame
+
+    def failing_write_text(self, *args, **kwargs):
+        with open(self, "w") as fh:  # part of the file, then the failure
+            fh.write("time [s]\n0\n")
+        raise OSError("disk full")
+
+    monkeypatch.setattr(files.Path, "write_text", failing_write_text)
+    return sample_frame(seed=seed)
+
+
+@pytest.mark.parametrize("writer", ["pandas", "rows"])
+def test_write_csv_failure_creates_nothing(tmp_path, monkeypatch, writer):
+    frame = _failing_frame(monkeypatch, writer)
     path = tmp_path / "timeseries.csv"
     with pytest.raises(OSError, match="disk full"):
         files.write_csv(frame, path)
@@ -132,25 +149,29 @@ def test_write_csv_failure_creates_nothing(tmp_path, monkeypatch):
     assert folder_names(tmp_path) == []
 
 
-def test_write_csv_failure_keeps_previous_file(tmp_path, monkeypatch):
+@pytest.mark.parametrize("writer", ["pandas", "rows"])
+def test_write_csv_failure_keeps_previous_file(tmp_path, monkeypatch, writer):
     path = tmp_path / "timeseries.csv"
     files.write_csv(sample_frame(seed=3), path)
     before = path.read_bytes()
-    frame = sample_frame()
-    monkeypatch.setattr(frame, "to_csv", _failing_to_csv)
+    frame = _failing_frame(monkeypatch, writer)
     with pytest.raises(OSError):
         files.write_csv(frame, path)
     assert path.read_bytes() == before
     assert folder_names(tmp_path) == ["timeseries.csv"]
 
 
-def test_write_csv_keyboard_interrupt_cleans_up(tmp_path, monkeypatch):
-    frame = sample_frame()
-
+@pytest.mark.parametrize("writer", ["pandas", "rows"])
+def test_write_csv_keyboard_interrupt_cleans_up(tmp_path, monkeypatch, writer):
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(frame, "to_csv", interrupted)
+    if writer == "pandas":  # a text column: pandas writes it
+        frame = sample_frame().assign(note="x")
+        monkeypatch.setattr(frame, "to_csv", interrupted)
+    else:  # all numeric: written row by row (files.numeric_csv_text)
+        frame = sample_frame()
+        monkeypatch.setattr(files.Path, "write_text", interrupted)
     with pytest.raises(KeyboardInterrupt):
         files.write_csv(frame, tmp_path / "x.csv")
     assert folder_names(tmp_path) == []
