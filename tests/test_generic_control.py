@@ -260,6 +260,13 @@ def test_fbl_control_runs_the_fourbar_end_to_end(fourbar_run):
     for name in summary["controller"]:
         frame = pd.read_csv(out / f"{name}_timeseries.csv")
         assert {"O4_angle [rad]", "B_angle [rad]", "coupler_mid_deflection [m]"} <= set(frame.columns)
+        # the controllers' second angle is the study's O4_angle, written once under its own name (not as a
+        # "coupler_angle" column that would read as the coupler link's), its reference after it
+        assert "coupler_angle [rad]" not in frame.columns and "coupler_angle_reference [rad]" not in frame.columns
+        assert "O4_angle_reference [rad]" in frame.columns
+    pd_rocker = pd.read_csv(out / "pd_rocker_timeseries.csv")
+    tracked = pd_rocker["O4_angle_reference [rad]"] - pd_rocker["O4_angle [rad]"]
+    assert np.allclose(pd_rocker["error [rad]"], tracked, atol=1e-9)  # what pd_rocker feeds back
     assert {"tracking.png", "torque.png", "control.json"} <= {p.name for p in out.iterdir()}
 
 

@@ -71,6 +71,8 @@ class ControlResult:
     bounds: dict[str, float] = field(default_factory=dict)
     plant: dict[str, object] = field(default_factory=dict)  # control.plant: nominal and plant values (perturb)
     loop_analysis: object = None  # control.loop_analysis.LoopAnalysis (margins per controller and pose), or None
+    # what the controllers read as coupler_angle: the six-bar's coupler, a generic study's control.sensor
+    second_angle: str = "coupler_angle"
 
     @property
     def success(self) -> bool:

@@ -54,6 +54,27 @@ def tracked_reference(run) -> str:
     return "coupler" if c_err < q_err else "step"
 
 
+def written_frame(run, second_angle: str):
+    """A run's time series as written: on a generic study the controllers' ``coupler_angle`` is a copy of the
+    study's own sensor ``second_angle`` (already a column), so the copy is left out and its reference named
+    after the sensor; the six-bar's frame as it is."""
+    if second_angle == "coupler_angle":
+        return run.frame
+    columns = {c.split(" [")[0]: c for c in run.frame.columns}
+    frame = run.frame.drop(columns=[columns["coupler_angle"]]) if "coupler_angle" in columns else run.frame
+    ref = columns.get("coupler_angle_reference")
+    return frame if ref is None else frame.rename(columns={ref: ref.replace("coupler_angle", second_angle, 1)})
+
+
+def _tracking_limits(values: list[np.ndarray]) -> tuple[float, float]:
+    """A generic study's tracking panel: its references' span with half of it again on either side (a
+    runaway leaves the axes rather than flattening what was tracked)."""
+    finite = np.concatenate([v[np.isfinite(v)] for v in values]) if values else np.zeros(1)
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    pad = max(0.5 * (hi - lo), 0.1)
+    return lo - pad, hi + pad
+
+
 def held_points(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(t, y) without the points inside a run of equal values: the same line (a step is its corners), drawn
     from a few points instead of thousands."""
@@ -76,8 +97,11 @@ def plot_tracking(result: ControlResult):
     axes = (ax_q, ax_c)
     runs = [r for r in result.runs if not r.frame.empty]
     kinds = {run.name: tracked_reference(run) for run in runs}
+    second = result.second_angle
     for kind in ("step", "coupler"):  # shared by every run: drawn once, from the first that has it
         panel, column, name = REFERENCES[kind]
+        if kind == "coupler" and second != "coupler_angle":
+            name = f"{second}(q_ref)"
         source = next((run for run in runs if _series(run, column) is not None), None)
         if source is not None:
             who = [drawable(n) for n, k in kinds.items() if k == kind]
@@ -99,12 +123,17 @@ def plot_tracking(result: ControlResult):
         if _series(run, "coupler_angle") is not None:  # a generic study without control.sensor has none
             ax_c.plot(*decimate_minmax(t, _series(run, "coupler_angle"), columns), color=f"C{k % 10}", lw=1.2)
     ax_q.set_ylabel("motor angle q [rad]")
-    ax_c.set_ylabel("coupler angle \u03b82 [rad]")
+    ax_c.set_ylabel("coupler angle \u03b82 [rad]" if second == "coupler_angle" else f"{second} [rad]")
     ax_c.set_xlabel("time [s]")
-    for ax in axes:
+    for k, ax in enumerate(axes):
         ax.grid(alpha=0.3)
-        ax.set_ylim(-1.2, 3.2)
-        ax.set_yticks(range(-1, 4))  # 1 rad apart: labels enough to read, few to lay out
+        if second == "coupler_angle":  # the thesis's move: fixed, 1 rad apart, labels enough to read
+            ax.set_ylim(-1.2, 3.2)
+            ax.set_yticks(range(-1, 4))
+        else:
+            columns = ("reference", "shaped_reference") if k == 0 else ("coupler_angle_reference",)
+            ax.set_ylim(*_tracking_limits([v for run in runs for c in columns
+                                           if (v := _series(run, c)) is not None]))
         _legend(ax, fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)  # beside, off the data
         # (past the figure's edge: the saved file's tight box takes it in)
     ax_q.set_title(f"{result.pattern}: closed-loop tracking (limit {result.torque_limit:.3g} N m at the output, "
@@ -328,7 +357,7 @@ def write_control(result: ControlResult, out: Path, links: list[str], origin: di
     def tables():
         for run in result.runs:
             if not run.frame.empty:
-                write_csv(run.frame, out / f"{run.name}_timeseries.csv")
+                write_csv(written_frame(run, result.second_angle), out / f"{run.name}_timeseries.csv")
                 written.append(f"{run.name}_timeseries.csv")
         write_csv(result.to_frame(), out / "control_summary.csv")
         write_json({"pattern": result.pattern, "torque_limit [N m]": result.torque_limit,
