@@ -50,12 +50,25 @@ def test_margins_of_an_unstable_first_order_loop_match_the_closed_form():
     assert m.peak_sensitivity == pytest.approx(np.max(np.abs(1 / (1 + m.L))))
 
 
-def test_an_unstable_loop_is_named_unstable_with_zero_margins():
+def test_an_unstable_loop_is_named_unstable_and_its_margins_not_defined():
     plant = _first_order(k=3.0)[0]  # c < p - 1: the gain is below what holds the pole
     m = la.analyse(plant, lti.static([[-3.0]]), np.array([1.0]))
     assert not m.stable and m.spectral_radius > 1
-    assert m.delay_margin == 0.0 and m.gain_margin_upper == 0.0 and math.isinf(m.peak_sensitivity)
-    assert m.row()["stable [-]"] is False
+    # the one closed-loop pole z = p - c (independent: the scalar loop's own algebra) is outside the unit circle
+    assert m.closed_loop_poles.size == 1 and m.closed_loop_poles[0].real > 0
+    assert m.margin_note == "not defined: closed loop unstable (1 RHP pole)"
+    row = m.row()
+    assert row["stable [-]"] is False and row["margin_note"] == m.margin_note
+    for col in ("gain_margin_upper [dB]", "gain_margin_lower [dB]", "phase_margin [deg]", "delay_margin [s]",
+                "phase_delay_margin [s]", "peak_sensitivity [-]", "crossover_frequency [rad/s]"):
+        assert row[col] is None, col  # empty in loop_margins.csv, null in control.json: never a number
+    assert la.delay_margin(plant.plant, lti.static([[-3.0]]), np.array([1.0]), 1e-3) == 0.0  # the function's contract
+
+
+def test_a_stable_loop_has_no_margin_note():
+    plant, ctl, *_ = _first_order()
+    m = la.analyse(plant, ctl, np.array([1.0]))
+    assert m.stable and m.margin_note == "" and m.row()["delay_margin [s]"] > 0
 
 
 def test_delay_weights_are_the_loops_interpolation():
@@ -193,7 +206,12 @@ def test_fbl_control_writes_the_loop_analysis(tmp_path):
     rows = pd.read_csv(out / "loop_margins.csv")
     assert list(rows["pose"]) == ["home", "mid-move 1/mid-move 2", "target 1", "return (the loop's rest)"]
     assert list(rows["stable [-]"]) == [False, True, True, True]
-    assert rows["delay_margin [s]"].iloc[0] == 0.0 and rows["delay_margin [s]"].iloc[1:].gt(1e-3).all()
+    assert rows["delay_margin [s]"].iloc[1:].gt(1e-3).all()
+    # home is the exact toggle trim, linearly unstable: its margins are empty and the note says why
+    assert rows[["gain_margin_upper [dB]", "phase_margin [deg]", "delay_margin [s]",
+                 "peak_sensitivity [-]"]].iloc[0].isna().all()
+    assert rows["margin_note"].iloc[0].startswith("not defined: closed loop unstable (")
+    assert rows["margin_note"].iloc[1:].isna().all()
     bode = pd.read_csv(out / "loop_bode.csv")
     assert len(bode) == 4 * la.GRID and (out / "loop_margins.png").stat().st_size > 10_000
     saved = json.loads((out / "control.json").read_text())["loop_analysis"]["margins"]

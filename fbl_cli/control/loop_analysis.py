@@ -161,7 +161,7 @@ class LoopMargins:
     spectral_radius: float  # [-] of the sampled closed loop
     closed_loop_poles: np.ndarray  # s = ln z / Ts of the slowest (largest |z|) poles [1/s]
     open_loop_unstable: int  # plant + controller poles outside the unit circle
-    gain_margin_upper: float  # [dB] (inf: none)
+    gain_margin_upper: float  # [dB] (inf: none; nan: not defined, the closed loop is unstable, see margin_note)
     gain_margin_lower: float  # [dB] (-inf: none; the gain may go to zero)
     phase_margin: float  # [rad] signed, smallest in magnitude (inf: no gain crossover)
     crossover_frequency: float  # [rad/s] where that phase margin is read (nan-free: 0 when none)
@@ -169,6 +169,7 @@ class LoopMargins:
     phase_delay_margin: float  # [s] classical, exact delay e^-jwd (inf: no crossover)
     peak_sensitivity: float  # Ms [-] (inf when unstable)
     peak_sensitivity_frequency: float  # [rad/s]
+    margin_note: str = ""  # why the margins are not defined (an unstable closed loop), or empty
     omega: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     L: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, complex))
 
@@ -177,8 +178,9 @@ class LoopMargins:
         return self.stable and self.delay_margin >= DELAY_CAP
 
     def row(self) -> dict[str, object]:
+        """loop_margins.csv's row: a margin that is not defined (an unstable loop) is empty, ``margin_note`` says why."""
         slow = self.closed_loop_poles[:4]
-        return {"controller": self.controller, "pose": self.pose, "motor_angle [rad]": self.angle,
+        row = {"controller": self.controller, "pose": self.pose, "motor_angle [rad]": self.angle,
                 "stable [-]": self.stable, "spectral_radius [-]": self.spectral_radius,
                 "open_loop_unstable_poles [-]": self.open_loop_unstable,
                 "gain_margin_upper [dB]": self.gain_margin_upper, "gain_margin_lower [dB]": self.gain_margin_lower,
@@ -189,7 +191,15 @@ class LoopMargins:
                 "phase_delay_margin [s]": self.phase_delay_margin,
                 "peak_sensitivity [-]": self.peak_sensitivity,
                 "peak_sensitivity_frequency [rad/s]": self.peak_sensitivity_frequency,
-                "slowest_closed_loop_poles [1/s]": " ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in slow)}
+                "slowest_closed_loop_poles [1/s]": " ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in slow),
+                "margin_note": self.margin_note}
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in row.items()}
+
+
+def unstable_note(count: int) -> str:
+    """``margin_note`` of an unstable closed loop with ``count`` poles on or outside the unit circle (s = ln z / Ts
+    in the closed right half plane)."""
+    return f"not defined: closed loop unstable ({count} RHP pole{'s' if count != 1 else ''})"
 
 
 def frequency_grid(sample_time: float) -> np.ndarray:
@@ -227,10 +237,12 @@ def analyse(plant: SampledPlant, controller: Discrete, weights: np.ndarray, name
         L = -_fir(weights, z) * (controller.response(z) @ plant_response)[:, 0, 0]
     base = {"controller": name, "pose": pose, "angle": plant.angle, "stable": stable, "spectral_radius": radius,
             "closed_loop_poles": poles, "open_loop_unstable": n_unstable, "omega": omega, "L": L}
-    if not stable:
-        return LoopMargins(**base, gain_margin_upper=0.0, gain_margin_lower=0.0, phase_margin=0.0,
-                           crossover_frequency=0.0, delay_margin=0.0, phase_delay_margin=0.0,
-                           peak_sensitivity=math.inf, peak_sensitivity_frequency=0.0)
+    if not stable:  # a margin measures how far a stable loop is from instability: none is defined here
+        nan = math.nan
+        return LoopMargins(**base, gain_margin_upper=nan, gain_margin_lower=nan, phase_margin=nan,
+                           crossover_frequency=nan, delay_margin=nan, phase_delay_margin=nan,
+                           peak_sensitivity=nan, peak_sensitivity_frequency=nan,
+                           margin_note=unstable_note(int(np.sum(np.abs(z_cl) >= 1.0))))
     # critical gains: L real and negative (phase crossovers, and z = 1, z = -1)
     critical = [w for w in _crossings(lambda w: float(L_at(w)[0].imag), omega, L.imag) if L_at(w)[0].real < 0]
     ends = [float(v.real) for v in loop_gain(P, controller, weights, np.array([1.0, -1.0 + 0j]))]

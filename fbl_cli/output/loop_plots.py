@@ -2,7 +2,8 @@
 
 Per controller a column: the loop gain's Bode magnitude and phase (broken at the torque command, the
 critical -180 deg and 0 dB marked), |S| and |T| with the peak sensitivity, and a Nyquist view of L
-near -1 (with the Ms circle of the worst stable pose). Unstable poses are drawn dashed and named.
+near -1 (with the Ms circle of the worst stable pose). Unstable poses are drawn dashed and named, with the
+loop's ``margin_note`` (margins not defined, how many closed-loop poles are unstable) in the legend.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def plot_loop_margins(analysis):
             w, L = m.omega, m.L
             S = 1 / (1 + L)
             tag = (f"{m.pose}: DM {1e3 * m.delay_margin:.2g} ms, Ms {m.peak_sensitivity:.2g}" if m.stable
-                   else f"{m.pose}: UNSTABLE")
+                   else f"{m.pose}: UNSTABLE, margins {m.margin_note}")
             ax_m.semilogx(w, 20 * np.log10(np.abs(L)), ls, color=colour[m.pose], lw=1, label=tag)
             ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(L))), ls, color=colour[m.pose], lw=1)
             ax_s.semilogx(w, 20 * np.log10(np.abs(S)), ls, color=colour[m.pose], lw=1)
