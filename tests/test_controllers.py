@@ -8,7 +8,7 @@ import scipy.linalg as la
 from numpy.polynomial import Chebyshev
 from scipy.optimize import brentq, minimize_scalar
 
-from fbl_cli.control.controllers import (QUINTIC_RISE, FilteredDerivative, Lead, feedforward_torque,
+from fbl_cli.control.controllers import (QUINTIC_RISE, Designed, FilteredDerivative, Lead, feedforward_torque,
                                          shaped_reference, shortest_move_time, step_reference)
 from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
 from fbl_cli.control.plant import pose_tables
@@ -16,7 +16,7 @@ from fbl_cli.control.rigid import chebyshev_points
 from fbl_cli.control.response import step_metrics
 from fbl_cli.schema.load import load_study
 from fbl_cli.mechanism.motion import Reference
-from fbl_cli.schema import ReferenceMotion, Segment, Step
+from fbl_cli.schema import DesignedController, ReferenceMotion, Segment, Step
 from reference_sixbar import RigidSixBar, quintic
 
 
@@ -135,3 +135,35 @@ def test_shortest_move_time_uses_the_limit(thesis):
     independent = brentq(lambda d: peak(d) - 0.45, 0.05, 2.0, xtol=1e-12)
     assert T == pytest.approx(independent, rel=2e-5)
     assert math.isinf(shortest_move_time(tables, rotor, 0.0, steps, 0.05))  # below the gravity torque
+
+
+@pytest.mark.parametrize("q", [0.0, 0.9, 1.5707963])
+def test_inertia_schedule_sets_the_motor_loop_for_the_rigid_mechanisms_inertia(thesis, q):
+    """With ``inertia_schedule`` the motor loop's Kp, Kd at a held reference q, closed on the rigid mechanism
+    (J(q) + J_r) s^2 + Kd s + Kp with J(q) by 1-DOF kinematics (RigidSixBar, not the tables), ring at the
+    bandwidth with the damping ratio as the coupler schedule w fades: the natural frequency is
+    2 pi bandwidth sqrt(J_sched / (J + J_r)), J_sched >= J_toggle + (1 - w)(J + J_r - J_toggle), so at least
+    sqrt(1 - w) of it (w(1.57) = 0.035); at q = 0 the toggle's own gains; without the schedule only
+    sqrt(J_toggle / (J + J_r)) of it away from the toggle."""
+    tables = pose_tables(thesis)
+    rotor = thesis.motor.reflected_inertia()
+    ref = RigidSixBar(masses={k: getattr(thesis.links, k).link_mass() for k in ("a", "b", "c", "r", "r1")},
+                      pins={p: getattr(thesis.pins, p) for p in ("A", "C", "M", "R")})
+    steps = (Step(at=0.0, target=1.5707963),)
+
+    def built(schedule):
+        spec = DesignedController(name="d", inertia_schedule=schedule, sample_time=thesis.integrator.step)
+        return spec, Designed(spec, thesis, tables, steps, 9.45, 1e-4)
+
+    spec, ctl = built(True)
+    kp, kd = ctl.motor_gains(q)
+    J = (ref.generalized_inertia(q) if q > 0 else 0.0) + rotor
+    w_n = 2 * math.pi * spec.bandwidth
+    if q == 0.0:  # the four-bar decouples at the toggle: the gains for rotor and r alone
+        assert (kp, kd) == (ctl.kp, ctl.kd) and ctl.kp == pytest.approx(ctl.toggle_inertia * w_n ** 2)
+        return
+    ratio = math.sqrt(kp / J) / w_n
+    assert math.sqrt(1 - ctl.coupler_weight(q)) - 1e-4 <= ratio <= 1 + 1e-4
+    assert kd / (2 * math.sqrt(kp * J)) / spec.damping_ratio == pytest.approx(ratio, rel=1e-4)
+    _, fixed = built(False)
+    assert math.sqrt(fixed.motor_gains(q)[0] / J) / w_n == pytest.approx(math.sqrt(fixed.toggle_inertia / J), rel=1e-4)

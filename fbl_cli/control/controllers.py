@@ -115,6 +115,22 @@ class PD:
     def internals(self) -> dict[str, float]:
         return self._last
 
+    def scheduled_inertia(self, q_ref: float) -> float:
+        """The inertia the motor loop's gains are set for at the shaped reference q_ref [kg m^2]: the toggle's
+        (rotor and r alone) there, blending to the whole rigid mechanism's J(q_ref) + J_rotor as the coupler
+        schedule w fades, J_toggle + (1 - w)(J(q_ref) + J_rotor - J_toggle); J_toggle everywhere without
+        ``inertia_schedule``."""
+        if not self.spec.inertia_schedule:
+            return self.toggle_inertia
+        full = float(self.tables.at("inertia", q_ref)) + self.rotor
+        return self.toggle_inertia + (1.0 - self.coupler_weight(q_ref)) * max(full - self.toggle_inertia, 0.0)
+
+    def motor_gains(self, q_ref: float) -> tuple[float, float]:
+        """(Kp [N m/rad], Kd [N m s/rad]) of the motor loop at q_ref: the toggle's gains times
+        ``scheduled_inertia`` / J_toggle (the same natural frequency and damping for the inertia scheduled)."""
+        scale = self.scheduled_inertia(q_ref) / self.toggle_inertia
+        return self.kp * scale, self.kd * scale
+
     def linear_form(self, q: float) -> lti.Discrete:
         """The command's deviation [N m] per deviation of the measurements (``measures``, [rad]) at a pose q
         held by the reference: Kp e + the filtered derivative of e (or of -m, the same for a held
@@ -215,6 +231,7 @@ class Designed:
         self.sample_time = spec.sample_time
         self.measures = ("motor_angle", "coupler_angle")
         w, J = 2 * math.pi * spec.bandwidth, self.rotor + motor_link_inertia
+        self.toggle_inertia = J
         self.kp, self.kd = J * w ** 2, 2 * spec.damping_ratio * w * J
         self.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
         self.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
@@ -242,7 +259,8 @@ class Designed:
         theta2_s = float(np.interp(t, self._grid, self._coupler))
         theta2_rate_s = float(np.interp(t, self._grid, self._coupler_rate))
         w = self.coupler_weight(q_s)
-        pd = self.kp * (q_s - q) + self.kd * (qd_s - rate) + w * self.spec.coupler_gain * (theta2_s - theta2)
+        kp, kd = self.motor_gains(q_s)
+        pd = kp * (q_s - q) + kd * (qd_s - rate) + w * self.spec.coupler_gain * (theta2_s - theta2)
         fb = self.lead.output(pd) + w * self.spec.coupler_damping * (theta2_rate_s - coupler_rate)
         g = gravity_compensation(self.spec.gravity_compensation, self.study, self.tables, q)
         self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
@@ -257,15 +275,32 @@ class Designed:
         span = self.spec.coupler_span
         return 1.0 if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
 
+    def scheduled_inertia(self, q_ref: float) -> float:
+        """The inertia the motor loop's gains are set for at the shaped reference q_ref [kg m^2]: the toggle's
+        (rotor and r alone) there, blending to the whole rigid mechanism's J(q_ref) + J_rotor as the coupler
+        schedule w fades, J_toggle + (1 - w)(J(q_ref) + J_rotor - J_toggle); J_toggle everywhere without
+        ``inertia_schedule``."""
+        if not self.spec.inertia_schedule:
+            return self.toggle_inertia
+        full = float(self.tables.at("inertia", q_ref)) + self.rotor
+        return self.toggle_inertia + (1.0 - self.coupler_weight(q_ref)) * max(full - self.toggle_inertia, 0.0)
+
+    def motor_gains(self, q_ref: float) -> tuple[float, float]:
+        """(Kp [N m/rad], Kd [N m s/rad]) of the motor loop at q_ref: the toggle's gains times
+        ``scheduled_inertia`` / J_toggle (the same natural frequency and damping for the inertia scheduled)."""
+        scale = self.scheduled_inertia(q_ref) / self.toggle_inertia
+        return self.kp * scale, self.kd * scale
+
     def linear_form(self, q: float) -> lti.Discrete:
         """The command's deviation [N m] per deviation of (q, theta2) [rad] at a pose q held by the reference
         (the feedforward, the shaped reference and so the coupler schedule w are fixed there): the lead on
         -(Kp q + Kd rate(q) + w coupler_gain theta2), minus w coupler_damping times the coupler rate, plus the
         gravity compensation's slope on q."""
         w = self.coupler_weight(q)
+        kp, kd = self.motor_gains(q)
         rate = lti.fed(self.rate.state_space(), [1.0, 0.0])
         coupler_rate = lti.fed(self.coupler_rate.state_space(), [0.0, 1.0])
-        pd = lti.added(lti.static([-self.kp, -w * self.spec.coupler_gain]), lti.series(rate, lti.static(-self.kd)))
+        pd = lti.added(lti.static([-kp, -w * self.spec.coupler_gain]), lti.series(rate, lti.static(-kd)))
         g = gravity_slope(self.spec.gravity_compensation, self.study, self.tables, q)
         return lti.added(lti.series(pd, self.lead.state_space()),
                          lti.series(coupler_rate, lti.static(-w * self.spec.coupler_damping)), lti.static([g, 0.0]))

@@ -120,6 +120,10 @@ class DesignedController(_Controller):
         0.3, gt=0, description="Gain scheduling of the coupler feedback on the shaped reference q_ref: its two gains "
                                 "times 1/(1 + (q_ref/span)^2), full at the toggle (where it holds the four-bar) and "
                                 "fading away from it; None: the same gains everywhere [rad]")
+    inertia_schedule: bool = Field(
+        False, description="Scale the motor loop's Kp and Kd with the inertia the motor sees along the shaped "
+                           "reference, J_toggle + (1 - w)(J(q_ref) + J_rotor - J_toggle), w the coupler schedule, so "
+                           "that its natural frequency is the bandwidth at every pose, not only at the toggle [-]")
 
 
 ControllerSpec = Annotated[Union[PDLQRController, PDController, DesignedController], Field(discriminator="type")]
