@@ -167,3 +167,17 @@ def test_inertia_schedule_sets_the_motor_loop_for_the_rigid_mechanisms_inertia(t
     assert kd / (2 * math.sqrt(kp * J)) / spec.damping_ratio == pytest.approx(ratio, rel=1e-4)
     _, fixed = built(False)
     assert math.sqrt(fixed.motor_gains(q)[0] / J) / w_n == pytest.approx(math.sqrt(fixed.toggle_inertia / J), rel=1e-4)
+
+
+def test_toggle_bandwidth_and_inertia_span(thesis):
+    """``toggle_bandwidth`` sets the loop at the toggle alone (Kp = J_t (2 pi f_t)^2, Kd = 2 zeta (2 pi f_t) J_t at
+    q = 0), ``inertia_span`` the schedule's own width: at q = span the two ends weigh half each."""
+    tables = pose_tables(thesis)
+    spec = DesignedController(name="d", inertia_schedule=True, toggle_bandwidth=5.0, inertia_span=0.2,
+                              sample_time=thesis.integrator.step)
+    ctl = Designed(spec, thesis, tables, (Step(at=0.0, target=1.5707963),), 9.45, 1e-4)
+    w_t, w_n, Jt = 2 * math.pi * 5.0, 2 * math.pi * spec.bandwidth, ctl.toggle_inertia
+    assert ctl.motor_gains(0.0) == pytest.approx((Jt * w_t ** 2, 2 * spec.damping_ratio * w_t * Jt), rel=1e-12)
+    J = float(tables.at("inertia", 0.2)) + thesis.motor.reflected_inertia()
+    assert ctl.inertia_weight(0.2) == pytest.approx(0.5)
+    assert ctl.motor_gains(0.2)[0] == pytest.approx(0.5 * (Jt * w_t ** 2 + J * w_n ** 2), rel=1e-12)

@@ -178,6 +178,33 @@ def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis, changes,
         assert quiet == stays, (factor, res.message, np.ptp(u[last]) if last.any() else None)
 
 
+def test_the_loop_analysis_of_a_perturbed_plant_has_the_plants_rotor_and_filter(thesis):
+    """control.plant halving the rotor and lengthening the torque filter: the margins fbl control reports at the
+    target equal those of the nominal controller closed on a study that simply has that rotor and filter (a
+    second route: no plant block, the loop's filter read from the study itself), and differ from the nominal
+    plant's (the rotor is most of the inertia the motor sees, so the margins move)."""
+    from fbl_cli.control.perturb import plant_study
+    from fbl_cli.control.run import run_control
+    from fbl_cli.schema import PlantPerturbation
+
+    study, _, _, ctls = thesis
+    fields = {"motor.rotor_inertia": "x0.5", "motor.torque_filter_time_constant": "x1.5"}
+    perturbed = study.model_copy(update={"control": study.control.model_copy(update={
+        "plant": PlantPerturbation(fields=fields), "uncertainty": None})})
+    reported = next(m for m in run_control(perturbed, names=["designed"]).loop_analysis.margins
+                    if m.pose == "target 1")
+    real = plant_study(perturbed)
+    assert real.motor.rotor_inertia == pytest.approx(0.5 * study.motor.rotor_inertia)
+    pose = [("target 1", 1.5707963)]
+    direct = la.analyse_loops(real, study.pattern, {"designed": ctls["designed"]}, real.motor.reflected_inertia(),
+                              poses=pose).margins[0]
+    nominal = la.analyse_loops(study, study.pattern, {"designed": ctls["designed"]},
+                               study.motor.reflected_inertia(), poses=pose).margins[0]
+    assert reported.delay_margin == pytest.approx(direct.delay_margin, rel=1e-9)
+    assert reported.phase_margin == pytest.approx(direct.phase_margin, rel=1e-9)
+    assert abs(reported.crossover_frequency / nominal.crossover_frequency - 1) > 0.02
+
+
 def test_pd_lqr_design_names_the_channel_its_reduction_does_not_represent(thesis):
     """control.pd_lqr (issue 14 item 8): the thesis's order-4 reduction keeps the motor and coupler angles (under
     5 % median error over 0.1-1e5 rad/s, measured 3.1 %) but not the coupler's deflection (18.5 %, its worst at

@@ -115,22 +115,6 @@ class PD:
     def internals(self) -> dict[str, float]:
         return self._last
 
-    def scheduled_inertia(self, q_ref: float) -> float:
-        """The inertia the motor loop's gains are set for at the shaped reference q_ref [kg m^2]: the toggle's
-        (rotor and r alone) there, blending to the whole rigid mechanism's J(q_ref) + J_rotor as the coupler
-        schedule w fades, J_toggle + (1 - w)(J(q_ref) + J_rotor - J_toggle); J_toggle everywhere without
-        ``inertia_schedule``."""
-        if not self.spec.inertia_schedule:
-            return self.toggle_inertia
-        full = float(self.tables.at("inertia", q_ref)) + self.rotor
-        return self.toggle_inertia + (1.0 - self.coupler_weight(q_ref)) * max(full - self.toggle_inertia, 0.0)
-
-    def motor_gains(self, q_ref: float) -> tuple[float, float]:
-        """(Kp [N m/rad], Kd [N m s/rad]) of the motor loop at q_ref: the toggle's gains times
-        ``scheduled_inertia`` / J_toggle (the same natural frequency and damping for the inertia scheduled)."""
-        scale = self.scheduled_inertia(q_ref) / self.toggle_inertia
-        return self.kp * scale, self.kd * scale
-
     def linear_form(self, q: float) -> lti.Discrete:
         """The command's deviation [N m] per deviation of the measurements (``measures``, [rad]) at a pose q
         held by the reference: Kp e + the filtered derivative of e (or of -m, the same for a held
@@ -275,21 +259,27 @@ class Designed:
         span = self.spec.coupler_span
         return 1.0 if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
 
-    def scheduled_inertia(self, q_ref: float) -> float:
-        """The inertia the motor loop's gains are set for at the shaped reference q_ref [kg m^2]: the toggle's
-        (rotor and r alone) there, blending to the whole rigid mechanism's J(q_ref) + J_rotor as the coupler
-        schedule w fades, J_toggle + (1 - w)(J(q_ref) + J_rotor - J_toggle); J_toggle everywhere without
-        ``inertia_schedule``."""
-        if not self.spec.inertia_schedule:
-            return self.toggle_inertia
-        full = float(self.tables.at("inertia", q_ref)) + self.rotor
-        return self.toggle_inertia + (1.0 - self.coupler_weight(q_ref)) * max(full - self.toggle_inertia, 0.0)
+    def inertia_weight(self, q_ref: float) -> float:
+        """The inertia schedule's weight w at q_ref: 1 at the toggle, 1/(1 + (q_ref/span)^2) with ``inertia_span``,
+        or the coupler schedule's (``coupler_weight``)."""
+        span = self.spec.inertia_span
+        return self.coupler_weight(q_ref) if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
 
     def motor_gains(self, q_ref: float) -> tuple[float, float]:
-        """(Kp [N m/rad], Kd [N m s/rad]) of the motor loop at q_ref: the toggle's gains times
-        ``scheduled_inertia`` / J_toggle (the same natural frequency and damping for the inertia scheduled)."""
-        scale = self.scheduled_inertia(q_ref) / self.toggle_inertia
-        return self.kp * scale, self.kd * scale
+        """(Kp [N m/rad], Kd [N m s/rad]) of the motor loop at the shaped reference q_ref.
+
+        Without ``inertia_schedule``: J_t w_n^2 and 2 zeta w_n J_t everywhere, J_t the toggle's inertia (rotor and
+        r alone), w_n = 2 pi ``bandwidth``. With it: w J_t w_t^2 + (1 - w) J w_n^2 and 2 zeta (w J_t w_t +
+        (1 - w) J w_n), J the whole rigid mechanism's J(q_ref) + J_rotor, w ``inertia_weight``, w_t = 2 pi
+        ``toggle_bandwidth``: the loop rings at w_t on the toggle's inertia there and at w_n on the mechanism's
+        inertia away from it."""
+        if not self.spec.inertia_schedule:
+            return self.kp, self.kd
+        w_n = 2 * math.pi * self.spec.bandwidth
+        w_t = 2 * math.pi * (self.spec.toggle_bandwidth or self.spec.bandwidth)
+        J, Jt, w = float(self.tables.at("inertia", q_ref)) + self.rotor, self.toggle_inertia, self.inertia_weight(q_ref)
+        return (w * Jt * w_t ** 2 + (1 - w) * J * w_n ** 2,
+                2 * self.spec.damping_ratio * (w * Jt * w_t + (1 - w) * J * w_n))
 
     def linear_form(self, q: float) -> lti.Discrete:
         """The command's deviation [N m] per deviation of (q, theta2) [rad] at a pose q held by the reference

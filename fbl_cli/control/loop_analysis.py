@@ -370,7 +370,8 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
     ``control.plant``. ``rests`` (name -> ``Rest``): each run's end, analysed as that loop's "return" pose
     (the plant linearised where that loop rests near the toggle). A pose whose trim fails is named in the
     message and skipped. ``plant_study``: the study the plant is built from (``perturb.plant_study``; default
-    ``study``), trimmed at the poses; ``study`` gives the loop's settings and imperfections.
+    ``study``), trimmed at the poses, with its torque filter; ``reflected_inertia``: that plant's rotor
+    (``plant_study.motor.reflected_inertia()``); ``study`` gives the loop's settings and imperfections.
 
     The held-motor trim at the toggle q = 0 itself is where the four-bar's two assembly branches cross:
     the released plant has two unstable poles there and every loop here is linearly unstable at it (a
@@ -383,7 +384,7 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
     wall = time.perf_counter()
     cfg = study.control
     imp = LoopImperfections.of(cfg.plant)
-    tau = study.motor.torque_filter_time_constant if cfg.command_filter else 0.0
+    tau = (plant_study or study).motor.torque_filter_time_constant if cfg.command_filter else 0.0  # the plant's
     names = tuple(dict.fromkeys(n for c in controllers.values() for n in c.measures))
     rests = rests or {}
     chosen = analysis_poses(cfg.steps) if poses is None else poses

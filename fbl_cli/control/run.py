@@ -357,8 +357,8 @@ def loop_analysis(setup: "NominalSetup", specs, runs: list[ControllerRun], real:
     plant = setup.plant_for(setup.study.control.plant, real)
     rests = {name: Rest(plant.built, ran[name].rest[0], ran[name].rest[1])
              for name in built if ran[name].rest is not None}
-    return analyse_loops(setup.study, setup.pattern, built, setup.plant.reflected_inertia, rests=rests,
-                         plant_study=real)
+    return analyse_loops(setup.study, setup.pattern, built, real.motor.reflected_inertia(), rests=rests,
+                         plant_study=real)  # the plant's own rotor and filter (control.plant may change them)
 
 
 @dataclass

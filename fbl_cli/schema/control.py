@@ -124,6 +124,13 @@ class DesignedController(_Controller):
         False, description="Scale the motor loop's Kp and Kd with the inertia the motor sees along the shaped "
                            "reference, J_toggle + (1 - w)(J(q_ref) + J_rotor - J_toggle), w the coupler schedule, so "
                            "that its natural frequency is the bandwidth at every pose, not only at the toggle [-]")
+    toggle_bandwidth: Optional[float] = Field(
+        None, gt=0, description="With inertia_schedule: the motor loop's natural frequency at the toggle, where its "
+                                "inertia is least and the delay margin smallest (bandwidth away from it, blended by "
+                                "the same schedule); None: bandwidth [Hz]")
+    inertia_span: Optional[float] = Field(
+        None, gt=0, description="The inertia schedule's own w = 1/(1 + (q_ref/span)^2); None: the coupler schedule's "
+                                "(coupler_span) [rad]")
 
 
 ControllerSpec = Annotated[Union[PDLQRController, PDController, DesignedController], Field(discriminator="type")]
