@@ -99,15 +99,16 @@ class DesignedController(_Controller):
     """This tool's design: a shaped reference, its rigid inverse-dynamics torque as feedforward, PD feedback
     on q set for the inertia the motor sees at the toggle, coupler-angle feedback that holds the four-bar
     there (scheduled to fade away from it), and a lead network that cancels the command filter's lag in the
-    feedback path. The defaults (10 Hz, a 0.05 s target rise, coupler_span 0.3 rad; issue 14 item 6) give a
-    delay margin of 8.4 ms or more at every pose the loop analysis finds stable (20 Hz, 0.07 s and no schedule
-    gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms; benchmarks/designed_tradeoff.py)."""
+    feedback path; with ``inertia_schedule`` the motor loop's gains follow the inertia the motor sees. The defaults
+    (10 Hz, a 0.04 s target rise, coupler_span 0.3 rad, inertia_schedule; issue 14 item 6) give a delay margin of
+    6.8 ms or more at every pose the loop analysis finds stable (8.4 ms at the rest by the toggle; 20 Hz, 0.07 s
+    and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms; benchmarks/designed_tradeoff.py)."""
 
     type: Literal["designed"] = Field("designed", description="Controller kind [-]")
     move_time: Optional[float] = Field(
         None, gt=0, description="Duration of each shaped (quintic) move; None: the longer of what "
                                 "target_rise_time asks and the shortest the torque limit allows [s]")
-    target_rise_time: float = Field(0.05, gt=0, description="10-90 % rise the shaped move aims at [s]")
+    target_rise_time: float = Field(0.04, gt=0, description="10-90 % rise the shaped move aims at [s]")
     torque_margin: float = Field(0.8, gt=0, le=1, description="Fraction of the limit the feedforward may use [-]")
     bandwidth: float = Field(10.0, gt=0, description="Natural frequency of the motor-angle loop at the toggle [Hz]")
     damping_ratio: float = Field(0.8, gt=0, description="Damping ratio of the motor-angle loop [-]")
@@ -121,7 +122,7 @@ class DesignedController(_Controller):
                                 "times 1/(1 + (q_ref/span)^2), full at the toggle (where it holds the four-bar) and "
                                 "fading away from it; None: the same gains everywhere [rad]")
     inertia_schedule: bool = Field(
-        False, description="Scale the motor loop's Kp and Kd with the inertia the motor sees along the shaped "
+        True, description="Scale the motor loop's Kp and Kd with the inertia the motor sees along the shaped "
                            "reference, J_toggle + (1 - w)(J(q_ref) + J_rotor - J_toggle), w the coupler schedule, so "
                            "that its natural frequency is the bandwidth at every pose, not only at the toggle [-]")
     toggle_bandwidth: Optional[float] = Field(
