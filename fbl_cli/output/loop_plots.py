@@ -31,7 +31,7 @@ def plot_loop_margins(analysis):
             w, L = m.omega, m.L
             S = 1 / (1 + L)
             tag = (f"{m.pose}: DM {1e3 * m.delay_margin:.2g} ms, Ms {m.peak_sensitivity:.2g}" if m.stable
-                   else f"{m.pose}: UNSTABLE, margins {m.margin_note}")
+                   else f"{m.pose}: UNSTABLE, margins\n{m.margin_note}")
             ax_m.semilogx(w, 20 * np.log10(np.abs(L)), ls, color=colour[m.pose], lw=1, label=tag)
             ax_p.semilogx(w, np.degrees(np.unwrap(np.angle(L))), ls, color=colour[m.pose], lw=1)
             ax_s.semilogx(w, 20 * np.log10(np.abs(S)), ls, color=colour[m.pose], lw=1)
