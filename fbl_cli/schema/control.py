@@ -100,9 +100,10 @@ class DesignedController(_Controller):
     on q set for the inertia the motor sees at the toggle, coupler-angle feedback that holds the four-bar
     there (scheduled to fade away from it), and a lead network that cancels the command filter's lag in the
     feedback path; with ``inertia_schedule`` the motor loop's gains follow the inertia the motor sees. The defaults
-    (10 Hz, a 0.04 s target rise, coupler_span 0.3 rad, inertia_schedule; issue 14 item 6) give a delay margin of
-    6.8 ms or more at every pose the loop analysis finds stable (8.4 ms at the rest by the toggle; 20 Hz, 0.07 s
-    and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms; benchmarks/designed_tradeoff.py)."""
+    (10 Hz, damping 0.6, a 0.04 s target rise, coupler_span 0.3 rad, inertia_schedule; issue 14 item 6) give a
+    delay margin of 8.0 ms or more at every pose the loop analysis finds stable (10.0 ms at the rest by the
+    toggle; 20 Hz, 0.07 s and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms;
+    benchmarks/designed_tradeoff.py)."""
 
     type: Literal["designed"] = Field("designed", description="Controller kind [-]")
     move_time: Optional[float] = Field(
@@ -111,7 +112,7 @@ class DesignedController(_Controller):
     target_rise_time: float = Field(0.04, gt=0, description="10-90 % rise the shaped move aims at [s]")
     torque_margin: float = Field(0.8, gt=0, le=1, description="Fraction of the limit the feedforward may use [-]")
     bandwidth: float = Field(10.0, gt=0, description="Natural frequency of the motor-angle loop at the toggle [Hz]")
-    damping_ratio: float = Field(0.8, gt=0, description="Damping ratio of the motor-angle loop [-]")
+    damping_ratio: float = Field(0.6, gt=0, description="Damping ratio of the motor-angle loop [-]")
     derivative_filter: float = Field(600.0, gt=0, description="Filter coefficient N of the rate estimates [1/s]")
     coupler_gain: float = Field(3.0, ge=0, description="Gain on the coupler angle's error from theta2(q_ref) [N m/rad]")
     coupler_damping: float = Field(0.2, ge=0, description="Gain on the coupler rate's error [N m s/rad]")
