@@ -501,7 +501,8 @@ def _former_designed(study, **plant):
     """The designed controller as issue 14 measured it (20 Hz, 0.07 s target rise, no coupler schedule)."""
     from fbl_cli.schema import DesignedController
 
-    old = DesignedController(name="designed", bandwidth=20.0, target_rise_time=0.07, coupler_span=None)
+    old = DesignedController(name="designed", bandwidth=20.0, target_rise_time=0.07, coupler_span=None,
+                             damping_ratio=0.8, inertia_schedule=False)  # every field that has changed since
     study = _with_plant(study, **plant)
     return study.model_copy(update={"control": study.control.model_copy(update={"controllers": (old,)})})
 

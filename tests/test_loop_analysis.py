@@ -140,7 +140,8 @@ def test_linear_form_is_the_controllers_own_update(thesis, name):
 
 
 @pytest.mark.parametrize("changes, quiet_at, lost_at", [
-    ({"bandwidth": 20.0, "target_rise_time": 0.07, "coupler_span": None}, 0.7, 1.25),  # as issue 14 measured it
+    ({"bandwidth": 20.0, "target_rise_time": 0.07, "coupler_span": None, "damping_ratio": 0.8,
+      "inertia_schedule": False}, 0.7, 1.25),  # as issue 14 measured it
     ({}, 0.45, 1.25),  # the robust defaults (issue 14 item 6)
 ])
 def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis, changes, quiet_at, lost_at):
