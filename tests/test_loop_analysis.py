@@ -50,12 +50,25 @@ def test_margins_of_an_unstable_first_order_loop_match_the_closed_form():
     assert m.peak_sensitivity == pytest.approx(np.max(np.abs(1 / (1 + m.L))))
 
 
-def test_an_unstable_loop_is_named_unstable_with_zero_margins():
+def test_an_unstable_loop_is_named_unstable_and_its_margins_not_defined():
     plant = _first_order(k=3.0)[0]  # c < p - 1: the gain is below what holds the pole
     m = la.analyse(plant, lti.static([[-3.0]]), np.array([1.0]))
     assert not m.stable and m.spectral_radius > 1
-    assert m.delay_margin == 0.0 and m.gain_margin_upper == 0.0 and math.isinf(m.peak_sensitivity)
-    assert m.row()["stable [-]"] is False
+    # the one closed-loop pole z = p - c (independent: the scalar loop's own algebra) is outside the unit circle
+    assert m.closed_loop_poles.size == 1 and m.closed_loop_poles[0].real > 0
+    assert m.margin_note == "not defined: closed loop unstable (1 RHP pole)"
+    row = m.row()
+    assert row["stable [-]"] is False and row["margin_note"] == m.margin_note
+    for col in ("gain_margin_upper [dB]", "gain_margin_lower [dB]", "phase_margin [deg]", "delay_margin [s]",
+                "phase_delay_margin [s]", "peak_sensitivity [-]", "crossover_frequency [rad/s]"):
+        assert row[col] is None, col  # empty in loop_margins.csv, null in control.json: never a number
+    assert la.delay_margin(plant.plant, lti.static([[-3.0]]), np.array([1.0]), 1e-3) == 0.0  # the function's contract
+
+
+def test_a_stable_loop_has_no_margin_note():
+    plant, ctl, *_ = _first_order()
+    m = la.analyse(plant, ctl, np.array([1.0]))
+    assert m.stable and m.margin_note == "" and m.row()["delay_margin [s]"] > 0
 
 
 def test_delay_weights_are_the_loops_interpolation():
@@ -127,16 +140,18 @@ def test_linear_form_is_the_controllers_own_update(thesis, name):
 
 
 @pytest.mark.parametrize("changes, quiet_at, lost_at", [
-    ({"bandwidth": 20.0, "target_rise_time": 0.07, "coupler_span": None}, 0.7, 1.25),  # as issue 14 measured it
-    ({}, 0.55, 1.25),  # the robust defaults (issue 14 item 6)
+    ({"bandwidth": 20.0, "target_rise_time": 0.07, "coupler_span": None, "damping_ratio": 0.8,
+      "inertia_schedule": False}, 0.7, 1.25),  # as issue 14 measured it
+    ({}, 0.45, 1.25),  # the robust defaults (issue 14 item 6)
 ])
 def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis, changes, quiet_at, lost_at):
     """The designed controller rests just off the toggle after the return; the delay margin predicted there
     brackets where the nonlinear loop, 0 -> 1.57 rad -> 0, loses stability at the toggle: bounded and quiet
     at ``quiet_at`` of it, a limit cycle or a runaway at ``lost_at`` of it. Measured: the former design
-    2.42 ms predicted, quiet at 1.9 ms, a limit cycle at 2.2 ms; the defaults 8.4 ms predicted, quiet at
-    5.0 ms, a limit cycle at 5.5 ms (the toggle's limit cycle is large, through the branch crossing, so it
-    sets in below the small-signal margin)."""
+    2.42 ms predicted, quiet at 1.9 ms, a limit cycle at 2.2 ms; the defaults 10.0 ms predicted, quiet at
+    4.5 ms, a limit cycle at 4.9 ms (the 0.05 s design without the inertia schedule: 8.4 ms predicted, quiet
+    at 5.0 ms, a limit cycle at 5.5 ms). The toggle's limit cycle is large, through the branch crossing, so it
+    sets in below the small-signal margin: for the defaults at less than half of it."""
     study, plant, tables, _ = thesis
     spec = next(c for c in study.control.controllers if c.name == "designed")
     spec = spec.model_copy(update={"sample_time": study.integrator.step, **changes})
@@ -163,6 +178,33 @@ def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis, changes,
         last = t > 1.7  # the last 0.3 s of the hold at the toggle
         quiet = res.success and np.ptp(u[last]) < 0.5
         assert quiet == stays, (factor, res.message, np.ptp(u[last]) if last.any() else None)
+
+
+def test_the_loop_analysis_of_a_perturbed_plant_has_the_plants_rotor_and_filter(thesis):
+    """control.plant halving the rotor and lengthening the torque filter: the margins fbl control reports at the
+    target equal those of the nominal controller closed on a study that simply has that rotor and filter (a
+    second route: no plant block, the loop's filter read from the study itself), and differ from the nominal
+    plant's (the rotor is most of the inertia the motor sees, so the margins move)."""
+    from fbl_cli.control.perturb import plant_study
+    from fbl_cli.control.run import run_control
+    from fbl_cli.schema import PlantPerturbation
+
+    study, _, _, ctls = thesis
+    fields = {"motor.rotor_inertia": "x0.5", "motor.torque_filter_time_constant": "x1.5"}
+    perturbed = study.model_copy(update={"control": study.control.model_copy(update={
+        "plant": PlantPerturbation(fields=fields), "uncertainty": None})})
+    reported = next(m for m in run_control(perturbed, names=["designed"]).loop_analysis.margins
+                    if m.pose == "target 1")
+    real = plant_study(perturbed)
+    assert real.motor.rotor_inertia == pytest.approx(0.5 * study.motor.rotor_inertia)
+    pose = [("target 1", 1.5707963)]
+    direct = la.analyse_loops(real, study.pattern, {"designed": ctls["designed"]}, real.motor.reflected_inertia(),
+                              poses=pose).margins[0]
+    nominal = la.analyse_loops(study, study.pattern, {"designed": ctls["designed"]},
+                               study.motor.reflected_inertia(), poses=pose).margins[0]
+    assert reported.delay_margin == pytest.approx(direct.delay_margin, rel=1e-9)
+    assert reported.phase_margin == pytest.approx(direct.phase_margin, rel=1e-9)
+    assert abs(reported.crossover_frequency / nominal.crossover_frequency - 1) > 0.02
 
 
 def test_pd_lqr_design_names_the_channel_its_reduction_does_not_represent(thesis):
@@ -193,7 +235,12 @@ def test_fbl_control_writes_the_loop_analysis(tmp_path):
     rows = pd.read_csv(out / "loop_margins.csv")
     assert list(rows["pose"]) == ["home", "mid-move 1/mid-move 2", "target 1", "return (the loop's rest)"]
     assert list(rows["stable [-]"]) == [False, True, True, True]
-    assert rows["delay_margin [s]"].iloc[0] == 0.0 and rows["delay_margin [s]"].iloc[1:].gt(1e-3).all()
+    assert rows["delay_margin [s]"].iloc[1:].gt(1e-3).all()
+    # home is the exact toggle trim, linearly unstable: its margins are empty and the note says why
+    assert rows[["gain_margin_upper [dB]", "phase_margin [deg]", "delay_margin [s]",
+                 "peak_sensitivity [-]"]].iloc[0].isna().all()
+    assert rows["margin_note"].iloc[0].startswith("not defined: closed loop unstable (")
+    assert rows["margin_note"].iloc[1:].isna().all()
     bode = pd.read_csv(out / "loop_bode.csv")
     assert len(bode) == 4 * la.GRID and (out / "loop_margins.png").stat().st_size > 10_000
     saved = json.loads((out / "control.json").read_text())["loop_analysis"]["margins"]

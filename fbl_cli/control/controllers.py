@@ -215,6 +215,7 @@ class Designed:
         self.sample_time = spec.sample_time
         self.measures = ("motor_angle", "coupler_angle")
         w, J = 2 * math.pi * spec.bandwidth, self.rotor + motor_link_inertia
+        self.toggle_inertia = J
         self.kp, self.kd = J * w ** 2, 2 * spec.damping_ratio * w * J
         self.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
         self.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
@@ -242,7 +243,8 @@ class Designed:
         theta2_s = float(np.interp(t, self._grid, self._coupler))
         theta2_rate_s = float(np.interp(t, self._grid, self._coupler_rate))
         w = self.coupler_weight(q_s)
-        pd = self.kp * (q_s - q) + self.kd * (qd_s - rate) + w * self.spec.coupler_gain * (theta2_s - theta2)
+        kp, kd = self.motor_gains(q_s)
+        pd = kp * (q_s - q) + kd * (qd_s - rate) + w * self.spec.coupler_gain * (theta2_s - theta2)
         fb = self.lead.output(pd) + w * self.spec.coupler_damping * (theta2_rate_s - coupler_rate)
         g = gravity_compensation(self.spec.gravity_compensation, self.study, self.tables, q)
         self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
@@ -257,15 +259,38 @@ class Designed:
         span = self.spec.coupler_span
         return 1.0 if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
 
+    def inertia_weight(self, q_ref: float) -> float:
+        """The inertia schedule's weight w at q_ref: 1 at the toggle, 1/(1 + (q_ref/span)^2) with ``inertia_span``,
+        or the coupler schedule's (``coupler_weight``)."""
+        span = self.spec.inertia_span
+        return self.coupler_weight(q_ref) if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
+
+    def motor_gains(self, q_ref: float) -> tuple[float, float]:
+        """(Kp [N m/rad], Kd [N m s/rad]) of the motor loop at the shaped reference q_ref.
+
+        Without ``inertia_schedule``: J_t w_n^2 and 2 zeta w_n J_t everywhere, J_t the toggle's inertia (rotor and
+        r alone), w_n = 2 pi ``bandwidth``. With it: w J_t w_t^2 + (1 - w) J w_n^2 and 2 zeta (w J_t w_t +
+        (1 - w) J w_n), J the whole rigid mechanism's J(q_ref) + J_rotor, w ``inertia_weight``, w_t = 2 pi
+        ``toggle_bandwidth``: the loop rings at w_t on the toggle's inertia there and at w_n on the mechanism's
+        inertia away from it."""
+        if not self.spec.inertia_schedule:
+            return self.kp, self.kd
+        w_n = 2 * math.pi * self.spec.bandwidth
+        w_t = 2 * math.pi * (self.spec.toggle_bandwidth or self.spec.bandwidth)
+        J, Jt, w = float(self.tables.at("inertia", q_ref)) + self.rotor, self.toggle_inertia, self.inertia_weight(q_ref)
+        return (w * Jt * w_t ** 2 + (1 - w) * J * w_n ** 2,
+                2 * self.spec.damping_ratio * (w * Jt * w_t + (1 - w) * J * w_n))
+
     def linear_form(self, q: float) -> lti.Discrete:
         """The command's deviation [N m] per deviation of (q, theta2) [rad] at a pose q held by the reference
         (the feedforward, the shaped reference and so the coupler schedule w are fixed there): the lead on
         -(Kp q + Kd rate(q) + w coupler_gain theta2), minus w coupler_damping times the coupler rate, plus the
         gravity compensation's slope on q."""
         w = self.coupler_weight(q)
+        kp, kd = self.motor_gains(q)
         rate = lti.fed(self.rate.state_space(), [1.0, 0.0])
         coupler_rate = lti.fed(self.coupler_rate.state_space(), [0.0, 1.0])
-        pd = lti.added(lti.static([-self.kp, -w * self.spec.coupler_gain]), lti.series(rate, lti.static(-self.kd)))
+        pd = lti.added(lti.static([-kp, -w * self.spec.coupler_gain]), lti.series(rate, lti.static(-kd)))
         g = gravity_slope(self.spec.gravity_compensation, self.study, self.tables, q)
         return lti.added(lti.series(pd, self.lead.state_space()),
                          lti.series(coupler_rate, lti.static(-w * self.spec.coupler_damping)), lti.static([g, 0.0]))
