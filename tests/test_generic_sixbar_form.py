@@ -23,7 +23,8 @@ def _study(link: dict | None = None, **mechanism) -> Study:
     hanging = {"name": "rod", "start": [0.0, 0.0], "end": [0.0, -L], "flexible": False, "lpm_units": 4,
                "bending_stiffness": 50.0, "mass": MASS, "width": 0.01, "pins": [0.0, TIP],
                "axial_spring": {"stiffness": K, "damping": 1.0}, **(link or {})}
-    spec = {"links": [hanging], "joints": [{"name": "top", "type": "revolute", "body_i": "ground", "body_j": "rod",
+    spec = {"links": [hanging], "joints": [{"name": "top", "type": "revolute", "body_i": "ground",
+                                            "body_j": hanging["name"],
                                             "at": [0.0, 0.0]}], **mechanism}
     return Study.model_validate({"name": "hanging", "gravity": [0.0, -G], "mechanism": spec,
                                  "reference": {"segments": [{"target": 0.0, "duration": 1.0}]}})
@@ -117,3 +118,25 @@ def test_bad_input_is_refused_naming_the_field(change, field):
     link = change.pop("link", None)
     with pytest.raises(ValidationError, match=field):
         _study(link, **change)
+
+
+def test_a_generic_link_named_r1_is_drawn_and_trimmed_as_a_generic_link():
+    """A generic study's split link named r1 has halves r1a, r1b as the six-bar's r1 does: it is still drawn
+    as its bodies' stick figure and trimmed along its driven path, not taken for the six-bar (which would look
+    for links a, b, c and r). The trim is the hanging link's statics: tension (m/2 + m_tip) g."""
+    from fbl_cli.dynamics.history import drawing
+    from fbl_cli.dynamics.trim import trim
+    from fbl_cli.mechanism import build_sixbar
+    from fbl_cli.schema.load import load_study
+
+    named = [{"type": "spring_load", "name": "tension", "spring": "r1.spring"}]
+    built = build_generic(_study({"name": "r1"}, sensors=named))
+    assert list(built.links) == ["r1a", "r1b"] and not built.sixbar
+    figure = drawing(built)
+    assert not {"a", "b", "c", "r"} & set(figure.chain_names)
+    assert set(figure.point_body) == set(range(len(built.model.bodies)))
+    eqm = trim(built, 0.0)
+    assert eqm.success, eqm.message
+    tension = built.sensors[0].value(built.model, eqm.q, np.zeros_like(eqm.q), eqm.lam)
+    assert tension == pytest.approx((MASS / 2 + TIP) * G, rel=1e-6)
+    assert build_sixbar(load_study("studies/thesis.yaml")).sixbar

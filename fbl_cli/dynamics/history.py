@@ -126,7 +126,7 @@ def _drawing(names, rows, ground) -> Drawing:
 
 def drawing(built: BuiltModel) -> Drawing:
     """The six-bar's link drawing when the model is one, else each body's stick figure."""
-    return sixbar_drawing(built) if "r1a" in built.links else generic_drawing(built.model, built)
+    return sixbar_drawing(built) if built.sixbar else generic_drawing(built.model, built)
 
 
 def deflection_columns(built: BuiltModel) -> list[str]:

@@ -46,7 +46,7 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
     home = home_equilibrium(built) if home is None else home
     if not home.success or angle == 0.0:
         return home
-    if "r1a" not in built.links:  # generic: no closure test tells a far branch, so follow the driven path
+    if not built.sixbar:  # generic: no closure test tells a far branch, so follow the driven path
         return mb.load_path_equilibrium(model, math.ceil(QUINTIC_PEAK_RATE * abs(angle) / GENERIC_TRIM_STEP), home.q)
     direct = mb.equilibrium(model, home.q, t=1.0)  # close to home (just off the toggle) this is enough
     # ... unless Newton found a far equilibrium the motor never drives into: assembled straight at the

@@ -59,6 +59,7 @@ class BuiltModel:
     pattern: str = ""
     moving_mass: float = 0.0
     deflection_sensors: dict[str, list[str]] = field(default_factory=dict)
+    sixbar: bool = False  # built by build_sixbar (a generic link may also have halves named r1a, r1b)
 
 
 def centre_line(link: Link, start: np.ndarray, direction: np.ndarray):

@@ -34,7 +34,7 @@ def build_sixbar(study: Study, pattern: str | None = None, with_driver: bool = T
     spec = sixbar_as_generic(study, pattern, with_driver, motor_input, reflected_inertia, payloads, validate=False)
     generic = study.model_copy(update={"links": None, "mechanism": spec})
     built = build_generic(generic, reference or Reference.from_schema(study.reference))
-    return replace(built, links={n: built.links[n] for n in CHAIN_ORDER}, pattern=pattern)
+    return replace(built, links={n: built.links[n] for n in CHAIN_ORDER}, pattern=pattern, sixbar=True)
 
 
 def sixbar_as_generic(study: Study, pattern: str | None = None, with_driver: bool = True, motor_input: bool = False,
