@@ -357,3 +357,60 @@ def test_fbl_validate_checks_a_generic_control_block_for_the_pattern(tmp_path):
     result = _runner().invoke(main, ["validate", str(study), "-p", "RRR"])
     assert result.exit_code == 2 and "this pattern has no flexible link" in (result.stderr or result.output)
     assert _runner().invoke(main, ["validate", str(ROOT / "studies" / "fourbar.yaml")]).exit_code == 0
+
+
+# --- `fbl sweep --control` on a generic study --------------------------------------------------------------
+
+def _short_fourbar(tmp_path: Path) -> Path:
+    """The four-bar example with one 0.5 rad step held 0.3 s (a short closed loop)."""
+    data = yaml.safe_load(FOURBAR.read_text())
+    data["control"].update(steps=[{"at": 0.0, "target": 0.5}], duration=0.3)
+    data["reference"]["segments"] = [{"target": 0.5, "duration": 0.1, "hold": 0.05, "profile": "quintic"}]
+    path = tmp_path / "fourbar_short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_fbl_sweep_control_on_the_fourbar_gives_what_fbl_control_gives(tmp_path):
+    """`fbl sweep --control pd_crank` over RRR and RFR: each configuration's control_* columns are the figures of
+    `fbl control -p P -c pd_crank` on the same pattern (a separate run through the control command)."""
+    study = _short_fourbar(tmp_path)
+    runner = _runner()
+    swept = runner.invoke(main, ["sweep", str(study), "--patterns", "RRR,RFR", "--control", "pd_crank", "-j", "1",
+                                 "-o", str(tmp_path / "sweep")])
+    assert swept.exit_code == 0, swept.output
+    summary = pd.read_csv(tmp_path / "sweep" / "summary.csv").set_index("pattern")
+    for pattern in ("RRR", "RFR"):
+        ran = runner.invoke(main, ["control", str(study), "-p", pattern, "-c", "pd_crank", "-q", "--no-margins",
+                                   "-o", str(tmp_path / pattern)])
+        assert ran.exit_code == 0, ran.output
+        alone = pd.read_csv(tmp_path / pattern / "control_summary.csv").iloc[0]
+        row = summary.loc[pattern]  # summary.csv shows 7 significant digits (sweep_store), hence rel=1e-6
+        assert row["control_status [-]"] == alone["status"] == "ok"
+        assert row["control_rise_time [s]"] == pytest.approx(alone["step1_rise_time [s]"], rel=1e-6)
+        assert row["control_settling_time [s]"] == pytest.approx(alone["step1_settling_time [s]"], rel=1e-6)
+        assert row["control_peak_torque [N m]"] == pytest.approx(alone["peak_applied_torque [N m]"], rel=1e-6)
+        assert row["control_right_branch [-]"] == float(alone["right_branch [-]"])
+    # the rigid pattern has no flexible link to time: 0 s; the flexible coupler's ringing is timed
+    assert summary.loc["RRR", "control_vibration_suppression_time [s]"] == 0.0
+    assert summary.loc["RFR", "control_vibration_suppression_time [s]"] > 0.0
+
+
+def test_fbl_sweep_control_refuses_a_controller_no_pattern_can_run(tmp_path):
+    """PD-LQR over the all-rigid pattern alone: refused before the sweep in one line (exit 2, nothing written);
+    with a flexible pattern beside it, the rigid one says why in its control_status."""
+    from fbl_cli.sweep.grid import SweepError, define_sweep
+
+    data = yaml.safe_load(_short_fourbar(tmp_path).read_text())
+    data["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr", "outputs": ["motor_angle"],
+                                           "gravity_compensation": "exact"})
+    path = tmp_path / "with_lqr.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = _runner().invoke(main, ["sweep", str(path), "--patterns", "RRR", "--control", "lqr", "-j", "1",
+                                     "-o", str(tmp_path / "out")])
+    assert result.exit_code == 2 and not (tmp_path / "out").exists()
+    errors = [ln for ln in (result.stderr if hasattr(result, "stderr") else result.output).splitlines() if ln]
+    assert len(errors) == 1 and "--control lqr" in errors[0] and "no flexible link" in errors[0]
+    assert define_sweep(load_study(path), ["RRR", "RFR"], controller="lqr").tasks  # RFR can run it
+    with pytest.raises(SweepError):
+        define_sweep(load_study(path), ["RRR"], controller="lqr")

@@ -473,7 +473,7 @@ def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
         if controller not in names:
             raise SweepError(f"--control {controller}: the study has no such controller; it has {', '.join(names)}")
         if resolved.links is None:
-            raise SweepError("--control needs a six-bar study (links:)")
+            _check_generic_control(tasks, controller)
         tasks = tuple(replace(t, controller=controller, key=f"{t.pattern}-{_with(t.hash, controller)[:12]}",
                               hash=_with(t.hash, controller)) for t in tasks)
     closed_loop = [k for k, v in (resolved.sweep or Sweep()).ranking.model_dump().items()
@@ -490,3 +490,18 @@ def define_sweep(study: Study, patterns: str | Sequence[str] | None = None,
 def _with(digest: str, controller: str) -> str:
     """A configuration's hash when it also runs ``controller`` closed loop."""
     return hashlib.sha256(f"{digest}:control:{controller}".encode("utf-8")).hexdigest()
+
+
+def _check_generic_control(tasks: Sequence[SweepTask], controller: str) -> None:
+    """Refuse `--control` on a generic study when no configuration can run ``controller`` (SweepError with the
+    first pattern's reason, ``control.generic.generic_problem``); a pattern it cannot run (e.g. PD-LQR on an all
+    rigid one) gets that reason in its ``control_status`` column instead."""
+    from fbl_cli.control.generic import generic_problem
+
+    problems = {}
+    for t in tasks:
+        if t.pattern not in problems:
+            spec = [c for c in t.study.control.controllers if c.name == controller]
+            problems[t.pattern] = generic_problem(t.study, spec)
+    if problems and all(problems.values()):
+        raise SweepError(f"--control {controller}: {next(iter(problems.values()))}")

@@ -262,9 +262,12 @@ def closed_loop_metrics(task: SweepTask) -> dict[str, float | str]:
     reference's steps (longest rise and settling, largest overshoot; nan when a step never rises or
     settles), peak torque, the branch check and the vibration suppression time; status 'ok' or
     '<degraded|failed|error>: <reason>' (``fbl_cli.control.status``)."""
-    from fbl_cli.control.run import run_control  # the closed loop only when a sweep asks for it
+    from fbl_cli.control.run import ControlError, run_control  # the closed loop only when a sweep asks for it
 
-    run = run_control(task.study, task.pattern, [task.controller]).runs[0]
+    try:
+        run = run_control(task.study, task.pattern, [task.controller]).runs[0]
+    except ControlError as exc:  # this configuration cannot run the controller (a generic pattern): say why
+        return {**dict.fromkeys(CONTROL_COLUMNS, math.nan), "control_status [-]": f"error: {exc}"}
     m = run.metrics
     steps = range(1, len(task.study.control.steps) + 1)
     worst = lambda key: max((m.get(f"step{k}_{key}", math.nan) for k in steps), key=lambda v: (math.isnan(v), v))  # noqa: E731
