@@ -414,3 +414,22 @@ def test_fbl_sweep_control_refuses_a_controller_no_pattern_can_run(tmp_path):
     assert define_sweep(load_study(path), ["RRR", "RFR"], controller="lqr").tasks  # RFR can run it
     with pytest.raises(SweepError):
         define_sweep(load_study(path), ["RRR"], controller="lqr")
+
+
+def test_tracking_plot_has_one_panel_when_the_study_names_no_sensor():
+    """No control.sensor: the second angle the controllers read is q's own copy, so the tracking plot draws q
+    alone (one panel); with a sensor, the second panel shows it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from fbl_cli.control.run import ControllerRun, ControlResult
+    from fbl_cli.output.control_report import plot_tracking
+
+    t = np.linspace(0.0, 1.0, 11)
+    frame = pd.DataFrame({"time [s]": t, "reference [rad]": np.ones_like(t), "motor_angle [rad]": 1 - np.exp(-5 * t),
+                          "coupler_angle [rad]": 1 - np.exp(-5 * t), "applied_torque [N m]": 0 * t})
+    runs = [ControllerRun("pd_hub", "pd", True, "", frame)]
+    alone = plot_tracking(ControlResult("F", 1.0, "output", runs, second_angle="hub_angle", second_measured=False))
+    both = plot_tracking(ControlResult("F", 1.0, "output", runs, second_angle="O4_angle"))
+    assert len(alone.axes) == 1 and alone.axes[0].get_ylabel() == "motor angle q [rad]"
+    assert len(both.axes) == 2 and both.axes[1].get_ylabel() == "O4_angle [rad]"

@@ -315,4 +315,5 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         runs.append(ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason, rest))
     return ControlResult(study.mechanism.default_pattern() or "generic", limit, study.motor.torque_limit_at, runs,
-                         generic_bounds(study, tables, limit), plant_record(study), None, second_sensor(study))
+                         generic_bounds(study, tables, limit), plant_record(study), None, second_sensor(study),
+                         cfg.sensor is not None)

@@ -73,6 +73,7 @@ class ControlResult:
     loop_analysis: object = None  # control.loop_analysis.LoopAnalysis (margins per controller and pose), or None
     # what the controllers read as coupler_angle: the six-bar's coupler, a generic study's control.sensor
     second_angle: str = "coupler_angle"
+    second_measured: bool = True  # False: a generic study names no control.sensor (the second angle is q's copy)
 
     @property
     def success(self) -> bool:

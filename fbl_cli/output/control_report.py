@@ -91,14 +91,20 @@ def _run_label(run) -> str:
 
 def plot_tracking(result: ControlResult):
     """Motor angle q and coupler angle theta2 of every controller, each panel with the references drawn on it
-    and, in the legend, who tracks which: the steps q_ref, theta2(q_ref), the designed controller's shaped move."""
-    fig, (ax_q, ax_c) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.95, hspace=0.08)  # fixed: no layout pass per save
-    axes = (ax_q, ax_c)
+    and, in the legend, who tracks which: the steps q_ref, theta2(q_ref), the designed controller's shaped move.
+    A generic study that names no ``control.sensor`` measures q alone: one panel."""
+    if result.second_measured:
+        fig, (ax_q, ax_c) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        fig.subplots_adjust(left=0.1, right=0.97, bottom=0.08, top=0.95, hspace=0.08)  # fixed: no layout pass
+        axes = (ax_q, ax_c)
+    else:
+        fig, ax_q = plt.subplots(figsize=(8, 3.6))
+        fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.92)
+        ax_c, axes = None, (ax_q,)
     runs = [r for r in result.runs if not r.frame.empty]
     kinds = {run.name: tracked_reference(run) for run in runs}
     second = result.second_angle
-    for kind in ("step", "coupler"):  # shared by every run: drawn once, from the first that has it
+    for kind in ("step", "coupler") if ax_c is not None else ("step",):  # shared by every run: drawn once
         panel, column, name = REFERENCES[kind]
         if kind == "coupler" and second != "coupler_angle":
             name = f"{second}(q_ref)"
@@ -120,11 +126,12 @@ def plot_tracking(result: ControlResult):
         t, columns = _series(run, "time"), pixel_columns(fig)  # lines thinned to what the pixels show, peaks kept
         ax_q.plot(*decimate_minmax(t, _series(run, "motor_angle"), columns), color=f"C{k % 10}", lw=1.2,
                   label=_run_label(run))
-        if _series(run, "coupler_angle") is not None:  # a generic study without control.sensor has none
+        if ax_c is not None and _series(run, "coupler_angle") is not None:
             ax_c.plot(*decimate_minmax(t, _series(run, "coupler_angle"), columns), color=f"C{k % 10}", lw=1.2)
     ax_q.set_ylabel("motor angle q [rad]")
-    ax_c.set_ylabel("coupler angle \u03b82 [rad]" if second == "coupler_angle" else f"{second} [rad]")
-    ax_c.set_xlabel("time [s]")
+    if ax_c is not None:
+        ax_c.set_ylabel("coupler angle \u03b82 [rad]" if second == "coupler_angle" else f"{second} [rad]")
+    axes[-1].set_xlabel("time [s]")
     for k, ax in enumerate(axes):
         ax.grid(alpha=0.3)
         if second == "coupler_angle":  # the thesis's move: fixed, 1 rad apart, labels enough to read
