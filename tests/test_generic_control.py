@@ -433,3 +433,72 @@ def test_tracking_plot_has_one_panel_when_the_study_names_no_sensor():
     both = plot_tracking(ControlResult("F", 1.0, "output", runs, second_angle="O4_angle"))
     assert len(alone.axes) == 1 and alone.axes[0].get_ylabel() == "motor angle q [rad]"
     assert len(both.axes) == 2 and both.axes[1].get_ylabel() == "O4_angle [rad]"
+
+
+# --- the loop analysis of generic loops (--margins) --------------------------------------------------------
+
+def _rigid_arm(tmp_path: Path, **plant) -> Path:
+    """The arm study built rigid (its rigid equivalent: J = 470 kg m^2 about the hub, rotor included, no gravity,
+    no command filter), one 1 rad step held 3 s; ``plant``: a ``control.plant`` block."""
+    data = yaml.safe_load(ARM.read_text())
+    data["mechanism"]["links"][0]["flexible"] = False
+    data["control"].update(steps=[{"at": 0.0, "target": 1.0}], duration=3.0)
+    if plant:
+        data["control"]["plant"] = plant
+    path = tmp_path / "arm_rigid.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _pd_on_j_s2(omega, kp, kd, n, ts, delay_samples=0):
+    """L(e^jwTs) of a PD (Kp + Kd N (z - 1)/(z - e^-N Ts): the filtered derivative, exact for held samples) on
+    1/(J s^2) behind a zero-order hold (Ts^2 (z + 1)/(2 J (z - 1)^2)), with z^-d of delay."""
+    z = np.exp(1j * np.asarray(omega, float) * ts)
+    a = math.exp(-n * ts)
+    J = L * L * RHO_A * L / 3 + J_HUB + ROTOR
+    return (kp + kd * n * (z - 1) / (z - a)) * ts ** 2 * (z + 1) / (2 * J * (z - 1) ** 2) * z ** -delay_samples
+
+
+def _closed_form_margins(kp, kd, n, ts, delay_samples=0):
+    """Phase margin [deg] and crossover [rad/s] where |L| = 1, and Ms = max |1/(1 + L)|, of ``_pd_on_j_s2``."""
+    f = lambda w: abs(_pd_on_j_s2(w, kp, kd, n, ts, delay_samples)) - 1.0  # noqa: E731
+    wc = brentq(f, 0.1, math.pi / ts * (1 - 1e-9), xtol=1e-13)
+    pm = math.degrees(math.pi + float(np.angle(_pd_on_j_s2(wc, kp, kd, n, ts, delay_samples))))
+    w = np.logspace(-1, math.log10(math.pi / ts), 200001)
+    return pm, wc, float(np.max(np.abs(1 / (1 + _pd_on_j_s2(w, kp, kd, n, ts, delay_samples)))))
+
+
+def test_fbl_control_margins_of_the_rigid_arm_pd_are_the_closed_form_loop(tmp_path):
+    """`fbl control` (margins on by default) on the rigid arm: the PD's loop_margins.csv rows (every pose: the
+    rigid arm without gravity is the same plant everywhere) against the closed form PD on J s^2 behind a ZOH."""
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["control", str(_rigid_arm(tmp_path)), "-c", "pd_hub", "-q", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert {"loop_margins.csv", "loop_bode.csv", "loop_margins.png"} <= {p.name for p in out.iterdir()}
+    rows = pd.read_csv(out / "loop_margins.csv")
+    assert set(rows["pose"]) == {"home", "mid-move 1", "target 1"} and rows["stable [-]"].all()
+    pm, wc, ms = _closed_form_margins(470.0, 470.0, 20.0, 5.0e-3)
+    assert np.allclose(rows["phase_margin [deg]"], pm, rtol=1e-6)
+    assert np.allclose(rows["crossover_frequency [rad/s]"], wc, rtol=1e-6)
+    assert np.allclose(rows["peak_sensitivity [-]"], ms, rtol=1e-4)  # the grids' maxima (700 points vs 2e5)
+    assert np.allclose(rows["phase_delay_margin [s]"], math.radians(pm) / wc, rtol=1e-6)
+    # the upper gain margin where L is real and negative (the ZOH's and the filter's lag reach -180 deg); no
+    # lower one: the open loop has no unstable pole, any smaller gain keeps the PD on J s^2 stable
+    w180 = brentq(lambda w: float(_pd_on_j_s2(w, 470.0, 470.0, 20.0, 5.0e-3).imag), 10.0, 300.0, xtol=1e-12)
+    upper = -20 * math.log10(abs(float(_pd_on_j_s2(w180, 470.0, 470.0, 20.0, 5.0e-3).real)))
+    assert np.allclose(rows["gain_margin_upper [dB]"], upper, rtol=1e-6)
+    assert (rows["gain_margin_lower [dB]"] == -math.inf).all() and (rows["open_loop_unstable_poles [-]"] == 0).all()
+
+
+def test_fbl_control_margins_on_the_fourbar_and_no_margins_writes_none(tmp_path):
+    """Every four-bar loop at every pose is analysed (stable, the summary's controllers); --no-margins writes none."""
+    short = _short_fourbar(tmp_path)
+    runner = _runner()
+    out = tmp_path / "margins"
+    result = runner.invoke(main, ["control", str(short), "-q", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = pd.read_csv(out / "loop_margins.csv")
+    assert set(rows["controller"]) == {"pd_crank", "pd_rocker", "designed"} and rows["stable [-]"].all()
+    none = tmp_path / "none"
+    assert runner.invoke(main, ["control", str(short), "-q", "--no-margins", "-o", str(none)]).exit_code == 0
+    assert not (none / "loop_margins.csv").exists()

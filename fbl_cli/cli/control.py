@@ -125,9 +125,7 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     runs = len(set(controllers)) or len(st.control.controllers)
     try:
         if st.links is None:  # a generic study's controllers run here, one after another (control.generic)
-            if margins and not quiet:
-                click.echo("note: the loop analysis (--margins) is for a six-bar study so far; not run", err=True)
-            result = run_control(st, pat, list(controllers) or None, progress=progress, margins=False)
+            result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
         elif min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
             result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
         else:

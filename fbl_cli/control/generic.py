@@ -243,8 +243,28 @@ def _controller(spec, study: Study, tables, ref, plant, limit: float, designs: d
     return PDLQR(spec, study, tables, ref, plant, limit, designs)
 
 
+def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float):
+    """``loop_analysis.analyse_loops`` of the generic study's controllers that could be designed: each built
+    afresh on the study (its gains and filters, not the state a run left) and closed on the plant linearised at
+    the driven joint's trims along the steps (``joint_operating_point``, rotor included), each bounded run's end
+    its "return" pose; None when no controller could be designed."""
+    from fbl_cli.control.controllers import step_reference
+    from fbl_cli.control.loop_analysis import Rest, analyse_loops
+    from fbl_cli.control.run import with_sample_time
+
+    ran, ref = {r.name: r for r in runs}, step_reference(study.control.steps)
+    built = {spec.name: _controller(with_sample_time(spec, study), study, tables, ref, plant, limit, {})
+             for spec in specs if ran[spec.name].status != "error"}
+    if not built:
+        return None
+    rests = {name: Rest(plant.built, ran[name].rest[0], ran[name].rest[1])
+             for name in built if ran[name].rest is not None}
+    return analyse_loops(study, "", built, study.motor.reflected_inertia(), rests=rests,
+                         trim=lambda angle, outputs: joint_operating_point(study, angle, outputs))
+
+
 def run_generic_control(study: Study, names: list[str] | None = None,
-                        progress: Callable[[str, float], None] | None = None):
+                        progress: Callable[[str, float], None] | None = None, margins: bool = False):
     """Run a generic study's controllers (all, or those named) closed loop on its plant, as ``fbl control``.
 
     Parameters
@@ -255,11 +275,13 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         The controllers to run (default: all of the study's, in order).
     progress : callable, optional
         Called with (controller name, simulated time [s]) as each run advances.
+    margins : bool, optional
+        Analyse every loop linearly at the driven joint's trims along the steps (``generic_loop_analysis``).
 
     Returns
     -------
     run.ControlResult
-        As on the six-bar (``success``, ``message``, ``runs``, ``bounds``, ``to_frame()``); no loop analysis.
+        As on the six-bar (``success``, ``message``, ``runs``, ``bounds``, ``to_frame()``, ``loop_analysis``).
 
     Raises
     ------
@@ -314,6 +336,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         message = "; ".join([res.message] + list(design.get("warnings", [])))
         runs.append(ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason, rest))
+    analysis = generic_loop_analysis(study, specs, runs, tables, plant, limit) if margins else None
     return ControlResult(study.mechanism.default_pattern() or "generic", limit, study.motor.torque_limit_at, runs,
-                         generic_bounds(study, tables, limit), plant_record(study), None, second_sensor(study),
+                         generic_bounds(study, tables, limit), plant_record(study), analysis, second_sensor(study),
                          cfg.sensor is not None)

@@ -245,7 +245,7 @@ def analyse(plant: SampledPlant, controller: Discrete, weights: np.ndarray, name
                            margin_note=unstable_note(int(np.sum(np.abs(z_cl) >= 1.0))))
     # critical gains: L real and negative (phase crossovers, and z = 1, z = -1)
     critical = [w for w in _crossings(lambda w: float(L_at(w)[0].imag), omega, L.imag) if L_at(w)[0].real < 0]
-    ends = [float(v.real) for v in loop_gain(P, controller, weights, np.array([1.0, -1.0 + 0j]))]
+    ends = [v for v in (_end_gain(P, controller, weights, z) for z in (1.0, -1.0)) if v is not None]
     gains = [1 / abs(float(L_at(w)[0].real)) for w in critical] + [1 / abs(v) for v in ends if v < 0]
     upper = min((k for k in gains if k > 1), default=math.inf)
     lower = max((k for k in gains if k < 1), default=0.0)
@@ -262,6 +262,15 @@ def analyse(plant: SampledPlant, controller: Discrete, weights: np.ndarray, name
                        delay_margin=delay_margin(P, controller, weights, Ts),
                        phase_delay_margin=min(lags, default=math.inf),
                        peak_sensitivity=float(np.abs(S[k_peak])), peak_sensitivity_frequency=float(omega[k_peak]))
+
+
+def _end_gain(plant: Discrete, controller: Discrete, weights: np.ndarray, z: float) -> float | None:
+    """Re L at z = 1 or z = -1 (L is real there), or None where the loop has a pole at z (a free rigid body's
+    double integrator at z = 1: |L| is infinite there, no critical gain)."""
+    try:
+        return float(loop_gain(plant, controller, weights, np.array([complex(z)]))[0].real)
+    except np.linalg.LinAlgError:
+        return None
 
 
 def delay_margin(plant: Discrete, controller: Discrete, weights: np.ndarray, sample_time: float,
@@ -363,7 +372,7 @@ def _linear_at_rest(rest: Rest, names: tuple[str, ...]):
 
 def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: float,
                   poses: list[tuple[str, float]] | None = None, rests: dict[str, Rest] | None = None,
-                  plant_study=None) -> LoopAnalysis:
+                  plant_study=None, trim=None) -> LoopAnalysis:
     """Each controller (name -> the object that runs, with ``measures``, ``sample_time`` and
     ``linear_form(q)``) closed on the study's plant linearised at each pose (default ``analysis_poses``),
     with the torque filter, the torque-constant factor, the measurement and computation delay of
@@ -372,6 +381,8 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
     message and skipped. ``plant_study``: the study the plant is built from (``perturb.plant_study``; default
     ``study``), trimmed at the poses, with its torque filter; ``reflected_inertia``: that plant's rotor
     (``plant_study.motor.reflected_inertia()``); ``study`` gives the loop's settings and imperfections.
+    ``trim``: ``(angle, outputs) -> OperatingPoint`` of another plant (a generic study's driven joint,
+    ``control.generic.joint_operating_point``); default the six-bar's ``dynamics.trim.operating_point``.
 
     The held-motor trim at the toggle q = 0 itself is where the four-bar's two assembly branches cross:
     the released plant has two unstable poles there and every loop here is linearly unstable at it (a
@@ -405,7 +416,8 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
         return sp.plant.n_states
 
     for label, angle in chosen:
-        op = operating_point(plant_study or study, pattern, angle, list(names), reflected_inertia)
+        op = (operating_point(plant_study or study, pattern, angle, list(names), reflected_inertia) if trim is None
+              else trim(angle, list(names)))
         if not op.success:
             notes.append(f"{label} (q = {angle:.4g} rad): trim failed: {op.message}")
             continue

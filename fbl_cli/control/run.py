@@ -285,7 +285,7 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
     if study.links is None:  # a generic study: its driven joint and named sensors (control.generic), serial
         from fbl_cli.control.generic import run_generic_control
 
-        return run_generic_control(study, names, progress)
+        return run_generic_control(study, names, progress, margins)
     pattern = pattern or study.pattern
     try:
         real = plant_study(study)  # the plant's study: the nominal one with control.plant.fields applied
