@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -323,6 +324,11 @@ def _edited(tmp_path: Path, path: Path, edit) -> Path:
      "no sensor tip_angle"),
     (lambda d: d["control"]["controllers"][0].update(gravity_compensation="thesis"), "'thesis' is the six-bar's"),
     (lambda d: d["control"].update(duration=1e7), "control.duration: too long a run"),
+    (lambda d: d["control"].update(plant={"payloads": [{"link": "b", "mass": 0.01}]}),
+     "control.plant.payloads: a payload names a six-bar link"),
+    (lambda d: d["control"].update(plant={"fields": {"mechanism.nope": 1.0}}), "control.plant.fields.mechanism.nope"),
+    (lambda d: d["control"].update(disturbance={"at": 0.5, "link": "b", "force": [0.0, -1.0]}),
+     "control.disturbance and control.uncertainty are for a six-bar study"),
 ])
 def test_a_bad_generic_control_block_is_one_line_exit_2(tmp_path, edit, words):
     study = _edited(tmp_path, FOURBAR, edit)
@@ -450,22 +456,23 @@ def _rigid_arm(tmp_path: Path, **plant) -> Path:
     return path
 
 
-def _pd_on_j_s2(omega, kp, kd, n, ts, delay_samples=0):
+def _pd_on_j_s2(omega, kp, kd, n, ts, delay_samples=0, rotor=ROTOR):
     """L(e^jwTs) of a PD (Kp + Kd N (z - 1)/(z - e^-N Ts): the filtered derivative, exact for held samples) on
-    1/(J s^2) behind a zero-order hold (Ts^2 (z + 1)/(2 J (z - 1)^2)), with z^-d of delay."""
+    1/(J s^2) behind a zero-order hold (Ts^2 (z + 1)/(2 J (z - 1)^2)), with z^-d of delay; J the rigid arm's
+    m L^2/3 + hub + ``rotor``."""
     z = np.exp(1j * np.asarray(omega, float) * ts)
     a = math.exp(-n * ts)
-    J = L * L * RHO_A * L / 3 + J_HUB + ROTOR
+    J = L * L * RHO_A * L / 3 + J_HUB + rotor
     return (kp + kd * n * (z - 1) / (z - a)) * ts ** 2 * (z + 1) / (2 * J * (z - 1) ** 2) * z ** -delay_samples
 
 
-def _closed_form_margins(kp, kd, n, ts, delay_samples=0):
+def _closed_form_margins(kp, kd, n, ts, delay_samples=0, rotor=ROTOR):
     """Phase margin [deg] and crossover [rad/s] where |L| = 1, and Ms = max |1/(1 + L)|, of ``_pd_on_j_s2``."""
-    f = lambda w: abs(_pd_on_j_s2(w, kp, kd, n, ts, delay_samples)) - 1.0  # noqa: E731
+    f = lambda w: abs(_pd_on_j_s2(w, kp, kd, n, ts, delay_samples, rotor)) - 1.0  # noqa: E731
     wc = brentq(f, 0.1, math.pi / ts * (1 - 1e-9), xtol=1e-13)
-    pm = math.degrees(math.pi + float(np.angle(_pd_on_j_s2(wc, kp, kd, n, ts, delay_samples))))
+    pm = math.degrees(math.pi + float(np.angle(_pd_on_j_s2(wc, kp, kd, n, ts, delay_samples, rotor))))
     w = np.logspace(-1, math.log10(math.pi / ts), 200001)
-    return pm, wc, float(np.max(np.abs(1 / (1 + _pd_on_j_s2(w, kp, kd, n, ts, delay_samples)))))
+    return pm, wc, float(np.max(np.abs(1 / (1 + _pd_on_j_s2(w, kp, kd, n, ts, delay_samples, rotor)))))
 
 
 def test_fbl_control_margins_of_the_rigid_arm_pd_are_the_closed_form_loop(tmp_path):
@@ -502,3 +509,51 @@ def test_fbl_control_margins_on_the_fourbar_and_no_margins_writes_none(tmp_path)
     none = tmp_path / "none"
     assert runner.invoke(main, ["control", str(short), "-q", "--no-margins", "-o", str(none)]).exit_code == 0
     assert not (none / "loop_margins.csv").exists()
+
+
+def test_control_plant_on_the_rigid_arm_changes_the_plant_not_the_pd(tmp_path):
+    """control.plant on a generic study: the rotor doubled (fields, "x2": J N^2 100 kg m^2, J = 520) and a
+    one-sample computation delay. The loop margins are the closed form PD (its nominal gains) on 1/(520 s^2)
+    behind a ZOH with z^-1; control.json records nominal and plant values; the closed-loop step responds slower
+    than the nominal one (a larger inertia under the same gains: overshoot up from the nominal run's)."""
+    plant = {"fields": {"motor.rotor_inertia": "x2"}, "computation_delay": True}
+    runner = _runner()
+    out, nominal = tmp_path / "out", tmp_path / "nominal"
+    result = runner.invoke(main, ["control", str(_rigid_arm(tmp_path, **plant)), "-c", "pd_hub", "-q",
+                                  "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = pd.read_csv(out / "loop_margins.csv")
+    pm, wc, _ = _closed_form_margins(470.0, 470.0, 20.0, 5.0e-3, delay_samples=1, rotor=2 * ROTOR)
+    assert np.allclose(rows["phase_margin [deg]"], pm, rtol=1e-6)
+    assert np.allclose(rows["crossover_frequency [rad/s]"], wc, rtol=1e-6)
+    record = json.loads((out / "control.json").read_text())["plant"]
+    assert record["fields"]["motor.rotor_inertia"] == {"nominal": 5.0e-3, "plant": 1.0e-2}
+    assert record["computation_delay [-]"] is True
+    data = yaml.safe_load((tmp_path / "arm_rigid.yaml").read_text())
+    del data["control"]["plant"]
+    (tmp_path / "arm_nominal.yaml").write_text(yaml.safe_dump(data))
+    assert runner.invoke(main, ["control", str(tmp_path / "arm_nominal.yaml"), "-c", "pd_hub", "-q", "--no-margins",
+                                "-o", str(nominal)]).exit_code == 0
+    slow = pd.read_csv(out / "control_summary.csv").iloc[0]
+    fast = pd.read_csv(nominal / "control_summary.csv").iloc[0]
+    # the sampled loop in closed form: 10.036 % nominal, 10.558 % with J = 520 and z^-1; the runs (10.107 %,
+    # 10.636 %) sit 0.07 points above both (the integrator between samples), the change agrees within 2 %
+    assert fast["step1_overshoot [%]"] == pytest.approx(_sampled_pd_overshoot(470.0, False), abs=0.1)
+    assert slow["step1_overshoot [%]"] == pytest.approx(_sampled_pd_overshoot(520.0, True), abs=0.1)
+    change = slow["step1_overshoot [%]"] - fast["step1_overshoot [%]"]
+    assert change == pytest.approx(_sampled_pd_overshoot(520.0, True) - _sampled_pd_overshoot(470.0, False), rel=0.02)
+
+
+def _sampled_pd_overshoot(J, delayed, kp=470.0, kd=470.0, n=20.0, ts=5.0e-3, duration=3.0):
+    """Overshoot [%] of a 1 rad step: J q'' = u held over each sample (exact), u = Kp (1 - q) + Kd N s/(s + N)
+    of -q (the filtered derivative on the measurement, exact for held samples), applied a sample late if
+    ``delayed``."""
+    a, q, qd, x, previous, peak = math.exp(-n * ts), 0.0, 0.0, 0.0, 0.0, 0.0
+    for _ in range(int(round(duration / ts)) + 1):
+        peak = max(peak, q)
+        d = kd * n * (-q - x)
+        x = a * x + (1 - a) * -q
+        u = kp * (1.0 - q) + d
+        applied, previous = (previous if delayed else u), u
+        q, qd = q + ts * qd + ts * ts / (2 * J) * applied, qd + ts * applied / J
+    return (peak - 1.0) * 100.0

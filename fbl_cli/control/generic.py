@@ -38,8 +38,11 @@ def generic_problem(study: Study, specs) -> str | None:
     if next(j for j in mech.joints if j.name == joint).type != "revolute":
         return f"control.joint: the driver moves '{joint}', a {next(j.type for j in mech.joints if j.name == joint)} "\
                "joint; the motor of `fbl control` turns a revolute joint"
-    if cfg.plant.perturbed or cfg.disturbance is not None or cfg.uncertainty is not None:
-        return "control.plant, control.disturbance and control.uncertainty are for a six-bar study (`links:`) so far"
+    if cfg.plant.payloads:
+        return ("control.plant.payloads: a payload names a six-bar link (a, b, c, r, r1); on a generic study "
+                "it is not applied yet")
+    if cfg.disturbance is not None or cfg.uncertainty is not None:
+        return "control.disturbance and control.uncertainty are for a six-bar study (`links:`) so far"
     for k, spec in enumerate(cfg.controllers):
         if spec not in specs:
             continue
@@ -243,11 +246,12 @@ def _controller(spec, study: Study, tables, ref, plant, limit: float, designs: d
     return PDLQR(spec, study, tables, ref, plant, limit, designs)
 
 
-def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float):
+def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float, real: Study, real_plant):
     """``loop_analysis.analyse_loops`` of the generic study's controllers that could be designed: each built
-    afresh on the study (its gains and filters, not the state a run left) and closed on the plant linearised at
-    the driven joint's trims along the steps (``joint_operating_point``, rotor included), each bounded run's end
-    its "return" pose; None when no controller could be designed."""
+    afresh on the study (its gains and filters, not the state a run left, on the nominal ``plant``) and closed
+    on the plant of ``real`` (``control.plant.fields`` applied) linearised at the driven joint's trims along the
+    steps (``joint_operating_point``, its rotor included), each bounded run's end on ``real_plant`` its "return"
+    pose; None when no controller could be designed."""
     from fbl_cli.control.controllers import step_reference
     from fbl_cli.control.loop_analysis import Rest, analyse_loops
     from fbl_cli.control.run import with_sample_time
@@ -257,10 +261,10 @@ def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float
              for spec in specs if ran[spec.name].status != "error"}
     if not built:
         return None
-    rests = {name: Rest(plant.built, ran[name].rest[0], ran[name].rest[1])
+    rests = {name: Rest(real_plant.built, ran[name].rest[0], ran[name].rest[1])
              for name in built if ran[name].rest is not None}
-    return analyse_loops(study, "", built, study.motor.reflected_inertia(), rests=rests,
-                         trim=lambda angle, outputs: joint_operating_point(study, angle, outputs))
+    return analyse_loops(study, "", built, real.motor.reflected_inertia(), rests=rests, plant_study=real,
+                         trim=lambda angle, outputs: joint_operating_point(real, angle, outputs))
 
 
 def run_generic_control(study: Study, names: list[str] | None = None,
@@ -290,7 +294,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     """
     from fbl_cli.control.controllers import step_reference
     from fbl_cli.control.closed_loop import simulate_closed_loop
-    from fbl_cli.control.perturb import plant_record
+    from fbl_cli.control.perturb import LoopImperfections, PlantError, plant_record, plant_study
     from fbl_cli.control.plant import Actuator
     from fbl_cli.control.run import (RUNAWAY, ControlError, ControllerRun, ControlResult, design_metrics,
                                      with_sample_time)
@@ -301,9 +305,14 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     problem = generic_problem(study, specs)
     if problem:
         raise ControlError(problem)
+    try:
+        real = plant_study(study)  # the plant's study: control.plant.fields applied (the controllers: nominal)
+    except PlantError as exc:
+        raise ControlError(str(exc)) from None
     limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
     tables, plant = joint_tables(study), joint_plant(study)
     check_outputs(study, specs, plant)
+    real_plant = plant if real is study else joint_plant(real)
     ref = step_reference(cfg.steps)
     runs, designs = [], {}
     for spec in specs:
@@ -315,12 +324,13 @@ def run_generic_control(study: Study, names: list[str] | None = None,
             runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}", status="error",
                                       reason=f"design: {exc}"))
             continue
-        res = simulate_closed_loop(plant, ctl, Actuator(study.motor, cfg.command, cfg.command_filter),
+        res = simulate_closed_loop(real_plant, ctl, Actuator(real.motor, cfg.command, cfg.command_filter),
                                    lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
                                    SolverOptions.of(study.integrator), noise=cfg.noise, seed=cfg.seed,
                                    bounds={"motor_angle": RUNAWAY},
-                                   progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)))
-        frame = res.to_frame(plant)
+                                   progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)),
+                                   imperfections=LoopImperfections.of(cfg.plant))
+        frame = res.to_frame(real_plant)
         unit = frame.columns[frame.columns.str.startswith(f"{SENSOR_ALIAS} [")][0].split(" [")[1]
         frame.insert(2, f"{SENSOR_ALIAS}_reference [{unit}", tables.at(SENSOR_ALIAS, frame["reference [rad]"]))
         metrics = generic_metrics(frame, study, tables, limit)
@@ -336,7 +346,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         message = "; ".join([res.message] + list(design.get("warnings", [])))
         runs.append(ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason, rest))
-    analysis = generic_loop_analysis(study, specs, runs, tables, plant, limit) if margins else None
+    analysis = generic_loop_analysis(study, specs, runs, tables, plant, limit, real, real_plant) if margins else None
     return ControlResult(study.mechanism.default_pattern() or "generic", limit, study.motor.torque_limit_at, runs,
                          generic_bounds(study, tables, limit), plant_record(study), analysis, second_sensor(study),
                          cfg.sensor is not None)
