@@ -557,3 +557,16 @@ def _sampled_pd_overshoot(J, delayed, kp=470.0, kd=470.0, n=20.0, ts=5.0e-3, dur
         applied, previous = (previous if delayed else u), u
         q, qd = q + ts * qd + ts * ts / (2 * J) * applied, qd + ts * applied / J
     return (peak - 1.0) * 100.0
+
+
+def test_fbl_control_j2_on_the_fourbar_writes_the_serial_files(tmp_path):
+    """-j 2 (each controller a task on the worker pool) writes every CSV byte for byte as -j 1 (serial here)."""
+    short = _short_fourbar(tmp_path)
+    runner = _runner()
+    for jobs in ("1", "2"):
+        result = runner.invoke(main, ["control", str(short), "-q", "-j", jobs, "-o", str(tmp_path / f"j{jobs}")])
+        assert result.exit_code == 0, result.output
+    serial = sorted(p.name for p in (tmp_path / "j1").glob("*.csv"))
+    assert serial == sorted(p.name for p in (tmp_path / "j2").glob("*.csv")) and "loop_margins.csv" in serial
+    for name in serial:
+        assert (tmp_path / "j1" / name).read_bytes() == (tmp_path / "j2" / name).read_bytes(), name

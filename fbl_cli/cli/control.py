@@ -124,9 +124,7 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     jobs = worker_count(jobs, scheduler)
     runs = len(set(controllers)) or len(st.control.controllers)
     try:
-        if st.links is None:  # a generic study's controllers run here, one after another (control.generic)
-            result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
-        elif min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
+        if min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
             result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
         else:
             with open_runner(executor, min(jobs, runs), scheduler, run_control_task, failed_task) as runner:

@@ -268,7 +268,8 @@ def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float
 
 
 def run_generic_control(study: Study, names: list[str] | None = None,
-                        progress: Callable[[str, float], None] | None = None, margins: bool = False):
+                        progress: Callable[[str, float], None] | None = None, margins: bool = False,
+                        runner=None):
     """Run a generic study's controllers (all, or those named) closed loop on its plant, as ``fbl control``.
 
     Parameters
@@ -281,6 +282,9 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         Called with (controller name, simulated time [s]) as each run advances.
     margins : bool, optional
         Analyse every loop linearly at the driven joint's trims along the steps (``generic_loop_analysis``).
+    runner : callable, optional
+        ``sweep.executors.open_runner``'s ``(tasks, on_result)``: each controller a task on its worker pool
+        (``control.tasks``, each the serial run of that controller alone: the same numbers). Default: here.
 
     Returns
     -------
@@ -315,7 +319,11 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     real_plant = plant if real is study else joint_plant(real)
     ref = step_reference(cfg.steps)
     runs, designs = [], {}
-    for spec in specs:
+    if runner is not None:  # each controller a task: the worker runs it alone, as below (control.tasks)
+        from fbl_cli.control.tasks import run_tasks
+
+        runs = run_tasks(study, "generic", [s.name for s in specs], runner, progress)
+    for spec in specs if runner is None else ():
         spec = with_sample_time(spec, study)
         wall = time.perf_counter()
         try:

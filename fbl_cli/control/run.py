@@ -282,10 +282,10 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
             raise ControlError(f"--controller: no controller named {', '.join(unknown)} in the study; "
                                f"it has {', '.join(sorted(known))}")
         specs = [c for c in specs if c.name in names]
-    if study.links is None:  # a generic study: its driven joint and named sensors (control.generic), serial
+    if study.links is None:  # a generic study: its driven joint and named sensors (control.generic)
         from fbl_cli.control.generic import run_generic_control
 
-        return run_generic_control(study, names, progress, margins)
+        return run_generic_control(study, names, progress, margins, runner)
     pattern = pattern or study.pattern
     try:
         real = plant_study(study)  # the plant's study: the nominal one with control.plant.fields applied

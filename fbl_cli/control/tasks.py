@@ -87,6 +87,8 @@ def run_control_task(task: ControlTask) -> ControlTaskResult:
     from fbl_cli.control.run import run_controller
 
     cpu = time.process_time()
+    if task.study.links is None:  # a generic study's controller: as its serial run (control.generic)
+        return _generic_task(task, cpu)
     try:
         setup = _setup(task.study, task.pattern, task.tables)
         spec = next(c for c in task.study.control.controllers if c.name == task.controller)
@@ -105,6 +107,18 @@ def run_control_task(task: ControlTask) -> ControlTaskResult:
                                                      cfg.steps, cfg.duration))
             run.frame = run.frame.iloc[0:0]
             run.design = {}
+    except Exception as exc:  # a worker reports, never raises
+        return failed_task(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
+    return ControlTaskResult(task.key, task.order, run, time.process_time() - cpu)
+
+
+def _generic_task(task: ControlTask, cpu: float) -> ControlTaskResult:
+    """``run_control_task`` of a generic study: ``run_generic_control`` of the one controller (its plant and rigid
+    table built here, as the serial run builds them), so its run is the serial run's."""
+    from fbl_cli.control.generic import run_generic_control
+
+    try:
+        run = run_generic_control(task.study, [task.controller]).runs[0]
     except Exception as exc:  # a worker reports, never raises
         return failed_task(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
     return ControlTaskResult(task.key, task.order, run, time.process_time() - cpu)
