@@ -325,7 +325,7 @@ def _edited(tmp_path: Path, path: Path, edit) -> Path:
     (lambda d: d["control"]["controllers"][0].update(gravity_compensation="thesis"), "'thesis' is the six-bar's"),
     (lambda d: d["control"].update(duration=1e7), "control.duration: too long a run"),
     (lambda d: d["control"].update(plant={"payloads": [{"link": "b", "mass": 0.01}]}),
-     "control.plant.payloads: a payload names a six-bar link"),
+     "control.plant.payloads[0].link: no link 'b'; the study's are crank, coupler, rocker"),
     (lambda d: d["control"].update(plant={"fields": {"mechanism.nope": 1.0}}), "control.plant.fields.mechanism.nope"),
     (lambda d: d["control"].update(disturbance={"at": 0.5, "link": "b", "force": [0.0, -1.0]}),
      "control.disturbance and control.uncertainty are for a six-bar study"),
@@ -570,3 +570,29 @@ def test_fbl_control_j2_on_the_fourbar_writes_the_serial_files(tmp_path):
     assert serial == sorted(p.name for p in (tmp_path / "j2").glob("*.csv")) and "loop_margins.csv" in serial
     for name in serial:
         assert (tmp_path / "j1" / name).read_bytes() == (tmp_path / "j2" / name).read_bytes(), name
+
+
+def test_a_payload_on_the_rigid_arm_tip_adds_m_l2_to_the_plant(tmp_path):
+    """control.plant.payloads on a generic link: 1.2 kg at the arm's tip (at 1.0) adds m L^2 = 120 kg m^2 to the
+    plant only: the PD's margins are the closed form on 1/(590 s^2), its gains still the nominal ones."""
+    out = tmp_path / "out"
+    plant = {"payloads": [{"link": "arm", "at": 1.0, "mass": 1.2}]}
+    result = _runner().invoke(main, ["control", str(_rigid_arm(tmp_path, **plant)), "-c", "pd_hub", "-q",
+                                     "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = pd.read_csv(out / "loop_margins.csv")
+    pm, wc, _ = _closed_form_margins(470.0, 470.0, 20.0, 5.0e-3, rotor=ROTOR + 1.2 * L ** 2)
+    assert np.allclose(rows["phase_margin [deg]"], pm, rtol=1e-6)
+    assert np.allclose(rows["crossover_frequency [rad/s]"], wc, rtol=1e-6)
+    assert json.loads((out / "control.json").read_text())["plant"]["payloads"] == plant["payloads"]
+
+
+def test_the_six_bar_refuses_a_payload_on_a_link_it_lacks(tmp_path):
+    data = yaml.safe_load((ROOT / "studies" / "thesis.yaml").read_text())
+    data.setdefault("control", {})["plant"] = {"payloads": [{"link": "arm", "mass": 0.01}]}
+    path = tmp_path / "thesis_arm.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = _runner().invoke(main, ["control", str(path), "-q", "-o", str(tmp_path / "out")])
+    assert result.exit_code == 2 and not (tmp_path / "out").exists()
+    lines = [x for x in (result.stderr or result.output).splitlines() if x.startswith("error:")]
+    assert len(lines) == 1 and "control.plant.payloads[0].link: no link 'arm'" in lines[0], lines

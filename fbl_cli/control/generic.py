@@ -38,9 +38,6 @@ def generic_problem(study: Study, specs) -> str | None:
     if next(j for j in mech.joints if j.name == joint).type != "revolute":
         return f"control.joint: the driver moves '{joint}', a {next(j.type for j in mech.joints if j.name == joint)} "\
                "joint; the motor of `fbl control` turns a revolute joint"
-    if cfg.plant.payloads:
-        return ("control.plant.payloads: a payload names a six-bar link (a, b, c, r, r1); on a generic study "
-                "it is not applied yet")
     if cfg.disturbance is not None or cfg.uncertainty is not None:
         return "control.disturbance and control.uncertainty are for a six-bar study (`links:`) so far"
     for k, spec in enumerate(cfg.controllers):
@@ -267,6 +264,20 @@ def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float
                          trim=lambda angle, outputs: joint_operating_point(real, angle, outputs))
 
 
+def with_payloads(study: Study, payloads) -> Study:
+    """``study`` with each ``control.plant.payloads`` entry carried as hardware of its link (a point mass, no
+    inertia of its own, at its fraction of the centre line: a ``LinkMass``, as the six-bar's payloads are its
+    links' masses); ``study`` itself when there are none."""
+    from fbl_cli.schema.generic_link import LinkMass
+
+    if not payloads:
+        return study
+    links = [x.model_copy(update={"masses": tuple(x.masses) + tuple(LinkMass(at=p.at, mass=p.mass)
+                                                                   for p in payloads if p.link == x.name)})
+             for x in study.mechanism.links]
+    return study.model_copy(update={"mechanism": study.mechanism.model_copy(update={"links": tuple(links)})})
+
+
 def run_generic_control(study: Study, names: list[str] | None = None,
                         progress: Callable[[str, float], None] | None = None, margins: bool = False,
                         runner=None):
@@ -310,7 +321,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     if problem:
         raise ControlError(problem)
     try:
-        real = plant_study(study)  # the plant's study: control.plant.fields applied (the controllers: nominal)
+        real = with_payloads(plant_study(study), cfg.plant.payloads)  # the plant's study (the controllers: nominal)
     except PlantError as exc:
         raise ControlError(str(exc)) from None
     limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit

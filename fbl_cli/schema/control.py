@@ -164,7 +164,8 @@ def parse_factor(value: object) -> float | None:
 class Payload(_Model):
     """A point mass carried by a link of the plant (as the pins' masses are: on the link's centre line)."""
 
-    link: Literal["a", "b", "c", "r", "r1"] = Field(..., description="Link that carries it [-]")
+    link: str = Field(..., description="Link that carries it: a, b, c, r or r1 on the six-bar, one of the "
+                                       "mechanism's links on a generic study [-]")
     at: float = Field(0.5, ge=0, le=1, description="Where along the link's centre line, a fraction of its length "
                                                    "from its first end (b: from joint A; r, r1: from the motor "
                                                    "side; a, c: from the ground) [-]")

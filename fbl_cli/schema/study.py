@@ -131,6 +131,11 @@ class Study(_Model):
         elif any(getattr(self.control, k) is not None for k in ("joint", "sensor", "branch_joint")):
             raise ValueError("control: joint, sensor and branch_joint are for a generic `mechanism:`; the six-bar's "
                              "are the motor, the coupler angle and the four-bar")
+        names = LINK_NAMES if self.links is not None else tuple(x.name for x in self.mechanism.links)
+        for k, p in enumerate(self.control.plant.payloads):
+            if p.link not in names:
+                raise ValueError(f"control.plant.payloads[{k}].link: no link '{p.link}'; the study's are "
+                                 f"{', '.join(names) or 'none'}")
         return self
 
     def link(self, name: str):
