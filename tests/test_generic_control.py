@@ -328,7 +328,7 @@ def _edited(tmp_path: Path, path: Path, edit) -> Path:
      "control.plant.payloads[0].link: no link 'b'; the study's are crank, coupler, rocker"),
     (lambda d: d["control"].update(plant={"fields": {"mechanism.nope": 1.0}}), "control.plant.fields.mechanism.nope"),
     (lambda d: d["control"].update(disturbance={"at": 0.5, "link": "b", "force": [0.0, -1.0]}),
-     "control.disturbance and control.uncertainty are for a six-bar study"),
+     "control.disturbance.link: no link 'b'; the study's are crank, coupler, rocker"),
 ])
 def test_a_bad_generic_control_block_is_one_line_exit_2(tmp_path, edit, words):
     study = _edited(tmp_path, FOURBAR, edit)
@@ -596,3 +596,27 @@ def test_the_six_bar_refuses_a_payload_on_a_link_it_lacks(tmp_path):
     assert result.exit_code == 2 and not (tmp_path / "out").exists()
     lines = [x for x in (result.stderr or result.output).splitlines() if x.startswith("error:")]
     assert len(lines) == 1 and "control.plant.payloads[0].link: no link 'arm'" in lines[0], lines
+
+
+def test_a_disturbance_on_the_rigid_arm_tip_offsets_the_pd_by_torque_over_kp(tmp_path):
+    """control.disturbance on a generic link: 8.7 N down at the tip of the rigid arm held at 1 rad, from 10 s (F L
+    cos(1 rad) = 47.0 N m about the hub there). A PD has no integral action: the arm settles at 1 - d with
+    Kp d = F L cos(1 - d), d = 0.1176 rad (the torque grows as the arm turns down), outside the 2 % band for good:
+    recovery inf."""
+    data = yaml.safe_load(_rigid_arm(tmp_path).read_text())
+    data["control"].update(duration=24.0, disturbance={"at": 10.0, "link": "arm", "position": 1.0,
+                                                       "force": [0.0, -8.7]})
+    path = tmp_path / "arm_disturbed.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["control", str(path), "-c", "pd_hub", "-q", "--no-margins", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    row = pd.read_csv(out / "control_summary.csv").iloc[0]
+    frame = pd.read_csv(out / "pd_hub_timeseries.csv")
+    # the pushed arm sits at 1 - d where Kp d = F L cos(1 - d) (the force stays vertical as the arm turns)
+    offset = brentq(lambda d: 470.0 * d - 8.7 * L * math.cos(1.0 - d), 0.0, 0.5, xtol=1e-14)
+    before = frame[frame["time [s]"] < 10.0]["motor_angle [rad]"].iloc[-1]
+    assert abs(before - 1.0) < math.exp(-0.5 * 10.0) / math.sqrt(1 - 0.5 ** 2)  # zeta 0.5, wn 1: the envelope
+    assert 1.0 - frame["motor_angle [rad]"].iloc[-1] == pytest.approx(offset, rel=2e-3)  # 14 s = 7 / (zeta wn)
+    assert row["disturbance_recovery_time [s]"] == math.inf
+    assert row["disturbance_peak_deviation [rad]"] >= offset

@@ -30,14 +30,18 @@ def disturbance_force(study: Study) -> tuple[float, float]:
 
 
 def add_disturbance(built, study: Study) -> None:
-    """Add the study's ``control.disturbance`` to a built six-bar's model (a force step at the point of the link
-    it names, zero before its time) and recompile it. The model's other elements are untouched."""
+    """Add the study's ``control.disturbance`` to a built six-bar's or generic study's model (a force step at the
+    point of the link it names, zero before its time) and recompile it. The model's other elements are untouched."""
     d = study.control.disturbance
-    L = study.links.as_built(flexible_links(built.pattern))
-    s = d.position * getattr(L, d.link).centre_line_length()
-    if d.link == "r1":  # two halves joined by the slide: the half that holds the point
-        half = L.r1.centre_line_length() / 2
-        body, at = built.links["r1a" if s < half else "r1b"].point(s)
+    if study.links is None:  # a generic study: the mechanism's link by name (its halves if it has an axial spring)
+        length = study.mechanism.link(d.link).centre_line_length()
+        split = d.link not in built.links
+    else:
+        length = getattr(study.links.as_built(flexible_links(built.pattern)), d.link).centre_line_length()
+        split = d.link == "r1"
+    s = d.position * length
+    if split:  # two halves joined by the slide: the half that holds the point
+        body, at = built.links[f"{d.link}a" if s < length / 2 else f"{d.link}b"].point(s)
     else:
         body, at = built.links[d.link].point(s)
     fx, fy = disturbance_force(study)

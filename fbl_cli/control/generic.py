@@ -38,8 +38,8 @@ def generic_problem(study: Study, specs) -> str | None:
     if next(j for j in mech.joints if j.name == joint).type != "revolute":
         return f"control.joint: the driver moves '{joint}', a {next(j.type for j in mech.joints if j.name == joint)} "\
                "joint; the motor of `fbl control` turns a revolute joint"
-    if cfg.disturbance is not None or cfg.uncertainty is not None:
-        return "control.disturbance and control.uncertainty are for a six-bar study (`links:`) so far"
+    if cfg.uncertainty is not None:
+        return "control.uncertainty: its cases are for a six-bar study (`links:`) so far"
     for k, spec in enumerate(cfg.controllers):
         if spec not in specs:
             continue
@@ -327,7 +327,11 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
     tables, plant = joint_tables(study), joint_plant(study)
     check_outputs(study, specs, plant)
-    real_plant = plant if real is study else joint_plant(real)
+    real_plant = plant if real is study and cfg.disturbance is None else joint_plant(real)
+    if cfg.disturbance is not None:  # on the plant only (control.disturbance): the controllers know nothing of it
+        from fbl_cli.control.disturbance import add_disturbance
+
+        add_disturbance(real_plant.built, study)
     ref = step_reference(cfg.steps)
     runs, designs = [], {}
     if runner is not None:  # each controller a task: the worker runs it alone, as below (control.tasks)
@@ -357,6 +361,11 @@ def run_generic_control(study: Study, names: list[str] | None = None,
             metrics["shaped_move_time [s]"] = ctl.move_time
         design = getattr(ctl, "design", {})
         metrics.update(design_metrics(design))
+        if cfg.disturbance is not None:
+            from fbl_cli.control.disturbance import disturbance_metrics
+
+            metrics.update(disturbance_metrics(frame["time [s]"].to_numpy(float),
+                                               frame["motor_angle [rad]"].to_numpy(float), study))
         judged = {**metrics, "coupler_branch_error [rad]": metrics.get("branch_error [rad]", 0.0)}
         status, reason = judge(res.success, res.message, frame, judged, cfg.steps, cfg.duration, limit)
         if not metrics["right_branch [-]"]:

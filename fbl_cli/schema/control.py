@@ -177,7 +177,8 @@ class Disturbance(_Model):
     payload's weight m g under the study's gravity (its inertia not added)."""
 
     at: float = Field(..., gt=0, description="Time the force steps on, inside a hold after the first step [s]")
-    link: Literal["a", "b", "c", "r", "r1"] = Field(..., description="Link it acts on [-]")
+    link: str = Field(..., description="Link it acts on: a, b, c, r or r1 on the six-bar, one of the mechanism's "
+                                       "links on a generic study [-]")
     position: float = Field(0.5, ge=0, le=1, description="Where along the link's centre line, a fraction of its "
                                                          "length from its first end (as Payload.at) [-]")
     force: Optional[tuple[float, float]] = Field(None, description="Force, global x and y (y up) [N]")

@@ -132,10 +132,12 @@ class Study(_Model):
             raise ValueError("control: joint, sensor and branch_joint are for a generic `mechanism:`; the six-bar's "
                              "are the motor, the coupler angle and the four-bar")
         names = LINK_NAMES if self.links is not None else tuple(x.name for x in self.mechanism.links)
-        for k, p in enumerate(self.control.plant.payloads):
-            if p.link not in names:
-                raise ValueError(f"control.plant.payloads[{k}].link: no link '{p.link}'; the study's are "
-                                 f"{', '.join(names) or 'none'}")
+        named = [(f"control.plant.payloads[{k}]", p.link) for k, p in enumerate(self.control.plant.payloads)]
+        if self.control.disturbance is not None:
+            named.append(("control.disturbance", self.control.disturbance.link))
+        for where, link in named:
+            if link not in names:
+                raise ValueError(f"{where}.link: no link '{link}'; the study's are {', '.join(names) or 'none'}")
         return self
 
     def link(self, name: str):
