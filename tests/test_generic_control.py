@@ -620,3 +620,29 @@ def test_a_disturbance_on_the_rigid_arm_tip_offsets_the_pd_by_torque_over_kp(tmp
     assert 1.0 - frame["motor_angle [rad]"].iloc[-1] == pytest.approx(offset, rel=2e-3)  # 14 s = 7 / (zeta wn)
     assert row["disturbance_recovery_time [s]"] == math.inf
     assert row["disturbance_peak_deviation [rad]"] >= offset
+
+
+def test_fbl_control_uncertainty_on_the_rigid_arm_corners_are_the_sampled_loops(tmp_path):
+    """--uncertainty on a generic study: a payload of 0 to 1.2 kg at the rigid arm's tip, its two corners (J = 470
+    and 590 kg m^2 under the nominal PD). Each case's overshoot is the sampled PD on J s^2 (closed form, within
+    the 0.1 point the integrator between samples gives, as above); -j 2 writes the same tables as -j 1."""
+    data = yaml.safe_load(_rigid_arm(tmp_path).read_text())
+    data["control"]["duration"] = 12.0  # past the peak (3.6 s at wn 1 rad/s) and into the 2 % band
+    data["control"]["uncertainty"] = {"method": "corners", "controllers": ["pd_hub"],
+                                      "payloads": [{"link": "arm", "at": 1.0, "mass": {"low": 0.0, "high": 1.2}}]}
+    path = tmp_path / "arm_uncertain.yaml"
+    path.write_text(yaml.safe_dump(data))
+    runner = _runner()
+    for jobs in ("1", "2"):
+        result = runner.invoke(main, ["control", str(path), "--uncertainty", "-q", "-j", jobs,
+                                      "-o", str(tmp_path / f"j{jobs}")])
+        assert result.exit_code == 0, result.output
+    for name in ("uncertainty_cases.csv", "uncertainty_summary.csv"):
+        assert (tmp_path / "j1" / name).read_bytes() == (tmp_path / "j2" / name).read_bytes(), name
+    cases = pd.read_csv(tmp_path / "j1" / "uncertainty_cases.csv")
+    assert len(cases) == 2 and (cases["status"] == "ok").all()
+    mass = next(c for c in cases.columns if c.startswith("payload"))
+    for _, row in cases.iterrows():
+        J = 470.0 + row[mass] * L ** 2
+        assert row["step1_overshoot [%]"] == pytest.approx(_sampled_pd_overshoot(J, False, duration=12.0), abs=0.1)
+    assert cases["step1_overshoot [%]"].max() > cases["step1_overshoot [%]"].min() + 1.0  # the heavier tip

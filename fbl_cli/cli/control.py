@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _output_folder, _refuse, _study,
+from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _output_folder, _study,
                                 _sweep_options, command_line, generic_pattern, pattern_option, svg_option,
                                 worker_count)
 
@@ -96,8 +96,6 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     st = _study(study, pattern)
     if st.links is None:  # a generic study: the pattern is its links' `flexible` (control.generic)
         st, pattern = generic_pattern(st, pattern), None
-        if uncertainty:
-            _refuse(f"{study}: --uncertainty: control.uncertainty is for a six-bar study (`links:`) so far")
     pat = (pattern or st.pattern) if st.links is not None else (st.mechanism.default_pattern() or "generic")
     _closed(st, pattern if st.links is None else pat, study)
     if uncertainty:

@@ -38,8 +38,6 @@ def generic_problem(study: Study, specs) -> str | None:
     if next(j for j in mech.joints if j.name == joint).type != "revolute":
         return f"control.joint: the driver moves '{joint}', a {next(j.type for j in mech.joints if j.name == joint)} "\
                "joint; the motor of `fbl control` turns a revolute joint"
-    if cfg.uncertainty is not None:
-        return "control.uncertainty: its cases are for a six-bar study (`links:`) so far"
     for k, spec in enumerate(cfg.controllers):
         if spec not in specs:
             continue

@@ -98,27 +98,37 @@ def run_control_task(task: ControlTask) -> ControlTaskResult:
         real = setup.study if real is case else real  # nothing changed: the nominal plant
         plant = setup.plant_for(task.perturbation, real)
         built = copy.deepcopy(task.built)  # a fresh one each run, as a pool's worker unpickles it
-        run = run_controller(setup, spec, real, plant, task.perturbation, ctl=built)
-        if not task.series:
-            cfg = task.study.control
-            if not run.frame.empty:
-                run.metrics.update(step_peak_torques(run.frame["time [s]"].to_numpy(float),
-                                                     run.frame["applied_torque [N m]"].to_numpy(float),
-                                                     cfg.steps, cfg.duration))
-            run.frame = run.frame.iloc[0:0]
-            run.design = {}
+        run = _metrics_only(run_controller(setup, spec, real, plant, task.perturbation, ctl=built), task)
     except Exception as exc:  # a worker reports, never raises
         return failed_task(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
     return ControlTaskResult(task.key, task.order, run, time.process_time() - cpu)
 
 
+def _metrics_only(run, task: ControlTask):
+    """``run`` as the task keeps it: whole, or (``series`` False) its metrics with the per-step peak torques."""
+    if task.series:
+        return run
+    cfg = task.study.control
+    if not run.frame.empty:
+        run.metrics.update(step_peak_torques(run.frame["time [s]"].to_numpy(float),
+                                             run.frame["applied_torque [N m]"].to_numpy(float),
+                                             cfg.steps, cfg.duration))
+    run.frame = run.frame.iloc[0:0]
+    run.design = {}
+    return run
+
+
 def _generic_task(task: ControlTask, cpu: float) -> ControlTaskResult:
-    """``run_control_task`` of a generic study: ``run_generic_control`` of the one controller (its plant and rigid
-    table built here, as the serial run builds them), so its run is the serial run's."""
+    """``run_control_task`` of a generic study: ``run_generic_control`` of the one controller on the task's plant
+    (the study with ``control.plant`` the task's perturbation; its plant and rigid table built here, the
+    controller from the nominal study, as the serial run builds them), so its run is the serial run's."""
     from fbl_cli.control.generic import run_generic_control
 
+    cfg = task.study.control
+    case = task.study.model_copy(update={"control": cfg.model_copy(update={"plant": task.perturbation,
+                                                                           "uncertainty": None})})
     try:
-        run = run_generic_control(task.study, [task.controller]).runs[0]
+        run = _metrics_only(run_generic_control(case, [task.controller]).runs[0], task)
     except Exception as exc:  # a worker reports, never raises
         return failed_task(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}")
     return ControlTaskResult(task.key, task.order, run, time.process_time() - cpu)

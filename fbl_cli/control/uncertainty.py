@@ -302,9 +302,8 @@ def run_uncertainty(study: Study, pattern: str | None, store: CaseStore, runner=
     """
     from fbl_cli.control.run import ControlError, NominalSetup, check_controllers
 
-    if study.links is None:
-        raise ControlError("fbl control needs a six-bar study (links:), not a generic mechanism")
-    pattern = pattern or study.pattern
+    generic = study.links is None  # a generic study: each case's run built in its task (control.tasks)
+    pattern = (pattern or study.pattern) if not generic else (study.mechanism.default_pattern() or "generic")
     try:
         cases = check_uncertainty(study)
     except ValueError as exc:
@@ -323,7 +322,14 @@ def run_uncertainty(study: Study, pattern: str | None, store: CaseStore, runner=
             pending.append(task)
         else:
             result.runs[owner[task.key]] = old.run
-    if pending:  # the nominal plant, tables and each controller built once, here, for every case
+    if pending and generic:
+        from fbl_cli.control.generic import generic_problem
+
+        problem = generic_problem(study.model_copy(update={"control": study.control.model_copy(
+            update={"uncertainty": None})}), [c for c in study.control.controllers if c.name in names])
+        if problem:
+            raise ControlError(problem)
+    elif pending:  # the nominal plant, tables and each controller built once, here, for every case
         setup = NominalSetup.of(study, pattern)
         check_controllers(study, [c for c in study.control.controllers if c.name in names], setup.plant.built)
         remember_setup(setup)  # the serial runner's worker takes it as built

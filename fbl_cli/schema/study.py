@@ -135,6 +135,9 @@ class Study(_Model):
         named = [(f"control.plant.payloads[{k}]", p.link) for k, p in enumerate(self.control.plant.payloads)]
         if self.control.disturbance is not None:
             named.append(("control.disturbance", self.control.disturbance.link))
+        if self.control.uncertainty is not None:
+            named += [(f"control.uncertainty.payloads[{k}]", p.link)
+                      for k, p in enumerate(self.control.uncertainty.payloads)]
         for where, link in named:
             if link not in names:
                 raise ValueError(f"{where}.link: no link '{link}'; the study's are {', '.join(names) or 'none'}")

@@ -56,7 +56,8 @@ class FieldRange(Range):
 class PayloadRange(_Model):
     """A point mass of uncertain size on a link of the plant (as ``control.plant.payloads``)."""
 
-    link: Literal["a", "b", "c", "r", "r1"] = Field(..., description="Link that carries it [-]")
+    link: str = Field(..., description="Link that carries it: a, b, c, r or r1 on the six-bar, one of the "
+                                       "mechanism's links on a generic study [-]")
     at: float = Field(0.5, ge=0, le=1, description="Where along the link, a fraction of its length from its first "
                                                    "end (as Payload.at) [-]")
     mass: Range = Field(..., description="Its mass; 0 is no payload [kg]")
