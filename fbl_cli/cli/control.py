@@ -69,8 +69,9 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     A generic study (`mechanism:`) is controlled at `control.joint` (its driver's joint; the motor's torque
     replaces the driver), `control.sensor` is the second measurement (PD feedback 'coupler', the designed
     controller's second loop) and `control.branch_joint` the joint of the branch check; gravity compensation and
-    feedforward come from its rigid version (every link rigid). Its controllers run here one after another; the
-    loop analysis, `control.plant`, `control.disturbance` and --uncertainty are for the six-bar so far.
+    feedforward come from its rigid version (every link rigid). The loop analysis (trims along that joint),
+    `control.plant`, `control.disturbance`, --uncertainty and -j work as on the six-bar, links named as the
+    mechanism names them.
 
     Each controller gets a status (the summary's `status`, the reason in `message`): ok (settled on
     every step, on the home branch, bounded, no limit cycle or growth in the last hold, saturated at
