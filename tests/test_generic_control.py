@@ -468,7 +468,7 @@ def _pd_on_j_s2(omega, kp, kd, n, ts, delay_samples=0, rotor=ROTOR):
 
 def _closed_form_margins(kp, kd, n, ts, delay_samples=0, rotor=ROTOR):
     """Phase margin [deg] and crossover [rad/s] where |L| = 1, and Ms = max |1/(1 + L)|, of ``_pd_on_j_s2``."""
-    f = lambda w: abs(_pd_on_j_s2(w, kp, kd, n, ts, delay_samples, rotor)) - 1.0  # noqa: E731
+    f = lambda w: abs(_pd_on_j_s2(w, kp, kd, n, ts, delay_samples, rotor)) - 1.0
     wc = brentq(f, 0.1, math.pi / ts * (1 - 1e-9), xtol=1e-13)
     pm = math.degrees(math.pi + float(np.angle(_pd_on_j_s2(wc, kp, kd, n, ts, delay_samples, rotor))))
     w = np.logspace(-1, math.log10(math.pi / ts), 200001)
@@ -549,7 +549,7 @@ def _sampled_pd_overshoot(J, delayed, kp=470.0, kd=470.0, n=20.0, ts=5.0e-3, dur
     of -q (the filtered derivative on the measurement, exact for held samples), applied a sample late if
     ``delayed``."""
     a, q, qd, x, previous, peak = math.exp(-n * ts), 0.0, 0.0, 0.0, 0.0, 0.0
-    for _ in range(int(round(duration / ts)) + 1):
+    for _ in range(round(duration / ts) + 1):
         peak = max(peak, q)
         d = kd * n * (-q - x)
         x = a * x + (1 - a) * -q
