@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -323,6 +324,11 @@ def _edited(tmp_path: Path, path: Path, edit) -> Path:
      "no sensor tip_angle"),
     (lambda d: d["control"]["controllers"][0].update(gravity_compensation="thesis"), "'thesis' is the six-bar's"),
     (lambda d: d["control"].update(duration=1e7), "control.duration: too long a run"),
+    (lambda d: d["control"].update(plant={"payloads": [{"link": "b", "mass": 0.01}]}),
+     "control.plant.payloads[0].link: no link 'b'; the study's are crank, coupler, rocker"),
+    (lambda d: d["control"].update(plant={"fields": {"mechanism.nope": 1.0}}), "control.plant.fields.mechanism.nope"),
+    (lambda d: d["control"].update(disturbance={"at": 0.5, "link": "b", "force": [0.0, -1.0]}),
+     "control.disturbance.link: no link 'b'; the study's are crank, coupler, rocker"),
 ])
 def test_a_bad_generic_control_block_is_one_line_exit_2(tmp_path, edit, words):
     study = _edited(tmp_path, FOURBAR, edit)
@@ -357,3 +363,286 @@ def test_fbl_validate_checks_a_generic_control_block_for_the_pattern(tmp_path):
     result = _runner().invoke(main, ["validate", str(study), "-p", "RRR"])
     assert result.exit_code == 2 and "this pattern has no flexible link" in (result.stderr or result.output)
     assert _runner().invoke(main, ["validate", str(ROOT / "studies" / "fourbar.yaml")]).exit_code == 0
+
+
+# --- `fbl sweep --control` on a generic study --------------------------------------------------------------
+
+def _short_fourbar(tmp_path: Path) -> Path:
+    """The four-bar example with one 0.5 rad step held 0.3 s (a short closed loop)."""
+    data = yaml.safe_load(FOURBAR.read_text())
+    data["control"].update(steps=[{"at": 0.0, "target": 0.5}], duration=0.3)
+    data["reference"]["segments"] = [{"target": 0.5, "duration": 0.1, "hold": 0.05, "profile": "quintic"}]
+    path = tmp_path / "fourbar_short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_fbl_sweep_control_on_the_fourbar_gives_what_fbl_control_gives(tmp_path):
+    """`fbl sweep --control pd_crank` over RRR and RFR: each configuration's control_* columns are the figures of
+    `fbl control -p P -c pd_crank` on the same pattern (a separate run through the control command)."""
+    study = _short_fourbar(tmp_path)
+    runner = _runner()
+    swept = runner.invoke(main, ["sweep", str(study), "--patterns", "RRR,RFR", "--control", "pd_crank", "-j", "1",
+                                 "-o", str(tmp_path / "sweep")])
+    assert swept.exit_code == 0, swept.output
+    summary = pd.read_csv(tmp_path / "sweep" / "summary.csv").set_index("pattern")
+    for pattern in ("RRR", "RFR"):
+        ran = runner.invoke(main, ["control", str(study), "-p", pattern, "-c", "pd_crank", "-q", "--no-margins",
+                                   "-o", str(tmp_path / pattern)])
+        assert ran.exit_code == 0, ran.output
+        alone = pd.read_csv(tmp_path / pattern / "control_summary.csv").iloc[0]
+        row = summary.loc[pattern]  # summary.csv shows 7 significant digits (sweep_store), hence rel=1e-6
+        assert row["control_status [-]"] == alone["status"] == "ok"
+        assert row["control_rise_time [s]"] == pytest.approx(alone["step1_rise_time [s]"], rel=1e-6)
+        assert row["control_settling_time [s]"] == pytest.approx(alone["step1_settling_time [s]"], rel=1e-6)
+        assert row["control_peak_torque [N m]"] == pytest.approx(alone["peak_applied_torque [N m]"], rel=1e-6)
+        assert row["control_right_branch [-]"] == float(alone["right_branch [-]"])
+    # the rigid pattern has no flexible link to time: 0 s; the flexible coupler's ringing is timed
+    assert summary.loc["RRR", "control_vibration_suppression_time [s]"] == 0.0
+    assert summary.loc["RFR", "control_vibration_suppression_time [s]"] > 0.0
+
+
+def test_fbl_sweep_control_refuses_a_controller_no_pattern_can_run(tmp_path):
+    """PD-LQR over the all-rigid pattern alone: refused before the sweep in one line (exit 2, nothing written);
+    with a flexible pattern beside it, the rigid one says why in its control_status."""
+    from fbl_cli.sweep.grid import SweepError, define_sweep
+
+    data = yaml.safe_load(_short_fourbar(tmp_path).read_text())
+    data["control"]["controllers"].append({"name": "lqr", "type": "pd_lqr", "outputs": ["motor_angle"],
+                                           "gravity_compensation": "exact"})
+    path = tmp_path / "with_lqr.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = _runner().invoke(main, ["sweep", str(path), "--patterns", "RRR", "--control", "lqr", "-j", "1",
+                                     "-o", str(tmp_path / "out")])
+    assert result.exit_code == 2 and not (tmp_path / "out").exists()
+    errors = [ln for ln in (result.stderr if hasattr(result, "stderr") else result.output).splitlines() if ln]
+    assert len(errors) == 1 and "--control lqr" in errors[0] and "no flexible link" in errors[0]
+    assert define_sweep(load_study(path), ["RRR", "RFR"], controller="lqr").tasks  # RFR can run it
+    with pytest.raises(SweepError):
+        define_sweep(load_study(path), ["RRR"], controller="lqr")
+
+
+def test_tracking_plot_has_one_panel_when_the_study_names_no_sensor():
+    """No control.sensor: the second angle the controllers read is q's own copy, so the tracking plot draws q
+    alone (one panel); with a sensor, the second panel shows it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from fbl_cli.control.run import ControllerRun, ControlResult
+    from fbl_cli.output.control_report import plot_tracking
+
+    t = np.linspace(0.0, 1.0, 11)
+    frame = pd.DataFrame({"time [s]": t, "reference [rad]": np.ones_like(t), "motor_angle [rad]": 1 - np.exp(-5 * t),
+                          "coupler_angle [rad]": 1 - np.exp(-5 * t), "applied_torque [N m]": 0 * t})
+    runs = [ControllerRun("pd_hub", "pd", True, "", frame)]
+    alone = plot_tracking(ControlResult("F", 1.0, "output", runs, second_angle="hub_angle", second_measured=False))
+    both = plot_tracking(ControlResult("F", 1.0, "output", runs, second_angle="O4_angle"))
+    assert len(alone.axes) == 1 and alone.axes[0].get_ylabel() == "motor angle q [rad]"
+    assert len(both.axes) == 2 and both.axes[1].get_ylabel() == "O4_angle [rad]"
+
+
+# --- the loop analysis of generic loops (--margins) --------------------------------------------------------
+
+def _rigid_arm(tmp_path: Path, **plant) -> Path:
+    """The arm study built rigid (its rigid equivalent: J = 470 kg m^2 about the hub, rotor included, no gravity,
+    no command filter), one 1 rad step held 3 s; ``plant``: a ``control.plant`` block."""
+    data = yaml.safe_load(ARM.read_text())
+    data["mechanism"]["links"][0]["flexible"] = False
+    data["control"].update(steps=[{"at": 0.0, "target": 1.0}], duration=3.0)
+    if plant:
+        data["control"]["plant"] = plant
+    path = tmp_path / "arm_rigid.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _pd_on_j_s2(omega, kp, kd, n, ts, delay_samples=0, rotor=ROTOR):
+    """L(e^jwTs) of a PD (Kp + Kd N (z - 1)/(z - e^-N Ts): the filtered derivative, exact for held samples) on
+    1/(J s^2) behind a zero-order hold (Ts^2 (z + 1)/(2 J (z - 1)^2)), with z^-d of delay; J the rigid arm's
+    m L^2/3 + hub + ``rotor``."""
+    z = np.exp(1j * np.asarray(omega, float) * ts)
+    a = math.exp(-n * ts)
+    J = L * L * RHO_A * L / 3 + J_HUB + rotor
+    return (kp + kd * n * (z - 1) / (z - a)) * ts ** 2 * (z + 1) / (2 * J * (z - 1) ** 2) * z ** -delay_samples
+
+
+def _closed_form_margins(kp, kd, n, ts, delay_samples=0, rotor=ROTOR):
+    """Phase margin [deg] and crossover [rad/s] where |L| = 1, and Ms = max |1/(1 + L)|, of ``_pd_on_j_s2``."""
+    f = lambda w: abs(_pd_on_j_s2(w, kp, kd, n, ts, delay_samples, rotor)) - 1.0
+    wc = brentq(f, 0.1, math.pi / ts * (1 - 1e-9), xtol=1e-13)
+    pm = math.degrees(math.pi + float(np.angle(_pd_on_j_s2(wc, kp, kd, n, ts, delay_samples, rotor))))
+    w = np.logspace(-1, math.log10(math.pi / ts), 200001)
+    return pm, wc, float(np.max(np.abs(1 / (1 + _pd_on_j_s2(w, kp, kd, n, ts, delay_samples, rotor)))))
+
+
+def test_fbl_control_margins_of_the_rigid_arm_pd_are_the_closed_form_loop(tmp_path):
+    """`fbl control` (margins on by default) on the rigid arm: the PD's loop_margins.csv rows (every pose: the
+    rigid arm without gravity is the same plant everywhere) against the closed form PD on J s^2 behind a ZOH."""
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["control", str(_rigid_arm(tmp_path)), "-c", "pd_hub", "-q", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert {"loop_margins.csv", "loop_bode.csv", "loop_margins.png"} <= {p.name for p in out.iterdir()}
+    rows = pd.read_csv(out / "loop_margins.csv")
+    assert set(rows["pose"]) == {"home", "mid-move 1", "target 1"} and rows["stable [-]"].all()
+    pm, wc, ms = _closed_form_margins(470.0, 470.0, 20.0, 5.0e-3)
+    assert np.allclose(rows["phase_margin [deg]"], pm, rtol=1e-6)
+    assert np.allclose(rows["crossover_frequency [rad/s]"], wc, rtol=1e-6)
+    assert np.allclose(rows["peak_sensitivity [-]"], ms, rtol=1e-4)  # the grids' maxima (700 points vs 2e5)
+    assert np.allclose(rows["phase_delay_margin [s]"], math.radians(pm) / wc, rtol=1e-6)
+    # the upper gain margin where L is real and negative (the ZOH's and the filter's lag reach -180 deg); no
+    # lower one: the open loop has no unstable pole, any smaller gain keeps the PD on J s^2 stable
+    w180 = brentq(lambda w: float(_pd_on_j_s2(w, 470.0, 470.0, 20.0, 5.0e-3).imag), 10.0, 300.0, xtol=1e-12)
+    upper = -20 * math.log10(abs(float(_pd_on_j_s2(w180, 470.0, 470.0, 20.0, 5.0e-3).real)))
+    assert np.allclose(rows["gain_margin_upper [dB]"], upper, rtol=1e-6)
+    assert (rows["gain_margin_lower [dB]"] == -math.inf).all() and (rows["open_loop_unstable_poles [-]"] == 0).all()
+
+
+def test_fbl_control_margins_on_the_fourbar_and_no_margins_writes_none(tmp_path):
+    """Every four-bar loop at every pose is analysed (stable, the summary's controllers); --no-margins writes none."""
+    short = _short_fourbar(tmp_path)
+    runner = _runner()
+    out = tmp_path / "margins"
+    result = runner.invoke(main, ["control", str(short), "-q", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = pd.read_csv(out / "loop_margins.csv")
+    assert set(rows["controller"]) == {"pd_crank", "pd_rocker", "designed"} and rows["stable [-]"].all()
+    none = tmp_path / "none"
+    assert runner.invoke(main, ["control", str(short), "-q", "--no-margins", "-o", str(none)]).exit_code == 0
+    assert not (none / "loop_margins.csv").exists()
+
+
+def test_control_plant_on_the_rigid_arm_changes_the_plant_not_the_pd(tmp_path):
+    """control.plant on a generic study: the rotor doubled (fields, "x2": J N^2 100 kg m^2, J = 520) and a
+    one-sample computation delay. The loop margins are the closed form PD (its nominal gains) on 1/(520 s^2)
+    behind a ZOH with z^-1; control.json records nominal and plant values; the closed-loop step responds slower
+    than the nominal one (a larger inertia under the same gains: overshoot up from the nominal run's)."""
+    plant = {"fields": {"motor.rotor_inertia": "x2"}, "computation_delay": True}
+    runner = _runner()
+    out, nominal = tmp_path / "out", tmp_path / "nominal"
+    result = runner.invoke(main, ["control", str(_rigid_arm(tmp_path, **plant)), "-c", "pd_hub", "-q",
+                                  "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = pd.read_csv(out / "loop_margins.csv")
+    pm, wc, _ = _closed_form_margins(470.0, 470.0, 20.0, 5.0e-3, delay_samples=1, rotor=2 * ROTOR)
+    assert np.allclose(rows["phase_margin [deg]"], pm, rtol=1e-6)
+    assert np.allclose(rows["crossover_frequency [rad/s]"], wc, rtol=1e-6)
+    record = json.loads((out / "control.json").read_text())["plant"]
+    assert record["fields"]["motor.rotor_inertia"] == {"nominal": 5.0e-3, "plant": 1.0e-2}
+    assert record["computation_delay [-]"] is True
+    data = yaml.safe_load((tmp_path / "arm_rigid.yaml").read_text())
+    del data["control"]["plant"]
+    (tmp_path / "arm_nominal.yaml").write_text(yaml.safe_dump(data))
+    assert runner.invoke(main, ["control", str(tmp_path / "arm_nominal.yaml"), "-c", "pd_hub", "-q", "--no-margins",
+                                "-o", str(nominal)]).exit_code == 0
+    slow = pd.read_csv(out / "control_summary.csv").iloc[0]
+    fast = pd.read_csv(nominal / "control_summary.csv").iloc[0]
+    # the sampled loop in closed form: 10.036 % nominal, 10.558 % with J = 520 and z^-1; the runs (10.107 %,
+    # 10.636 %) sit 0.07 points above both (the integrator between samples), the change agrees within 2 %
+    assert fast["step1_overshoot [%]"] == pytest.approx(_sampled_pd_overshoot(470.0, False), abs=0.1)
+    assert slow["step1_overshoot [%]"] == pytest.approx(_sampled_pd_overshoot(520.0, True), abs=0.1)
+    change = slow["step1_overshoot [%]"] - fast["step1_overshoot [%]"]
+    assert change == pytest.approx(_sampled_pd_overshoot(520.0, True) - _sampled_pd_overshoot(470.0, False), rel=0.02)
+
+
+def _sampled_pd_overshoot(J, delayed, kp=470.0, kd=470.0, n=20.0, ts=5.0e-3, duration=3.0):
+    """Overshoot [%] of a 1 rad step: J q'' = u held over each sample (exact), u = Kp (1 - q) + Kd N s/(s + N)
+    of -q (the filtered derivative on the measurement, exact for held samples), applied a sample late if
+    ``delayed``."""
+    a, q, qd, x, previous, peak = math.exp(-n * ts), 0.0, 0.0, 0.0, 0.0, 0.0
+    for _ in range(round(duration / ts) + 1):
+        peak = max(peak, q)
+        d = kd * n * (-q - x)
+        x = a * x + (1 - a) * -q
+        u = kp * (1.0 - q) + d
+        applied, previous = (previous if delayed else u), u
+        q, qd = q + ts * qd + ts * ts / (2 * J) * applied, qd + ts * applied / J
+    return (peak - 1.0) * 100.0
+
+
+def test_fbl_control_j2_on_the_fourbar_writes_the_serial_files(tmp_path):
+    """-j 2 (each controller a task on the worker pool) writes every CSV byte for byte as -j 1 (serial here)."""
+    short = _short_fourbar(tmp_path)
+    runner = _runner()
+    for jobs in ("1", "2"):
+        result = runner.invoke(main, ["control", str(short), "-q", "-j", jobs, "-o", str(tmp_path / f"j{jobs}")])
+        assert result.exit_code == 0, result.output
+    serial = sorted(p.name for p in (tmp_path / "j1").glob("*.csv"))
+    assert serial == sorted(p.name for p in (tmp_path / "j2").glob("*.csv")) and "loop_margins.csv" in serial
+    for name in serial:
+        assert (tmp_path / "j1" / name).read_bytes() == (tmp_path / "j2" / name).read_bytes(), name
+
+
+def test_a_payload_on_the_rigid_arm_tip_adds_m_l2_to_the_plant(tmp_path):
+    """control.plant.payloads on a generic link: 1.2 kg at the arm's tip (at 1.0) adds m L^2 = 120 kg m^2 to the
+    plant only: the PD's margins are the closed form on 1/(590 s^2), its gains still the nominal ones."""
+    out = tmp_path / "out"
+    plant = {"payloads": [{"link": "arm", "at": 1.0, "mass": 1.2}]}
+    result = _runner().invoke(main, ["control", str(_rigid_arm(tmp_path, **plant)), "-c", "pd_hub", "-q",
+                                     "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    rows = pd.read_csv(out / "loop_margins.csv")
+    pm, wc, _ = _closed_form_margins(470.0, 470.0, 20.0, 5.0e-3, rotor=ROTOR + 1.2 * L ** 2)
+    assert np.allclose(rows["phase_margin [deg]"], pm, rtol=1e-6)
+    assert np.allclose(rows["crossover_frequency [rad/s]"], wc, rtol=1e-6)
+    assert json.loads((out / "control.json").read_text())["plant"]["payloads"] == plant["payloads"]
+
+
+def test_the_six_bar_refuses_a_payload_on_a_link_it_lacks(tmp_path):
+    data = yaml.safe_load((ROOT / "studies" / "thesis.yaml").read_text())
+    data.setdefault("control", {})["plant"] = {"payloads": [{"link": "arm", "mass": 0.01}]}
+    path = tmp_path / "thesis_arm.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = _runner().invoke(main, ["control", str(path), "-q", "-o", str(tmp_path / "out")])
+    assert result.exit_code == 2 and not (tmp_path / "out").exists()
+    lines = [x for x in (result.stderr or result.output).splitlines() if x.startswith("error:")]
+    assert len(lines) == 1 and "control.plant.payloads[0].link: no link 'arm'" in lines[0], lines
+
+
+def test_a_disturbance_on_the_rigid_arm_tip_offsets_the_pd_by_torque_over_kp(tmp_path):
+    """control.disturbance on a generic link: 8.7 N down at the tip of the rigid arm held at 1 rad, from 10 s (F L
+    cos(1 rad) = 47.0 N m about the hub there). A PD has no integral action: the arm settles at 1 - d with
+    Kp d = F L cos(1 - d), d = 0.1176 rad (the torque grows as the arm turns down), outside the 2 % band for good:
+    recovery inf."""
+    data = yaml.safe_load(_rigid_arm(tmp_path).read_text())
+    data["control"].update(duration=24.0, disturbance={"at": 10.0, "link": "arm", "position": 1.0,
+                                                       "force": [0.0, -8.7]})
+    path = tmp_path / "arm_disturbed.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["control", str(path), "-c", "pd_hub", "-q", "--no-margins", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    row = pd.read_csv(out / "control_summary.csv").iloc[0]
+    frame = pd.read_csv(out / "pd_hub_timeseries.csv")
+    # the pushed arm sits at 1 - d where Kp d = F L cos(1 - d) (the force stays vertical as the arm turns)
+    offset = brentq(lambda d: 470.0 * d - 8.7 * L * math.cos(1.0 - d), 0.0, 0.5, xtol=1e-14)
+    before = frame[frame["time [s]"] < 10.0]["motor_angle [rad]"].iloc[-1]
+    assert abs(before - 1.0) < math.exp(-0.5 * 10.0) / math.sqrt(1 - 0.5 ** 2)  # zeta 0.5, wn 1: the envelope
+    assert 1.0 - frame["motor_angle [rad]"].iloc[-1] == pytest.approx(offset, rel=2e-3)  # 14 s = 7 / (zeta wn)
+    assert row["disturbance_recovery_time [s]"] == math.inf
+    assert row["disturbance_peak_deviation [rad]"] >= offset
+
+
+def test_fbl_control_uncertainty_on_the_rigid_arm_corners_are_the_sampled_loops(tmp_path):
+    """--uncertainty on a generic study: a payload of 0 to 1.2 kg at the rigid arm's tip, its two corners (J = 470
+    and 590 kg m^2 under the nominal PD). Each case's overshoot is the sampled PD on J s^2 (closed form, within
+    the 0.1 point the integrator between samples gives, as above); -j 2 writes the same tables as -j 1."""
+    data = yaml.safe_load(_rigid_arm(tmp_path).read_text())
+    data["control"]["duration"] = 12.0  # past the peak (3.6 s at wn 1 rad/s) and into the 2 % band
+    data["control"]["uncertainty"] = {"method": "corners", "controllers": ["pd_hub"],
+                                      "payloads": [{"link": "arm", "at": 1.0, "mass": {"low": 0.0, "high": 1.2}}]}
+    path = tmp_path / "arm_uncertain.yaml"
+    path.write_text(yaml.safe_dump(data))
+    runner = _runner()
+    for jobs in ("1", "2"):
+        result = runner.invoke(main, ["control", str(path), "--uncertainty", "-q", "-j", jobs,
+                                      "-o", str(tmp_path / f"j{jobs}")])
+        assert result.exit_code == 0, result.output
+    for name in ("uncertainty_cases.csv", "uncertainty_summary.csv"):
+        assert (tmp_path / "j1" / name).read_bytes() == (tmp_path / "j2" / name).read_bytes(), name
+    cases = pd.read_csv(tmp_path / "j1" / "uncertainty_cases.csv")
+    assert len(cases) == 2 and (cases["status"] == "ok").all()
+    mass = next(c for c in cases.columns if c.startswith("payload"))
+    for _, row in cases.iterrows():
+        J = 470.0 + row[mass] * L ** 2
+        assert row["step1_overshoot [%]"] == pytest.approx(_sampled_pd_overshoot(J, False, duration=12.0), abs=0.1)
+    assert cases["step1_overshoot [%]"].max() > cases["step1_overshoot [%]"].min() + 1.0  # the heavier tip

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _output_folder, _refuse, _study,
+from fbl_cli.cli.common import (EXIT_BAD_INPUT, EXIT_FAILED, _closed, _lock, _output_folder, _study,
                                 _sweep_options, command_line, generic_pattern, pattern_option, svg_option,
                                 worker_count)
 
@@ -69,8 +69,9 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     A generic study (`mechanism:`) is controlled at `control.joint` (its driver's joint; the motor's torque
     replaces the driver), `control.sensor` is the second measurement (PD feedback 'coupler', the designed
     controller's second loop) and `control.branch_joint` the joint of the branch check; gravity compensation and
-    feedforward come from its rigid version (every link rigid). Its controllers run here one after another; the
-    loop analysis, `control.plant`, `control.disturbance` and --uncertainty are for the six-bar so far.
+    feedforward come from its rigid version (every link rigid). The loop analysis (trims along that joint),
+    `control.plant`, `control.disturbance`, --uncertainty and -j work as on the six-bar, links named as the
+    mechanism names them.
 
     Each controller gets a status (the summary's `status`, the reason in `message`): ok (settled on
     every step, on the home branch, bounded, no limit cycle or growth in the last hold, saturated at
@@ -96,8 +97,6 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     st = _study(study, pattern)
     if st.links is None:  # a generic study: the pattern is its links' `flexible` (control.generic)
         st, pattern = generic_pattern(st, pattern), None
-        if uncertainty:
-            _refuse(f"{study}: --uncertainty: control.uncertainty is for a six-bar study (`links:`) so far")
     pat = (pattern or st.pattern) if st.links is not None else (st.mechanism.default_pattern() or "generic")
     _closed(st, pattern if st.links is None else pat, study)
     if uncertainty:
@@ -124,11 +123,7 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     jobs = worker_count(jobs, scheduler)
     runs = len(set(controllers)) or len(st.control.controllers)
     try:
-        if st.links is None:  # a generic study's controllers run here, one after another (control.generic)
-            if margins and not quiet:
-                click.echo("note: the loop analysis (--margins) is for a six-bar study so far; not run", err=True)
-            result = run_control(st, pat, list(controllers) or None, progress=progress, margins=False)
-        elif min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
+        if min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
             result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
         else:
             with open_runner(executor, min(jobs, runs), scheduler, run_control_task, failed_task) as runner:

@@ -38,8 +38,6 @@ def generic_problem(study: Study, specs) -> str | None:
     if next(j for j in mech.joints if j.name == joint).type != "revolute":
         return f"control.joint: the driver moves '{joint}', a {next(j.type for j in mech.joints if j.name == joint)} "\
                "joint; the motor of `fbl control` turns a revolute joint"
-    if cfg.plant.perturbed or cfg.disturbance is not None or cfg.uncertainty is not None:
-        return "control.plant, control.disturbance and control.uncertainty are for a six-bar study (`links:`) so far"
     for k, spec in enumerate(cfg.controllers):
         if spec not in specs:
             continue
@@ -243,8 +241,44 @@ def _controller(spec, study: Study, tables, ref, plant, limit: float, designs: d
     return PDLQR(spec, study, tables, ref, plant, limit, designs)
 
 
+def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float, real: Study, real_plant):
+    """``loop_analysis.analyse_loops`` of the generic study's controllers that could be designed: each built
+    afresh on the study (its gains and filters, not the state a run left, on the nominal ``plant``) and closed
+    on the plant of ``real`` (``control.plant.fields`` applied) linearised at the driven joint's trims along the
+    steps (``joint_operating_point``, its rotor included), each bounded run's end on ``real_plant`` its "return"
+    pose; None when no controller could be designed."""
+    from fbl_cli.control.controllers import step_reference
+    from fbl_cli.control.loop_analysis import Rest, analyse_loops
+    from fbl_cli.control.run import with_sample_time
+
+    ran, ref = {r.name: r for r in runs}, step_reference(study.control.steps)
+    built = {spec.name: _controller(with_sample_time(spec, study), study, tables, ref, plant, limit, {})
+             for spec in specs if ran[spec.name].status != "error"}
+    if not built:
+        return None
+    rests = {name: Rest(real_plant.built, ran[name].rest[0], ran[name].rest[1])
+             for name in built if ran[name].rest is not None}
+    return analyse_loops(study, "", built, real.motor.reflected_inertia(), rests=rests, plant_study=real,
+                         trim=lambda angle, outputs: joint_operating_point(real, angle, outputs))
+
+
+def with_payloads(study: Study, payloads) -> Study:
+    """``study`` with each ``control.plant.payloads`` entry carried as hardware of its link (a point mass, no
+    inertia of its own, at its fraction of the centre line: a ``LinkMass``, as the six-bar's payloads are its
+    links' masses); ``study`` itself when there are none."""
+    from fbl_cli.schema.generic_link import LinkMass
+
+    if not payloads:
+        return study
+    links = [x.model_copy(update={"masses": tuple(x.masses) + tuple(LinkMass(at=p.at, mass=p.mass)
+                                                                   for p in payloads if p.link == x.name)})
+             for x in study.mechanism.links]
+    return study.model_copy(update={"mechanism": study.mechanism.model_copy(update={"links": tuple(links)})})
+
+
 def run_generic_control(study: Study, names: list[str] | None = None,
-                        progress: Callable[[str, float], None] | None = None):
+                        progress: Callable[[str, float], None] | None = None, margins: bool = False,
+                        runner=None):
     """Run a generic study's controllers (all, or those named) closed loop on its plant, as ``fbl control``.
 
     Parameters
@@ -255,11 +289,16 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         The controllers to run (default: all of the study's, in order).
     progress : callable, optional
         Called with (controller name, simulated time [s]) as each run advances.
+    margins : bool, optional
+        Analyse every loop linearly at the driven joint's trims along the steps (``generic_loop_analysis``).
+    runner : callable, optional
+        ``sweep.executors.open_runner``'s ``(tasks, on_result)``: each controller a task on its worker pool
+        (``control.tasks``, each the serial run of that controller alone: the same numbers). Default: here.
 
     Returns
     -------
     run.ControlResult
-        As on the six-bar (``success``, ``message``, ``runs``, ``bounds``, ``to_frame()``); no loop analysis.
+        As on the six-bar (``success``, ``message``, ``runs``, ``bounds``, ``to_frame()``, ``loop_analysis``).
 
     Raises
     ------
@@ -268,7 +307,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     """
     from fbl_cli.control.controllers import step_reference
     from fbl_cli.control.closed_loop import simulate_closed_loop
-    from fbl_cli.control.perturb import plant_record
+    from fbl_cli.control.perturb import LoopImperfections, PlantError, plant_record, plant_study
     from fbl_cli.control.plant import Actuator
     from fbl_cli.control.run import (RUNAWAY, ControlError, ControllerRun, ControlResult, design_metrics,
                                      with_sample_time)
@@ -279,12 +318,25 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     problem = generic_problem(study, specs)
     if problem:
         raise ControlError(problem)
+    try:
+        real = with_payloads(plant_study(study), cfg.plant.payloads)  # the plant's study (the controllers: nominal)
+    except PlantError as exc:
+        raise ControlError(str(exc)) from None
     limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
     tables, plant = joint_tables(study), joint_plant(study)
     check_outputs(study, specs, plant)
+    real_plant = plant if real is study and cfg.disturbance is None else joint_plant(real)
+    if cfg.disturbance is not None:  # on the plant only (control.disturbance): the controllers know nothing of it
+        from fbl_cli.control.disturbance import add_disturbance
+
+        add_disturbance(real_plant.built, study)
     ref = step_reference(cfg.steps)
     runs, designs = [], {}
-    for spec in specs:
+    if runner is not None:  # each controller a task: the worker runs it alone, as below (control.tasks)
+        from fbl_cli.control.tasks import run_tasks
+
+        runs = run_tasks(study, "generic", [s.name for s in specs], runner, progress)
+    for spec in specs if runner is None else ():
         spec = with_sample_time(spec, study)
         wall = time.perf_counter()
         try:
@@ -293,12 +345,13 @@ def run_generic_control(study: Study, names: list[str] | None = None,
             runs.append(ControllerRun(spec.name, spec.type, False, f"design: {exc}", status="error",
                                       reason=f"design: {exc}"))
             continue
-        res = simulate_closed_loop(plant, ctl, Actuator(study.motor, cfg.command, cfg.command_filter),
+        res = simulate_closed_loop(real_plant, ctl, Actuator(real.motor, cfg.command, cfg.command_filter),
                                    lambda t: float(ref.evaluate(float(t))[0]), cfg.duration,
                                    SolverOptions.of(study.integrator), noise=cfg.noise, seed=cfg.seed,
                                    bounds={"motor_angle": RUNAWAY},
-                                   progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)))
-        frame = res.to_frame(plant)
+                                   progress=None if progress is None else (lambda t, n=spec.name: progress(n, t)),
+                                   imperfections=LoopImperfections.of(cfg.plant))
+        frame = res.to_frame(real_plant)
         unit = frame.columns[frame.columns.str.startswith(f"{SENSOR_ALIAS} [")][0].split(" [")[1]
         frame.insert(2, f"{SENSOR_ALIAS}_reference [{unit}", tables.at(SENSOR_ALIAS, frame["reference [rad]"]))
         metrics = generic_metrics(frame, study, tables, limit)
@@ -306,6 +359,11 @@ def run_generic_control(study: Study, names: list[str] | None = None,
             metrics["shaped_move_time [s]"] = ctl.move_time
         design = getattr(ctl, "design", {})
         metrics.update(design_metrics(design))
+        if cfg.disturbance is not None:
+            from fbl_cli.control.disturbance import disturbance_metrics
+
+            metrics.update(disturbance_metrics(frame["time [s]"].to_numpy(float),
+                                               frame["motor_angle [rad]"].to_numpy(float), study))
         judged = {**metrics, "coupler_branch_error [rad]": metrics.get("branch_error [rad]", 0.0)}
         status, reason = judge(res.success, res.message, frame, judged, cfg.steps, cfg.duration, limit)
         if not metrics["right_branch [-]"]:
@@ -314,5 +372,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         message = "; ".join([res.message] + list(design.get("warnings", [])))
         runs.append(ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason, rest))
+    analysis = generic_loop_analysis(study, specs, runs, tables, plant, limit, real, real_plant) if margins else None
     return ControlResult(study.mechanism.default_pattern() or "generic", limit, study.motor.torque_limit_at, runs,
-                         generic_bounds(study, tables, limit), plant_record(study), None, second_sensor(study))
+                         generic_bounds(study, tables, limit), plant_record(study), analysis, second_sensor(study),
+                         cfg.sensor is not None)
