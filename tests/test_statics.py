@@ -72,6 +72,22 @@ def test_groups_never_share_a_row():
         assert not np.any(share[np.ix_(bodies, bodies)] & ~np.eye(len(bodies), dtype=bool))
 
 
+def test_the_colouring_with_fewer_groups_is_taken():
+    """The thesis six-bar with finite-element links (FFR-RR, 26 bodies): in body order the greedy colouring
+    needs 5 colours, largest neighbourhood first 4, so 12 groups (12 pairs of residual calls per tangent,
+    not 15), none sharing a row; the differences stay bit for bit (``test_grouped_differences_...``)."""
+    model = build(with_link_model(load_study("studies/thesis.yaml"), "fe"), "FFR-RR",
+                  reference=ramp_reference(1.0)).model
+    coupled = statics.coupled_bodies(model, mb.assemble(model))
+    near = (coupled.astype(int) @ coupled.astype(int)) > 0
+    assert statics._greedy_colours(near, np.arange(model.n_bodies)).max() + 1 == 5
+    groups = statics.difference_groups(coupled)
+    assert len(groups) == 12
+    for g in groups:
+        bodies = g // 3
+        assert not np.any(near[np.ix_(bodies, bodies)] & ~np.eye(len(bodies), dtype=bool))
+
+
 def test_tangent_of_a_torsion_spring_pendulum():
     """The hand-derived tangent of a pinned rod on a torsion spring, with the pin's multipliers at
     equilibrium: d/dtheta of (k theta + m g l/2 cos theta) is k - m g (l/2) sin theta."""

@@ -205,16 +205,26 @@ def coupled_bodies(model: Model, q: np.ndarray) -> np.ndarray:
     return coupled[:nb, :nb]
 
 
+def _greedy_colours(near: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """A colour per body, each the lowest that no body ``near`` it has, the bodies taken in ``order``."""
+    colour = np.full(near.shape[0], -1)
+    for b in order:
+        taken = set(colour[near[b]].tolist())
+        colour[b] = next(c for c in range(near.shape[0]) if c not in taken)
+    return colour
+
+
 def difference_groups(coupled: np.ndarray) -> list[np.ndarray]:
     """Coordinates that can be perturbed together in a central difference of the residual: no force row
     reads two of a group (their bodies are at least three joins apart; greedy colouring of the bodies
-    on the square of ``coupled``), each body's x, y, rotation in three groups of each colour."""
+    on the square of ``coupled``, in body order or largest neighbourhood first, whichever needs fewer
+    colours: e.g. 4 instead of 5 for the thesis six-bar with finite-element links), each body's x, y,
+    rotation in three groups of each colour. Any such grouping gives the same differences, bit for bit
+    (``grouped_differences``); fewer groups cost fewer residual calls."""
     nb = coupled.shape[0]
     near = (coupled.astype(int) @ coupled.astype(int)) > 0
-    colour = np.full(nb, -1)
-    for b in range(nb):
-        taken = set(colour[near[b]].tolist())
-        colour[b] = next(c for c in range(nb) if c not in taken)
+    orders = (np.arange(nb), np.argsort(-near.sum(axis=1), kind="stable"))
+    colour = min((_greedy_colours(near, order) for order in orders), key=lambda c: c.max(initial=-1))
     return [3 * np.flatnonzero(colour == c) + d for c in range(colour.max(initial=-1) + 1) for d in range(3)]
 
 
