@@ -8,7 +8,7 @@ import scipy.linalg as la
 from numpy.polynomial import Chebyshev
 from scipy.optimize import brentq, minimize_scalar
 
-from fbl_cli.control.controllers import (QUINTIC_RISE, Designed, FilteredDerivative, Lead, feedforward_torque,
+from fbl_cli.control.controllers import (QUINTIC_RISE, Designed, FilteredDerivative, Integral, Lead, feedforward_torque,
                                          shaped_reference, shortest_move_time, step_reference)
 from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
 from fbl_cli.control.plant import pose_tables
@@ -181,3 +181,76 @@ def test_toggle_bandwidth_and_inertia_span(thesis):
     J = float(tables.at("inertia", 0.2)) + thesis.motor.reflected_inertia()
     assert ctl.inertia_weight(0.2) == pytest.approx(0.5)
     assert ctl.motor_gains(0.2)[0] == pytest.approx(0.5 * (Jt * w_t ** 2 + J * w_n ** 2), rel=1e-12)
+
+
+def test_integral_grows_at_its_rate_and_stays_bounded_under_saturation():
+    """Integral action's closed form: for a constant error e the torque after k samples is min(k rate Ts e, limit);
+    with the command at the torque limit in the direction e pushes it does not grow (conditional integration),
+    against it it unwinds; whatever the error, never beyond +-limit."""
+    rate, limit, Ts = 10.0, 0.5, 1e-3
+    part = Integral(rate, limit, Ts)
+    out = np.array([part.output(2.0, 0.0, 9.45) for _ in range(40)])
+    assert out == pytest.approx(np.minimum(np.arange(40) * rate * Ts * 2.0, limit), abs=1e-15)
+    part.reset()
+    assert [part.output(2.0, 9.45, 9.45) for _ in range(50)] == [0.0] * 50  # saturated: no windup
+    part.x = 0.3
+    unwound = [part.output(-2.0, 9.0, 9.45) for _ in range(5)]  # at the limit (9.0 + 0.3 >= 9.45? no) / against it
+    assert unwound == pytest.approx(0.3 - np.arange(5) * rate * Ts * 2.0)
+    rng = np.random.default_rng(1)
+    part.reset()
+    seen = [part.output(e, c, 9.45) for e, c in zip(rng.normal(0, 50, 2000), rng.normal(0, 12, 2000))]
+    assert max(abs(x) for x in seen) <= limit
+
+
+def test_designed_integral_is_in_its_linear_form(thesis):
+    """With ``integral_rate`` the linear form at a held pose gains the integrator's pole at z = 1 and, at every z,
+    exactly rate Ts/(z - 1) times the PD error's transfer [-Kp - Kd D(z), -w coupler_gain], D(z) = N (1 - (1 - a)/
+    (z - a)) the filtered derivative's closed form (a = exp(-N Ts)), against the form without it."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.0, target=1.5707963),)
+    Ts = thesis.integrator.step
+
+    def built(rate):
+        spec = DesignedController(name="d", integral_rate=rate, sample_time=Ts)
+        return spec, Designed(spec, thesis, tables, steps, 9.45, 1e-4)
+
+    spec, with_i = built(8.0)
+    _, without = built(0.0)
+    q = 0.4
+    L1, L0 = with_i.linear_form(q), without.linear_form(q)
+    assert L1.n_states == L0.n_states + 1 and np.min(np.abs(np.linalg.eigvals(L1.A) - 1.0)) < 1e-12
+    z = np.exp(1j * np.linspace(0.05, 3.0, 9))
+    kp, kd = with_i.motor_gains(q)
+    a, N = math.exp(-spec.derivative_filter * Ts), spec.derivative_filter
+    D = N * (1 - (1 - a) / (z - a))
+    expected = np.stack([-kp - kd * D, -with_i.coupler_weight(q) * spec.coupler_gain + 0 * z], 1) \
+        * (8.0 * Ts / (z - 1))[:, None]
+    assert (L1.response(z) - L0.response(z))[:, 0, :] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_designed_integral_only_in_the_holds(thesis):
+    """The integral torque is zero during a move (reset at its start); in the hold after it, with q and theta2
+    held off the reference (the rate estimates settled to zero), it grows as k rate Ts (Kp dq + w coupler_gain
+    dtheta2), the PD error's closed form, up to its clamp."""
+    tables = pose_tables(thesis)
+    Ts = thesis.integrator.step
+    spec = DesignedController(name="d", integral_rate=8.0, sample_time=Ts)
+    target = 1.5707963
+    ctl = Designed(spec, thesis, tables, (Step(at=0.0, target=target),), 9.45, 1e-4)
+    y = {"motor_angle": 1.5, "coupler_angle": float(tables.at("coupler_angle", 1.5))}
+    during = []
+    for k in range(int(ctl.move_time / Ts) - 1):
+        ctl.update(k * Ts, y)
+        during.append(ctl.internals()["integral [N m]"])
+    assert during == [0.0] * len(during)
+    t0 = ctl.move_time + 0.01
+    held = []
+    for k in range(400):
+        ctl.update(t0 + k * Ts, y)
+        held.append(ctl.internals()["integral [N m]"])
+    kp, _ = ctl.motor_gains(target)
+    e = kp * (target - 1.5) + ctl.coupler_weight(target) * spec.coupler_gain * (
+        float(tables.at("coupler_angle", target)) - y["coupler_angle"])
+    expected = np.clip(np.arange(400) * 8.0 * Ts * e, -spec.integral_limit, spec.integral_limit)
+    assert np.array(held) == pytest.approx(expected, rel=1e-6, abs=1e-9)
+    assert abs(held[-1]) == spec.integral_limit

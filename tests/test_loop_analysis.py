@@ -267,3 +267,25 @@ def test_discrete_block_response_is_the_transfer_matrix(n):
         out.append(C @ x + D @ yk)
         x = A @ x + B @ yk
     np.testing.assert_allclose(lti.Discrete(A, B, C, D).simulate(y), np.array(out), rtol=1e-12)
+
+
+def test_margins_of_a_loop_with_an_integrator_are_where_its_poles_cross():
+    """A PI u = -(k + ki Ts/(z - 1)) y on the unstable first-order plant: the controller's pole at z = 1 makes
+    |L(1)| infinite (critical gain 0, no bound there, and no failed evaluation); each finite gain margin is where
+    the sampled closed loop's eigenvalues (independent of the frequency response) cross the unit circle:
+    stable at 0.99 of it, unstable at 1.01."""
+    plant, _, p, c, Ts = _first_order()
+    k, ki = 50.0, 20.0
+
+    def pi(scale):
+        return lti.added(lti.static([[-scale * k]]), lti.siso(1.0, ki * Ts, -scale, 0.0))
+
+    m = la.analyse(plant, pi(1.0), np.array([1.0]))
+    assert m.stable and m.delay_margin > 0
+    finite = [g for g in (m.gain_margin_lower, m.gain_margin_upper) if math.isfinite(g)]
+    assert finite
+    for g in finite:
+        G = 10 ** (g / 20)
+        radius = [la.spectral_radius(la.closed_loop_matrix(plant.plant, pi(G * f), np.array([1.0])))
+                  for f in (0.99, 1.01)]
+        assert (radius[0] < 1) != (radius[1] < 1), (g, radius)

@@ -167,6 +167,31 @@ def shortest_move_time(tables: PoseTables, rotor: float, rotor_damping: float, s
     return upper
 
 
+class Integral:
+    """Integral action with anti-windup: u[k] = x[k], x[k+1] = clamp(x[k] + rate Ts e[k], +-limit), not grown
+    while the total command is at the torque limit in the direction e pushes (conditional integration)."""
+
+    def __init__(self, rate: float, limit: float, sample_time: float):
+        self.gain, self.limit = rate * sample_time, limit
+        self.x = 0.0
+
+    def reset(self) -> float:
+        self.x = 0.0
+        return 0.0
+
+    def output(self, e: float, command: float, torque_limit: float) -> float:
+        """The integral torque at this sample (``command``: the total command without it); then the state
+        advances, unless the command with it is saturated and e would push it further."""
+        u = self.x
+        if not (abs(command + u) >= torque_limit and e * (command + u) > 0):
+            self.x = min(max(self.x + self.gain * e, -self.limit), self.limit)
+        return u
+
+    def state_space(self) -> lti.Discrete:
+        """``output`` inside its clamp as a discrete block: x[k+1] = x + rate Ts e, u = x."""
+        return lti.siso(1.0, self.gain, 1.0, 0.0)
+
+
 class Lead:
     """(tau s + 1)/(tau/ratio s + 1) = ratio - (ratio - 1)/(tau/ratio s + 1), exact for a held input."""
 
@@ -228,10 +253,13 @@ class Designed:
         self._grid, self._feedforward = grid, inertial + tau * np.gradient(inertial, grid)
         q_s, qd_s, _ = self.reference.evaluate(grid)  # the coupler's reference theta2(q_s) and its rate
         self._coupler, self._coupler_rate = tables.at("coupler_angle", q_s), tables.slope("coupler_angle", q_s) * qd_s
+        self.limit = limit
+        self.integral = Integral(spec.integral_rate, spec.integral_limit, spec.sample_time)
+        self._moves = tuple((s.at, s.at + self.move_time) for s in steps)
         self._last: dict[str, float] = {}
 
     def reset(self):
-        for part in (self.rate, self.coupler_rate, self.lead):
+        for part in (self.rate, self.coupler_rate, self.lead, self.integral):
             part.reset()
         self._last = {}
 
@@ -247,9 +275,13 @@ class Designed:
         pd = kp * (q_s - q) + kd * (qd_s - rate) + w * self.spec.coupler_gain * (theta2_s - theta2)
         fb = self.lead.output(pd) + w * self.spec.coupler_damping * (theta2_rate_s - coupler_rate)
         g = gravity_compensation(self.spec.gravity_compensation, self.study, self.tables, q)
+        held = not any(start <= t < end for start, end in self._moves)
+        integral = self.integral.output(pd, ff + fb + g, self.limit) if held else self.integral.reset()
         self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
                       "gravity_compensation [N m]": g}
-        return ff + fb + g
+        if self.spec.integral_rate > 0:
+            self._last["integral [N m]"] = integral
+        return ff + fb + g + integral
 
     def internals(self) -> dict[str, float]:
         return self._last
@@ -292,5 +324,8 @@ class Designed:
         coupler_rate = lti.fed(self.coupler_rate.state_space(), [0.0, 1.0])
         pd = lti.added(lti.static([-kp, -w * self.spec.coupler_gain]), lti.series(rate, lti.static(-kd)))
         g = gravity_slope(self.spec.gravity_compensation, self.study, self.tables, q)
-        return lti.added(lti.series(pd, self.lead.state_space()),
+        on_pd = self.lead.state_space()
+        if self.spec.integral_rate > 0:  # held pose: the integrator runs on the same PD error (within its clamp)
+            on_pd = lti.added(on_pd, self.integral.state_space())
+        return lti.added(lti.series(pd, on_pd),
                          lti.series(coupler_rate, lti.static(-w * self.spec.coupler_damping)), lti.static([g, 0.0]))

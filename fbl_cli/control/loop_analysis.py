@@ -245,7 +245,10 @@ def analyse(plant: SampledPlant, controller: Discrete, weights: np.ndarray, name
                            margin_note=unstable_note(int(np.sum(np.abs(z_cl) >= 1.0))))
     # critical gains: L real and negative (phase crossovers, and z = 1, z = -1)
     critical = [w for w in _crossings(lambda w: float(L_at(w)[0].imag), omega, L.imag) if L_at(w)[0].real < 0]
-    ends = [float(v.real) for v in loop_gain(P, controller, weights, np.array([1.0, -1.0 + 0j]))]
+    # an integrator's pole at z = 1 makes |L(1)| infinite: its critical gain is 0, no bound
+    held = np.linalg.eigvals(controller.A) if controller.n_states else np.zeros(0)
+    ends_z = np.array([z for z in (1.0 + 0j, -1.0 + 0j) if not np.any(np.abs(held - z) < 1e-9)])
+    ends = [float(v.real) for v in loop_gain(P, controller, weights, ends_z)] if ends_z.size else []
     gains = [1 / abs(float(L_at(w)[0].real)) for w in critical] + [1 / abs(v) for v in ends if v < 0]
     upper = min((k for k in gains if k > 1), default=math.inf)
     lower = max((k for k in gains if k < 1), default=0.0)

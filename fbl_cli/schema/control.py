@@ -133,6 +133,13 @@ class DesignedController(_Controller):
     inertia_span: Optional[float] = Field(
         None, gt=0, description="The inertia schedule's own w = 1/(1 + (q_ref/span)^2); None: the coupler schedule's "
                                 "(coupler_span) [rad]")
+    integral_rate: float = Field(
+        0.0, ge=0, description="Integral action in the holds: the PD feedback (motor and coupler angle errors) "
+                               "integrated at this rate, its zero w_i in (1 + w_i/s); reset at each move's start and "
+                               "held at zero during the move; 0: none [1/s]")
+    integral_limit: float = Field(
+        1.0, gt=0, description="Anti-windup: the integral torque is clamped to +-this, and does not grow while the "
+                               "command is at the torque limit in its direction [N m]")
 
 
 ControllerSpec = Annotated[Union[PDLQRController, PDController, DesignedController], Field(discriminator="type")]
