@@ -254,3 +254,19 @@ def test_designed_integral_only_in_the_holds(thesis):
     expected = np.clip(np.arange(400) * 8.0 * Ts * e, -spec.integral_limit, spec.integral_limit)
     assert np.array(held) == pytest.approx(expected, rel=1e-6, abs=1e-9)
     assert abs(held[-1]) == spec.integral_limit
+
+
+def test_toggle_move_time_slows_only_the_move_into_the_toggle(thesis):
+    """With ``toggle_move_time`` the return to q = 0 is a quintic of that duration (rise QUINTIC_RISE times it,
+    the quintic's closed form), the move away from the toggle keeps the design's own duration."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.0, target=1.5707963), Step(at=1.0, target=0.0))
+    spec = DesignedController(name="d", toggle_move_time=0.12, sample_time=thesis.integrator.step)
+    ctl = Designed(spec, thesis, tables, steps, 9.45, 1e-4)
+    assert ctl.move_times == (ctl.move_time, 0.12) and ctl.move_time < 0.12
+    t = np.linspace(0, 2, 20001)
+    q = ctl.reference.evaluate(t)[0]
+    first, back = step_metrics(t, q, 0.0, 0.0, 1.5707963, 1.0), step_metrics(t, q, 1.0, 1.5707963, 0.0, 2.0)
+    assert first.rise_time == pytest.approx(QUINTIC_RISE * ctl.move_time, abs=1e-6)
+    assert back.rise_time == pytest.approx(QUINTIC_RISE * 0.12, abs=1e-6)
+    assert ctl.reference.evaluate(1.12)[0] == pytest.approx(0.0, abs=1e-12) and ctl.reference.evaluate(1.1)[0] > 0

@@ -17,12 +17,14 @@ from fbl_cli.schema import DesignedController, PDController, Study
 from fbl_cli.control.plant import PoseTables, thesis_gravity_torque
 
 
-def _step_moves(steps, move_time: float, profile: str, start: float) -> Reference:
-    """Each step (at, target) as a move from the previous target: a jump, or a smooth move of move_time."""
+def _step_moves(steps, move_time: float | tuple[float, ...], profile: str, start: float) -> Reference:
+    """Each step (at, target) as a move from the previous target: a jump, or a smooth move of move_time (one
+    duration for every step, or one per step)."""
     moves, q = [], start
     for k, s in enumerate(steps):
         end = steps[k + 1].at if k + 1 < len(steps) else math.inf
-        moves.append(Move(q, s.target, s.at, move_time, end - s.at - move_time, profile, 0.25))
+        d = move_time[k] if isinstance(move_time, tuple) else move_time
+        moves.append(Move(q, s.target, s.at, d, end - s.at - d, profile, 0.25))
         q = s.target
     return Reference(start, math.inf, tuple(m.motion_end for m in moves), moves=tuple(moves))
 
@@ -32,8 +34,9 @@ def step_reference(steps, start: float = 0.0) -> Reference:
     return _step_moves(steps, 0.0, "step", start)
 
 
-def shaped_reference(steps, move_time: float, start: float = 0.0) -> Reference:
-    """The same steps as quintic moves of ``move_time`` each (zero rate and acceleration at both ends)."""
+def shaped_reference(steps, move_time: float | tuple[float, ...], start: float = 0.0) -> Reference:
+    """The same steps as quintic moves of ``move_time`` each, or of its k-th duration for step k (zero rate and
+    acceleration at both ends)."""
     return _step_moves(steps, move_time, "quintic", start)
 
 
@@ -236,7 +239,10 @@ class Designed:
         self.rotor_damping = m.reflected_damping()
         fastest = shortest_move_time(tables, self.rotor, self.rotor_damping, steps, spec.torque_margin * limit)
         self.move_time = spec.move_time or max(fastest, spec.target_rise_time / QUINTIC_RISE)
-        self.reference = shaped_reference(steps, self.move_time)
+        # a move into the toggle (q = 0, where the schedules are centred) may take longer: toggle_move_time
+        self.move_times = tuple(max(self.move_time, spec.toggle_move_time or 0.0) if s.target == 0.0
+                                else self.move_time for s in steps)
+        self.reference = shaped_reference(steps, self.move_times)
         self.sample_time = spec.sample_time
         self.measures = ("motor_angle", "coupler_angle")
         w, J = 2 * math.pi * spec.bandwidth, self.rotor + motor_link_inertia
@@ -247,7 +253,7 @@ class Designed:
         tau = m.torque_filter_time_constant if study.control.command_filter else 0.0
         self.lead = Lead(tau, spec.lead_ratio, spec.sample_time)
         # the inertial feedforward on a fine grid (gravity is taken at the measured q), lag inverted
-        grid = np.arange(0.0, steps[-1].at + self.move_time + 1.0, 1e-4)
+        grid = np.arange(0.0, steps[-1].at + max(self.move_times) + 1.0, 1e-4)
         inertial = feedforward_torque(tables, self.rotor, self.rotor_damping, self.reference, grid) \
             - tables.at("gravity_torque", self.reference.evaluate(grid)[0])
         self._grid, self._feedforward = grid, inertial + tau * np.gradient(inertial, grid)
@@ -255,7 +261,7 @@ class Designed:
         self._coupler, self._coupler_rate = tables.at("coupler_angle", q_s), tables.slope("coupler_angle", q_s) * qd_s
         self.limit = limit
         self.integral = Integral(spec.integral_rate, spec.integral_limit, spec.sample_time)
-        self._moves = tuple((s.at, s.at + self.move_time) for s in steps)
+        self._moves = tuple((s.at, s.at + d) for s, d in zip(steps, self.move_times))
         self._last: dict[str, float] = {}
 
     def reset(self):

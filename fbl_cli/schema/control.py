@@ -133,6 +133,11 @@ class DesignedController(_Controller):
     inertia_span: Optional[float] = Field(
         None, gt=0, description="The inertia schedule's own w = 1/(1 + (q_ref/span)^2); None: the coupler schedule's "
                                 "(coupler_span) [rad]")
+    toggle_move_time: Optional[float] = Field(
+        None, gt=0, description="Duration of a shaped move that ends at the toggle (q = 0, where the schedules are "
+                                "centred: the return), if longer than the other moves'; it arrives there slower, "
+                                "so a weak, lagging actuator does not carry the four-bar past its branch point; "
+                                "None: the same as every move [s]")
     integral_rate: float = Field(
         0.0, ge=0, description="Integral action in the holds: the PD feedback (motor and coupler angle errors) "
                                "integrated at this rate, its zero w_i in (1 + w_i/s); reset at each move's start and "
