@@ -14,6 +14,8 @@ unstable for every loop: see ``control.loop_analysis``); "min DM pose" names whe
     python benchmarks/designed_tradeoff.py --bandwidth 6 8 10 --lead 1 2
     python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --vary inertia_schedule false true \\
         --uncertainty both --samples 200 --jobs 2 --store /tmp/tradeoff
+    python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --vary integral_rate 8 \
+        --vary toggle_move_time none 0.12 --uncertainty both --samples 40 --jobs 2   # README's trade-off rows
 """
 
 from __future__ import annotations
