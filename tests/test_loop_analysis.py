@@ -275,7 +275,7 @@ def test_margins_of_a_loop_with_an_integrator_are_where_its_poles_cross():
     |L(1)| infinite (critical gain 0, no bound there, and no failed evaluation); each finite gain margin is where
     the sampled closed loop's eigenvalues (independent of the frequency response) cross the unit circle:
     stable at 0.99 of it, unstable at 1.01."""
-    plant, _, p, c, Ts = _first_order()
+    plant, _, _, _, Ts = _first_order()
     k, ki = 50.0, 20.0
 
     def pi(scale):

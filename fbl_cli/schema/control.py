@@ -134,7 +134,7 @@ class DesignedController(_Controller):
     inertia_span: Optional[float] = Field(
         None, gt=0, description="The inertia schedule's own w = 1/(1 + (q_ref/span)^2); None: the coupler schedule's "
                                 "(coupler_span) [rad]")
-    toggle_move_time: Optional[float] = Field(
+    toggle_move_time: float | None = Field(
         0.1, gt=0, description="Duration of a shaped move that ends at the toggle (q = 0, where the schedules are "
                                 "centred: the return), if longer than the other moves'; it arrives there slower, "
                                 "so a weak, lagging actuator does not carry the four-bar past its branch point; "
