@@ -502,8 +502,7 @@ def _former_designed(study, **plant):
     from fbl_cli.schema import DesignedController
 
     old = DesignedController(name="designed", bandwidth=20.0, target_rise_time=0.07, coupler_span=None,
-                             damping_ratio=0.8, inertia_schedule=False, toggle_move_time=None,
-                             integral_rate=0.0)  # every field that has changed since
+                             damping_ratio=0.8, inertia_schedule=False)  # every field that has changed since
     study = _with_plant(study, **plant)
     return study.model_copy(update={"control": study.control.model_copy(update={"controllers": (old,)})})
 
@@ -533,15 +532,13 @@ def test_sensor_delay_at_the_toggle_loses_the_former_designed_controller(thesis)
 
 def test_the_designed_controller_holds_the_toggle_with_the_former_losing_delay(thesis):
     """The robust defaults (issue 14 item 6) keep the step targets at 2.8 ms, where the former design lost the
-    toggle, and stay ok at 5.3 ms; at 5.5 ms the toggle falls into a limit cycle (and the branch is lost). The
-    linear analysis's delay margin at the loop's rest there is 9.8 ms; before the 0.1 s return move and the
-    integral the loop held to 4.5 ms and was lost at 4.9 ms; the 0.05 s design without the inertia schedule held
-    to 5.0 ms."""
+    toggle, and stay ok at 4.5 ms; at 4.9 ms the toggle falls into a limit cycle (the linear analysis's delay
+    margin at the loop's rest there is 8.4 ms; the 0.05 s design without the inertia schedule held to 5.0 ms)."""
     held = run_control(_with_plant(thesis, measurement_delay=2.8e-3), names=["designed"], margins=False).runs[0]
     assert held.status == "ok" and _meets_step_targets(held.metrics)
-    late = run_control(_with_plant(thesis, measurement_delay=5.3e-3), names=["designed"], margins=False).runs[0]
+    late = run_control(_with_plant(thesis, measurement_delay=4.5e-3), names=["designed"], margins=False).runs[0]
     assert late.status == "ok", late.reason
-    lost = run_control(_with_plant(thesis, measurement_delay=5.5e-3), names=["designed"], margins=False).runs[0]
+    lost = run_control(_with_plant(thesis, measurement_delay=4.9e-3), names=["designed"], margins=False).runs[0]
     assert lost.status == "degraded" and "limit cycle" in lost.reason, lost.reason
 
 

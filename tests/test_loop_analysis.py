@@ -141,15 +141,14 @@ def test_linear_form_is_the_controllers_own_update(thesis, name):
 
 @pytest.mark.parametrize("changes, quiet_at, lost_at", [
     ({"bandwidth": 20.0, "target_rise_time": 0.07, "coupler_span": None, "damping_ratio": 0.8,
-      "inertia_schedule": False, "toggle_move_time": None, "integral_rate": 0.0}, 0.7, 1.25),  # as issue 14 measured it
+      "inertia_schedule": False}, 0.7, 1.25),  # as issue 14 measured it
     ({}, 0.45, 1.25),  # the robust defaults (issue 14 item 6)
 ])
 def test_delay_margin_at_the_toggle_brackets_the_nonlinear_loop(thesis, changes, quiet_at, lost_at):
     """The designed controller rests just off the toggle after the return; the delay margin predicted there
     brackets where the nonlinear loop, 0 -> 1.57 rad -> 0, loses stability at the toggle: bounded and quiet
     at ``quiet_at`` of it, a limit cycle or a runaway at ``lost_at`` of it. Measured: the former design
-    2.42 ms predicted, quiet at 1.9 ms, a limit cycle at 2.2 ms; the defaults (0.1 s return, integral 4 1/s)
-    9.76 ms predicted, quiet at 4.4 ms, lost at 12.2 ms; before those two 10.0 ms predicted, quiet at
+    2.42 ms predicted, quiet at 1.9 ms, a limit cycle at 2.2 ms; the defaults 10.0 ms predicted, quiet at
     4.5 ms, a limit cycle at 4.9 ms (the 0.05 s design without the inertia schedule: 8.4 ms predicted, quiet
     at 5.0 ms, a limit cycle at 5.5 ms). The toggle's limit cycle is large, through the branch crossing, so it
     sets in below the small-signal margin: for the defaults at less than half of it."""

@@ -99,11 +99,10 @@ class DesignedController(_Controller):
     """This tool's design: a shaped reference, its rigid inverse-dynamics torque as feedforward, PD feedback
     on q set for the inertia the motor sees at the toggle, coupler-angle feedback that holds the four-bar
     there (scheduled to fade away from it), and a lead network that cancels the command filter's lag in the
-    feedback path; with ``inertia_schedule`` the motor loop's gains follow the inertia the motor sees; a 0.1 s
-    move into the toggle and integral action (4 1/s) in the holds. The defaults (10 Hz, damping 0.6, a 0.04 s
-    target rise, coupler_span 0.3 rad, inertia_schedule, toggle_move_time 0.1 s, integral_rate 4; issue 14
-    item 6) give a delay margin of 7.9 ms or more at every pose the loop analysis finds stable (9.8 ms at the
-    rest by the toggle; 20 Hz, 0.07 s and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms;
+    feedback path; with ``inertia_schedule`` the motor loop's gains follow the inertia the motor sees. The defaults
+    (10 Hz, damping 0.6, a 0.04 s target rise, coupler_span 0.3 rad, inertia_schedule; issue 14 item 6) give a
+    delay margin of 8.0 ms or more at every pose the loop analysis finds stable (10.0 ms at the rest by the
+    toggle; 20 Hz, 0.07 s and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms;
     benchmarks/designed_tradeoff.py)."""
 
     type: Literal["designed"] = Field("designed", description="Controller kind [-]")
@@ -135,12 +134,12 @@ class DesignedController(_Controller):
         None, gt=0, description="The inertia schedule's own w = 1/(1 + (q_ref/span)^2); None: the coupler schedule's "
                                 "(coupler_span) [rad]")
     toggle_move_time: float | None = Field(
-        0.1, gt=0, description="Duration of a shaped move that ends at the toggle (q = 0, where the schedules are "
+        None, gt=0, description="Duration of a shaped move that ends at the toggle (q = 0, where the schedules are "
                                 "centred: the return), if longer than the other moves'; it arrives there slower, "
                                 "so a weak, lagging actuator does not carry the four-bar past its branch point; "
                                 "None: the same as every move [s]")
     integral_rate: float = Field(
-        4.0, ge=0, description="Integral action in the holds: the PD feedback (motor and coupler angle errors) "
+        0.0, ge=0, description="Integral action in the holds: the PD feedback (motor and coupler angle errors) "
                                "integrated at this rate, its zero w_i in (1 + w_i/s); reset at each move's start and "
                                "held at zero during the move; 0: none [1/s]")
     integral_limit: float = Field(
