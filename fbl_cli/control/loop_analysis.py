@@ -245,7 +245,11 @@ def analyse(plant: SampledPlant, controller: Discrete, weights: np.ndarray, name
                            margin_note=unstable_note(int(np.sum(np.abs(z_cl) >= 1.0))))
     # critical gains: L real and negative (phase crossovers, and z = 1, z = -1)
     critical = [w for w in _crossings(lambda w: float(L_at(w)[0].imag), omega, L.imag) if L_at(w)[0].real < 0]
-    ends = [v for v in (_end_gain(P, controller, weights, z) for z in (1.0, -1.0)) if v is not None]
+    # a pole at z = 1 or -1 makes |L| infinite there: its critical gain is 0, no bound (a controller's
+    # integrator here, a free rigid body's double integrator in _end_gain)
+    held = np.linalg.eigvals(controller.A) if controller.n_states else np.zeros(0)
+    ends = [v for v in (_end_gain(P, controller, weights, z) for z in (1.0, -1.0)
+                        if not np.any(np.abs(held - z) < 1e-9)) if v is not None]
     gains = [1 / abs(float(L_at(w)[0].real)) for w in critical] + [1 / abs(v) for v in ends if v < 0]
     upper = min((k for k in gains if k > 1), default=math.inf)
     lower = max((k for k in gains if k < 1), default=0.0)
