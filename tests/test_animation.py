@@ -278,3 +278,23 @@ def test_sweep_without_the_named_pattern_or_with_two_of_it(tmp_path, run):
     with pytest.raises(an.AnimateError, match="without a recommended configuration"):
         an.find_history(tmp_path, None)
     assert an.find_history(tmp_path, "FFR-RR-bbbb") == tmp_path / "configs" / "FFR-RR-bbbb" / "coordinates.npz"
+
+
+def test_a_history_with_garbled_compressed_data_is_unreadable_not_a_traceback(tmp_path):
+    """A compressed member whose first deflate block has the reserved type (0xFF: BFINAL 1, BTYPE 11) makes zlib
+    itself fail (zlib.error, not zipfile's CRC check): `load` names the file as unreadable (AnimateError)."""
+    import struct
+    import zipfile
+
+    from fbl_cli.output.animation import AnimateError, load
+
+    path = tmp_path / "coordinates.npz"
+    np.savez_compressed(path, kind=np.array("motion"), q=np.zeros((50, 6)))
+    raw = bytearray(path.read_bytes())
+    with zipfile.ZipFile(path) as archive:
+        info = archive.getinfo("q.npy")
+    name_length, extra_length = struct.unpack("<HH", raw[info.header_offset + 26:info.header_offset + 30])
+    raw[info.header_offset + 30 + name_length + extra_length] = 0xFF
+    path.write_bytes(bytes(raw))
+    with pytest.raises(AnimateError, match="unreadable"):
+        load(path)

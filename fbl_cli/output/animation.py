@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -109,7 +110,7 @@ def load(path: Path) -> MotionHistory | ModeShapes:
                 return MotionHistory.from_arrays(data)
             if kind == "modes":
                 return ModeShapes.from_arrays(data)
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:  # zlib: garbled deflate
         raise AnimateError(f"{path}: unreadable: {' '.join(str(exc).split()) or type(exc).__name__} "
                            "(a truncated or foreign file: run the command that wrote it again)") from None
     raise AnimateError(f"{path}: not an fbl coordinate history ({kind})")
