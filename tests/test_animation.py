@@ -280,7 +280,7 @@ def test_sweep_without_the_named_pattern_or_with_two_of_it(tmp_path, run):
     assert an.find_history(tmp_path, "FFR-RR-bbbb") == tmp_path / "configs" / "FFR-RR-bbbb" / "coordinates.npz"
 
 
-def test_a_history_with_garbled_compressed_data_is_unreadable_not_a_traceback(tmp_path):
+def test_a_history_with_garbled_compressed_data_is_unreadable_not_a_traceback(run, tmp_path):
     """A compressed member whose first deflate block has the reserved type (0xFF: BFINAL 1, BTYPE 11) makes zlib
     itself fail (zlib.error, not zipfile's CRC check): `load` names the file as unreadable (AnimateError)."""
     import struct
@@ -288,8 +288,8 @@ def test_a_history_with_garbled_compressed_data_is_unreadable_not_a_traceback(tm
 
     from fbl_cli.output.animation import AnimateError, load
 
-    path = tmp_path / "coordinates.npz"
-    np.savez_compressed(path, kind=np.array("motion"), q=np.zeros((50, 6)))
+    path = files.write_npz(run.history.to_arrays(), tmp_path / "coordinates.npz")
+    assert isinstance(load(path), MotionHistory)  # intact, it loads
     raw = bytearray(path.read_bytes())
     with zipfile.ZipFile(path) as archive:
         info = archive.getinfo("q.npy")
