@@ -5,9 +5,9 @@ from __future__ import annotations
 import itertools
 import re
 
-from typing import Annotated
+from typing import Annotated, Literal
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, ValidationError, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 LINK_NAMES: tuple[str, ...] = ("a", "b", "c", "r", "r1")
@@ -176,3 +176,39 @@ def validation_message(error) -> str:
         # a study-level check has no location: its message names the fields itself
         parts.append(f"{loc}: {_error_text(e)}" if loc else _error_text(e))
     return "; ".join(parts)
+
+
+def drop_unset(data, model, defaults: dict) -> dict:
+    """A model's dump without the fields at the given defaults (fields added later: study hashes unchanged)."""
+    if isinstance(data, dict):
+        for key, default in defaults.items():
+            if getattr(model, key) == default:
+                data.pop(key, None)
+    return data
+
+
+BEAM_MODEL_DEFAULTS = {"model": "lpm", "elements": 10, "mass_matrix": "consistent"}
+"""The defaults of a flexible link's discretisation fields (``beam_model_fields``), left out of a dump."""
+
+BeamModel = Literal["lpm", "fe"]
+BeamMass = Literal["consistent", "lumped"]
+
+
+def beam_model_field():
+    """A link's ``model`` (six-bar and generic links alike)."""
+    return Field("lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, "
+                                    "k = EI/l) or fe (co-rotational beam elements, EA = E w t, mass as mass_matrix "
+                                    "says) [-]")
+
+
+def beam_elements_field():
+    """A link's ``elements``."""
+    return Field(10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]")
+
+
+def beam_mass_field():
+    """A link's ``mass_matrix``."""
+    return Field("consistent", description="Mass of the beam elements when the model is fe: consistent (the "
+                                           "constant consistent mass of linear interpolation, rho A l / 6 [[2, 1], "
+                                           "[1, 2]] for x and y and rho I l / 6 [[2, 1], [1, 2]] for the rotation) "
+                                           "or lumped (node masses with their pieces' rotary inertia) [-]")

@@ -7,8 +7,8 @@ from typing import Literal, Optional
 
 from pydantic import ConfigDict, Field, field_validator, model_serializer, model_validator
 
-from fbl_cli.schema.base import GROUND, SafeName, _Model
-from fbl_cli.schema.generic_link import SENSOR_NEEDS, LinkSpec, PointSpec, SensorSpec, _name_field, drop_unset
+from fbl_cli.schema.base import GROUND, SafeName, _Model, drop_unset
+from fbl_cli.schema.generic_link import SENSOR_NEEDS, LinkSpec, PointSpec, SensorSpec, _name_field
 from fbl_cli.schema.size import link_bodies
 
 

@@ -8,7 +8,8 @@ from typing import Literal, Optional
 
 from pydantic import Field, field_validator, model_serializer, model_validator
 
-from fbl_cli.schema.base import SafeName, _Model
+from fbl_cli.schema.base import (BEAM_MODEL_DEFAULTS, BeamMass, BeamModel, SafeName, _Model, beam_elements_field,
+                                  beam_mass_field, beam_model_field, drop_unset)
 
 
 def _name_field(what: str):
@@ -33,15 +34,6 @@ class LinkAxialSpring(_Model):
 
     stiffness: float = Field(..., gt=0, description="Axial stiffness [N/m]")
     damping: float = Field(0.0, ge=0, description="Axial damping [N s/m]")
-
-
-def drop_unset(data, model, defaults: dict) -> dict:
-    """A model's dump without the fields at the given defaults (fields added later: study hashes unchanged)."""
-    if isinstance(data, dict):
-        for key, default in defaults.items():
-            if getattr(model, key) == default:
-                data.pop(key, None)
-    return data
 
 
 class LinkSpec(_Model):
@@ -69,19 +61,9 @@ class LinkSpec(_Model):
         "left", description="Side of the chord the arc bulges to, looking from start to end [-]")
     flexible: bool = Field(True, description="Built as an LPM chain (true) or as one rigid body (false) [-]")
     lpm_units: int = Field(10, description="Number of LPM flexible units when flexible, at least 1 [-]")
-    model: Literal["lpm", "fe"] = Field(
-        "lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, k = EI/l) or "
-                           "fe (co-rotational beam elements, EA = E w t, mass as mass_matrix says) [-]"
-    )
-    elements: int = Field(
-        10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]"
-    )
-    mass_matrix: Literal["consistent", "lumped"] = Field(
-        "consistent", description="Mass of the beam elements when the model is fe: consistent (the constant "
-                                  "consistent mass of linear interpolation, rho A l / 6 [[2, 1], [1, 2]] for x and y "
-                                  "and rho I l / 6 [[2, 1], [1, 2]] for the rotation) or lumped (node masses with "
-                                  "their pieces' rotary inertia) [-]"
-    )
+    model: BeamModel = beam_model_field()
+    elements: int = beam_elements_field()
+    mass_matrix: BeamMass = beam_mass_field()
     damping: float = Field(0.0, ge=0, description="LPM damping constant alpha, b_R = alpha*k_R [s]")
     width: Optional[float] = Field(None, gt=0, description="In-plane section width; also its rotary inertia "
                                                             "w^2/12 per unit mass [m]")
@@ -144,8 +126,7 @@ class LinkSpec(_Model):
     def _dump(self, handler) -> dict:
         """No `model`, `elements`, `mass_matrix`, `chord_length` or `axial_spring` in the dump at their defaults:
         the hash of a study without them is as before."""
-        return drop_unset(handler(self), self, {"model": "lpm", "elements": 10, "mass_matrix": "consistent",
-                                                "chord_length": None, "axial_spring": None})
+        return drop_unset(handler(self), self, {**BEAM_MODEL_DEFAULTS, "chord_length": None, "axial_spring": None})
 
     @property
     def length(self) -> float:

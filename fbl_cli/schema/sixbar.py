@@ -7,7 +7,8 @@ from typing import Literal, Optional
 
 from pydantic import Field, model_serializer, model_validator
 
-from fbl_cli.schema.base import LINK_NAMES, _Model
+from fbl_cli.schema.base import (BEAM_MODEL_DEFAULTS, LINK_NAMES, BeamMass, BeamModel, _Model, beam_elements_field,
+                                  beam_mass_field, beam_model_field, drop_unset)
 
 
 class RigidVariant(_Model):
@@ -58,19 +59,9 @@ class Link(_Model):
     lpm_units: int = Field(
         10, ge=1, description="Number of LPM flexible units when the link is flexible [-]"
     )
-    model: Literal["lpm", "fe"] = Field(
-        "lpm", description="Discretisation when the link is flexible: lpm (lumped-parameter units, k = EI/l) or "
-                           "fe (co-rotational beam elements, EA = E w t, mass as mass_matrix says) [-]"
-    )
-    elements: int = Field(
-        10, ge=1, description="Number of beam elements when the link is flexible and its model is fe [-]"
-    )
-    mass_matrix: Literal["consistent", "lumped"] = Field(
-        "consistent", description="Mass of the beam elements when the model is fe: consistent (the constant "
-                                  "consistent mass of linear interpolation, rho A l / 6 [[2, 1], [1, 2]] for x and y "
-                                  "and rho I l / 6 [[2, 1], [1, 2]] for the rotation) or lumped (node masses with "
-                                  "their pieces' rotary inertia) [-]"
-    )
+    model: BeamModel = beam_model_field()
+    elements: int = beam_elements_field()
+    mass_matrix: BeamMass = beam_mass_field()
     rigid: Optional[RigidVariant] = Field(
         None, description="Section or mass of the link when built rigid; None: the same build as the "
                           "flexible link, so only its stiffness differs (units per RigidVariant)"
@@ -98,10 +89,7 @@ class Link(_Model):
     @model_serializer(mode="wrap")
     def _dump(self, handler) -> dict:
         """No `mass_matrix` in the dump at its default: the hash of a study without it is as before."""
-        data = handler(self)
-        if isinstance(data, dict) and self.mass_matrix == "consistent":
-            data.pop("mass_matrix", None)
-        return data
+        return drop_unset(handler(self), self, {"mass_matrix": BEAM_MODEL_DEFAULTS["mass_matrix"]})
 
     def second_moment_of_area(self) -> float:
         """In-plane second moment of area [m^4]: the given value, else t*w^3/12."""
