@@ -9,6 +9,7 @@ loop's ``margin_note`` (margins not defined, how many closed-loop poles are unst
 from __future__ import annotations
 
 import math
+import textwrap
 
 import numpy as np
 
@@ -63,7 +64,9 @@ def plot_loop_margins(analysis):
         ax_n.set_ylabel("Im L (|L + 1| < 3)")
         for ax in (ax_m, ax_p, ax_s, ax_n):
             ax.grid(alpha=0.3)
-    fig.suptitle("sampled loops linearised along the move: L = -W K P broken at the torque command "
-                 "(ZOH, filters, lead, estimator, delays); DM: delay margin by eigenvalues", fontsize=10)
+    title = ("sampled loops linearised along the move: L = -W K P broken at the torque command "
+             "(ZOH, filters, lead, estimator, delays); DM: delay margin by eigenvalues")
+    # about 45 characters of 10 pt text per 3.6 in column: wrapped where fewer columns would clip it
+    fig.suptitle(textwrap.fill(title, width=45 * axes.shape[1]), fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.97))
     return fig
