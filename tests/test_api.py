@@ -53,3 +53,25 @@ def test_unknown_attribute_is_an_attribute_error():
         assert "no_such_thing" in str(exc)
     else:
         raise AssertionError("fbl_cli.no_such_thing did not raise")
+
+
+@pytest.mark.parametrize("package", ["fbl_cli.multibody", "fbl_cli.mechanism"])
+def test_packages_load_their_modules_when_a_name_is_asked_for(package):
+    """`fbl_cli.multibody` and `fbl_cli.mechanism` import no module of theirs until one of their names is used
+    (PEP 562), then the one that holds it: a trim does not load the integrator and its numba step; and every
+    name of ``__all__`` is there, the same object as in its module."""
+    code = ("import importlib, sys; p = importlib.import_module(%r); "
+            "print(sorted(m for m in sys.modules if m.startswith(%r + '.')))" % (package, package))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+    import importlib
+
+    module = importlib.import_module(package)
+    for name in module.__all__:
+        value = getattr(module, name)
+        home = getattr(value, "__module__", None)
+        if home and home.startswith(package + "."):
+            assert getattr(importlib.import_module(home), name) is value
+    assert set(module.__all__) <= set(dir(module))
+    with pytest.raises(AttributeError, match="no_such_thing"):
+        module.no_such_thing

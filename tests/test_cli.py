@@ -1112,6 +1112,24 @@ def test_start_up_loads_nothing_heavy(args):
     assert run.stdout.strip().splitlines()[-1] == "[]"
 
 
+def test_validate_never_loads_the_integrator_nor_starts_numba():
+    """`fbl validate` trims and linearises but never integrates (issue 15: 2.0 s, goal 0.5 s): no integrator,
+    no scipy.signal / interpolate / optimize, pandas, matplotlib or python-control, and numba never compiles or
+    loads a kernel (its trims' residuals in numpy: numba's start costs more than they save)."""
+    code = ("import sys\nfrom fbl_cli.cli import main\ntry:\n    main(['validate', 'studies/thesis.yaml'])\n"
+            "except SystemExit as exc:\n    assert not exc.code, exc.code\n"
+            "kernel = sys.modules.get('fbl_cli.multibody.kernel')\n"
+            "print(sorted(m for m in %r if m in sys.modules), "
+            "kernel is None or kernel.residual is None or not kernel.residual.overloads)" % (VALIDATE_NEVER,))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "first natural frequencies by discretisation" in run.stdout
+    assert run.stdout.strip().splitlines()[-1] == "[] True"
+
+
+VALIDATE_NEVER = ("fbl_cli.multibody.integrator", "fbl_cli.multibody.simulation", "scipy.signal", "scipy.interpolate",
+                  "scipy.optimize", "scipy.stats", "pandas", "matplotlib", "control")
+
+
 def test_the_maximum_help_shows_is_the_one_enforced():
     from fbl_cli.cli.common import MAX_SHOWN
     from fbl_cli.sweep.size import MAX_CONFIGURATIONS

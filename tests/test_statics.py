@@ -105,3 +105,24 @@ def test_tangent_of_a_torsion_spring_pendulum():
     N = mb.linearize(m, eqm).basis[:, 0]  # the one motion the pin allows
     reduced = N @ K @ N / (N[2] ** 2)
     assert reduced == pytest.approx(k - mass * 9.81 * length / 2 * np.sin(theta), rel=1e-6)
+
+
+@pytest.mark.parametrize("pattern", ["FFR-RR", "RRR-RR"])
+def test_equilibrium_and_modes_without_the_compiled_kernel_are_the_same(pattern):
+    """``compiled=False`` (the numpy reference formulation ``equations.dynamic_residual``, what `fbl validate`
+    uses so as not to start numba) against the compiled kernel: the thesis six-bar's trim at pi/2, its holding
+    torque and its natural frequencies agree to round-off, and the numpy path is the one taken."""
+    from fbl_cli.dynamics.modes import run_modes
+    from fbl_cli.multibody import equations as eq
+
+    study = load_study("studies/thesis.yaml")
+    fast, slow = (run_modes(study, pattern, np.pi / 2, count=None, compiled=c) for c in (True, False))
+    assert fast.success and slow.success
+    assert np.max(np.abs(fast.q - slow.q)) < 1e-11
+    assert slow.holding_torque == pytest.approx(fast.holding_torque, rel=1e-9)
+    assert slow.modes.oscillatory_frequencies() == pytest.approx(fast.modes.oscillatory_frequencies(), rel=1e-9)
+    model = fast.built.model
+    zeros, drive = np.zeros(model.n_coordinates), eq.driver_values(model, 1.0)
+    args = (fast.q, zeros, zeros, np.ones(model.n_constraints), 1.0, np.zeros(0), drive)
+    numpy_path = eq.dynamic_residual(model, eq.JacobianAssembler(model), *args)[0]
+    assert np.array_equal(eq.residual_function(model, compiled=False)(*args)[0], numpy_path)

@@ -187,3 +187,49 @@ def test_fe_sixbar_of_a_second_geometry_trims_as_virtual_work_says():
     assert eqm.success, eqm.message
     ref = RigidSixBar.of_study(study)
     assert float(eqm.driver_loads(built.model)[0]) == pytest.approx(ref.dV(0.8), rel=1e-3)
+
+
+@pytest.mark.parametrize("link_model", ["lpm", "fe"])
+@pytest.mark.parametrize("pattern,angle", [("FFR-RR", np.pi / 2), ("FFF-FF", 1.0), ("RFR-FR", 0.7854)])
+def test_trim_from_the_rigid_motion_is_the_trim_from_home(thesis, link_model, pattern, angle):
+    """The rigid six-bar's motion as the trim's start (``rigid_start``) ends in the equilibrium that Newton from
+    the home pose finds (the second path: the start it replaces), same pose, multipliers and holding torque, in
+    a few iterations instead of 20-35 (thesis FFR-RR at pi/2: 22 -> 1 with LPM links, 34 -> 2 with FE)."""
+    from fbl_cli.dynamics.trim import home_equilibrium, ramp_reference, rigid_start, trim
+    from fbl_cli.mechanism import build
+    from fbl_cli.mechanism.fe import with_link_model
+
+    study = with_link_model(thesis, link_model)
+    built = build(study, pattern, reference=ramp_reference(angle))
+    home = home_equilibrium(built)
+    start = rigid_start(study, pattern, built, angle, home)
+    moved, old = trim(built, angle, home=home, start=start), trim(built, angle, home=home)
+    assert moved.success and old.success
+    assert np.max(np.abs(moved.q - old.q)) < 1e-10
+    assert moved.driver_loads(built.model)[0] == pytest.approx(old.driver_loads(built.model)[0], rel=1e-8, abs=1e-12)
+    assert moved.iterations <= 3 < old.iterations
+
+
+def test_rigid_start_moves_each_link_as_a_rigid_body(thesis):
+    """Every link's bodies keep their distances and relative rotations (a rigid motion of the home pose), and a
+    rigid link's body lands on the rigid six-bar's trim; an all-rigid pattern has no start of its own."""
+    from fbl_cli.dynamics.trim import RIGID, home_equilibrium, ramp_reference, rigid_start, trim
+    from fbl_cli.mechanism import build
+
+    angle = 1.2
+    built = build(thesis, "FFR-RR", reference=ramp_reference(angle))
+    home = home_equilibrium(built)
+    q = rigid_start(thesis, "FFR-RR", built, angle, home)
+    index = {b.name: 3 * k for k, b in enumerate(built.model.bodies)}
+    for chain in built.links.values():
+        rows = np.array([index[b] for b in chain.bodies])
+        xy0, xy1 = home.q[rows[:, None] + [0, 1]], q[rows[:, None] + [0, 1]]
+        d0, d1 = xy0[:, None] - xy0[None], xy1[:, None] - xy1[None]
+        assert np.allclose(np.linalg.norm(d0, axis=2), np.linalg.norm(d1, axis=2), atol=1e-14)
+        turn = q[rows + 2] - home.q[rows + 2]
+        assert np.allclose(turn, turn[0], atol=1e-14)
+    rigid = build(thesis, RIGID, reference=ramp_reference(angle))
+    target = trim(rigid, angle)
+    k, j = index[built.links["c"].bodies[0]], 3 * [b.name for b in rigid.model.bodies].index(rigid.links["c"].bodies[0])
+    assert np.allclose(q[k:k + 3], target.q[j:j + 3], atol=1e-12)
+    assert rigid_start(thesis, RIGID, rigid, angle, home_equilibrium(rigid)) is None

@@ -49,7 +49,8 @@ def validate(study, pattern, max_configurations):
             _refuse(f"{study}: {exc}")
     built = build(st, pattern, reference=ref)
     m = built.model
-    res = run_modes(st, pattern, ref.start, count=None) if st.links is not None else None
+    # validate never integrates: its trims' few hundred residuals in numpy cost less than starting numba
+    res = run_modes(st, pattern, ref.start, count=None, compiled=False) if st.links is not None else None
     click.echo(f"study {st.name!r} ({study}): valid")
     if st.links is not None:
         click.echo(f"pattern {built.pattern}")
@@ -105,7 +106,8 @@ def _discretisation_lines(st, pattern, ref, res):
         own = all(getattr(st.links, n).model == model for n in LINK_NAMES)  # the study's discretisation
         study, home = with_link_model(st, model), None
         for pose, angle in (("home", ref.start), ("target", target_angle(ref))):
-            modal = res if own and angle == ref.start else run_modes(study, pattern, angle, count=None, home=home)
+            modal = (res if own and angle == ref.start
+                     else run_modes(study, pattern, angle, count=None, home=home, compiled=False))
             home = modal.home
             pm = summarise_modes(modal, pose)
             f = ", ".join(f"{x:.1f}" for x in pm.frequencies) + " Hz" if pm.success else f"not computed: {pm.message}"

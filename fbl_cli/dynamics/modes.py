@@ -9,7 +9,7 @@ import numpy as np
 from fbl_cli import multibody as mb
 from fbl_cli.mechanism import BuiltModel, build
 from fbl_cli.schema import Study
-from fbl_cli.dynamics.trim import home_equilibrium, ramp_reference, trim
+from fbl_cli.dynamics.trim import home_equilibrium, ramp_reference, rigid_start, trim
 
 
 @dataclass
@@ -34,24 +34,28 @@ class ModalResult:
 
 
 def run_modes(study: Study, pattern: str | None = None, angle: float = 0.0, count: int | None = 6,
-              home: mb.Equilibrium | None = None) -> ModalResult:
+              home: mb.Equilibrium | None = None, compiled: bool = True) -> ModalResult:
     """Static equilibrium with the motor held at ``angle``, then the ``count`` lowest modes (None: all).
 
     The stability (``modes.stable``, ``modes.unstable_poles``) is over every pole, whatever ``count``.
     ``home``: the home equilibrium of the same study and pattern (``ModalResult.home`` of an earlier
-    call), which the trim then starts from instead of solving it again.
+    call), which the trim then starts from instead of solving it again. A six-bar's trim away from home
+    starts from the rigid six-bar's motion there (``rigid_start``). ``compiled``: the residual through the compiled
+    kernel (``trim``; False for a command that never integrates, which then does not start numba).
     """
     built = build(study, pattern, reference=ramp_reference(angle))
     model = built.model
     try:
-        home = home_equilibrium(built) if home is None else home
-        eqm = trim(built, angle, home=home)
+        home = home_equilibrium(built, compiled) if home is None else home
+        start = (rigid_start(study, pattern, built, angle, home, compiled)
+                 if built.sixbar and angle != 0.0 and home.success else None)
+        eqm = trim(built, angle, home=home, start=start, compiled=compiled)
     except mb.AssemblyError as exc:
         return ModalResult(False, str(exc), built.pattern, angle, float("nan"), None, built, None)
     if not eqm.success:
         return ModalResult(False, f"trim at q = {angle:.4g} rad: {eqm.message}", built.pattern, angle,
                            float("nan"), None, built, eqm.q, home)
-    lin = mb.linearize(model, eqm)
+    lin = mb.linearize(model, eqm, compiled=compiled)
     md = mb.modes(lin, count)
     hold = float(eqm.driver_loads(model)[0]) if model.drivers else 0.0
     return ModalResult(True, eqm.message, built.pattern, angle, hold, md, built, eqm.q, home)

@@ -18,6 +18,9 @@ QUINTIC_PEAK_RATE = 1.875
 GENERIC_TRIM_STEP = 0.2
 """Largest move of a generic mechanism's driven coordinate between two equilibria of its trim path [rad or m]."""
 
+RIGID = "RRR-RR"
+"""The six-bar with every link rigid: its trim gives each link's motion for ``rigid_start``."""
+
 
 def ramp_reference(angle: float) -> Reference:
     """A quasi-static path from the home pose q = 0 (t = 0) to ``angle`` (t = 1), held after."""
@@ -26,7 +29,8 @@ def ramp_reference(angle: float) -> Reference:
 
 
 def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7, 2.0),
-         step: float = 1e-3, home: mb.Equilibrium | None = None) -> mb.Equilibrium:
+         step: float = 1e-3, home: mb.Equilibrium | None = None, start: np.ndarray | None = None,
+         compiled: bool = True) -> mb.Equilibrium:
     """Static equilibrium with the motor held at ``angle`` (the model's reference must be ``ramp_reference``).
 
     A generic mechanism follows the driven path in steps of at most GENERIC_TRIM_STEP (its
@@ -40,20 +44,25 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
     stretch of ``settle`` seconds. Just off the toggle the mechanism mode is slow and barely
     damped, so there the later, longer stretches are what it takes. ``home``: the equilibrium at the
     home pose (t = 0) when it is known already (``home_equilibrium`` of the same mechanism: the ramp's
-    target does not change the model at t = 0), so that it is not solved again.
+    target does not change the model at t = 0), so that it is not solved again. ``start``: a six-bar pose
+    near the equilibrium at ``angle`` (``rigid_start``), from which Newton is tried before the home pose.
+    ``compiled``: Newton's residual through the compiled kernel (``mb.equilibrium``; the same equilibrium to
+    round-off, False where numba's start-up would cost more than the few hundred calls save).
     """
     model = built.model
-    home = home_equilibrium(built) if home is None else home
+    home = home_equilibrium(built, compiled) if home is None else home
     if not home.success or angle == 0.0:
         return home
     if not built.sixbar:  # generic: no closure test tells a far branch, so follow the driven path
         return mb.load_path_equilibrium(model, math.ceil(QUINTIC_PEAK_RATE * abs(angle) / GENERIC_TRIM_STEP), home.q)
-    direct = mb.equilibrium(model, home.q, t=1.0)  # close to home (just off the toggle) this is enough
-    # ... unless Newton found a far equilibrium the motor never drives into: assembled straight at the
-    # target, the r1 slide can close any pose, and a stretch of centimetres is balanced by kN in the
-    # spring (FFF-FF at pi/2: 229 kN). The driven path keeps r1 within the closure tolerance.
-    if direct.success and closure_error(built, direct.q) is None:
-        return direct
+    for guess in (home.q,) if start is None else (start, home.q):
+        # close to home (just off the toggle) this is enough, and from ``start`` further away too
+        direct = mb.equilibrium(model, guess, t=1.0, compiled=compiled)
+        # ... unless Newton found a far equilibrium the motor never drives into: assembled straight at the
+        # target, the r1 slide can close any pose, and a stretch of centimetres is balanced by kN in the
+        # spring (FFF-FF at pi/2: 229 kN). The driven path keeps r1 within the closure tolerance.
+        if direct.success and closure_error(built, direct.q) is None:
+            return direct
     q, t, result = home.q, 0.0, home
     for k, hold in enumerate(settle):
         span = (1.0 if k == 0 else 0.0) + hold
@@ -62,15 +71,68 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
             return mb.Equilibrium(False, f"driving to q = {angle:.4g} rad: {res.message}", res.q[-1],
                                   res.lam[-1], res.t[-1], 0)
         q, t = res.q[-1], res.t[-1]
-        result = mb.equilibrium(model, q, t=t)
+        result = mb.equilibrium(model, q, t=t, compiled=compiled)
         if result.success:
             return result
     return result
 
 
-def home_equilibrium(built: BuiltModel) -> mb.Equilibrium:
-    """Static equilibrium at the home pose: the motor held at q = 0 (t = 0 of ``ramp_reference``), where ``trim`` starts."""
-    return mb.equilibrium(built.model, t=0.0)
+def rigid_start(study: Study, pattern: str | None, built: BuiltModel, angle: float,
+                home: mb.Equilibrium, compiled: bool = True) -> np.ndarray | None:
+    """A start for the trim of the six-bar ``built`` at ``angle``: its home equilibrium with each link moved
+    as a rigid body, as that link moves in the rigid six-bar (``RIGID``) from its home equilibrium to its
+    trim at ``angle``; None for an all-rigid pattern (its own trim is that one) or when the rigid trim fails.
+
+    From the home pose itself Newton starts with the whole motion to ``angle`` put into the joints by the
+    assembly's minimum-norm step, links bent and r1 stretched (thesis FFR-RR at pi/2: 4.3 kN of force
+    residual with LPM links, 34 MN with finite elements; 22 and 34 iterations); from this pose only the
+    change of the links' deflection between the two poses is left (1 and 2 iterations). ``compiled`` as ``trim``.
+    """
+    if "F" not in (pattern or study.pattern):
+        return None
+    motion = rigid_motion(study, angle, compiled)
+    if motion is None:
+        return None
+    index = {b.name: k for k, b in enumerate(built.model.bodies)}
+    q = home.q.copy()
+    for name, chain in built.links.items():
+        (x0, y0, th0), (x1, y1, th1) = motion[name]
+        c, s = math.cos(th1 - th0), math.sin(th1 - th0)
+        for body in chain.bodies:
+            j = 3 * index[body]
+            dx, dy = home.q[j] - x0, home.q[j + 1] - y0
+            q[j:j + 3] = x1 + c * dx - s * dy, y1 + s * dx + c * dy, home.q[j + 2] + th1 - th0
+    return q
+
+
+_RIGID_MOTIONS: dict[tuple, dict[str, tuple[np.ndarray, np.ndarray]] | None] = {}
+
+
+def rigid_motion(study: Study, angle: float, compiled: bool = True) -> dict[str, tuple[np.ndarray, np.ndarray]] | None:
+    """Per chain of the rigid six-bar (``RIGID``), its body's pose (x, y, rotation) in the home equilibrium and
+    in the trim at ``angle``; None if either fails. Kept per rigid mechanism (what a link's ``model`` and
+    ``elements`` do not change), so that a study's LPM and finite-element forms share one rigid trim."""
+    from fbl_cli.mechanism.sixbar import sixbar_as_generic
+
+    shape = sixbar_as_generic(study, RIGID, validate=False).model_dump_json(
+        exclude={"links": {"__all__": {"model", "elements"}}})
+    key = (shape, tuple(study.gravity), study.statics is None, float(angle), compiled)
+    if key not in _RIGID_MOTIONS:
+        if len(_RIGID_MOTIONS) >= 64:  # bounded: a loop over many geometries keeps the latest
+            del _RIGID_MOTIONS[next(iter(_RIGID_MOTIONS))]
+        rigid = build_sixbar(study, RIGID, reference=ramp_reference(angle))
+        home = home_equilibrium(rigid, compiled)
+        moved = trim(rigid, angle, home=home, compiled=compiled)
+        index = {b.name: 3 * k for k, b in enumerate(rigid.model.bodies)}
+        _RIGID_MOTIONS[key] = ({name: (home.q[(k := index[chain.bodies[0]]):k + 3], moved.q[k:k + 3])
+                                for name, chain in rigid.links.items()} if home.success and moved.success else None)
+    return _RIGID_MOTIONS[key]
+
+
+def home_equilibrium(built: BuiltModel, compiled: bool = True) -> mb.Equilibrium:
+    """Static equilibrium at the home pose: the motor held at q = 0 (t = 0 of ``ramp_reference``), where ``trim``
+    starts; ``compiled`` as ``trim``."""
+    return mb.equilibrium(built.model, t=0.0, compiled=compiled)
 
 
 def trim_at(study: Study, pattern: str | None, angle: float) -> tuple[BuiltModel, mb.Equilibrium]:

@@ -6,12 +6,14 @@ All functions are vectorised over numpy time arrays; angles in rad, times in s.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from fbl_cli.schema import ReferenceMotion, Segment
+
+if TYPE_CHECKING:  # scipy.interpolate (~0.3 s to import) only for a table reference, in ``table_spline``
+    from scipy.interpolate import CubicSpline
 
 # A normalised profile maps s in [0, 1] to (p, dp/ds, d2p/ds2) with p(0) = 0, p(1) = 1.
 Profile = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -123,6 +125,8 @@ def evaluate_moves(
 
 def table_spline(t: np.ndarray, angle: np.ndarray) -> CubicSpline:
     """Clamped cubic spline (zero end rates) through the table points."""
+    from scipy.interpolate import CubicSpline
+
     return CubicSpline(np.asarray(t, float), np.asarray(angle, float), bc_type="clamped")
 
 

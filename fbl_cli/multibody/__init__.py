@@ -7,19 +7,27 @@ It knows nothing of six-bars. Typical use::
     m.add(Revolute("pivot", GROUND, "arm", at=(0.0, 0.0)))
     m.compile()
     result = simulate(m, t_end=1.0, step=1e-3)
+
+Each name loads its module when first asked for (PEP 562): a trim or a linearisation does not
+import the integrator and its compiled (numba) step, which only a simulation needs.
 """
 
-from fbl_cli.multibody.integrator import GeneralizedAlpha, SimulationError, State, consistent_state
-from fbl_cli.multibody.linear import NEUTRAL_RATE, LinearModel, Modes, linearize, modes, stability
-from fbl_cli.multibody.model import (GROUND, Beam, Body, Driver, Force, Model, Prismatic, Revolute, RotationalSpring,
-                                     Torque, TranslationalSpring)
-from fbl_cli.multibody.sensors import (ChordAngle, ChordDeflection, DriverLoad, JointAngle, JointSlide,
-                                       PointCoordinate, Sensor, SpringLoad, UnknownSensorError, sensors_named)
-from fbl_cli.multibody.options import SolverOptions
-from fbl_cli.multibody.simulation import Controller, ControllerHook, EveryStep, SimulationResult, simulate
-from fbl_cli.multibody.statics import (RANK_RTOL, AssemblyError, ConstraintRank, Equilibrium, load_path_equilibrium,
-                                       RedundantConstraintError, assemble, check_redundancy, constraint_joints,
-                                       constraint_labels, constraint_rank, equilibrium, static_tangent)
+import importlib
+
+_MODULES = {
+    "integrator": ("GeneralizedAlpha", "SimulationError", "State", "consistent_state"),
+    "linear": ("NEUTRAL_RATE", "LinearModel", "Modes", "linearize", "modes", "stability"),
+    "model": ("GROUND", "Beam", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring",
+              "Torque", "TranslationalSpring"),
+    "sensors": ("ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "JointSlide", "PointCoordinate", "Sensor",
+                "SpringLoad", "UnknownSensorError", "sensors_named"),
+    "options": ("SolverOptions",),
+    "simulation": ("Controller", "ControllerHook", "EveryStep", "SimulationResult", "simulate"),
+    "statics": ("RANK_RTOL", "AssemblyError", "ConstraintRank", "Equilibrium", "load_path_equilibrium",
+                "RedundantConstraintError", "assemble", "check_redundancy", "constraint_joints", "constraint_labels",
+                "constraint_rank", "equilibrium", "static_tangent"),
+}
+_HOME = {name: module for module, names in _MODULES.items() for name in names}
 
 __all__ = [
     "GROUND", "Beam", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
@@ -31,3 +39,16 @@ __all__ = [
     "RANK_RTOL", "ConstraintRank", "RedundantConstraintError", "check_redundancy", "constraint_joints",
     "constraint_rank", "load_path_equilibrium",
 ]
+
+
+def __getattr__(name: str):
+    module = _HOME.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fbl_cli.multibody' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"fbl_cli.multibody.{module}"), name)
+    globals()[name] = value  # once: later look-ups are plain attribute reads
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(__all__) | set(_MODULES))

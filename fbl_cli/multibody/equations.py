@@ -317,15 +317,17 @@ def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u,
     return res, constraints(model, q, drive, k)
 
 
-def residual_function(model: Model):
+def residual_function(model: Model, compiled: bool = True):
     """R(q, v, q'', lam, t, u, drive) -> (M q'' + Phi_q^T lam - Q, Phi): the one place that chooses the
-    compiled kernel (numba installed) or the numpy formulation ``dynamic_residual`` (the reference).
+    compiled kernel (numba installed, ``compiled``) or the numpy formulation ``dynamic_residual`` (the reference).
+    ``compiled=False`` for a few hundred calls (a trim and its linearisation): the kernel's first call in a
+    process costs numba's start (0.2-0.5 s), some 5,000 calls' worth of the difference (9 against 92 us).
 
     The kernel takes the time-dependent loads as a precomputed generalized force (``timed_loads``),
     zero when the model has none, and the drivers' values only (``drive[:, 0]``).
     """
     model.require_compiled()
-    if kernel.residual is None or len(model.be_i):  # the compiled kernel has no beam elements
+    if not compiled or kernel.residual is None or len(model.be_i):  # the compiled kernel has no beam elements
         jac = JacobianAssembler(model)
         return lambda q, v, qdd, lam, t, u, drive: dynamic_residual(model, jac, q, v, qdd, lam, t, u, drive)
     arrays, compiled = model.kernel_arrays, kernel.residual

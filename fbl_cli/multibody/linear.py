@@ -168,8 +168,9 @@ def _multiplier_maps(G, M, N, K, C, B):
 
 
 def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = None,
-              hold_drivers: bool = True, step: float = 1e-7) -> LinearModel:
+              hold_drivers: bool = True, step: float = 1e-7, compiled: bool = True) -> LinearModel:
     """Linear model about ``eqm``. Inputs are the model's input torques.
+    ``compiled``: the residual's compiled kernel where there is one (``equations.residual_function``).
 
     With ``hold_drivers=False`` the drivers are released and their holding loads
     stay applied as constant forces, so the equilibrium is preserved (a ``DriverLoad``
@@ -186,8 +187,8 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
     n = model.n_coordinates
     G = _constraint_jacobian(model, q0, hold_drivers)
     N = la.null_space(G, rcond=1e-10) if G.size else np.eye(n)
-    K = static_tangent(model, q0, lam, eqm.t, step=step)
-    F = load_residual_function(model, eqm.t)
+    K = static_tangent(model, q0, lam, eqm.t, step=step, compiled=compiled)
+    F = load_residual_function(model, eqm.t, compiled)
     v0 = np.zeros(n)
     nu = len(model.inputs)
     u0 = np.zeros(nu)

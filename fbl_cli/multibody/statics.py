@@ -169,20 +169,20 @@ def assemble(model: Model, q: np.ndarray | None = None, t: float = 0.0, tol: flo
                         f"is off by {abs(phi[worst]):.3g} (m or rad) after {max_iterations} iterations")
 
 
-def load_residual_function(model: Model, t: float):
-    """F(q, v, lam, u) = Phi_q^T lam - Q(q, v, t, u), through the compiled kernel when there is one.
+def load_residual_function(model: Model, t: float, compiled: bool = True):
+    """F(q, v, lam, u) = Phi_q^T lam - Q(q, v, t, u), through the compiled kernel when there is one and ``compiled``.
 
     Zero at static equilibrium (v = 0); its derivatives give the linear model's K, C and B.
     """
-    R, zeros = eq.residual_function(model), np.zeros(model.n_coordinates)
+    R, zeros = eq.residual_function(model, compiled), np.zeros(model.n_coordinates)
     drive = eq.driver_values(model, t)
     # with q'' = 0 the dynamic residual is Phi_q^T lam - Q
     return lambda q, v, lam, u: R(q, v, zeros, lam, t, np.asarray(u, float), drive)[0]
 
 
-def force_residual_function(model: Model, t: float, u: np.ndarray):
+def force_residual_function(model: Model, t: float, u: np.ndarray, compiled: bool = True):
     """F(q, lam) = Phi_q^T lam - Q(q, 0, t, u): the static force residual."""
-    F, zeros = load_residual_function(model, t), np.zeros(model.n_coordinates)
+    F, zeros = load_residual_function(model, t, compiled), np.zeros(model.n_coordinates)
     return lambda q, lam: F(q, zeros, lam, u)
 
 
@@ -246,11 +246,11 @@ def grouped_differences(fun, x: np.ndarray, step: float, coupled: np.ndarray) ->
 
 
 def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
-                   u: np.ndarray | None = None, step: float = 1e-7) -> np.ndarray:
+                   u: np.ndarray | None = None, step: float = 1e-7, compiled: bool = True) -> np.ndarray:
     """Tangent stiffness dF/dq = K + d(Phi_q^T lam)/dq by central differences (dense; error ~1e-9 relative),
-    the columns of uncoupled bodies together (``grouped_differences``)."""
+    the columns of uncoupled bodies together (``grouped_differences``); ``compiled`` as ``load_residual_function``."""
     u = np.zeros(len(model.inputs)) if u is None else u
-    F = force_residual_function(model, t, u)
+    F = force_residual_function(model, t, u, compiled)
     return grouped_differences(lambda x: F(x, lam), q, step, coupled_bodies(model, q))
 
 
@@ -329,7 +329,7 @@ def _lowest_reduced_stiffness(K: np.ndarray, G: np.ndarray, M: np.ndarray) -> fl
 
 
 def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np.ndarray | None = None,
-                tol: float = 1e-6, max_iterations: int = 100) -> Equilibrium:
+                tol: float = 1e-6, max_iterations: int = 100, compiled: bool = True) -> Equilibrium:
     """Static equilibrium with the drivers held at their values at time t.
 
     Newton on [F(q, lam); Phi(q)] = 0 with the central-difference tangent, first on its own: it
@@ -352,7 +352,8 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     times the largest lever arm (where the tangent is singular, only a residual below the floor
     counts). The pose test matters near a toggle: in the thesis six-bar with a 1e-6 m longer and
     a.mass 0.062 kg the crank sits 1.8 mrad from the toggle, and there its unbalanced force is
-    still below 1e-6 of the r1 spring's 5 N preload.
+    still below 1e-6 of the r1 spring's 5 N preload. ``compiled``: the residual through the compiled kernel
+    where there is one (``equations.residual_function``; the same equilibrium to round-off).
     """
     u = np.zeros(len(model.inputs)) if u is None else np.asarray(u, float)
     q = assemble(model, q, t)
@@ -366,7 +367,7 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     weight[2::3] = lever  # a rotation as the displacement of the farthest point [m]
     floor = force_floor(model) + 1e-12
 
-    F = force_residual_function(model, t, u)
+    F = force_residual_function(model, t, u, compiled)
     loads = lambda q: eq.applied_forces(model, q, zeros, t, u)  # noqa: E731
 
     def residual(q, lam):
@@ -428,7 +429,7 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
                                   "resolved against these loads", q, lam, t, 0)
     mu, descending, lowest, fallen = 0.0, False, -np.inf, 0.0
     for it in range(max_iterations + 1):
-        K = static_tangent(model, q, lam, t, u)
+        K = static_tangent(model, q, lam, t, u, compiled=compiled)
         G = jac.matrix(jac.values(model, q)).toarray()
         lu = factor(K, G, 0.0)
         newton = la.lu_solve(lu, -r) if lu is not None else None
