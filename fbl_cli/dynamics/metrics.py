@@ -21,7 +21,8 @@ def quasi_static(t: np.ndarray, y: np.ndarray, cutoff: float) -> np.ndarray:
     """Quasi-static part of ``y`` (1-D, or columns of a (samples, signals) array): its content below ``cutoff`` [Hz].
 
     A 4th-order Butterworth low-pass run forward and backward (zero phase, so the slow part is
-    not delayed) over the whole record, on a uniform grid at the median step anchored at t[0]
+    not delayed; scipy.signal's ``butter`` and ``sosfiltfilt`` bit for bit, from ``dynamics.lowpass``)
+    over the whole record, on a uniform grid at the median step anchored at t[0]
     (a uniform record with a short final step is used sample for sample; other samples are
     linearly interpolated). Each end is padded with the cubic least-squares trend of its
     last 2/cutoff seconds, continued for 10/cutoff seconds, so the filter starts and ends on the
@@ -46,10 +47,9 @@ def quasi_static(t: np.ndarray, y: np.ndarray, cutoff: float) -> np.ndarray:
     right = np.polynomial.polynomial.polyfit(tu[-fit:] - tu[-1], yu[-fit:], deg)
     padded = np.vstack([np.polynomial.polynomial.polyval(-s[::-1], left).T.reshape(pad, -1), yu,
                         np.polynomial.polynomial.polyval(s, right).T.reshape(pad, -1)])
-    from scipy.signal import butter, sosfiltfilt  # here: importing scipy.signal takes ~0.4 s
+    from fbl_cli.dynamics.lowpass import butter_sos, filtfilt  # scipy.signal's, without its 0.5-0.8 s import
 
-    sos = butter(4, cutoff * 2.0 * h, output="sos")
-    smooth = sosfiltfilt(sos, padded, axis=0, padlen=0)
+    smooth = filtfilt(butter_sos(4, cutoff * 2.0 * h), padded)
     grid = np.concatenate([tu[0] - s[::-1], tu, tu[-1] + s])
     out = np.column_stack([np.interp(t, grid, col) for col in smooth.T])
     return out.reshape(np.shape(y))
