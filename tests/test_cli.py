@@ -1126,6 +1126,21 @@ def test_validate_never_loads_the_integrator_nor_starts_numba():
     assert run.stdout.strip().splitlines()[-1] == "[] True"
 
 
+def test_simulate_draws_its_figures_without_loading_matplotlib_here(small, tmp_path):
+    """`fbl simulate`'s figures come from a process forked before the integration (it loads matplotlib on another
+    core meanwhile): the command's own process never imports matplotlib nor scipy.signal (issue 15: simulate
+    3.06 s, goal 1.5 s), and the torque and deflection PNGs are written."""
+    out = tmp_path / "out"
+    code = ("import sys\nfrom fbl_cli.cli import main\ntry:\n    main(['simulate', %r, '-q', '-o', %r])\n"
+            "except SystemExit as exc:\n    assert not exc.code, exc.code\n"
+            "print(sorted(m for m in ('matplotlib', 'scipy.signal', 'scipy.stats') if m in sys.modules))"
+            % (str(small), str(out)))
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stdout.strip().splitlines()[-1] == "[]"
+    for name in ("torque.png", "deflection.png", "timeseries.csv", "metrics.json"):
+        assert (out / name).stat().st_size > 0
+
+
 VALIDATE_NEVER = ("fbl_cli.multibody.integrator", "fbl_cli.multibody.simulation", "scipy.signal", "scipy.interpolate",
                   "scipy.optimize", "scipy.stats", "pandas", "matplotlib", "control")
 

@@ -38,13 +38,15 @@ def simulate(study, pattern, out, quiet, svg):
     loads to the reference's end time; writes timeseries.csv (every joint's coordinate and
     rate, body positions and rotations, mechanical energy), metrics.json and a motion plot.
     """
+    from dataclasses import replace
+
     from fbl_cli.dynamics.forward import run_forward_dynamics
     from fbl_cli.dynamics.inverse import run_inverse_dynamics
     from fbl_cli.dynamics.motor_sizing import size_motor_run
     from fbl_cli.mechanism import build
     from fbl_cli.output import dynamics_report as report
     from fbl_cli.output import files
-    from fbl_cli.output.figure_pool import draw_in_processes
+    from fbl_cli.output.figure_process import Figure, FigureProcess
     from fbl_cli.output.files import publish, stage_folder
     from fbl_cli.output.provenance import provenance
     from fbl_cli.schema.load import study_hash
@@ -63,6 +65,8 @@ def simulate(study, pattern, out, quiet, svg):
         return
     built = build(st, pattern, reference=ref)
     forward = st.mechanism is not None and built.driver is None
+    # inverse dynamics: its figures' process loads matplotlib on another core while this one computes
+    painter = None if forward else FigureProcess(("matplotlib.pyplot", "fbl_cli.output.dynamics_report"))
     bar = None if quiet else click.progressbar(length=1000, label=f"simulating {pat}", file=sys.stderr)
 
     def progress(t):
@@ -78,6 +82,8 @@ def simulate(study, pattern, out, quiet, svg):
     if bar is not None:
         bar.__exit__(None, None, None)
     if not result.success:
+        if painter is not None:
+            painter.close()
         click.echo(f"error: simulation failed: {result.message}", err=True)
         sys.exit(EXIT_FAILED)
     if forward:
@@ -99,15 +105,16 @@ def simulate(study, pattern, out, quiet, svg):
         click.echo(report.forward_summary(result))
         click.echo(f"wrote {out}/" + ", ".join(written + [f"motion.{kinds}"]))
         return
-    drawings, figures = [], []  # drawn in forked processes while the CSV, coordinates and metrics are written
+    drawings, figures = [], []  # drawn by ``painter`` while the CSV, coordinates and metrics are written
+    shown = replace(result, history=None)  # what the figures read, sent to the figure process
     if built.driver is not None:
         limit = st.motor.output_torque_limit() if st.links is not None else None
         kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"
-        drawings.append(lambda: files.save_figure(report.plot_torque(result, limit, st.name), folder / kind, svg))
+        drawings.append(Figure(report.__name__, "plot_torque", (shown, limit, st.name), folder / kind, svg))
         figures.append(f"{kind}.{kinds}")
     if st.links is not None or built.deflection_sensors:  # every six-bar run, all-rigid included, so outputs line up
-        drawings.append(lambda: files.save_figure(report.plot_deflections(result, built.deflection_sensors, st.name),
-                                                  folder / "deflection", svg))
+        drawings.append(Figure(report.__name__, "plot_deflections", (shown, built.deflection_sensors, st.name),
+                               folder / "deflection", svg))
         figures.append(f"deflection.{kinds}")
 
     def tables():
@@ -117,7 +124,7 @@ def simulate(study, pattern, out, quiet, svg):
                           **({"motor_sizing": sizing.metrics()} if sizing is not None else {}), **origin},
                          folder / "metrics.json")
 
-    draw_in_processes(drawings, len(drawings), tables)  # at most the cores
+    painter.draw(drawings, tables)
     written = ["timeseries.csv", "coordinates.npz", "metrics.json"] + figures
     publish(folder)
     click.echo(report.inverse_summary(result))

@@ -1,10 +1,11 @@
-"""Plots and text summaries of `fbl simulate` (inverse and forward dynamics, motor sizing) and `fbl modes`."""
+"""Plots and text summaries of `fbl simulate` (inverse and forward dynamics, motor sizing) and `fbl modes`.
+
+matplotlib (0.3-0.5 s to import) loads in the plotting functions: the summaries need none of it, and
+`fbl simulate` draws in a process that loaded it while the run was computed (``output.figure_process``).
+"""
 
 from __future__ import annotations
 
-
-import matplotlib.pyplot as plt
-from matplotlib.lines import Line2D
 import numpy as np
 
 from fbl_cli.dynamics.forward import ForwardDynamicsResult
@@ -41,6 +42,8 @@ def _who(name: str, pattern: str) -> str:
 
 def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None, study_name: str = ""):
     """Driving torque (force) with the reference on a second axis; the legend below the axes, clear of the curves."""
+    import matplotlib.pyplot as plt
+
     f = result.frame
     t = f[column_name(f, "time")].to_numpy(float)
     kind = "torque" if any(c.startswith("driving_torque") for c in f.columns) else "force"
@@ -79,6 +82,8 @@ def plot_torque(result: InverseDynamicsResult, motor_limit: float | None = None,
 
 def plot_deflections(result: InverseDynamicsResult, deflection_sensors: dict[str, list[str]], study_name: str = ""):
     """Per flexible link: the largest transverse node deflection and the midpoint's horizontal component."""
+    import matplotlib.pyplot as plt
+
     f = result.frame
     t = f[column_name(f, "time")].to_numpy(float)
     links = list(deflection_sensors)
@@ -134,6 +139,8 @@ def inverse_summary(result: InverseDynamicsResult) -> str:
 
 def plot_motion(result: ForwardDynamicsResult):
     """A forward-dynamics run: joint angles, joint slides (if any) and the change of mechanical energy."""
+    import matplotlib.pyplot as plt
+
     f = result.frame
     t = f[column_name(f, "time")]
     groups = [("joint angle [rad]", [c for c in f.columns if c.endswith("_angle [rad]")]),
@@ -238,6 +245,9 @@ def plot_modes(result: ModalResult, count: int = 4):
     Each point moves by its linear displacement under the shape (``history.point_displacement``),
     the largest MODE_SHARE of the mechanism's size; a scale bar gives the size; a key names the link colours.
     """
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
     drw, q0, md = drawing(result.built), result.q, result.modes
     count = min(count, md.shapes.shape[1])
     drawn, listed = drawn_modes(md, count)
