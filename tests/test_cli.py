@@ -1114,8 +1114,8 @@ def test_start_up_loads_nothing_heavy(args):
 
 def test_validate_never_loads_the_integrator_nor_starts_numba():
     """`fbl validate` trims and linearises but never integrates (issue 15: 2.0 s, goal 0.5 s): no integrator,
-    no scipy.signal / interpolate / optimize, pandas, matplotlib or python-control, and numba never compiles or
-    loads a kernel (its trims' residuals in numpy: numba's start costs more than they save)."""
+    no scipy.signal / interpolate / optimize, pandas, matplotlib or python-control, and no numba nor the compiled
+    kernel (its trims' residuals in numpy: numba's import and start cost more than they save)."""
     code = ("import sys\nfrom fbl_cli.cli import main\ntry:\n    main(['validate', 'studies/thesis.yaml'])\n"
             "except SystemExit as exc:\n    assert not exc.code, exc.code\n"
             "kernel = sys.modules.get('fbl_cli.multibody.kernel')\n"
@@ -1141,8 +1141,8 @@ def test_simulate_draws_its_figures_without_loading_matplotlib_here(small, tmp_p
         assert (out / name).stat().st_size > 0
 
 
-VALIDATE_NEVER = ("fbl_cli.multibody.integrator", "fbl_cli.multibody.simulation", "scipy.signal", "scipy.interpolate",
-                  "scipy.optimize", "scipy.stats", "pandas", "matplotlib", "control")
+VALIDATE_NEVER = ("fbl_cli.multibody.integrator", "fbl_cli.multibody.simulation", "fbl_cli.multibody.kernel", "numba",
+                  "scipy.signal", "scipy.interpolate", "scipy.optimize", "scipy.stats", "pandas", "matplotlib", "control")
 
 
 def test_the_maximum_help_shows_is_the_one_enforced():

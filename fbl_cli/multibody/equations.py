@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from fbl_cli.multibody import kernel, springs
+from fbl_cli.multibody import springs
 from fbl_cli.multibody.beam import ElementState, corotational_elements
 from fbl_cli.multibody.model import Model
 
@@ -327,7 +327,11 @@ def residual_function(model: Model, compiled: bool = True):
     zero when the model has none, and the drivers' values only (``drive[:, 0]``).
     """
     model.require_compiled()
-    if not compiled or kernel.residual is None or len(model.be_i):  # the compiled kernel has no beam elements
+    if compiled and not len(model.be_i):  # the compiled kernel has no beam elements
+        from fbl_cli.multibody import kernel  # numba: imported for the compiled kernel only
+
+        compiled = kernel.residual is not None
+    if not compiled or len(model.be_i):
         jac = JacobianAssembler(model)
         return lambda q, v, qdd, lam, t, u, drive: dynamic_residual(model, jac, q, v, qdd, lam, t, u, drive)
     arrays, compiled = model.kernel_arrays, kernel.residual
@@ -336,6 +340,15 @@ def residual_function(model: Model, compiled: bool = True):
         return lambda q, v, qdd, lam, t, u, drive: compiled(q, v, qdd, lam, drive[:, 0].copy(), u,
                                                             timed_loads(model, q, t), *arrays)
     return lambda q, v, qdd, lam, t, u, drive: compiled(q, v, qdd, lam, drive[:, 0].copy(), u, no_load, *arrays)
+
+
+def __getattr__(name: str):
+    """``equations.kernel``: the compiled kernel's module, imported (with numba) when first asked for (PEP 562)."""
+    if name == "kernel":
+        from fbl_cli.multibody import kernel
+
+        return kernel
+    raise AttributeError(f"module 'fbl_cli.multibody.equations' has no attribute {name!r}")
 
 
 def force_tangent_entries(model: Model, q: np.ndarray, v: np.ndarray):

@@ -20,8 +20,6 @@ from typing import Callable
 import numpy as np
 import scipy.sparse as sp
 
-from fbl_cli.multibody.kernel import KernelArrays
-
 GROUND = "ground"
 
 Motion = Callable[[float], tuple[float, float, float]]
@@ -212,6 +210,17 @@ class Model:
             raise RuntimeError("the model changed since it was compiled: call model.compile() first")
 
     @property
+    def kernel_arrays(self):
+        """What the compiled residual reads, by name (``kernel.KernelArrays``), made on first use: numba is
+        imported with the kernel, which a trim or linearisation without it (``compiled=False``) never needs."""
+        self.require_compiled()
+        if self._kernel_arrays is None:
+            from fbl_cli.multibody.kernel import KernelArrays
+
+            self._kernel_arrays = KernelArrays.of(self)
+        return self._kernel_arrays
+
+    @property
     def n_bodies(self) -> int:
         return len(self.bodies)
 
@@ -346,7 +355,7 @@ class Model:
         ]).astype(int)
         self.pt_body = np.array(pt_body, int)
         self.pt_local = np.array(pt_local, float).reshape(-1, 2)
-        self.kernel_arrays = KernelArrays.of(self)  # what the compiled residual reads, by name
+        self._kernel_arrays = None  # ``kernel_arrays``, made on first use
         self.independent_poses: set[bytes] = set()  # poses whose constraint rows ``simulate`` found independent
         self._compiled = True
         return self
