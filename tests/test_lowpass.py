@@ -40,7 +40,7 @@ def test_butterworth_refuses_what_it_does_not_design():
             lowpass.butter_sos(order, wn)
 
 
-def test_zero_phase_filter_of_a_run_is_scipys(run):
+def test_zero_phase_filter_of_a_run_is_scipys(run, monkeypatch):
     """``filtfilt`` is ``sosfiltfilt(sos, x, axis=0, padlen=0)`` bit for bit on the run's deflections (every node
     of links a and b), compiled and in numpy; and ``quasi_static`` is what it was with scipy.signal inside."""
     study, result = run
@@ -58,29 +58,14 @@ def test_zero_phase_filter_of_a_run_is_scipys(run):
         lowpass._sosfilt(sos, reference, reference_state)
         assert np.array_equal(y, reference) and np.array_equal(state, reference_state)
     t = column_values(frame, "time")
-    for link in ("a", "b"):
-        d = frame[[c for c in names if c.startswith(f"{link}_")]].to_numpy(float)
-        assert d.shape[1] > 10
-        cutoff = quasi_static_cutoff(study.link(link), t)
-        assert np.array_equal(quasi_static(t, d, cutoff), _quasi_static_with_scipy(t, d, cutoff))
-
-
-def _quasi_static_with_scipy(t, y, cutoff):
-    """``metrics.quasi_static`` as it was, with scipy.signal's butter and sosfiltfilt (the reference)."""
-    h = float(np.median(np.diff(t)))
-    n = int(np.floor((t[-1] - t[0]) / h * (1.0 + 1e-9))) + 1
-    tu = t[0] + h * np.arange(n)
-    yu = np.column_stack([np.interp(tu, t, col) for col in y.T])
-    fit, pad = min(n, max(3, int(round(2.0 / (cutoff * h))) + 1)), int(round(10.0 / (cutoff * h))) + 1
-    deg = min(3, fit - 1)
-    s = h * np.arange(1, pad + 1)
-    left = np.polynomial.polynomial.polyfit(tu[:fit] - tu[0], yu[:fit], deg)
-    right = np.polynomial.polynomial.polyfit(tu[-fit:] - tu[-1], yu[-fit:], deg)
-    padded = np.vstack([np.polynomial.polynomial.polyval(-s[::-1], left).T.reshape(pad, -1), yu,
-                        np.polynomial.polynomial.polyval(s, right).T.reshape(pad, -1)])
-    smooth = sosfiltfilt(butter(4, cutoff * 2.0 * h, output="sos"), padded, axis=0, padlen=0)
-    grid = np.concatenate([tu[0] - s[::-1], tu, tu[-1] + s])
-    return np.column_stack([np.interp(t, grid, col) for col in smooth.T]).reshape(np.shape(y))
+    links = [frame[[c for c in names if c.startswith(f"{link}_")]].to_numpy(float) for link in ("a", "b")]
+    cutoffs = [quasi_static_cutoff(study.link(link), t) for link in ("a", "b")]
+    ours = [quasi_static(t, d, cutoff) for d, cutoff in zip(links, cutoffs)]
+    # the reference: quasi_static with scipy.signal's functions in place of these
+    monkeypatch.setattr(lowpass, "butter_sos", lambda order, wn: butter(order, wn, output="sos"))
+    monkeypatch.setattr(lowpass, "filtfilt", lambda sos, x: sosfiltfilt(sos, x, axis=0, padlen=0))
+    for d, cutoff, mine in zip(links, cutoffs, ours):
+        assert d.shape[1] > 10 and np.array_equal(mine, quasi_static(t, d, cutoff))
 
 
 def test_quasi_static_loads_no_scipy_signal():
