@@ -72,3 +72,18 @@ def test_a_process_sent_nothing_ends_with_the_command():
             "painter = FigureProcess(('matplotlib.pyplot',))\nimport sys\nsys.exit(3)")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert run.returncode == 3 and run.stderr == ""
+
+
+def test_a_module_that_cannot_load_is_named_when_the_figures_come(tmp_path):
+    painter = FigureProcess(("fbl_cli.no_such_module",))
+    with pytest.raises(RuntimeError, match=r"^drawing the figures: ModuleNotFoundError: No module named "):
+        painter.draw([Figure(__name__, "line_figure", ([1, 2], "t"), tmp_path / "t")])
+
+
+def test_a_killed_process_leaves_the_figures_to_this_one(tmp_path):
+    """The figure process gone before it was sent anything (killed from outside): the figures are drawn here."""
+    painter = FigureProcess(())
+    painter._process.kill()
+    painter._process.join()
+    paths = painter.draw([Figure(__name__, "line_figure", ([1, 2], "t"), tmp_path / "t")])
+    assert paths == [[tmp_path / "t.png"]] and (tmp_path / "t.png").is_file()

@@ -40,18 +40,28 @@ def _draw_all(figures: Sequence[Figure]) -> list[list[Path]]:
     return draw_in_processes([figure.draw for figure in figures], len(figures))
 
 
+def _one_line(exc: BaseException) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+
+
 def _serve(connection, modules: tuple[str, ...]) -> None:
     """The forked process: load ``modules``, then draw the figures sent (one batch) and send back their paths."""
+    failed = None
     try:
         for name in modules:
             importlib.import_module(name)
+    except Exception as exc:  # noqa: BLE001 - a module that cannot load: said when the figures come
+        failed = exc
+    try:
         figures = connection.recv()
     except (EOFError, KeyboardInterrupt):  # the command ended (or failed) before it had figures to draw
         return
     try:
+        if failed is not None:
+            raise failed
         connection.send(("paths", _draw_all(figures)))
     except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it as one line
-        connection.send(("error", f"{type(exc).__name__}: {' '.join(str(exc).split())}"))
+        connection.send(("error", _one_line(exc)))
 
 
 class FigureProcess:
@@ -80,7 +90,11 @@ class FigureProcess:
             if meanwhile is not None:
                 meanwhile()
             return _draw_all(figures)
-        self._connection.send(list(figures))
+        try:
+            self._connection.send(list(figures))
+        except (BrokenPipeError, EOFError):  # the process is gone (killed): draw here instead
+            self.close()
+            return self.draw(figures, meanwhile)
         try:
             if meanwhile is not None:
                 meanwhile()
