@@ -70,7 +70,7 @@ def test_a_process_sent_nothing_ends_with_the_command():
     waiting for figures, ends when this one closes its end of the pipe at exit."""
     code = ("from fbl_cli.output.figure_process import FigureProcess\n"
             "painter = FigureProcess(('matplotlib.pyplot',))\nimport sys\nsys.exit(3)")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    run = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=60)
     assert run.returncode == 3 and run.stderr == ""
 
 
