@@ -10,6 +10,7 @@ import gc
 import json
 import re
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 import pytest
@@ -191,7 +192,7 @@ def test_the_title_states_the_factor_time_and_torque(run):
     assert signal.get_ylabel() == "driving torque [N m]" and signal.get_xlabel() == "time [s]"
     nodes = [ln for ln in mech.lines if ln.get_marker() == "o" and ln.get_markersize() < 3][0]
     assert len(nodes.get_xdata()) == len(h.deflection_names)  # every LPM node drawn
-    report.plt.close(fig)
+    plt.close(fig)
     del anim, fig
     gc.collect()  # drawn by hand, never saved: matplotlib warns when it goes
 
@@ -243,7 +244,7 @@ def test_mode_animation_swings_each_point_by_its_linear_displacement(study):
         fd = (body_points(drw, shapes.q + h * s) - body_points(drw, shapes.q - h * s))[order] / (2 * h)
         scale = an.MODE_SHARE * an.size(drw, shapes.q) / np.max(np.abs(fd))
         np.testing.assert_allclose(drawn - base[order], scale * fd, atol=1e-6 * scale * np.max(np.abs(fd)))
-    report.plt.close(anim._fig)
+    plt.close(anim._fig)
     del anim
     gc.collect()  # drawn by hand, never saved: matplotlib warns when it goes
 
