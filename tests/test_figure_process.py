@@ -44,10 +44,12 @@ def test_figures_from_the_process_are_the_figures_drawn_here(tmp_path):
         assert (there / f"{title}.png").read_bytes() == (here / f"{title}.png").read_bytes()
 
 
-def test_a_failing_figure_is_one_line_and_meanwhile_still_ran(tmp_path):
+def test_a_failing_figure_raises_its_own_exception_and_meanwhile_still_ran(tmp_path):
+    """The figure's exception comes back as it was raised (an OSError of a full disk stays one, which the
+    command reports as a write failure, exit 2), once ``meanwhile`` has run."""
     ran = []
     painter = FigureProcess(())
-    with pytest.raises(RuntimeError, match=r"^drawing the figures: ValueError: no data for the axes$"):
+    with pytest.raises(ValueError, match=r"^no data\nfor the axes$"):
         painter.draw([Figure(__name__, "broken_figure", ("no data\nfor the axes",), tmp_path / "x")],
                      lambda: ran.append(True))
     assert ran == [True] and not list(tmp_path.iterdir())

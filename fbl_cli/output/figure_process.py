@@ -58,10 +58,13 @@ def _serve(connection, modules: tuple[str, ...]) -> None:
         return
     try:
         if failed is not None:
-            raise failed
+            raise RuntimeError(f"drawing the figures: {_one_line(failed)}")
         connection.send(("paths", _draw_all(figures)))
-    except Exception as exc:  # noqa: BLE001 - reported to the parent, which raises it as one line
-        connection.send(("error", _one_line(exc)))
+    except Exception as exc:  # noqa: BLE001 - raised again in the parent, as the drawing here would have
+        try:
+            connection.send(("error", exc))  # e.g. an OSError (a full disk), which the command reports as such
+        except Exception:  # noqa: BLE001 - an exception that does not pickle: its type and message
+            connection.send(("error", RuntimeError(f"drawing the figures: {_one_line(exc)}")))
 
 
 class FigureProcess:
@@ -85,7 +88,8 @@ class FigureProcess:
 
     def draw(self, figures: Sequence[Figure], meanwhile: Callable[[], None] | None = None) -> list[list[Path]]:
         """Each figure's files, in the order given, drawn in the process while ``meanwhile`` runs here (a failure
-        of either is raised once the drawing is over: nothing is left writing)."""
+        of either is raised once the drawing is over: nothing is left writing; a figure's own exception as it is,
+        e.g. an OSError of a full disk)."""
         if self._connection is None:
             if meanwhile is not None:
                 meanwhile()
@@ -102,10 +106,10 @@ class FigureProcess:
             try:
                 kind, value = self._connection.recv()
             except EOFError:  # the process died
-                kind, value = "error", "the figure process ended without an answer"
+                kind, value = "error", RuntimeError("drawing the figures: the figure process ended without an answer")
             self.close()
         if kind == "error":
-            raise RuntimeError(f"drawing the figures: {value}")
+            raise value
         return value
 
     def close(self) -> None:
