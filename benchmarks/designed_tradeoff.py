@@ -74,9 +74,26 @@ def uncertainty_fractions(study, method: str, samples: int, jobs: int, store_dir
     table["kind"] = table["case"].str.split("-").str[0]
     out = {}
     for name, t in table.groupby("controller"):
-        out[name] = {kind: (int(g["good"].sum()), len(g), int((g["status"] == "ok").sum()))
+        out[name] = {kind: (int(g["good"].sum()), len(g), int((g["status"] == "ok").sum()),
+                            int((g["status"] == "failed").sum()), missed(g[~g["good"]]))
                      for kind, g in t.groupby("kind")}
     return out, wall
+
+
+def missed(cases) -> str:
+    """How many of these cases miss each thesis target (a step not risen or not settled misses it): e.g.
+    "overshoot1 7, settling2 12, vibration 1"."""
+    from fbl_cli.control.run import THESIS_TARGETS
+
+    counts = {}
+    steps = sorted({int(c[4]) for c in cases.columns if c.startswith("step") and c[4].isdigit()})
+    for k in steps:
+        for col, label in (("rise_time [s]", "rise"), ("settling_time [s]", "settling"), ("overshoot [%]", "overshoot")):
+            values = cases[f"step{k}_{col}"]
+            counts[f"{label}{k}"] = int((values.isna() | (values > THESIS_TARGETS[col])).sum())
+    v = cases["vibration_suppression_time [s]"]
+    counts["vibration"] = int((v.isna() | (v > THESIS_TARGETS["vibration_suppression_time [s]"])).sum())
+    return ", ".join(f"{k} {n}" for k, n in counts.items() if n) or "-"
 
 
 def main():
@@ -117,14 +134,15 @@ def main():
     width = max(16, *(len(v.name) for v in variants))
     print(f"{'variant':{width}s} {'min DM [ms]':>11s} {'min DM pose':>26s} {'DM rest':>8s} {'rise1/2 [s]':>13s} "
           f"{'settle1/2 [s]':>13s} {'oversh1/2 [%]':>13s} {'peak T':>7s} {'vib [s]':>7s} "
-          f"{'corners meet/ok/n':>17s} {'MC meet/ok/n':>14s} status")
+          f"{'corners meet/ok/failed/n':>24s} {'MC meet/ok/failed/n':>20s} status")
     for r in result.runs:
         ms = [m for m in rows.get(r.name, []) if m.stable]
         worst = min(ms, key=lambda m: m.delay_margin) if ms else None
         rest = next((m for m in rows.get(r.name, []) if m.pose.startswith("return")), None)
         g = r.metrics.get
         f = fractions.get(r.name, {})
-        corner, mc = (("{}/{}/{}".format(*(f[k][0], f[k][2], f[k][1])) if k in f else "-") for k in ("corner", "mc"))
+        corner, mc = ((f"{f[k][0]}/{f[k][2]}/{f[k][3]}/{f[k][1]}" if k in f else "-")
+                      for k in ("corner", "mc"))
         print(f"{r.name:{width}s} {1e3 * worst.delay_margin if worst else 0:11.2f} "
               f"{worst.pose if worst else '-':>26s} "
               f"{(f'{1e3 * rest.delay_margin:.2f}' if rest and rest.stable else 'unst.'):>8s} "
@@ -132,8 +150,11 @@ def main():
               f"{g('step1_settling_time [s]', float('nan')):6.3f}/{g('step2_settling_time [s]', float('nan')):6.3f} "
               f"{g('step1_overshoot [%]', float('nan')):6.2f}/{g('step2_overshoot [%]', float('nan')):6.2f} "
               f"{g('peak_applied_torque [N m]', float('nan')):7.2f} "
-              f"{g('vibration_suppression_time [s]', float('nan')):7.3f} {corner:>17s} {mc:>14s} "
+              f"{g('vibration_suppression_time [s]', float('nan')):7.3f} {corner:>24s} {mc:>20s} "
               f"{r.status}{': ' + r.reason if r.reason else ''}")
+    for name, f in fractions.items():
+        for kind, v in f.items():
+            print(f"{name} {kind}: targets missed by the cases not meeting them: {v[4]}")
     print(f"{len(result.runs)} variants run and analysed in {wall:.0f} s"
           + (f"; uncertainty cases in {u_wall:.0f} s" if args.uncertainty else ""))
 

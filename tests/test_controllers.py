@@ -8,8 +8,9 @@ import scipy.linalg as la
 from numpy.polynomial import Chebyshev
 from scipy.optimize import brentq, minimize_scalar
 
-from fbl_cli.control.controllers import (QUINTIC_RISE, Designed, FilteredDerivative, Integral, Lead, feedforward_torque,
-                                         shaped_reference, shortest_move_time, step_reference)
+from fbl_cli.control.controllers import (QUINTIC_RISE, Designed, DisturbanceObserver, FilteredDerivative, Integral, Lead,
+                                         feedforward_torque, gravity_slope, shaped_reference, shortest_move_time,
+                                         step_reference)
 from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
 from fbl_cli.control.plant import pose_tables
 from fbl_cli.control.rigid import chebyshev_points
@@ -270,3 +271,124 @@ def test_toggle_move_time_slows_only_the_move_into_the_toggle(thesis):
     assert first.rise_time == pytest.approx(QUINTIC_RISE * ctl.move_time, abs=1e-6)
     assert back.rise_time == pytest.approx(QUINTIC_RISE * 0.12, abs=1e-6)
     assert ctl.reference.evaluate(1.12)[0] == pytest.approx(0.0, abs=1e-12) and ctl.reference.evaluate(1.1)[0] > 0
+
+
+def _double_integrator(J, Ts, tau=0.0):
+    """x = (q, q'[, T]) of J q'' = k T + d with the filter T' = (v - T)/tau (none for 0): exact ZOH matrices
+    (inputs v, d)."""
+    if tau > 0:
+        A = np.array([[0, 1, 0], [0, 0, 1 / J], [0, 0, -1 / tau]])
+        B = np.array([[0, 0], [0, 1 / J], [1 / tau, 0]])
+    else:
+        A, B = np.array([[0, 1], [0, 0]]), np.array([[0, 0], [1 / J, 1 / J]])
+    M = la.expm(np.block([[A, B], [np.zeros((2, A.shape[0] + 2))]]) * Ts)
+    n = A.shape[0]
+    return M[:n, :n], M[:n, n:]
+
+
+@pytest.mark.parametrize("bandwidth", [5.0, 20.0])
+def test_disturbance_observer_estimates_a_constant_torque_at_its_designed_rate(bandwidth):
+    """A constant torque d0 on a free inertia (no command): the estimate follows the binomial low-pass's step
+    response d0 (1 - e^-wt (1 + wt + (wt)^2/2)), w = 2 pi bandwidth, the closed form, within the lag of its
+    sampled input (1.5 samples: the held measurement and the one-sample output) times the response's steepest
+    slope 2 e^-2 w d0; never above d0 (the binomial step response does not overshoot)."""
+    J, d0, Ts = 4.8e-4, 0.3, 7e-4
+    obs = DisturbanceObserver(bandwidth, 6.07e-3, Ts)
+    Ad, Bd = _double_integrator(J, Ts)
+    x, est = np.zeros(2), []
+    for _ in range(int(1.5 / Ts)):
+        est.append(obs.estimate(J))
+        obs.advance(x[0], 0.0, J)
+        x = Ad @ x + Bd @ np.array([0.0, d0])
+    t, w = np.arange(len(est)) * Ts, 2 * math.pi * bandwidth
+    exact = d0 * (1 - np.exp(-w * t) * (1 + w * t + (w * t) ** 2 / 2))
+    assert np.max(np.abs(np.array(est) - exact)) <= 1.5 * Ts * 2 * math.exp(-2) * w * d0
+    assert max(est) <= d0 * (1 + 1e-9) and est[-1] == pytest.approx(d0, rel=1e-6)
+
+
+def test_disturbance_observer_sees_a_torque_constant_error_through_the_filter():
+    """The plant driven by k F(v), F the command filter the observer models: a held command v0 from rest makes the
+    mismatch (k - 1) F v0, and the estimate settles at (k - 1) v0 (the final value of Q F (k - 1) v0)."""
+    J, tau, Ts, k, v0 = 4.8e-4, 6.07e-3, 7e-4, 0.8, 0.5
+    obs = DisturbanceObserver(10.0, tau, Ts)
+    Ad, Bd = _double_integrator(J, Ts, tau)
+    x = np.zeros(3)
+    for _ in range(int(0.6 / Ts)):
+        d = obs.estimate(J)
+        obs.advance(x[0], v0, J)
+        x = Ad @ x + Bd @ np.array([k * v0, 0.0])
+    assert d == pytest.approx((k - 1) * v0, rel=1e-6)
+
+
+def test_disturbance_observer_stays_bounded_under_saturation():
+    """Cancelling a torque above the limit: the command saturates, q runs away, and the observer, fed the
+    saturated command, still estimates the real d0 (monotone, never beyond it): no windup."""
+    J, d0, limit, Ts = 4.8e-4, -12.0, 9.45, 7e-4
+    obs = DisturbanceObserver(10.0, 0.0, Ts)
+    Ad, Bd = _double_integrator(J, Ts)
+    x, est = np.zeros(2), []
+    for _ in range(int(0.5 / Ts)):
+        d = obs.estimate(J)
+        u = min(max(-d - 50.0 * x[0], -limit), limit)
+        obs.advance(x[0], u, J)
+        x = Ad @ x + Bd @ np.array([u, d0])
+        est.append(d)
+    assert abs(x[0]) > 100  # it ran away: the limit cannot hold d0
+    assert min(est) >= d0 * (1 + 1e-9) and est[-1] == pytest.approx(d0, rel=1e-6)
+    assert np.all(np.diff(est) <= 1e-12)
+
+
+@pytest.mark.parametrize("fade", [False, True])
+def test_designed_observer_is_in_its_linear_form(thesis, fade):
+    """With ``observer_bandwidth`` the linear form at a held pose is the loop u = K0 y - c d_hat, d_hat = Dq e + Dv v
+    closed around the nominal form K0: at every z, (K0 - c (Dq - g Dv) [1, 0])/(1 + c Dv), from the observer's and
+    the nominal form's own responses (g the gravity compensation's slope; c = 1, or with ``observer_fade`` 1 - the
+    coupler schedule's weight)."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.0, target=1.5707963),)
+    Ts = thesis.integrator.step
+    with_o = Designed(DesignedController(name="d", observer_bandwidth=15.0, observer_fade=fade, sample_time=Ts),
+                      thesis, tables, steps, 9.45, 1e-4)
+    without = Designed(DesignedController(name="d", sample_time=Ts), thesis, tables, steps, 9.45, 1e-4)
+    q = 0.6
+    z = np.exp(1j * np.linspace(0.02, 3.0, 11))
+    K0 = without.linear_form(q).response(z)[:, 0, :]
+    D = with_o.observer.state_space(with_o.model_inertia(q)).response(z)[:, 0, :]
+    g = gravity_slope("exact", thesis, tables, q)
+    c = 1 - with_o.coupler_weight(q) if fade else 1.0
+    Dq, Dv = c * D[:, 0], c * D[:, 1]
+    expected = (K0 - np.stack([Dq - g * Dv, 0 * z], 1)) / (1 + Dv)[:, None]
+    L = with_o.linear_form(q)
+    assert L.n_states == without.linear_form(q).n_states + with_o.observer.A.shape[0]
+    assert L.response(z)[:, 0, :] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_designed_integral_band_holds_the_integral_outside_it(thesis):
+    """With ``integral_band`` the integral grows in the hold only while |q_ref - q| is inside the band (as k rate Ts
+    times the PD error, the closed form of test_designed_integral_only_in_the_holds); outside it, it keeps its
+    value (the step to the new measurement passes through the rate estimates, not the integral)."""
+    tables = pose_tables(thesis)
+    Ts = thesis.integrator.step
+    target = 1.5707963
+    spec = DesignedController(name="d", integral_rate=8.0, integral_band=0.02, sample_time=Ts)
+    ctl = Designed(spec, thesis, tables, (Step(at=0.0, target=target),), 9.45, 1e-4)
+    t0 = ctl.move_time + 0.01
+
+    def held(q, k0, n):
+        y = {"motor_angle": q, "coupler_angle": float(tables.at("coupler_angle", q))}
+        out = []
+        for k in range(n):
+            ctl.update(t0 + (k0 + k) * Ts, y)
+            out.append(ctl.internals()["integral [N m]"])
+        return np.array(out)
+
+    y = {"motor_angle": target - 0.01, "coupler_angle": float(tables.at("coupler_angle", target - 0.01))}
+    for k in range(int(ctl.move_time / Ts) - 1):  # the move: the rate estimates settle on the held measurement
+        ctl.update(k * Ts, y)
+    inside = held(target - 0.01, 0, 50)
+    kp, _ = ctl.motor_gains(target)
+    e = kp * 0.01 + ctl.coupler_weight(target) * spec.coupler_gain * (
+        float(tables.at("coupler_angle", target)) - float(tables.at("coupler_angle", target - 0.01)))
+    assert inside == pytest.approx(np.arange(50) * 8.0 * Ts * e, rel=1e-6, abs=1e-12)
+    outside = held(target - 0.05, 50, 50)
+    assert outside == pytest.approx(np.full(50, 50 * 8.0 * Ts * e), rel=1e-6)

@@ -195,6 +195,60 @@ class Integral:
         return lti.siso(1.0, self.gain, 1.0, 0.0)
 
 
+class DisturbanceObserver:
+    """The lumped torque the nominal rigid model does not explain, estimated (an extended-state observer) for cancelling.
+
+    The model: J e'' = T_f + d, e = q - q_ref the tracking error, T_f = F(s) v the command filter of the
+    controller's model (F = 1/(tau s + 1)) on v, the feedback part of the torque actually commanded (the saturated
+    command less feedforward and gravity compensation), and d every mismatch held constant: a torque-constant
+    error (a factor on the whole command), a payload's weight, an inertia error. Written per unit inertia (inputs
+    e and v/J, states e, e', T_f/J, d/J) it is discretised exactly for the held command; the observer
+    x+ = Phi x + Gamma v/J + L (e - x_e) places the error poles of (e, e', d/J) at exp(-w Ts) three times
+    (Ackermann's formula, w = 2 pi ``bandwidth``) and leaves the filter's own pole: so d_hat/d is, as Ts -> 0,
+    the binomial low-pass w^3/(s + w)^3, a step d estimated as d (1 - e^(-w t) (1 + w t + (w t)^2/2)). The
+    estimate at a sample comes from the inputs up to the one before (no algebraic loop with the command it
+    corrects); fed the saturated command it estimates the real mismatch under saturation too, so it cannot wind
+    up.
+    """
+
+    def __init__(self, bandwidth: float, filter_time: float, sample_time: float):
+        from fbl_cli.control.reduction import zoh_matrices
+
+        if filter_time > 0:  # states e, e', T_f/J, d/J
+            A = np.array([[0, 1, 0, 0], [0, 0, 1, 1], [0, 0, -1 / filter_time, 0], [0, 0, 0, 0.0]])
+            B = np.array([[0], [0], [1 / filter_time], [0.0]])
+        else:  # states e, e', d/J: v acts directly
+            A, B = np.array([[0, 1, 0], [0, 0, 1], [0, 0, 0.0]]), np.array([[0], [1], [0.0]])
+        Phi, Gamma = zoh_matrices(A, B, sample_time)
+        kept = [0, 1, A.shape[0] - 1]  # the observed error states; the filter's state is the model's own
+        P, C = Phi[np.ix_(kept, kept)], np.array([[1.0, 0.0, 0.0]])
+        a = math.exp(-2 * math.pi * bandwidth * sample_time)
+        O = np.vstack([C, C @ P, C @ P @ P])
+        M = P - a * np.eye(3)
+        gain = np.zeros(A.shape[0])
+        gain[kept] = (M @ M @ M @ np.linalg.solve(O, np.array([0.0, 0.0, 1.0])))
+        self.A = Phi - np.outer(gain, np.eye(A.shape[0])[0])
+        self.B = np.column_stack([gain, Gamma[:, 0]])  # inputs (e, v/J)
+        self.x = np.zeros(A.shape[0])
+
+    def reset(self):
+        self.x[:] = 0.0
+
+    def estimate(self, inertia: float) -> float:
+        """d_hat [N m] at this sample (from the inputs up to the last one), for the model's inertia J [kg m^2]."""
+        return inertia * float(self.x[-1])
+
+    def advance(self, error: float, feedback_torque: float, inertia: float):
+        """The state over one sample with this sample's tracking error e [rad] and commanded feedback v [N m]."""
+        self.x = self.A @ self.x + self.B @ np.array([error, feedback_torque / inertia])
+
+    def state_space(self, inertia: float) -> lti.Discrete:
+        """inputs (e [rad], v [N m]) -> d_hat [N m] as a discrete block at a held inertia J (no direct term)."""
+        c = np.zeros((1, self.x.size))
+        c[0, -1] = inertia
+        return lti.Discrete(self.A, self.B * np.array([1.0, 1 / inertia]), c, np.zeros((1, 2)))
+
+
 class Lead:
     """(tau s + 1)/(tau/ratio s + 1) = ratio - (ratio - 1)/(tau/ratio s + 1), exact for a held input."""
 
@@ -214,6 +268,20 @@ class Lead:
     def state_space(self) -> lti.Discrete:
         """``output`` as a discrete block: x[k+1] = a x + (1 - a) u, y = ratio u + (1 - ratio) x."""
         return lti.siso(self.a, 1 - self.a, 1 - self.ratio, self.ratio)
+
+
+def observed(base: lti.Discrete, observer: lti.Discrete, gravity_slope: float) -> lti.Discrete:
+    """The command u = base(y) - d_hat with the disturbance observer closed around it (y = (q, theta2) deviations
+    at a held pose): the observer reads e = q and v = u - gravity_slope q (the command less the gravity
+    compensation's deviation), and its d_hat has no direct term, so the loop through it has no algebraic part."""
+    if np.any(observer.D):
+        raise ValueError("the observer must have no direct term")
+    A0, B0, C0, D0 = base.A, base.B, base.C, base.D
+    Ad, Bq, Bv, Cd = observer.A, observer.B[:, :1], observer.B[:, 1:], observer.C
+    e1 = np.array([[1.0, 0.0]])
+    A = np.block([[A0, np.zeros((A0.shape[0], Ad.shape[0]))], [Bv @ C0, Ad - Bv @ Cd]])
+    B = np.vstack([B0, (Bq - gravity_slope * Bv) @ e1 + Bv @ D0])
+    return lti.Discrete(A, B, np.hstack([C0, -Cd]), D0)
 
 
 class Designed:
@@ -261,11 +329,13 @@ class Designed:
         self._coupler, self._coupler_rate = tables.at("coupler_angle", q_s), tables.slope("coupler_angle", q_s) * qd_s
         self.limit = limit
         self.integral = Integral(spec.integral_rate, spec.integral_limit, spec.sample_time)
+        self.observer = (DisturbanceObserver(spec.observer_bandwidth, tau, spec.sample_time)
+                         if spec.observer_bandwidth else None)
         self._moves = tuple((s.at, s.at + d) for s, d in zip(steps, self.move_times))
         self._last: dict[str, float] = {}
 
     def reset(self):
-        for part in (self.rate, self.coupler_rate, self.lead, self.integral):
+        for part in (self.rate, self.coupler_rate, self.lead, self.integral) + ((self.observer,) if self.observer else ()):
             part.reset()
         self._last = {}
 
@@ -282,12 +352,21 @@ class Designed:
         fb = self.lead.output(pd) + w * self.spec.coupler_damping * (theta2_rate_s - coupler_rate)
         g = gravity_compensation(self.spec.gravity_compensation, self.study, self.tables, q)
         held = not any(start <= t < end for start, end in self._moves)
-        integral = self.integral.output(pd, ff + fb + g, self.limit) if held else self.integral.reset()
+        band = self.spec.integral_band  # outside it the integrator holds its value (conditional integration)
+        grows = band is None or abs(q_s - q) < band
+        integral = self.integral.output(pd if grows else 0.0, ff + fb + g, self.limit) if held else self.integral.reset()
         self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
                       "gravity_compensation [N m]": g}
         if self.spec.integral_rate > 0:
             self._last["integral [N m]"] = integral
-        return ff + fb + g + integral
+        command = ff + fb + g + integral
+        if self.observer is not None:  # cancel the estimated mismatch; the observer sees what is really commanded
+            J = self.model_inertia(q_s)
+            d = self.observer.estimate(J)
+            command -= self.observer_weight(q_s) * d
+            self.observer.advance(q - q_s, min(max(command, -self.limit), self.limit) - ff - g, J)
+            self._last["disturbance_estimate [N m]"] = d
+        return command
 
     def internals(self) -> dict[str, float]:
         return self._last
@@ -302,6 +381,17 @@ class Designed:
         or the coupler schedule's (``coupler_weight``)."""
         span = self.spec.inertia_span
         return self.coupler_weight(q_ref) if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
+
+    def observer_weight(self, q_ref: float) -> float:
+        """The share of the disturbance estimate cancelled at q_ref: 1, or with ``observer_fade`` 1 - ``coupler_weight``
+        (none at the toggle, where the rigid model's decoupled four-bar is least like the plant)."""
+        return 1.0 - self.coupler_weight(q_ref) if self.spec.observer_fade else 1.0
+
+    def model_inertia(self, q_ref: float) -> float:
+        """The inertia [kg m^2] of the disturbance observer's model at q_ref: the toggle's (rotor and r alone) blended
+        with the rigid mechanism's J(q_ref) + J_rotor by ``inertia_weight``, as the inertia schedule blends them."""
+        w = self.inertia_weight(q_ref)
+        return w * self.toggle_inertia + (1 - w) * (float(self.tables.at("inertia", q_ref)) + self.rotor)
 
     def motor_gains(self, q_ref: float) -> tuple[float, float]:
         """(Kp [N m/rad], Kd [N m s/rad]) of the motor loop at the shaped reference q_ref.
@@ -333,5 +423,10 @@ class Designed:
         on_pd = self.lead.state_space()
         if self.spec.integral_rate > 0:  # held pose: the integrator runs on the same PD error (within its clamp)
             on_pd = lti.added(on_pd, self.integral.state_space())
-        return lti.added(lti.series(pd, on_pd),
+        base = lti.added(lti.series(pd, on_pd),
                          lti.series(coupler_rate, lti.static(-w * self.spec.coupler_damping)), lti.static([g, 0.0]))
+        if self.observer is None:
+            return base
+        block = self.observer.state_space(self.model_inertia(q))
+        block = lti.Discrete(block.A, block.B, self.observer_weight(q) * block.C, block.D)
+        return observed(base, block, g)

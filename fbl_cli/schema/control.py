@@ -145,6 +145,17 @@ class DesignedController(_Controller):
     integral_limit: float = Field(
         1.0, gt=0, description="Anti-windup: the integral torque is clamped to +-this, and does not grow while the "
                                "command is at the torque limit in its direction [N m]")
+    integral_band: float | None = Field(
+        None, gt=0, description="The integral grows only while the motor angle is within this of the shaped "
+                                "reference (the transient after a move is the PD's, not the integrator's); outside "
+                                "it the integral holds its value; None: always in the holds [rad]")
+    observer_bandwidth: float | None = Field(
+        None, gt=0, description="A disturbance observer: the torque the nominal rigid model does not explain (a "
+                                "torque-constant error, a payload, an inertia error), estimated through the binomial "
+                                "low-pass w^3/(s + w)^3 of this bandwidth and subtracted from the command; None: none [Hz]")
+    observer_fade: bool = Field(
+        False, description="Cancel the disturbance estimate in the share 1 - the coupler schedule's weight: none at the "
+                           "toggle, nearly all away from it [-]")
 
 
 ControllerSpec = Annotated[Union[PDLQRController, PDController, DesignedController], Field(discriminator="type")]
