@@ -392,3 +392,23 @@ def test_designed_integral_band_holds_the_integral_outside_it(thesis):
     assert inside == pytest.approx(np.arange(50) * 8.0 * Ts * e, rel=1e-6, abs=1e-12)
     outside = held(target - 0.05, 50, 50)
     assert outside == pytest.approx(np.full(50, 50 * 8.0 * Ts * e), rel=1e-6)
+
+
+@pytest.mark.parametrize("q", [0.0, 0.4, 1.5707963])
+def test_designed_integral_fade_scales_its_linear_form(thesis, q):
+    """With ``integral_fade`` the integrator's part of the linear form (the form less the one without integral) is
+    1 - coupler_weight(q) times the unfaded part: none at the toggle q = 0, nearly all at the target."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.0, target=1.5707963),)
+    Ts = thesis.integrator.step
+
+    def built(**fields):
+        return Designed(DesignedController(name="d", sample_time=Ts, **fields), thesis, tables, steps, 9.45, 1e-4)
+
+    faded, plain, none = built(integral_rate=8.0, integral_fade=True), built(integral_rate=8.0), built()
+    z = np.exp(1j * np.linspace(0.05, 3.0, 9))
+    base = none.linear_form(q).response(z)
+    c = 1 - faded.coupler_weight(q)
+    assert (faded.linear_form(q).response(z) - base) == pytest.approx(c * (plain.linear_form(q).response(z) - base),
+                                                                      rel=1e-9, abs=1e-12)
+    assert faded.integral_weight(q) == c and (q != 0.0 or c == 0.0)

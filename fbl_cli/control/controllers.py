@@ -354,7 +354,8 @@ class Designed:
         held = not any(start <= t < end for start, end in self._moves)
         band = self.spec.integral_band  # outside it the integrator holds its value (conditional integration)
         grows = band is None or abs(q_s - q) < band
-        integral = self.integral.output(pd if grows else 0.0, ff + fb + g, self.limit) if held else self.integral.reset()
+        e_i = self.integral_weight(q_s) * pd if grows else 0.0
+        integral = self.integral.output(e_i, ff + fb + g, self.limit) if held else self.integral.reset()
         self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
                       "gravity_compensation [N m]": g}
         if self.spec.integral_rate > 0:
@@ -381,6 +382,12 @@ class Designed:
         or the coupler schedule's (``coupler_weight``)."""
         span = self.spec.inertia_span
         return self.coupler_weight(q_ref) if span is None else 1.0 / (1.0 + (q_ref / span) ** 2)
+
+    def integral_weight(self, q_ref: float) -> float:
+        """The share of the PD error the integral integrates at q_ref: 1, or with ``integral_fade`` 1 - ``coupler_weight``
+        (none at the toggle: driving the error to zero there drives the loop onto the branch point, where every loop
+        here is linearly unstable)."""
+        return 1.0 - self.coupler_weight(q_ref) if self.spec.integral_fade else 1.0
 
     def observer_weight(self, q_ref: float) -> float:
         """The share of the disturbance estimate cancelled at q_ref: 1, or with ``observer_fade`` 1 - ``coupler_weight``
@@ -422,7 +429,7 @@ class Designed:
         g = gravity_slope(self.spec.gravity_compensation, self.study, self.tables, q)
         on_pd = self.lead.state_space()
         if self.spec.integral_rate > 0:  # held pose: the integrator runs on the same PD error (within its clamp)
-            on_pd = lti.added(on_pd, self.integral.state_space())
+            on_pd = lti.added(on_pd, lti.series(self.integral.state_space(), lti.static(self.integral_weight(q))))
         base = lti.added(lti.series(pd, on_pd),
                          lti.series(coupler_rate, lti.static(-w * self.spec.coupler_damping)), lti.static([g, 0.0]))
         if self.observer is None:

@@ -149,6 +149,10 @@ class DesignedController(_Controller):
         None, gt=0, description="The integral grows only while the motor angle is within this of the shaped "
                                 "reference (the transient after a move is the PD's, not the integrator's); outside "
                                 "it the integral holds its value; None: always in the holds [rad]")
+    integral_fade: bool = Field(
+        False, description="Integrate the PD error in the share 1 - the coupler schedule's weight: not at the toggle, "
+                           "where a zero error is the branch point itself (the held-motor trim every loop is unstable "
+                           "at), nearly all of it away from it [-]")
     observer_bandwidth: float | None = Field(
         None, gt=0, description="A disturbance observer: the torque the nominal rigid model does not explain (a "
                                 "torque-constant error, a payload, an inertia error), estimated through the binomial "
