@@ -16,6 +16,15 @@ unstable for every loop: see ``control.loop_analysis``); "min DM pose" names whe
         --uncertainty both --samples 200 --jobs 2 --store /tmp/tradeoff
     python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --vary integral_rate 8 \
         --vary toggle_move_time none 0.12 --uncertainty both --samples 40 --jobs 2   # README's trade-off rows
+    python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --vary observer_bandwidth 10 20 \
+        --uncertainty both --samples 40 --jobs 2         # the disturbance-observer rows (--set observer_fade true)
+    python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --set integral_rate 4 --set toggle_move_time 0.1 \
+        --vary integral_band 0.02 0.01 --uncertainty both --samples 40 --jobs 2   # the guarded-integral rows
+    python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --set toggle_move_time 0.1 --set integral_fade true \
+        --vary integral_rate 4 8 --uncertainty both --samples 40 --jobs 2
+
+With --uncertainty each variant's corners and Monte Carlo cases are counted (meeting every target / ok /
+failed, i.e. running away / all) and, for the cases not meeting them, how many miss each target.
 """
 
 from __future__ import annotations
