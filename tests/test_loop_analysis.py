@@ -139,6 +139,39 @@ def test_linear_form_is_the_controllers_own_update(thesis, name):
     np.testing.assert_allclose(nonlinear, linear, rtol=1e-4, atol=1e-4 * np.max(np.abs(linear)))
 
 
+@pytest.mark.parametrize("fields", [
+    {"observer_bandwidth": 15.0}, {"observer_bandwidth": 15.0, "observer_fade": True},
+    {"integral_rate": 8.0, "integral_fade": True}, {"integral_rate": 8.0, "integral_band": 0.02},
+])
+def test_designed_options_linear_form_is_their_own_update(thesis, fields):
+    """The designed controller's options (disturbance observer, faded or banded integral): at a held pose their
+    linear form is what their update does with small measurement deviations, as for the defaults above."""
+    study, plant, tables, _ = thesis
+    spec = next(c for c in study.control.controllers if c.type == "designed")
+    spec = spec.model_copy(update={"sample_time": study.integrator.step, **fields})
+    limit = Actuator(study.motor, study.control.command, study.control.command_filter).limit
+    ctl = _controller(spec, study, tables, plant, limit, {})
+    q = 0.6
+    t0 = ctl.move_time + 0.05
+    ctl.reference = step_reference((Step(at=0.0, target=q),))
+    ctl._feedforward = np.zeros_like(ctl._feedforward)
+    ctl._coupler = np.full_like(ctl._coupler, float(tables.at("coupler_angle", q)))
+    ctl._coupler_rate = np.zeros_like(ctl._coupler_rate)
+    at = {"motor_angle": q, "coupler_angle": float(tables.at("coupler_angle", q))}
+    # the rate estimates start at the pose: no first-sample spike, which would saturate the command the observer reads
+    ctl.rate.initial, ctl.coupler_rate.initial = at["motor_angle"], at["coupler_angle"]
+    dy = 1e-6 * np.random.default_rng(2).standard_normal((200, 2))
+
+    def run(dev):
+        ctl.reset()
+        return np.array([ctl.update(t0 + k * ctl.sample_time, {n: at[n] + d for n, d in zip(ctl.measures, row)})
+                         for k, row in enumerate(dev)])
+
+    nonlinear = run(dy) - run(np.zeros_like(dy))
+    linear = ctl.linear_form(q).simulate(dy)[:, 0]
+    np.testing.assert_allclose(nonlinear, linear, rtol=1e-4, atol=1e-4 * np.max(np.abs(linear)))
+
+
 @pytest.mark.parametrize("changes, quiet_at, lost_at", [
     ({"bandwidth": 20.0, "target_rise_time": 0.07, "coupler_span": None, "damping_ratio": 0.8,
       "inertia_schedule": False}, 0.7, 1.25),  # as issue 14 measured it
