@@ -22,6 +22,8 @@ unstable for every loop: see ``control.loop_analysis``); "min DM pose" names whe
         --vary integral_band 0.02 0.01 --uncertainty both --samples 40 --jobs 2   # the guarded-integral rows
     python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --set toggle_move_time 0.1 --set integral_fade true \
         --vary integral_rate 4 8 --uncertainty both --samples 40 --jobs 2
+    python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --set toggle_move_time 0.1 --set integral_rate 4 \
+        --vary integral_limit 0.02 --uncertainty both --samples 40 --jobs 2
 
 With --uncertainty each variant's corners and Monte Carlo cases are counted (meeting every target / ok /
 failed, i.e. running away / all) and, for the cases not meeting them, how many miss each target.
