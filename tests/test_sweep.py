@@ -309,7 +309,10 @@ def test_interrupted_run_keeps_what_finished_and_resumes(tiny):
         ran.append(task.key)
         return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash, True, "fake")
 
+    handed = []
+
     def interrupted(tasks, on_result):
+        handed.extend(t.key for t in tasks)
         on_result(fake(tasks[0]))
         on_result(failed_result(tasks[1], "injected failure"))
         raise KeyboardInterrupt
@@ -319,10 +322,11 @@ def test_interrupted_run_keeps_what_finished_and_resumes(tiny):
     result = info.value.result
     assert result.interrupted and not result.success and result.kept == 1
     assert result.message == "interrupted: 1 of 3 configurations kept (1 failed, run again on resume)"
-    assert [r.message for r in result.results][2] == "not run: the sweep was interrupted"
+    messages = {r.key: r.message for r in result.results}
+    assert messages[handed[2]] == "not run: the sweep was interrupted"
     ran.clear()
     again = run_sweep(sweep, store, lambda tasks, on_result: [on_result(fake(t)) for t in tasks])
-    assert again.success and ran == [t.key for t in sweep.tasks[1:]] and again.computed == set(ran)
+    assert again.success and ran == handed[1:] and again.computed == set(ran)
     frame = again.to_frame()
     assert list(frame["set links.a.lpm_units [-]"]) == [2, 2, 2] and list(frame["status"]) == ["ok"] * 3
 
@@ -632,3 +636,32 @@ def test_the_forkserver_preload_loads_every_compiled_function_the_integration_ca
     assert preload.warm_kernel()
     for name in ("residual", "predict", "newton_step", "tangent_values", "refactor"):
         assert getattr(kernel, name).signatures, name
+
+
+def test_configurations_are_handed_out_longest_first_and_come_back_in_sweep_order(tiny):
+    """The runner gets the largest models first (no long configuration left alone at the end); the bodies
+    counted per pattern are those of the model built, for the six-bar and a generic study."""
+    from fbl_cli.mechanism import build
+    from fbl_cli.sweep.run import MemoryStore
+    from fbl_cli.sweep.size import configuration_bodies, expected_seconds
+    from fbl_cli.sweep.worker import ConfigurationResult
+
+    sweep = define_sweep(tiny, "all", axes=[Axis("integrator.step", (1e-3, 5e-4))])
+    handed = []
+
+    def runner(tasks, on_result):
+        handed.extend(tasks)
+        for t in tasks:
+            on_result(ConfigurationResult(t.key, t.order, t.pattern, t.values, t.hash, True, "fake"))
+
+    result = run_sweep(sweep, MemoryStore(), runner)
+    costs = [expected_seconds(t) for t in handed]
+    assert sorted(t.key for t in handed) == sorted(t.key for t in sweep.tasks) and costs == sorted(costs, reverse=True)
+    assert handed[0].pattern == "FFF-FF" and handed[0].values == (("integrator.step", 5e-4),)
+    assert [r.key for r in result.results] == [t.key for t in sweep.tasks]
+    for pattern in ("RRR-RR", "FRF-RF", "FFF-FF"):
+        task = next(t for t in sweep.tasks if t.pattern == pattern)
+        assert configuration_bodies(task) == len(build(tiny, pattern).model.bodies), pattern
+    generic = load_study(STUDIES / "slider_crank_flexible.yaml")
+    for task in define_sweep(generic, "all").tasks:
+        assert configuration_bodies(task) == len(build(generic, task.pattern).model.bodies), task.pattern

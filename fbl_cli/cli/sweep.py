@@ -57,14 +57,11 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     has its links' columns and no motor sizing (motor_sizing 'n/a: no motor'). Exit code 1 if any
     configuration failed, 130 if interrupted.
     """
-    from fbl_cli.dynamics.trim import geometry_problem
-    from fbl_cli.output import sweep_store as sr
-    from fbl_cli.output import sweep_text
+    # light first (the definition, whether anything is to compute); the model's modules once the forkserver loads
+    from fbl_cli.output.sweep_layout import all_stored
     from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
-    from fbl_cli.sweep.executors import open_runner, run_configuration, start_workers_early
+    from fbl_cli.sweep.forkserver import start_workers_early
     from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
-    from fbl_cli.sweep.ranking import rigid_mass_note
-    from fbl_cli.sweep.run import SweepInterrupted, run_sweep
 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study)
@@ -83,8 +80,15 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     folder = Path(out) if out else Path("results") / st.name / definition.folder_name
-    if not resume or not all((sr.config_dir(folder, t.key) / sr.RESULT_FILE).is_file() for t in definition.tasks):
+    if not resume or not all_stored(folder, (t.key for t in definition.tasks)):
         start_workers_early(executor)  # something to compute: the workers' shared loading starts on another core
+    from fbl_cli.dynamics.trim import geometry_problem
+    from fbl_cli.output import sweep_store as sr
+    from fbl_cli.output import sweep_text
+    from fbl_cli.sweep.executors import open_runner, run_configuration
+    from fbl_cli.sweep.ranking import rigid_mass_note
+    from fbl_cli.sweep.run import SweepInterrupted, run_sweep
+
     problem = geometry_problem(definition.study, definition.patterns[0])
     if problem:
         click.echo(f"error: {study}: geometry: {problem}", err=True)

@@ -28,23 +28,16 @@ from fbl_cli.sweep.ranking import Ranking, rank
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask
 from fbl_cli.sweep.worker import PHASES, ConfigurationResult, run_configuration, summary_columns
 from fbl_cli.sweep.run import SweepResult, results_frame
-from fbl_cli.output.files import atomic_write_text
+from fbl_cli.output.files import atomic_write_bytes, atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
 from fbl_cli.output.provenance import provenance
+from fbl_cli.output.sweep_layout import HISTORY_FILE, RESULT_FILE, SERIES_FILE, config_dir
 from fbl_cli.output.sweep_labels import FIGURES
 from fbl_cli.schema import RankingWeights
 
 FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
-RESULT_FILE = "result.json"
-SERIES_FILE = "timeseries.csv"
-HISTORY_FILE = "coordinates.npz"  # fbl_cli.dynamics.history.MotionHistory: for `fbl animate`
-
 
 # ---------------------------------------------------------------- per-configuration files
-
-def config_dir(out: Path, key: str) -> Path:
-    return out / "configs" / key
-
 
 def _json_safe(value):
     if isinstance(value, float) and not math.isfinite(value):
@@ -53,12 +46,11 @@ def _json_safe(value):
 
 
 def write_series(frame: pd.DataFrame, path: Path) -> Path:
-    """A numeric time series as CSV (header with units, %.10g like report.write_csv), atomically; fast."""
-    buf = _io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(list(frame.columns))
-    np.savetxt(buf, frame.to_numpy(float), fmt="%.10g", delimiter=",")
-    atomic_write_text(path, buf.getvalue())
+    """A numeric time series as CSV (header with units, %.10g like report.write_csv), atomically; the values
+    formatted compiled (``csv_format.numbers_csv``: the bytes of ``np.savetxt(.., fmt='%.10g')``)."""
+    from fbl_cli.output.csv_format import header_csv, numbers_csv  # numba: loaded in a sweep's workers anyway
+
+    atomic_write_bytes(path, header_csv(frame.columns) + numbers_csv(frame.to_numpy(float)))
     return path
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import multiprocessing
 import os
 import select
 import signal
@@ -24,7 +23,8 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterator, Sequence
 
-
+from fbl_cli.sweep.forkserver import PRELOAD, start_workers_early  # noqa: F401  (this module's names too)
+from fbl_cli.sweep.forkserver import context as _context, sigint_ignored as _sigint_ignored
 from fbl_cli.sweep.grid import SweepError, SweepTask
 from fbl_cli.sweep.worker import ConfigurationResult, failed_result, run_configuration
 
@@ -35,34 +35,7 @@ OnResult = Callable[[ConfigurationResult], None]
 Runner = Callable[[Sequence[SweepTask], OnResult], None]
 DIED = "worker process died abruptly (killed, crashed or out of memory), twice"
 PARENT_POLL = 0.2  # s: how often a worker checks its parent where the OS cannot tell it
-PRELOAD = ["fbl_cli.sweep.preload"]  # imported once in the forkserver, inherited by every worker: the worker
-# module, scipy.signal and the compiled kernel loaded (``sweep.preload``)
-
-
-def _context() -> multiprocessing.context.BaseContext:
-    """Forkserver with fbl preloaded (workers start in milliseconds, no inherited threads); else spawn.
-
-    The forkserver is started with Ctrl-C ignored, which every process it forks inherits from
-    its first instant: a terminal's Ctrl-C reaches only the sweep, which stops the workers.
-    """
-    if "forkserver" in multiprocessing.get_all_start_methods():
-        from multiprocessing import forkserver
-
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
-        with _sigint_ignored():  # a few milliseconds: the server is spawned, not waited for
-            forkserver.ensure_running()
-        return ctx
-    return multiprocessing.get_context("spawn")
-
-
-def start_workers_early(executor: str) -> None:
-    """Start the local pool's forkserver now, so that it loads what the workers share (``PRELOAD``) on
-    another core while this process prepares the sweep; the pool, opened later, forks from it."""
-    if executor == "local":
-        _context()
-
-
+DASK_POLL = 0.2  # s: how often a Dask sweep looks for Ctrl-C while no result comes
 def _parent_alive(parent: int) -> bool:
     try:
         os.kill(parent, 0)
@@ -122,7 +95,11 @@ def _pool_pass(queue: deque, jobs: int, worker: Worker, on_result: OnResult,
             while queue or inflight:
                 while queue and len(inflight) < jobs:
                     task = queue.popleft()
-                    inflight[pool.submit(worker, task)] = task
+                    try:
+                        inflight[pool.submit(worker, task)] = task
+                    except BrokenProcessPool:  # a worker died while tasks were handed out: this one never ran
+                        queue.appendleft(task)
+                        return list(inflight.values())
                 done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                 for fut in done:
                     task = inflight.pop(fut)
@@ -162,18 +139,30 @@ def run_local(tasks: Sequence[SweepTask], jobs: int, on_result: OnResult,
 def run_dask(tasks: Sequence[SweepTask], client, on_result: OnResult, worker: Worker = run_configuration,
              failed: Failed = failed_result) -> None:
     """Run tasks on a Dask distributed client; a task whose workers keep dying is reported failed."""
-    from distributed import as_completed
+    from distributed import wait as dask_wait
 
     futures = {client.submit(worker, t, key=f"fbl-sweep-{t.key}-{time.time_ns()}", pure=False): t for t in tasks}
     try:
-        for fut in as_completed(list(futures)):
-            task = futures[fut]
-            try:
-                result = fut.result()
-            except Exception as exc:  # KilledWorker, CancelledError, ...
-                result = failed(task, f"dask: {type(exc).__name__}: {' '.join(str(exc).split())}")
-            on_result(result)
-            fut.release()
+        with _sigint_recorded() as caught:  # Ctrl-C is seen here, between results, every DASK_POLL at most
+            pending = list(futures)
+            while pending:
+                try:
+                    done, not_done = dask_wait(pending, timeout=DASK_POLL, return_when="FIRST_COMPLETED")
+                except TimeoutError:
+                    done, not_done = set(), pending
+                for fut in [f for f in pending if f in done]:
+                    if caught:
+                        break
+                    task = futures[fut]
+                    try:
+                        result = fut.result()
+                    except Exception as exc:  # KilledWorker, CancelledError, ...
+                        result = failed(task, f"dask: {type(exc).__name__}: {' '.join(str(exc).split())}")
+                    on_result(result)
+                    fut.release()
+                if caught:
+                    raise KeyboardInterrupt
+                pending = [f for f in pending if f in not_done]
     except BaseException:  # Ctrl-C: what has not run is not wanted any more
         with contextlib.suppress(Exception):
             client.cancel(list(futures), force=True)
@@ -195,15 +184,18 @@ def _quiet(loggers: Sequence[str] = ("distributed", "tornado", "asyncio")) -> It
 
 
 @contextlib.contextmanager
-def _sigint_ignored() -> Iterator[None]:
-    """Ignore Ctrl-C while inside (main thread only); a process started inside keeps ignoring it (SIG_IGN survives exec)."""
+def _sigint_recorded() -> Iterator[list[int]]:
+    """Ctrl-C recorded in the list yielded, for the block to act on, not raised (main thread only): raised, it
+    can land inside a garbage-collector callback (distributed installs one), which swallows it and prints its
+    traceback. Outside the main thread the list stays empty."""
+    caught: list[int] = []
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield caught
         return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
     try:
-        yield
-    finally:  # None: the handler was not Python's; Python's own then, never a lasting SIG_IGN
+        yield caught
+    finally:
         signal.signal(signal.SIGINT, old if old is not None else signal.default_int_handler)
 
 

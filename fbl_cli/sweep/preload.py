@@ -1,5 +1,5 @@
 """What the sweep's forkserver loads once for every worker it forks: the worker module, scipy.signal (the
-metrics' filter) and the compiled kernel's machine code.
+metrics' filter), the compiled kernel's machine code and the compiled CSV formatter (``output.csv_format``).
 
 numba loads each compiled function from its cache on the function's first call, in each process
 (~0.3 s on an idle core for the integrator's); driven once here, on a two-body model with every kind of
@@ -9,6 +9,7 @@ Imported for that effect by ``sweep.executors``' forkserver (``PRELOAD``); nothi
 
 from __future__ import annotations
 
+import numpy as np
 import scipy.signal  # noqa: F401
 
 import fbl_cli.sweep.worker  # noqa: F401
@@ -35,4 +36,12 @@ def warm_kernel() -> bool:
         return False
 
 
+def warm_csv() -> bool:
+    """The time series' CSV formatter called once (its machine code loaded from numba's cache)."""
+    from fbl_cli.output.csv_format import numbers_csv
+
+    return numbers_csv(np.array([[0.0, -1.5e-7, 2.0]])) == b"0,-1.5e-07,2\n"
+
+
 warm_kernel()
+warm_csv()

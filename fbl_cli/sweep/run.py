@@ -20,6 +20,7 @@ import pandas as pd
 
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask, axis_header, setting_header
 from fbl_cli.sweep.executors import Runner
+from fbl_cli.sweep.size import expected_seconds
 from fbl_cli.sweep.worker import CONTROL_COLUMNS, ConfigurationResult, metric_columns, summary_columns
 
 
@@ -151,7 +152,8 @@ def _collect(sweep: SweepDefinition, store: SweepStore, computed: set[str], star
 
 def run_sweep(sweep: SweepDefinition, store: SweepStore, runner: Runner, resume: bool = True,
               progress: Callable[[SweepProgress], None] | None = None) -> SweepResult:
-    """Run the configurations not already stored ok (with ``resume``), storing each as it finishes.
+    """Run the configurations not already stored ok (with ``resume``), storing each as it finishes; they are
+    handed out longest first (``sweep.size.expected_seconds``), the results come back in sweep order.
 
     On Ctrl-C the runner stops its workers and ``SweepInterrupted`` is raised with the result
     of what was kept; the stored configurations stay, so the same call resumes.
@@ -160,6 +162,7 @@ def run_sweep(sweep: SweepDefinition, store: SweepStore, runner: Runner, resume:
     tasks = sweep.tasks
     stored = {t.key: store.load(t) for t in tasks} if resume else {}
     todo = [t for t in tasks if not (stored.get(t.key) and stored[t.key].success)]
+    todo.sort(key=expected_seconds, reverse=True)  # the longest first; results are kept in sweep order
     skipped = len(tasks) - len(todo)
     counts = {"done": skipped, "failed": 0}
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from fbl_cli.schema import Study, Sweep
-from fbl_cli.schema.size import STEP_SECONDS_PER_BODY, _human_seconds
-from fbl_cli.sweep.grid import Axis, SweepError, apply_values, axes_from_spec, combine, resolve_patterns
+from fbl_cli.schema import LINK_NAMES, Study, Sweep, flexible_links
+from fbl_cli.schema.size import STEP_SECONDS_PER_BODY, _human_seconds, link_bodies
+from fbl_cli.sweep.grid import Axis, SweepError, SweepTask, apply_values, axes_from_spec, combine, resolve_patterns
 
 MAX_CONFIGURATIONS = 10_000
 """Most configurations a sweep runs unless `--max-configurations` says more: each is validated and hashed
@@ -55,6 +55,24 @@ def size_problem(study: Study, patterns: Sequence[str], axes: Sequence[Axis], mo
     return (f"the sweep has {total:,} configurations ({len(patterns)} patterns x {points:,} grid points, axes "
             f"{sizes}{', zipped' if mode == 'zip' and axes else ''}): about {_human_seconds(prepare)} to prepare"
             f"{run}; fbl runs at most {maximum:,} (--max-configurations N raises the bound)")
+
+
+def configuration_bodies(task: SweepTask) -> int:
+    """Bodies of the model ``task`` builds: its pattern's flexible links in N + 1 pieces, the others in one."""
+    study = task.study
+    if study.links is None:
+        return study.mechanism.with_pattern(task.pattern).body_count(every_link_flexible=False)
+    flex = flexible_links(task.pattern)
+    return sum(link_bodies(getattr(study.links, n).pieces, flex[n], halves=n == "r1") for n in LINK_NAMES)
+
+
+def expected_seconds(task: SweepTask) -> float:
+    """About how long ``task``'s integration takes [s]: steps x bodies x ``STEP_SECONDS_PER_BODY`` (a
+    motion table's length unknown here: one second). Only its order matters: the sweep hands out the
+    longest configurations first, so that no long one is left to run alone at the end."""
+    study = task.study
+    end = sum(seg.duration + seg.hold for seg in study.reference.segments) or 1.0
+    return STEP_SECONDS_PER_BODY * configuration_bodies(task) * end / study.integrator.step
 
 
 FULL_CHECK_POINTS = 200
