@@ -392,3 +392,28 @@ def test_refactorisation_on_the_stored_order_solves_the_new_matrix():
     kernel.lu_solve(b, *solver._factors, np.empty_like(b), x)
     reference = splu(A).solve(b)
     assert np.max(np.abs(x - reference)) <= 1e-10 * np.max(np.abs(reference))
+
+
+def test_compiled_step_bookkeeping_is_the_numpy_arithmetic_bit_for_bit():
+    """kernel.step_acceleration and kernel.step_rates (a_{n+1}, the jerk and multiplier rates, their maxima)
+    give exactly the numpy expressions the integrator evaluated before, nan and empty vectors included."""
+    pytest.importorskip("numba")
+    from fbl_cli.multibody import kernel
+
+    rng = np.random.default_rng(15)
+    n, m = 126, 120
+    qdd_old, a0, qdd = (rng.standard_normal(n) * 10.0 ** rng.integers(-8, 4, n) for _ in range(3))
+    lam_old, lam = rng.standard_normal(m), rng.standard_normal(m) * 1e3
+    r = 0.6
+    am, af = (2 * r - 1) / (r + 1), r / (r + 1)
+    a1 = np.empty(n)
+    kernel.step_acceleration(qdd_old, a0, qdd, am, af, a1)
+    assert np.array_equal(a1, (af * qdd_old - am * a0 + (1 - af) * qdd) / (1 - am))
+    span = 7e-4 + 6.9e-4
+    jerk, rate = np.empty(n), np.empty(m)
+    largest_jerk, largest_qdd = kernel.step_rates(qdd, qdd_old, lam, lam_old, span, jerk, rate)
+    assert np.array_equal(jerk, (qdd - qdd_old) / span) and np.array_equal(rate, (lam - lam_old) / span)
+    assert largest_jerk == float(abs(jerk).max()) and largest_qdd == float(abs(qdd).max())
+    qdd[5] = np.nan
+    assert np.isnan(kernel.step_rates(qdd, qdd_old, lam, lam_old, span, jerk, rate)[1])
+    assert kernel.step_rates(np.zeros(0), np.zeros(0), lam, lam_old, span, np.zeros(0), rate)[0] == 0.0

@@ -634,7 +634,7 @@ def test_the_forkserver_preload_loads_every_compiled_function_the_integration_ca
 
     assert executors.PRELOAD == ["fbl_cli.sweep.preload"]
     assert preload.warm_kernel()
-    for name in ("residual", "predict", "newton_step", "tangent_values", "refactor"):
+    for name in ("residual", "predict", "newton_step", "tangent_values", "refactor", "step_acceleration", "step_rates"):
         assert getattr(kernel, name).signatures, name
 
 

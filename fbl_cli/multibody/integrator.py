@@ -265,10 +265,13 @@ class GeneralizedAlpha:
         offset = (1 / 6 - d / 2 - self.beta) * (h * h - self._h_values ** 2)
         return a, s.v + offset * self._constrained_jerk[1]
 
-    def _set_jerk(self, jerk: np.ndarray):
-        """Keep the jerk estimate at the state, and its size against the accelerations' scale."""
-        scale = max(_largest(self.state.qdd), self._force / self._mass_max)
-        self._jerk, self._jerk_time = jerk, (_largest(jerk) / scale if scale > 0 else np.inf)
+    def _set_jerk(self, jerk: np.ndarray, largest_jerk: float | None = None, largest_qdd: float | None = None):
+        """Keep the jerk estimate at the state, and its size against the accelerations' scale (``largest_*``:
+        max |jerk| and max |q''| of the state if known)."""
+        largest_qdd = _largest(self.state.qdd) if largest_qdd is None else largest_qdd
+        largest_jerk = _largest(jerk) if largest_jerk is None else largest_jerk
+        scale = max(largest_qdd, self._force / self._mass_max)
+        self._jerk, self._jerk_time = jerk, (largest_jerk / scale if scale > 0 else np.inf)
 
     def _resolved(self, h: float) -> np.ndarray:
         """The jerk if a step h follows it (h |jerk| < UNRESOLVED times the accelerations' scale), else zeros.
@@ -417,7 +420,8 @@ class GeneralizedAlpha:
         if outcome == kernel.FAILED:
             return None
         self._residual = self._phi_max
-        a1 = (self.af * s.qdd - self.am * a0 + (1 - self.af) * qdd) / (1 - self.am)
+        a1 = np.empty(n)
+        kernel.step_acceleration(s.qdd, a0, qdd, self.am, self.af, a1)
         return State(s.t + h, q, v, qdd, lam), a1, a0
 
     def _newton(self, h, u, q, v, qdd, lam, fresh: bool) -> bool:
@@ -502,8 +506,13 @@ class GeneralizedAlpha:
         # undamped at rho_inf = 1) does not enter them
         s = self.state
         qdd_old, lam_old, h_old = self._previous if self._previous is not None else (s.qdd, s.lam, 0.0)
-        jerk = (new.qdd - qdd_old) / (h + h_old)
-        self._lam_rate = (new.lam - lam_old) / (h + h_old)
+        sizes = (None, None)
+        if self.compiled:  # the same arithmetic in one compiled call, with the maxima _set_jerk needs
+            jerk, self._lam_rate = np.empty_like(new.qdd), np.empty_like(new.lam)
+            sizes = kernel.step_rates(new.qdd, qdd_old, new.lam, lam_old, h + h_old, jerk, self._lam_rate)
+        else:
+            jerk = (new.qdd - qdd_old) / (h + h_old)
+            self._lam_rate = (new.lam - lam_old) / (h + h_old)
         self._previous = (s.qdd, s.lam, h)
         self._constrained_jerk = None
         self.a, self._h_values = a1, h
@@ -511,7 +520,7 @@ class GeneralizedAlpha:
         self.stats.steps += 1
         self.stats.max_constraint_residual = max(self.stats.max_constraint_residual, self._residual)
         self.stats.largest_step = max(self.stats.largest_step, h)
-        self._set_jerk(jerk)
+        self._set_jerk(jerk, *sizes)
 
     def _advance(self, h: float, u: np.ndarray, depth: int):
         out = self._solve_step(h, u)

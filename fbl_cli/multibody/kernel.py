@@ -296,6 +296,34 @@ def _predict(q_old, v0, a0, qdd_old, jerk, lam_old, lam_rate, h, am, af, gamma, 
         lam[k] = lam_old[k] + h * lam_rate[k]
 
 
+def _largest_abs(x):
+    """max |x| of a vector: 0 for an empty one, nan if it holds one (as numpy's ``abs(x).max()``)."""
+    m = 0.0
+    for k in range(x.shape[0]):
+        a = abs(x[k])
+        if a != a:
+            return a
+        if a > m:
+            m = a
+    return m
+
+
+def _step_acceleration(qdd_old, a0, qdd, am, af, a1):
+    """a_{n+1} of a converged step into ``a1``: (af q''_n - am a_n + (1 - af) q''_{n+1}) / (1 - am)."""
+    for k in range(a1.shape[0]):
+        a1[k] = (af * qdd_old[k] - am * a0[k] + (1 - af) * qdd[k]) / (1 - am)
+
+
+def _step_rates(qdd, qdd_old, lam, lam_old, span, jerk, lam_rate):
+    """The rates over the last two steps (``span`` [s]) into ``jerk`` (of q'') and ``lam_rate``; returns
+    (max |jerk|, max |q''|), what ``GeneralizedAlpha._set_jerk`` needs of them."""
+    for k in range(jerk.shape[0]):
+        jerk[k] = (qdd[k] - qdd_old[k]) / span
+    for k in range(lam_rate.shape[0]):
+        lam_rate[k] = (lam[k] - lam_old[k]) / span
+    return _largest_abs(jerk), _largest_abs(qdd)
+
+
 def _newton_step(q, v, qdd, lam, drive, u, extra, beta_p, gamma_p, force_tol, tol, rounding, resolution,
                  max_iterations, fresh, tangent, scale, perm_r, perm_c, l_ptr, l_idx, l_val, u_ptr, u_idx, u_val,
                  rhs, dx, scratch, mass, cforce, pt_body, pt_local, rv_pa, rv_pb, pr_i, pr_j, pr_pa, pr_pb, pr_normal,
@@ -507,5 +535,9 @@ if njit is not None:
     newton_step = njit(cache=True)(_newton_step)
     tangent_values = njit(cache=True)(_tangent_values)
     refactor = njit(cache=True)(_refactor)
+    _largest_abs = njit(cache=True)(_largest_abs)
+    step_acceleration = njit(cache=True)(_step_acceleration)
+    step_rates = njit(cache=True)(_step_rates)
 else:  # pragma: no cover - without numba the integrator iterates in Python
     lu_solve, predict, newton_step, tangent_values, refactor = _lu_solve, _predict, None, None, None
+    step_acceleration, step_rates = _step_acceleration, _step_rates
