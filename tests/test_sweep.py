@@ -665,3 +665,27 @@ def test_configurations_are_handed_out_longest_first_and_come_back_in_sweep_orde
     generic = load_study(STUDIES / "slider_crank_flexible.yaml")
     for task in define_sweep(generic, "all").tasks:
         assert configuration_bodies(task) == len(build(generic, task.pattern).model.bodies), task.pattern
+
+
+def test_a_resumed_sweep_loads_none_of_the_model_modules(tiny_path, tmp_path):
+    """Every configuration stored ok: the resumed `fbl sweep` neither builds a model (geometry check) nor imports
+    the model's modules (multibody, numba, scipy), and writes the same summary; a failed one stored: it does."""
+    out = tmp_path / "run"
+    first = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)
+    assert first.exit_code == 0, first.output
+    probe = ("import sys; from fbl_cli.cli.main import main; sys.argv = ['fbl'] + sys.argv[1:]\n"
+             "try:\n    main()\nexcept SystemExit as exc:\n    code = exc.code\n"
+             "heavy = sorted(m for m in ('fbl_cli.multibody', 'fbl_cli.mechanism', 'numba', 'scipy', 'matplotlib') "
+             "if m in sys.modules)\nprint('HEAVY', code, ','.join(heavy))")
+    cmd = [sys.executable, "-c", probe, "sweep", str(tiny_path), "--patterns", "RRR-RR,FFR-RR", "--jobs", "1",
+           "--out", str(out)]
+    before = (out / "summary.csv").read_bytes()
+    resumed = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert "HEAVY 0 \n" in resumed.stdout + "\n" and "2 resumed" in resumed.stderr, resumed.stdout + resumed.stderr
+    assert (out / "summary.csv").read_bytes() == before
+    result = next((out / "configs").glob("FFR-RR-*/result.json"))
+    doc = json.loads(result.read_text())
+    result.write_text(json.dumps({**doc, "status": "failed", "message": "injected"}))
+    again = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert "HEAVY 0 fbl_cli.mechanism,fbl_cli.multibody,numba,scipy" in again.stdout, again.stdout + again.stderr
+    assert (out / "summary.csv").read_bytes() == before

@@ -82,14 +82,14 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     folder = Path(out) if out else Path("results") / st.name / definition.folder_name
     if not resume or not all_stored(folder, (t.key for t in definition.tasks)):
         start_workers_early(executor)  # something to compute: the workers' shared loading starts on another core
-    from fbl_cli.dynamics.trim import geometry_problem
     from fbl_cli.output import sweep_store as sr
     from fbl_cli.output import sweep_text
     from fbl_cli.sweep.executors import open_runner, run_configuration
     from fbl_cli.sweep.ranking import rigid_mass_note
     from fbl_cli.sweep.run import SweepInterrupted, run_sweep
 
-    problem = geometry_problem(definition.study, definition.patterns[0])
+    # stored ok from these very inputs (hashes), the geometry passed when they ran: the model is not built again
+    problem = None if resume and sr.all_stored_ok(folder, definition.tasks) else _geometry_problem(definition)
     if problem:
         click.echo(f"error: {study}: geometry: {problem}", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -145,3 +145,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
     if not result.success:
         sys.exit(EXIT_FAILED)
+
+
+def _geometry_problem(definition) -> str | None:
+    from fbl_cli.dynamics.trim import geometry_problem  # the model's modules: only when something may run
+
+    return geometry_problem(definition.study, definition.patterns[0])

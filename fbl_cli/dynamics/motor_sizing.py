@@ -23,10 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from fbl_cli.mechanism.motion import Reference
+from typing import TYPE_CHECKING
+
 from fbl_cli.schema import Motor
-from fbl_cli.dynamics.inverse import column_values
 from fbl_cli.dynamics.metrics import peak, rms
+
+if TYPE_CHECKING:  # the model's modules load with a run to size, not with the columns (a resumed sweep)
+    from fbl_cli.mechanism.motion import Reference
 
 # sweep summary columns of motor_sizing_metrics, in order
 MOTOR_COLUMNS: tuple[str, ...] = (
@@ -163,6 +166,8 @@ def size_motor_run(frame: pd.DataFrame, motor: Motor, reference: Reference) -> M
     The acceleration is the reference's: the driver holds the motor angle on it exactly, so no
     numerical differentiation of the rate is needed.
     """
+    from fbl_cli.dynamics.inverse import column_values
+
     t = column_values(frame, "time")
     accel = reference.evaluate(t)[2]
     return size_motor(t, column_values(frame, "driving_torque"), column_values(frame, "motor_rate"), accel, motor)

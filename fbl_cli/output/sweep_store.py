@@ -118,6 +118,11 @@ def read_result(out: Path, task: SweepTask) -> ConfigurationResult | None:
                                phases={k: float(v) for k, v in phases.items()} if isinstance(phases, dict) else {})
 
 
+def all_stored_ok(out: Path, tasks: Sequence[SweepTask]) -> bool:
+    """Whether every task's result is stored under ``out``, ok and from the same inputs (``read_result``)."""
+    return all((r := read_result(out, t)) is not None and r.success for t in tasks)
+
+
 def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
     """(time [s], driving torque [N m]) of a stored configuration."""
     try:

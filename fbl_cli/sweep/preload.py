@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.signal  # noqa: F401
 
+import fbl_cli.dynamics.inverse  # noqa: F401  (what sweep.worker imports when it runs a configuration)
+import fbl_cli.dynamics.trim  # noqa: F401
 import fbl_cli.sweep.worker  # noqa: F401
 from fbl_cli import multibody as mb
 

@@ -15,15 +15,17 @@ from typing import Sequence
 import numpy as np
 import pandas as pd
 
-from fbl_cli.mechanism.motion import Reference
-from fbl_cli.multibody import Modes
+from typing import TYPE_CHECKING
+
 from fbl_cli.schema import LINK_NAMES, Study, flexible_links
 from fbl_cli.sweep.grid import SweepTask
-from fbl_cli.dynamics.history import MotionHistory
-from fbl_cli.dynamics.inverse import column_values, run_inverse_dynamics
 from fbl_cli.dynamics.motor_sizing import MOTOR_COLUMNS, MotorSizing, size_motor_run
-from fbl_cli.dynamics.trim import geometry_problem
 from fbl_cli.dynamics.metrics import DEFLECTION_DWELL, DEFLECTION_SIZE, energy_drawn, time_above
+
+if TYPE_CHECKING:  # the model's modules (numba, scipy) load with a configuration to run, not with the result type
+    from fbl_cli.dynamics.history import MotionHistory
+    from fbl_cli.mechanism.motion import Reference
+    from fbl_cli.multibody import Modes
 
 MODE_COUNT = 3
 # where a configuration's wall time goes, in order (``ConfigurationResult.phases``): the model built (and its
@@ -54,6 +56,13 @@ def geometry_key(study: Study, pattern: str) -> tuple[str, str] | None:
                     for n, link in doc["links"].items()}
     doc["r1_spring"] = {}  # its stiffness and damping: the check assembles it at rest
     return pattern, json.dumps(doc, sort_keys=True)
+
+
+def geometry_problem(study: Study, pattern: str, reference: Reference) -> str | None:
+    """``dynamics.trim.geometry_problem``, imported when a configuration runs (not with this module)."""
+    from fbl_cli.dynamics.trim import geometry_problem as problem
+
+    return problem(study, pattern, reference)
 
 
 def checked_geometry(study: Study, pattern: str, reference: Reference, cache: bool = True) -> str | None:
@@ -177,6 +186,8 @@ def configuration_metrics(frame: pd.DataFrame, study: Study, pattern: str, refer
     sensors (which the six-bar builder never makes) gets nan. ``sizing``: the run's motor sizing if already
     done (else it is done here).
     """
+    from fbl_cli.dynamics.inverse import column_values
+
     t, tau, rate = column_values(frame, "time"), column_values(frame, "driving_torque"), column_values(frame, "motor_rate")
     flex = flexible_links(pattern)
     built = study.links.as_built(flex)
@@ -211,6 +222,8 @@ def generic_configuration_metrics(frame: pd.DataFrame, study: Study, pattern: st
     study's links (``LinkSpec.link_mass``), split by ``pattern``; a rigid link's deflection metrics
     are 0, a flexible link's without sensors nan.
     """
+    from fbl_cli.dynamics.inverse import column_values
+
     flex = dict(zip(study.mechanism.flexible_capable(), (letter == "F" for letter in pattern)))
     masses = {x.name: x.link_mass() for x in study.mechanism.links}
     out: dict[str, float | str] = {
@@ -286,6 +299,9 @@ def run_configuration(task: SweepTask, cache: bool = True) -> ConfigurationResul
     With ``cache`` the geometry check is done once per pattern and geometry in this process
     (``checked_geometry``); the results are the same without.
     """
+    from fbl_cli.dynamics.inverse import run_inverse_dynamics
+    from fbl_cli.mechanism.motion import Reference
+
     wall, cpu = time.perf_counter(), time.process_time()
     phases: dict[str, float] = {}
     try:
