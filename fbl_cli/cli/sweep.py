@@ -80,7 +80,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     folder = Path(out) if out else Path("results") / st.name / definition.folder_name
-    if not resume or not all_stored(folder, (t.key for t in definition.tasks)):
+    computing = not resume or not all_stored(folder, (t.key for t in definition.tasks))
+    if computing:
         start_workers_early(executor)  # something to compute: the workers' shared loading starts on another core
     from fbl_cli.output import sweep_store as sr
     from fbl_cli.output import sweep_text
@@ -122,6 +123,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         worker = sr.SeriesWriter(out) if executor == "local" else run_configuration
         with open_runner(executor, jobs, scheduler, worker) as runner:
             sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
+            if computing:
+                sr.load_figure_modules_early()
             result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
     except SweepError as exc:
         click.echo(f"\nerror: {exc}", err=True)

@@ -328,6 +328,27 @@ def kept_figures(out: Path, table: pd.DataFrame, inputs: str, svg: bool) -> list
     return paths
 
 
+_WARMING: list = []  # the thread of ``load_figure_modules_early``, joined before the figures are drawn
+
+
+def load_figure_modules_early() -> None:
+    """Import the figure modules (matplotlib) and look the plot font up in a background thread while the workers
+    compute, so that ``write_sweep`` draws at once; it joins the thread first (the figures are drawn in
+    processes forked from this one, which must not fork mid-import)."""
+    import threading
+
+    def load() -> None:
+        from matplotlib import font_manager
+
+        import fbl_cli.output.sweep_plots  # noqa: F401
+
+        font_manager.findfont(font_manager.FontProperties())  # the font looked up (its file opens per thread)
+
+    thread = threading.Thread(target=load, name="fbl-figure-modules", daemon=True)
+    thread.start()
+    _WARMING.append(thread)
+
+
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
                 svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, the plots and manifest.json of a finished sweep; the table, ranking and files written.
@@ -343,6 +364,8 @@ def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, 
     motor = study.motor if study.links is not None else None  # a generic study has no motor (no limit drawn)
     inputs = figure_inputs_hash(table, result, motor, svg)
     figures = kept_figures(out, table, inputs, svg)
+    while _WARMING:
+        _WARMING.pop().join()
     if figures is None:
         from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
 
