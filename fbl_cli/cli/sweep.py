@@ -80,8 +80,7 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     folder = Path(out) if out else Path("results") / st.name / definition.folder_name
-    computing = not resume or not all_stored(folder, (t.key for t in definition.tasks))
-    if computing:
+    if not resume or not all_stored(folder, (t.key for t in definition.tasks)):
         start_workers_early(executor)  # something to compute: the workers' shared loading starts on another core
     from fbl_cli.output import sweep_store as sr
     from fbl_cli.output import sweep_text
@@ -112,6 +111,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     tty, last = sys.stderr.isatty(), [0.0]
 
     def progress(p):
+        if p.done > p.skipped == 0:  # a fresh sweep's workers run: the figures' modules load meanwhile
+            sr.load_figure_modules_early()
         if tty:  # one line, rewritten in place
             click.echo(f"\r{p.line()}   ", nl=False, err=True)
         elif time.monotonic() - last[0] > 2.0 or p.finished:  # logs: a line every 2 s
@@ -123,8 +124,6 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         worker = sr.SeriesWriter(out) if executor == "local" else run_configuration
         with open_runner(executor, jobs, scheduler, worker) as runner:
             sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
-            if computing:
-                sr.load_figure_modules_early()
             result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
     except SweepError as exc:
         click.echo(f"\nerror: {exc}", err=True)

@@ -334,8 +334,14 @@ _WARMING: list = []  # the thread of ``load_figure_modules_early``, joined befor
 def load_figure_modules_early() -> None:
     """Import the figure modules (matplotlib) and look the plot font up in a background thread while the workers
     compute, so that ``write_sweep`` draws at once; it joins the thread first (the figures are drawn in
-    processes forked from this one, which must not fork mid-import)."""
+    processes forked from this one, which must not fork mid-import). Call it once the workers run (the
+    import holds the interpreter: begun earlier, it delays handing the configurations out); again, it does
+    nothing."""
+    import sys
     import threading
+
+    if _WARMING or "fbl_cli.output.sweep_plots" in sys.modules:
+        return
 
     def load() -> None:
         from matplotlib import font_manager
