@@ -309,7 +309,10 @@ def test_interrupted_run_keeps_what_finished_and_resumes(tiny):
         ran.append(task.key)
         return ConfigurationResult(task.key, task.order, task.pattern, task.values, task.hash, True, "fake")
 
+    handed = []
+
     def interrupted(tasks, on_result):
+        handed.extend(t.key for t in tasks)
         on_result(fake(tasks[0]))
         on_result(failed_result(tasks[1], "injected failure"))
         raise KeyboardInterrupt
@@ -319,10 +322,11 @@ def test_interrupted_run_keeps_what_finished_and_resumes(tiny):
     result = info.value.result
     assert result.interrupted and not result.success and result.kept == 1
     assert result.message == "interrupted: 1 of 3 configurations kept (1 failed, run again on resume)"
-    assert [r.message for r in result.results][2] == "not run: the sweep was interrupted"
+    messages = {r.key: r.message for r in result.results}
+    assert messages[handed[2]] == "not run: the sweep was interrupted"
     ran.clear()
     again = run_sweep(sweep, store, lambda tasks, on_result: [on_result(fake(t)) for t in tasks])
-    assert again.success and ran == [t.key for t in sweep.tasks[1:]] and again.computed == set(ran)
+    assert again.success and ran == handed[1:] and again.computed == set(ran)
     frame = again.to_frame()
     assert list(frame["set links.a.lpm_units [-]"]) == [2, 2, 2] and list(frame["status"]) == ["ok"] * 3
 
@@ -630,5 +634,58 @@ def test_the_forkserver_preload_loads_every_compiled_function_the_integration_ca
 
     assert executors.PRELOAD == ["fbl_cli.sweep.preload"]
     assert preload.warm_kernel()
-    for name in ("residual", "predict", "newton_step", "tangent_values", "refactor"):
+    for name in ("residual", "predict", "newton_step", "tangent_values", "refactor", "step_acceleration", "step_rates"):
         assert getattr(kernel, name).signatures, name
+
+
+def test_configurations_are_handed_out_longest_first_and_come_back_in_sweep_order(tiny):
+    """The runner gets the largest models first (no long configuration left alone at the end); the bodies
+    counted per pattern are those of the model built, for the six-bar and a generic study."""
+    from fbl_cli.mechanism import build
+    from fbl_cli.sweep.run import MemoryStore
+    from fbl_cli.sweep.size import configuration_bodies, expected_seconds
+    from fbl_cli.sweep.worker import ConfigurationResult
+
+    sweep = define_sweep(tiny, "all", axes=[Axis("integrator.step", (1e-3, 5e-4))])
+    handed = []
+
+    def runner(tasks, on_result):
+        handed.extend(tasks)
+        for t in tasks:
+            on_result(ConfigurationResult(t.key, t.order, t.pattern, t.values, t.hash, True, "fake"))
+
+    result = run_sweep(sweep, MemoryStore(), runner)
+    costs = [expected_seconds(t) for t in handed]
+    assert sorted(t.key for t in handed) == sorted(t.key for t in sweep.tasks) and costs == sorted(costs, reverse=True)
+    assert handed[0].pattern == "FFF-FF" and handed[0].values == (("integrator.step", 5e-4),)
+    assert [r.key for r in result.results] == [t.key for t in sweep.tasks]
+    for pattern in ("RRR-RR", "FRF-RF", "FFF-FF"):
+        task = next(t for t in sweep.tasks if t.pattern == pattern)
+        assert configuration_bodies(task) == len(build(tiny, pattern).model.bodies), pattern
+    generic = load_study(STUDIES / "slider_crank_flexible.yaml")
+    for task in define_sweep(generic, "all").tasks:
+        assert configuration_bodies(task) == len(build(generic, task.pattern).model.bodies), task.pattern
+
+
+def test_a_resumed_sweep_loads_none_of_the_model_modules(tiny_path, tmp_path):
+    """Every configuration stored ok: the resumed `fbl sweep` neither builds a model (geometry check) nor imports
+    the model's modules (multibody, numba, scipy), and writes the same summary; a failed one stored: it does."""
+    out = tmp_path / "run"
+    first = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)
+    assert first.exit_code == 0, first.output
+    probe = ("import sys; from fbl_cli.cli.main import main; sys.argv = ['fbl'] + sys.argv[1:]\n"
+             "try:\n    main()\nexcept SystemExit as exc:\n    code = exc.code\n"
+             "heavy = sorted(m for m in ('fbl_cli.multibody', 'fbl_cli.mechanism', 'numba', 'scipy', 'matplotlib') "
+             "if m in sys.modules)\nprint('HEAVY', code, ','.join(heavy))")
+    cmd = [sys.executable, "-c", probe, "sweep", str(tiny_path), "--patterns", "RRR-RR,FFR-RR", "--jobs", "1",
+           "--out", str(out)]
+    before = (out / "summary.csv").read_bytes()
+    resumed = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert "HEAVY 0 \n" in resumed.stdout + "\n" and "2 resumed" in resumed.stderr, resumed.stdout + resumed.stderr
+    assert (out / "summary.csv").read_bytes() == before
+    result = next((out / "configs").glob("FFR-RR-*/result.json"))
+    doc = json.loads(result.read_text())
+    result.write_text(json.dumps({**doc, "status": "failed", "message": "injected"}))
+    again = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert "HEAVY 0 fbl_cli.mechanism,fbl_cli.multibody,numba,scipy" in again.stdout, again.stdout + again.stderr
+    assert (out / "summary.csv").read_bytes() == before

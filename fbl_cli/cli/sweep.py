@@ -57,14 +57,11 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     has its links' columns and no motor sizing (motor_sizing 'n/a: no motor'). Exit code 1 if any
     configuration failed, 130 if interrupted.
     """
-    from fbl_cli.dynamics.trim import geometry_problem
-    from fbl_cli.output import sweep_store as sr
-    from fbl_cli.output import sweep_text
+    # light first (the definition, whether anything is to compute); the model's modules once the forkserver loads
+    from fbl_cli.output.sweep_layout import all_stored
     from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
-    from fbl_cli.sweep.executors import open_runner, run_configuration, start_workers_early
+    from fbl_cli.sweep.forkserver import start_workers_early
     from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
-    from fbl_cli.sweep.ranking import rigid_mass_note
-    from fbl_cli.sweep.run import SweepInterrupted, run_sweep
 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study)
@@ -83,9 +80,16 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         click.echo(f"error: {study}: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
     folder = Path(out) if out else Path("results") / st.name / definition.folder_name
-    if not resume or not all((sr.config_dir(folder, t.key) / sr.RESULT_FILE).is_file() for t in definition.tasks):
+    if not resume or not all_stored(folder, (t.key for t in definition.tasks)):
         start_workers_early(executor)  # something to compute: the workers' shared loading starts on another core
-    problem = geometry_problem(definition.study, definition.patterns[0])
+    from fbl_cli.output import sweep_store as sr
+    from fbl_cli.output import sweep_text
+    from fbl_cli.sweep.executors import open_runner, run_configuration
+    from fbl_cli.sweep.ranking import rigid_mass_note
+    from fbl_cli.sweep.run import SweepInterrupted, run_sweep
+
+    # stored ok from these very inputs (hashes), the geometry passed when they ran: the model is not built again
+    problem = None if resume and sr.all_stored_ok(folder, definition.tasks) else _geometry_problem(definition)
     if problem:
         click.echo(f"error: {study}: geometry: {problem}", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -107,6 +111,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     tty, last = sys.stderr.isatty(), [0.0]
 
     def progress(p):
+        if p.done > p.skipped == 0:  # a fresh sweep's workers run: the figures' modules load meanwhile
+            sr.load_figure_modules_early()
         if tty:  # one line, rewritten in place
             click.echo(f"\r{p.line()}   ", nl=False, err=True)
         elif time.monotonic() - last[0] > 2.0 or p.finished:  # logs: a line every 2 s
@@ -141,3 +147,9 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     click.echo(f"wrote {out}/{sr.written_list(out, written)}; {result.message}")
     if not result.success:
         sys.exit(EXIT_FAILED)
+
+
+def _geometry_problem(definition) -> str | None:
+    from fbl_cli.dynamics.trim import geometry_problem  # the model's modules: only when something may run
+
+    return geometry_problem(definition.study, definition.patterns[0])

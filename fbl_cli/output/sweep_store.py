@@ -28,23 +28,16 @@ from fbl_cli.sweep.ranking import Ranking, rank
 from fbl_cli.sweep.grid import SweepDefinition, SweepTask
 from fbl_cli.sweep.worker import PHASES, ConfigurationResult, run_configuration, summary_columns
 from fbl_cli.sweep.run import SweepResult, results_frame
-from fbl_cli.output.files import atomic_write_text
+from fbl_cli.output.files import atomic_write_bytes, atomic_write_text
 from fbl_cli.output.files import write_json, write_npz
 from fbl_cli.output.provenance import provenance
+from fbl_cli.output.sweep_layout import HISTORY_FILE, RESULT_FILE, SERIES_FILE, config_dir
 from fbl_cli.output.sweep_labels import FIGURES
 from fbl_cli.schema import RankingWeights
 
 FLOAT_FORMAT = "{:.7g}"  # summary.csv: fixed, so every executor gives the same bytes
-RESULT_FILE = "result.json"
-SERIES_FILE = "timeseries.csv"
-HISTORY_FILE = "coordinates.npz"  # fbl_cli.dynamics.history.MotionHistory: for `fbl animate`
-
 
 # ---------------------------------------------------------------- per-configuration files
-
-def config_dir(out: Path, key: str) -> Path:
-    return out / "configs" / key
-
 
 def _json_safe(value):
     if isinstance(value, float) and not math.isfinite(value):
@@ -53,12 +46,11 @@ def _json_safe(value):
 
 
 def write_series(frame: pd.DataFrame, path: Path) -> Path:
-    """A numeric time series as CSV (header with units, %.10g like report.write_csv), atomically; fast."""
-    buf = _io.StringIO()
-    writer = csv.writer(buf, lineterminator="\n")
-    writer.writerow(list(frame.columns))
-    np.savetxt(buf, frame.to_numpy(float), fmt="%.10g", delimiter=",")
-    atomic_write_text(path, buf.getvalue())
+    """A numeric time series as CSV (header with units, %.10g like report.write_csv), atomically; the values
+    formatted compiled (``csv_format.numbers_csv``: the bytes of ``np.savetxt(.., fmt='%.10g')``)."""
+    from fbl_cli.output.csv_format import header_csv, numbers_csv  # numba: loaded in a sweep's workers anyway
+
+    atomic_write_bytes(path, header_csv(frame.columns) + numbers_csv(frame.to_numpy(float)))
     return path
 
 
@@ -124,6 +116,11 @@ def read_result(out: Path, task: SweepTask) -> ConfigurationResult | None:
                                wall_time=float(doc.get("wall_time [s]", 0.0)),
                                cpu_time=float(doc.get("cpu_time [s]", 0.0)),
                                phases={k: float(v) for k, v in phases.items()} if isinstance(phases, dict) else {})
+
+
+def all_stored_ok(out: Path, tasks: Sequence[SweepTask]) -> bool:
+    """Whether every task's result is stored under ``out``, ok and from the same inputs (``read_result``)."""
+    return all((r := read_result(out, t)) is not None and r.success for t in tasks)
 
 
 def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -331,6 +328,33 @@ def kept_figures(out: Path, table: pd.DataFrame, inputs: str, svg: bool) -> list
     return paths
 
 
+_WARMING: list = []  # the thread of ``load_figure_modules_early``, joined before the figures are drawn
+
+
+def load_figure_modules_early() -> None:
+    """Import the figure modules (matplotlib) and look the plot font up in a background thread while the workers
+    compute, so that ``write_sweep`` draws at once; it joins the thread first (the figures are drawn in
+    processes forked from this one, which must not fork mid-import). Call it once the workers run (the
+    import holds the interpreter: begun earlier, it delays handing the configurations out); again, it does
+    nothing."""
+    import sys
+    import threading
+
+    if _WARMING or "fbl_cli.output.sweep_plots" in sys.modules:
+        return
+
+    def load() -> None:
+        from matplotlib import font_manager
+
+        import fbl_cli.output.sweep_plots  # noqa: F401
+
+        font_manager.findfont(font_manager.FontProperties())  # the font looked up (its file opens per thread)
+
+    thread = threading.Thread(target=load, name="fbl-figure-modules", daemon=True)
+    thread.start()
+    _WARMING.append(thread)
+
+
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
                 svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, the plots and manifest.json of a finished sweep; the table, ranking and files written.
@@ -346,6 +370,8 @@ def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, 
     motor = study.motor if study.links is not None else None  # a generic study has no motor (no limit drawn)
     inputs = figure_inputs_hash(table, result, motor, svg)
     figures = kept_figures(out, table, inputs, svg)
+    while _WARMING:
+        _WARMING.pop().join()
     if figures is None:
         from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
 
