@@ -633,7 +633,10 @@ def test_the_forkserver_preload_loads_every_compiled_function_the_integration_ca
     from fbl_cli.sweep import executors, preload
 
     assert executors.PRELOAD == ["fbl_cli.sweep.preload"]
-    assert preload.warm_kernel()
+    assert preload.warm_kernel() and preload.warm_lowpass()
+    from fbl_cli.dynamics import lowpass
+
+    assert lowpass._sosfilt.signatures
     for name in ("residual", "predict", "newton_step", "tangent_values", "refactor", "step_acceleration", "step_rates"):
         assert getattr(kernel, name).signatures, name
 

@@ -1,5 +1,6 @@
-"""What the sweep's forkserver loads once for every worker it forks: the worker module, scipy.signal (the
-metrics' filter), the compiled kernel's machine code and the compiled CSV formatter (``output.csv_format``).
+"""What the sweep's forkserver loads once for every worker it forks: the worker module, the compiled kernel's
+machine code, the metrics' compiled low-pass (``dynamics.lowpass``) and the compiled CSV formatter
+(``output.csv_format``).
 
 numba loads each compiled function from its cache on the function's first call, in each process
 (~0.3 s on an idle core for the integrator's); driven once here, on a two-body model with every kind of
@@ -10,7 +11,6 @@ Imported for that effect by ``sweep.executors``' forkserver (``PRELOAD``); nothi
 from __future__ import annotations
 
 import numpy as np
-import scipy.signal  # noqa: F401
 
 import fbl_cli.dynamics.inverse  # noqa: F401  (what sweep.worker imports when it runs a configuration)
 import fbl_cli.dynamics.trim  # noqa: F401
@@ -45,5 +45,15 @@ def warm_csv() -> bool:
     return numbers_csv(np.array([[0.0, -1.5e-7, 2.0]])) == b"0,-1.5e-07,2\n"
 
 
+def warm_lowpass() -> bool:
+    """The metrics' zero-phase low-pass run once (its section loop loaded from numba's cache): a constant
+    comes out as itself."""
+    from fbl_cli.dynamics.lowpass import butter_sos, filtfilt
+
+    y = filtfilt(butter_sos(4, 0.2), np.ones((16, 1)))
+    return bool(np.allclose(y, 1.0, rtol=0.0, atol=1e-9))
+
+
 warm_kernel()
 warm_csv()
+warm_lowpass()
