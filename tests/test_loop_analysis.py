@@ -106,6 +106,20 @@ def thesis():
     return study, plant, tables, ctls
 
 
+def _assert_linear_form_is_update(ctl, q, t0, at, dy):
+    """The controller's update with the measurement deviations ``dy`` (samples, measures) about the pose ``at``,
+    minus its update at the pose, from ``t0``: its linear form's response to ``dy`` at ``q``."""
+
+    def run(dev):
+        ctl.reset()
+        return np.array([ctl.update(t0 + k * ctl.sample_time, {n: at[n] + d for n, d in zip(ctl.measures, row)})
+                         for k, row in enumerate(dev)])
+
+    nonlinear = run(dy) - run(np.zeros_like(dy))
+    linear = ctl.linear_form(q).simulate(dy)[:, 0]
+    np.testing.assert_allclose(nonlinear, linear, rtol=1e-4, atol=1e-4 * np.max(np.abs(linear)))
+
+
 @pytest.mark.parametrize("name", ["pd_actuator", "pd_coupler", "pd_lqr", "designed"])
 def test_linear_form_is_the_controllers_own_update(thesis, name):
     """Small measurement deviations at a held pose: the controller's update minus its update at the pose
@@ -128,15 +142,7 @@ def test_linear_form_is_the_controllers_own_update(thesis, name):
     rng = np.random.default_rng(1)
     dy = 1e-6 * rng.standard_normal((60, len(ctl.measures)))
     dy[:, [i for i, n in enumerate(ctl.measures) if n.endswith("deflection")]] *= 1e-3  # metres
-
-    def run(dev):
-        ctl.reset()
-        return np.array([ctl.update(t0 + k * ctl.sample_time, {n: at[n] + d for n, d in zip(ctl.measures, row)})
-                         for k, row in enumerate(dev)])
-
-    nonlinear = run(dy) - run(np.zeros_like(dy))
-    linear = ctl.linear_form(q).simulate(dy)[:, 0]
-    np.testing.assert_allclose(nonlinear, linear, rtol=1e-4, atol=1e-4 * np.max(np.abs(linear)))
+    _assert_linear_form_is_update(ctl, q, t0, at, dy)
 
 
 @pytest.mark.parametrize("fields", [
@@ -161,15 +167,7 @@ def test_designed_options_linear_form_is_their_own_update(thesis, fields):
     # the rate estimates start at the pose: no first-sample spike, which would saturate the command the observer reads
     ctl.rate.initial, ctl.coupler_rate.initial = at["motor_angle"], at["coupler_angle"]
     dy = 1e-6 * np.random.default_rng(2).standard_normal((200, 2))
-
-    def run(dev):
-        ctl.reset()
-        return np.array([ctl.update(t0 + k * ctl.sample_time, {n: at[n] + d for n, d in zip(ctl.measures, row)})
-                         for k, row in enumerate(dev)])
-
-    nonlinear = run(dy) - run(np.zeros_like(dy))
-    linear = ctl.linear_form(q).simulate(dy)[:, 0]
-    np.testing.assert_allclose(nonlinear, linear, rtol=1e-4, atol=1e-4 * np.max(np.abs(linear)))
+    _assert_linear_form_is_update(ctl, q, t0, at, dy)
 
 
 @pytest.mark.parametrize("changes, quiet_at, lost_at", [
