@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -376,7 +376,8 @@ def _linear_at_rest(rest: Rest, names: tuple[str, ...]):
 
 def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: float,
                   poses: list[tuple[str, float]] | None = None, rests: dict[str, Rest] | None = None,
-                  plant_study=None, trim=None) -> LoopAnalysis:
+                  plant_study=None, trim=None, outputs: tuple[str, ...] | None = None,
+                  cache: dict | None = None) -> LoopAnalysis:
     """Each controller (name -> the object that runs, with ``measures``, ``sample_time`` and
     ``linear_form(q)``) closed on the study's plant linearised at each pose (default ``analysis_poses``),
     with the torque filter, the torque-constant factor, the measurement and computation delay of
@@ -387,6 +388,10 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
     (``plant_study.motor.reflected_inertia()``); ``study`` gives the loop's settings and imperfections.
     ``trim``: ``(angle, outputs) -> OperatingPoint`` of another plant (a generic study's driven joint,
     ``control.generic.joint_operating_point``); default the six-bar's ``dynamics.trim.operating_point``.
+    ``outputs``: the sensors linearised at the poses (default: every controller's ``measures``). ``cache``: a dict
+    kept between calls on one plant and study: each pose's trim and sampled plant, each rest's linearisation and each
+    loop's margins, so that controllers analysed one at a time (e.g. as their runs end, with the ``outputs`` of
+    all) cost nothing more when then analysed together: the same numbers as one call.
 
     The held-motor trim at the toggle q = 0 itself is where the four-bar's two assembly branches cross:
     the released plant has two unstable poles there and every loop here is linearly unstable at it (a
@@ -400,42 +405,50 @@ def analyse_loops(study, pattern: str, controllers: dict, reflected_inertia: flo
     cfg = study.control
     imp = LoopImperfections.of(cfg.plant)
     tau = (plant_study or study).motor.torque_filter_time_constant if cfg.command_filter else 0.0  # the plant's
-    names = tuple(dict.fromkeys(n for c in controllers.values() for n in c.measures))
-    rests = rests or {}
+    names = tuple(outputs) if outputs is not None else tuple(dict.fromkeys(n for c in controllers.values()
+                                                                             for n in c.measures))
+    rests, cache = rests or {}, {} if cache is None else cache
     chosen = analysis_poses(cfg.steps) if poses is None else poses
     if rests and poses is None:  # the return is analysed at each loop's rest; home keeps its own label
         chosen = [(label.replace("home/return", "home"), q) for label, q in chosen]
     margins, notes, states = [], [], 0
 
-    def one(name, ctl, A, B, C, angle, label, outputs, shared):
-        Ts = ctl.sample_time
-        if Ts not in shared:  # the plant and its response on the grid, once per pose and sample time
-            sp = sampled_plant(A, B, C, Ts, tau, imp.torque_factor, outputs, angle)
-            shared[Ts] = sp, sp.plant.response(np.exp(1j * frequency_grid(Ts) * Ts))
-        sp, response = shared[Ts]
-        rows = [outputs.index(n) for n in ctl.measures]
-        weights = loop_delays(imp.measurement_delay, imp.computation_delay, Ts)
-        margins.append(analyse(SampledPlant(sp.rows(ctl.measures), ctl.measures, Ts, angle, sp.continuous_unstable),
-                               ctl.linear_form(angle), weights, name, label, response[:, rows]))
-        return sp.plant.n_states
+    def one(name, ctl, A, B, C, angle, label, outputs, shared, key):
+        if key not in cache:  # (the loop's margins, the sampled plant's states), the pose's label set below
+            Ts = ctl.sample_time
+            if Ts not in shared:  # the plant and its response on the grid, once per pose and sample time
+                sp = sampled_plant(A, B, C, Ts, tau, imp.torque_factor, outputs, angle)
+                shared[Ts] = sp, sp.plant.response(np.exp(1j * frequency_grid(Ts) * Ts))
+            sp, response = shared[Ts]
+            rows = [outputs.index(n) for n in ctl.measures]
+            weights = loop_delays(imp.measurement_delay, imp.computation_delay, Ts)
+            cache[key] = (analyse(SampledPlant(sp.rows(ctl.measures), ctl.measures, Ts, angle,
+                                               sp.continuous_unstable),
+                                  ctl.linear_form(angle), weights, name, label, response[:, rows]), sp.plant.n_states)
+        margins.append(replace(cache[key][0], pose=label))
+        return cache[key][1]
 
     for label, angle in chosen:
-        op = (operating_point(plant_study or study, pattern, angle, list(names), reflected_inertia) if trim is None
-              else trim(angle, list(names)))
-        if not op.success:
-            notes.append(f"{label} (q = {angle:.4g} rad): trim failed: {op.message}")
+        if ("pose", angle, names) not in cache:  # ((A, B, C), the sampled plants by sample time) or why not
+            op = (operating_point(plant_study or study, pattern, angle, list(names), reflected_inertia) if trim is None
+                  else trim(angle, list(names)))
+            cache["pose", angle, names] = (op.linear.state_matrices()[:3], {}) if op.success else op.message
+        if isinstance(cache["pose", angle, names], str):
+            notes.append(f"{label} (q = {angle:.4g} rad): trim failed: {cache['pose', angle, names]}")
             continue
-        A, B, C, _ = op.linear.state_matrices()
-        shared = {}
+        (A, B, C), shared = cache["pose", angle, names]
         for name, ctl in controllers.items():
-            states = one(name, ctl, A, B, C, angle, label, names, shared)
+            states = one(name, ctl, A, B, C, angle, label, names, shared, ("loop", name, angle))
     for name, rest in rests.items():
-        linear, why = _linear_at_rest(rest, controllers[name].measures)
+        if ("rest", name) not in cache:
+            cache["rest", name] = _linear_at_rest(rest, controllers[name].measures)
+        linear, why = cache["rest", name]
         if linear is None:
             notes.append(f"{name} return: {why}")
             continue
         A, B, C, angle = linear
-        one(name, controllers[name], A, B, C, angle, "return (the loop's rest)", controllers[name].measures, {})
+        one(name, controllers[name], A, B, C, angle, "return (the loop's rest)", controllers[name].measures, {},
+            ("loop", name, "rest"))
     bad = [f"{m.controller} unstable at {m.pose}" for m in margins if not m.stable]
     message = "; ".join(notes + bad) or f"{len(margins)} loops analysed, all stable"
     return LoopAnalysis(not notes, message, margins, time.perf_counter() - wall, states)

@@ -7,6 +7,7 @@ touches the disk.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -293,40 +294,36 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
         raise ControlError(str(exc)) from None
     cfg = study.control
     limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
-    if runner is not None:  # each controller a task on the worker pool (control.tasks), in study order
-        from fbl_cli.control.tasks import run_tasks
-        from fbl_cli.mechanism.sixbar import build_sixbar
+    setup = NominalSetup.of(study, pattern)
+    check_controllers(study, specs, setup.plant.built)
+    plant = setup.plant_for(cfg.plant, real)
+    built = {spec.name: prebuilt(setup, spec) for spec in specs}  # each design made once, here
+    # the analysis of each loop as its run ends
+    from fbl_cli.control.loop_queue import LoopQueue
 
-        check_controllers(study, specs, build_sixbar(study, pattern, with_driver=False, motor_input=True))
-        tables = pose_tables(study)  # here once, pickled to the workers with each task
-        runs = run_tasks(study, pattern, [s.name for s in specs], runner, progress, tables)
-        setup = NominalSetup.of(study, pattern, tables) if margins else None
-    else:
-        setup = NominalSetup.of(study, pattern)
-        check_controllers(study, specs, setup.plant.built)
-        plant = setup.plant_for(cfg.plant, real)
-        runs = [run_controller(setup, spec, real, plant, cfg.plant, progress) for spec in specs]
-        tables = setup.tables
-    analysis = loop_analysis(setup, specs, runs, real) if margins else None
-    return ControlResult(pattern, limit, study.motor.torque_limit_at, runs, move_bounds(study, tables),
+    loops = LoopQueue(setup, built, plant, real, background=runner is not None) if margins else None
+    if runner is not None:  # each controller a task on the worker pool (control.tasks), longest first
+        from fbl_cli.control.tasks import run_tasks
+
+        runs = run_tasks(study, pattern, [s.name for s in specs], runner, progress, setup.tables,
+                         {n: copy.deepcopy(c) for n, c in built.items()}, None if loops is None else loops.add)
+    else:  # one after another here, then the analysis
+        runs = [run_controller(setup, spec, real, plant, cfg.plant, progress, copy.deepcopy(built[spec.name]))
+                for spec in specs]
+    analysis = loops.result(runs) if margins else None
+    return ControlResult(pattern, limit, study.motor.torque_limit_at, runs, move_bounds(study, setup.tables),
                          plant_record(study), analysis)
 
 
-def loop_analysis(setup: "NominalSetup", specs, runs: list[ControllerRun], real: Study):
-    """``control.loop_analysis.analyse_loops`` of the controllers that could be designed, each built afresh on
-    the nominal study (its gains and filters, not the state a run left), with each bounded run's end as that
-    loop's return pose (on the plant it ran on)."""
-    from fbl_cli.control.loop_analysis import Rest, analyse_loops
-
-    ran = {r.name: r for r in runs}
-    built = {spec.name: setup.controller(spec) for spec in specs if ran[spec.name].status != "error"}
-    if not built:
+def prebuilt(setup: NominalSetup, spec):
+    """The controller of ``spec`` built on the nominal study, or None when its design raises (its run then says
+    why: ``run_controller`` builds it again)."""
+    try:
+        return setup.controller(spec)
+    except ControlError:
+        raise
+    except Exception:  # noqa: BLE001  a design that cannot be made is that controller's run's error
         return None
-    plant = setup.plant_for(setup.study.control.plant, real)
-    rests = {name: Rest(plant.built, ran[name].rest[0], ran[name].rest[1])
-             for name in built if ran[name].rest is not None}
-    return analyse_loops(setup.study, setup.pattern, built, real.motor.reflected_inertia(), rests=rests,
-                         plant_study=real)  # the plant's own rotor and filter (control.plant may change them)
 
 
 @dataclass

@@ -1,9 +1,9 @@
 """Closed-loop runs as tasks on the sweep's worker pool (issue 15 item 4): a controller of ``fbl control``, or a
 controller on one uncertainty case (``control.uncertainty``).
 
-A task carries the nominal study, the pattern, the controller's name, the plant's perturbation and, for the
-uncertainty cases, the controller already built on the nominal study (feedforward, gravity tables, gains and
-the PD-LQR design made once, in the calling process, and pickled to the workers). Each worker process builds
+A task carries the nominal study, the pattern, the controller's name, the plant's perturbation and the
+controller already built on the nominal study (feedforward, gravity tables, gains and the PD-LQR design made
+once, in the calling process, and pickled to the workers). Each worker process builds
 the nominal study's plant and tables once (``_setup``) and reuses them for every task of that study. The worker
 function ``run_control_task`` never raises: a failure is the task's ``error`` result saying why.
 """
@@ -143,20 +143,31 @@ def failed_task(task: ControlTask, message: str) -> ControlTaskResult:
                                                                  status="error", reason=message))
 
 
+LONGEST_FIRST = ("pd_lqr",)
+"""Controller types whose runs take longest (an estimator updated every sample): their tasks are sent first, so that
+the shorter ones fill the workers at the end rather than one long run keeping a worker busy alone."""
+
+
 def run_tasks(study: Study, pattern: str, names: Sequence[str], runner,
-              progress: Callable[[str, float], None] | None = None, tables=None) -> list:
-    """``fbl control``'s controllers as tasks on ``runner`` (``sweep.executors.open_runner``); their runs in the
-    order of ``names``. ``progress`` is called with (name, the run's duration) as each finishes; ``tables``: the
-    study's rigid tables, made here, which the workers then need not make."""
-    tasks = [ControlTask(name, k, study, pattern, name, study.control.plant, tables=tables)
-             for k, name in enumerate(names)]
+              progress: Callable[[str, float], None] | None = None, tables=None, built: dict | None = None,
+              on_run: Callable[[object], None] | None = None) -> list:
+    """``fbl control``'s controllers as tasks on ``runner`` (``sweep.executors.open_runner``), the longest first
+    (``LONGEST_FIRST``); their runs in the order of ``names``. ``progress`` is called with (name, the run's duration)
+    as each finishes, ``on_run`` with its ``ControllerRun``; ``tables``: the study's rigid tables, made here, which
+    the workers then need not make; ``built``: name -> the controller built here on the nominal study (None: built
+    in the worker), its design not made again there."""
+    kinds = {c.name: c.type for c in study.control.controllers}
+    tasks = [ControlTask(name, k, study, pattern, name, study.control.plant, tables=tables,
+                         built=(built or {}).get(name)) for k, name in enumerate(names)]
     done: dict[str, object] = {}
 
     def on_result(res: ControlTaskResult) -> None:
         done[res.key] = res.run
         if progress is not None:
             progress(res.key, study.control.duration)
+        if on_run is not None:
+            on_run(res.run)
 
-    runner(tasks, on_result)
+    runner(sorted(tasks, key=lambda t: kinds.get(t.controller) not in LONGEST_FIRST), on_result)
     return [done[n] if n in done else failed_task(t, "no result came back from the worker").run
             for n, t in zip(names, tasks)]
