@@ -4,6 +4,10 @@ Per controller a column: the loop gain's Bode magnitude and phase (broken at the
 critical -180 deg and 0 dB marked), |S| and |T| with the peak sensitivity, and a Nyquist view of L
 near -1 (with the Ms circle of the worst stable pose). Unstable poses are drawn dashed and named, with the
 loop's ``margin_note`` (margins not defined, how many closed-loop poles are unstable) in the legend.
+
+Twenty panels for five controllers: the layout is fixed in inches (``MARGINS``), not measured, and the
+frequency axes have their decades only (no minor ticks, whose hundreds of tick artists were most of the
+drawing), so the figure is drawn once, when it is written.
 """
 
 from __future__ import annotations
@@ -15,10 +19,16 @@ import numpy as np
 
 from fbl_cli.output.glyphs import drawable
 
+MARGINS = {"left": 0.95, "right": 0.15, "bottom": 0.6, "top": 0.45, "column_gap": 1.0, "row_gap": 0.6,
+           "title_line": 0.2}
+"""The figure's margins and gaps between panels [in]: room for the tick and axis labels, the column titles
+and each line of the figure's title (``top`` plus ``title_line`` per line)."""
+
 
 def plot_loop_margins(analysis):
     """The figure of a ``control.loop_analysis.LoopAnalysis``."""
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullLocator
 
     names = list(dict.fromkeys(m.controller for m in analysis.margins))
     fig, axes = plt.subplots(4, max(len(names), 1), figsize=(3.6 * max(len(names), 1), 11.5), squeeze=False)
@@ -64,9 +74,28 @@ def plot_loop_margins(analysis):
         ax_n.set_ylabel("Im L (|L + 1| < 3)")
         for ax in (ax_m, ax_p, ax_s, ax_n):
             ax.grid(alpha=0.3)
+        for ax in (ax_m, ax_p, ax_s):
+            ax.xaxis.set_minor_locator(NullLocator())
     title = ("sampled loops linearised along the move: L = -W K P broken at the torque command "
              "(ZOH, filters, lead, estimator, delays); DM: delay margin by eigenvalues")
     # about 45 characters of 10 pt text per 3.6 in column: wrapped where fewer columns would clip it
-    fig.suptitle(textwrap.fill(title, width=45 * axes.shape[1]), fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
+    title = textwrap.fill(title, width=45 * axes.shape[1])
+    fig.suptitle(title, fontsize=10, y=1 - 0.12 / fig.get_figheight(), va="top")
+    _fixed_layout(fig, axes.shape, title.count("\n") + 1)
     return fig
+
+
+def _fixed_layout(fig, shape: tuple[int, int], title_lines: int) -> None:
+    """Place the panels by ``MARGINS`` (inches) and keep that layout when the figure is written (a layout engine
+    that does nothing: ``output.files.save_figure`` then writes the figure as it is, without measuring it)."""
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+    rows, cols = shape
+    width, height = fig.get_size_inches()
+    top = MARGINS["top"] + MARGINS["title_line"] * title_lines
+    panel_w = (width - MARGINS["left"] - MARGINS["right"] - (cols - 1) * MARGINS["column_gap"]) / cols
+    panel_h = (height - MARGINS["bottom"] - top - (rows - 1) * MARGINS["row_gap"]) / rows
+    fig.subplots_adjust(left=MARGINS["left"] / width, right=1 - MARGINS["right"] / width,
+                        bottom=MARGINS["bottom"] / height, top=1 - top / height,
+                        wspace=MARGINS["column_gap"] / panel_w, hspace=MARGINS["row_gap"] / panel_h)
+    fig.set_layout_engine(PlaceHolderLayoutEngine(adjust_compatible=True, colorbar_gridspec=True))
