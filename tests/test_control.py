@@ -277,6 +277,9 @@ def test_design_plot_is_a_readable_grid_with_the_dominant_poles_in_view(result, 
     assert np.all((poles.real > a0) & (poles.real < a1) & (poles.imag > b0) & (poles.imag < b1))  # every pole
     for a, b in [(fig.axes[i], fig.axes[j]) for i in range(5) for j in range(i)]:
         assert not a.get_window_extent(renderer).overlaps(b.get_window_extent(renderer))
+    canvas = fig.bbox  # written as laid out, not cropped to a measured box: every panel's labels on the canvas
+    for box in [ax.get_tightbbox(renderer) for ax in fig.axes] + [fig._suptitle.get_window_extent(renderer)]:
+        assert canvas.x0 <= box.x0 and box.x1 <= canvas.x1 and canvas.y0 <= box.y0 and box.y1 <= canvas.y1
     png = save_figure(fig, tmp_path / "design")[0]
     height, width = plt.imread(png).shape[:2]
     assert width <= 1800 and height >= 0.55 * width  # a grid, not a 2197 x 503 strip

@@ -13,7 +13,7 @@ from fbl_cli.control.run import THESIS_TARGETS, ControlResult
 import matplotlib.pyplot as plt
 from fbl_cli.output.decimate import decimate_minmax, pixel_columns
 from fbl_cli.output.figure_pool import draw_in_processes
-from fbl_cli.output.files import save_figure, write_csv, write_json
+from fbl_cli.output.files import keep_layout, save_figure, write_csv, write_json
 from fbl_cli.output.glyphs import drawable
 
 
@@ -232,6 +232,7 @@ def plot_design(run):
         ax.grid(alpha=0.3)
     fig.suptitle(f"{drawable(run.name)}: balanced reduction ({d['full_order']} -> {d['reduced_order']} states, "
                  f"bound {d['error_bound']:.2g}) and the linear design", fontsize=11)
+    keep_layout(fig)  # the fixed grid fits the canvas: written as it is, drawn once
     return fig
 
 

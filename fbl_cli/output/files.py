@@ -331,6 +331,14 @@ def save_figure(fig, path_stem: Path, svg: bool = False) -> list[Path]:
     return out
 
 
+def keep_layout(fig) -> None:
+    """Mark ``fig`` as laid out by hand (fixed margins that fit its canvas): ``save_figure`` then writes it as it is,
+    drawn once, without measuring a tight bounding box (a layout engine that does nothing)."""
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+
+    fig.set_layout_engine(PlaceHolderLayoutEngine(adjust_compatible=True, colorbar_gridspec=True))
+
+
 def lay_out(fig) -> bool:
     """Lay ``fig`` out now by its layout engine, without drawing it, and keep that layout (nothing added later
     moves the axes); False if it has no layout engine."""

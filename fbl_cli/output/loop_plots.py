@@ -88,7 +88,7 @@ def plot_loop_margins(analysis):
 def _fixed_layout(fig, shape: tuple[int, int], title_lines: int) -> None:
     """Place the panels by ``MARGINS`` (inches) and keep that layout when the figure is written (a layout engine
     that does nothing: ``output.files.save_figure`` then writes the figure as it is, without measuring it)."""
-    from matplotlib.layout_engine import PlaceHolderLayoutEngine
+    from fbl_cli.output.files import keep_layout
 
     rows, cols = shape
     width, height = fig.get_size_inches()
@@ -98,4 +98,4 @@ def _fixed_layout(fig, shape: tuple[int, int], title_lines: int) -> None:
     fig.subplots_adjust(left=MARGINS["left"] / width, right=1 - MARGINS["right"] / width,
                         bottom=MARGINS["bottom"] / height, top=1 - top / height,
                         wspace=MARGINS["column_gap"] / panel_w, hspace=MARGINS["row_gap"] / panel_h)
-    fig.set_layout_engine(PlaceHolderLayoutEngine(adjust_compatible=True, colorbar_gridspec=True))
+    keep_layout(fig)
