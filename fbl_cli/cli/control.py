@@ -91,20 +91,24 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
     from fbl_cli.schema import flexible_links
     from fbl_cli.schema.load import study_hash
     from fbl_cli.control.tasks import failed_task, run_control_task
-    from fbl_cli.sweep.executors import open_runner
+    from fbl_cli.sweep.executors import open_runner, start_workers_early
 
     _sweep_options(executor, scheduler, jobs)
     st = _study(study, pattern)
     if st.links is None:  # a generic study: the pattern is its links' `flexible` (control.generic)
         st, pattern = generic_pattern(st, pattern), None
     pat = (pattern or st.pattern) if st.links is not None else (st.mechanism.default_pattern() or "generic")
+    jobs = worker_count(jobs, scheduler)
+    runs = len(set(controllers)) or len(st.control.controllers)
+    if executor == "local" and min(jobs, runs) > 1 and not uncertainty:
+        start_workers_early(executor)  # the pool's server loads on another core while the designs are made here
     _closed(st, pattern if st.links is None else pat, study)
     if uncertainty:
         if controllers:
             click.echo("error: --controller: with --uncertainty the controllers are control.uncertainty.controllers",
                        err=True)
             sys.exit(EXIT_BAD_INPUT)
-        _uncertainty(st, study, pat, out, worker_count(jobs, scheduler), executor, scheduler, quiet, check, svg)
+        _uncertainty(st, study, pat, out, jobs, executor, scheduler, quiet, check, svg)
         return
     out = _output_folder(out, Path("results") / st.name / pat / "control")
     _lock(out)
@@ -120,8 +124,6 @@ def control(study, pattern, controllers, out, check, quiet, margins, jobs, execu
         line = f"{name}: t = {t:.2f} of {st.control.duration:g} s"
         click.echo(f"\r{line}" if tty else line, nl=not tty, err=True)
 
-    jobs = worker_count(jobs, scheduler)
-    runs = len(set(controllers)) or len(st.control.controllers)
     try:
         if min(jobs, runs) == 1 and executor == "local":  # one controller, or -j 1: here, no pool
             result = run_control(st, pat, list(controllers) or None, progress=progress, margins=margins)
