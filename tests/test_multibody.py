@@ -1,5 +1,7 @@
 """The generic planar core against hand derivations, energy balance and linear theory."""
 
+import math
+
 import control
 import numpy as np
 import pytest
@@ -584,3 +586,37 @@ def test_scalar_sensor_values_equal_the_vectorised_ones():
     for s in (mb.JointAngle("k", joint="knee", offset=0.2), mb.JointAngle("w", joint="pin", rate=True),
               mb.ChordAngle("c", start=("a", (0.0, 0.0)), end=("b", (0.9, 0.3)), offset=0.1)):
         assert s.value(m, q, v, lam) == pytest.approx(float(s.evaluate(m, q[None], v[None], lam[None])[0]), abs=1e-14)
+
+
+def test_chord_deflection_read_at_every_sample_is_the_closed_form_after_the_initial_pose_moves():
+    """ChordDeflection keeps its initial-pose offset between readings (a closed loop reads it every sample): each
+    reading, at several poses and after a body's initial pose is changed, is the hand-computed displacement of the
+    node from the chord less its value in the initial pose (which sits the body-fixed points on their given
+    global points)."""
+    def rot(a, v):
+        return np.array([math.cos(a) * v[0] - math.sin(a) * v[1], math.sin(a) * v[0] + math.cos(a) * v[1]])
+
+    m = mb.Model()
+    for name, pos, angle in (("A", (0.0, 0.0), 0.0), ("B", (1.0, 0.1), 0.2), ("C", (0.5, 0.3), -0.1)):
+        m.add(mb.Body(name, 1.0, 0.1, pos, angle))
+    sensor = mb.ChordDeflection("d", "m", ("A", (0.0, 0.0)), ("B", (1.0, 0.0)), ("C", (0.5, 0.05)))
+
+    def expected(q):
+        q0 = m.initial_coordinates()
+        def offset(x):
+            pts = [x[3 * k:3 * k + 2] + rot(x[3 * k + 2], rot(-q0[3 * k + 2], np.asarray(at) - q0[3 * k:3 * k + 2]))
+                   for k, at in ((0, (0.0, 0.0)), (1, (1.0, 0.0)), (2, (0.5, 0.05)))]
+            e = (pts[1] - pts[0]) / np.linalg.norm(pts[1] - pts[0])
+            return float(np.dot(pts[2] - pts[0], [-e[1], e[0]]))
+        return offset(q) - offset(q0)
+
+    move = np.array([0.01, -0.02, 0.03, 0.02, 0.01, -0.05, -0.01, 0.04, 0.02])
+    for scale in (1.0, -0.5, 2.0):  # later readings use the offset the first kept
+        q = m.initial_coordinates() + scale * move
+        assert sensor.value(m, q, np.zeros_like(q), np.zeros(0)) == pytest.approx(expected(q), abs=1e-14)
+    m.bodies[2].position = (0.55, 0.25)  # another initial pose
+    for scale in (1.0, -0.5):
+        q = m.initial_coordinates() + scale * move
+        assert sensor.value(m, q, np.zeros_like(q), np.zeros(0)) == pytest.approx(expected(q), abs=1e-14)
+    q0 = m.initial_coordinates()
+    assert sensor.value(m, q0, np.zeros_like(q0), np.zeros(0)) == pytest.approx(0.0, abs=1e-15)

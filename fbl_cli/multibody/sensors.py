@@ -168,6 +168,17 @@ class ChordDeflection(Sensor):
     node: tuple = ("", (0.0, 0.0))
     component: str = "transverse"
 
+    def _initial_offset(self, model) -> np.ndarray:
+        """The offset in the model's initial pose, worked out once per initial pose and body numbering (a closed
+        loop reads this sensor at every sample)."""
+        q0 = model.initial_coordinates()[None]
+        key = (q0.tobytes(), tuple(b if b == GROUND else model.body_index(b) for b, _ in (self.start, self.end,
+                                                                                          self.node)))
+        cached = self.__dict__.get("_initial")
+        if cached is None or cached[0] != key:
+            self._initial = (key, self._offset(model, q0, np.zeros_like(q0))[0])
+        return self._initial[1]
+
     def _offset(self, model, Q, V):
         p0, _ = _point(model, Q, V, *self.start)
         p1, _ = _point(model, Q, V, *self.end)
@@ -177,8 +188,7 @@ class ChordDeflection(Sensor):
         return np.einsum("ij,ij->i", pn - p0, perp(e)), perp(e)
 
     def evaluate(self, model, Q, V, L):
-        q0 = model.initial_coordinates()[None]
-        d0, _ = self._offset(model, q0, np.zeros_like(q0))
+        d0 = self._initial_offset(model)
         d, normal = self._offset(model, Q, V)
         d = d - d0
         if self.component == "transverse":
