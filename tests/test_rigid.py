@@ -144,3 +144,19 @@ def test_second_sixbar_controlled_end_to_end(tmp_path):
     assert f["motor_angle [rad]"].iloc[-1] == pytest.approx(0.0, abs=0.01)
     assert f["coupler_angle [rad]"].iloc[-1] == pytest.approx(0.0, abs=0.01)
     assert json.loads((out / "control.json").read_text())
+
+
+def test_one_angle_reads_the_table_piece_it_lies_in(large):
+    """A controller reads the table one angle at a time, which evaluates only the piece the angle lies in: the same
+    value, bit for bit, as that angle read among others (every piece evaluated, then chosen), in each piece (below
+    -guard, the bridge across the toggle, above +guard) and held beyond the table's ends."""
+    tables = pose_tables(large)
+    g, top = tables.guard, tables.q_max
+    angles = np.array([-top - 0.1, -top, -0.5 * top, -1.5 * g, -g, -0.5 * g, 0.0, 0.5 * g, g, 1.5 * g, 0.5 * top,
+                       top + 0.1])
+    for name in ("coupler_angle", "gravity_torque"):
+        together = tables.at(name, angles)
+        alone = [tables.at(name, float(q)) for q in angles]
+        assert all(isinstance(v, float) for v in alone)
+        assert np.array_equal(np.array(alone), together), name
+        assert np.array_equal([tables.slope(name, float(q)) for q in angles], tables.slope(name, angles)), name

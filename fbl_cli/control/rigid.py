@@ -152,8 +152,9 @@ class RigidTable(_Table):
     def _piecewise(self, q, negative, bridge, positive):
         q = np.clip(np.asarray(q, float), -self.q_max, self.q_max)
         g = self.guard
-        out = np.where(q <= -g, negative(q), np.where(q >= g, positive(q), bridge(q)))
-        return out if out.ndim else float(out)
+        if not q.ndim:  # one angle (a controller's sample): only its own piece is evaluated
+            return float((negative if q <= -g else positive if q >= g else bridge)(q))
+        return np.where(q <= -g, negative(q), np.where(q >= g, positive(q), bridge(q)))
 
     def at(self, name: str, q: float | np.ndarray) -> float | np.ndarray:
         """The quantity ``name`` at motor angle q (held at its end values outside [-q_max, q_max])."""
