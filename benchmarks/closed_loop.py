@@ -6,7 +6,8 @@ designed controller on the two-step reference (2 s), both integration only, meas
 process, and their ratio; then the wall time of `run_control` with every default controller
 (tables, designs, runs, metrics; no plotting); then the linear analysis of every controller's sampled loop
 (``control.loop_analysis``) at the four poses along the move (home, mid-move and target trims, each loop's
-rest at the return), with the model size (target: <= 10 s).
+rest at the return), with the model size (target: <= 10 s); then ``run_control`` on ``--jobs`` workers, as
+``fbl control`` runs it (the loop analysis alongside the runs), against the serial run.
 
     python benchmarks/control.py
     python benchmarks/control.py --repeat 3
@@ -83,12 +84,24 @@ def uncertainty(cases: int, jobs: int) -> None:
           f"{row['ok_and_meets_targets [-]']} of {row['cases [-]']} ok and within the targets")
 
 
+def on_pool(study, jobs: int) -> tuple[float, float]:
+    """Wall time of ``run_control`` with the controllers on ``jobs`` local workers (the pool's start included), and
+    the loop analysis's own time."""
+    from fbl_cli.control.tasks import failed_task, run_control_task
+    from fbl_cli.sweep.executors import open_runner
+
+    t0 = time.perf_counter()
+    with open_runner("local", jobs, None, run_control_task, failed_task) as runner:
+        result = run_control(study, runner=runner)
+    return time.perf_counter() - t0, result.loop_analysis.wall_time
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=2, help="runs per figure; the best is printed")
     parser.add_argument("--uncertainty", type=int, default=0, metavar="N",
                         help="instead: time the thesis's uncertainty study with N Monte Carlo cases")
-    parser.add_argument("--jobs", type=int, default=2, help="workers of the uncertainty study")
+    parser.add_argument("--jobs", type=int, default=2, help="workers of the pooled run_control and the uncertainty study")
     args = parser.parse_args()
     if args.uncertainty:
         uncertainty(args.uncertainty, args.jobs)
@@ -119,8 +132,12 @@ def main():
     print(f"ratio closed / open: {closed_loop / open_loop:.2f}")
     t0 = time.perf_counter()
     result = run_control(study)
+    serial = time.perf_counter() - t0
     print(f"run_control, {len(result.runs)} controllers (tables, designs, runs, metrics, loop analysis): "
-          f"{time.perf_counter() - t0:.1f} s")
+          f"{serial:.1f} s")
+    pooled, analysed = on_pool(study, args.jobs)
+    print(f"run_control on {args.jobs} workers (the designs made once here, the loop analysis in a thread here as "
+          f"each run comes back, {analysed:.1f} s of it): {pooled:.1f} s, {serial / pooled:.2f}x the serial run")
     for r in result.runs:
         print(f"  {r.name:16s} {r.wall_time:5.1f} s  {'ok' if r.success else 'failed: ' + r.message}")
     a = result.loop_analysis
