@@ -620,3 +620,34 @@ def test_chord_deflection_read_at_every_sample_is_the_closed_form_after_the_init
         assert sensor.value(m, q, np.zeros_like(q), np.zeros(0)) == pytest.approx(expected(q), abs=1e-14)
     q0 = m.initial_coordinates()
     assert sensor.value(m, q0, np.zeros_like(q0), np.zeros(0)) == pytest.approx(0.0, abs=1e-15)
+
+
+def test_chord_angle_read_at_every_sample_is_the_closed_form_after_the_model_is_compiled_again():
+    """ChordAngle keeps its points' body-fixed coordinates while the compiled model's initial pose stays: each
+    reading is atan2 of the hand-computed points, before and after a body's initial pose moves and the model is
+    compiled again (the kept coordinates are then worked out anew), and equals the vectorised evaluation."""
+    def rot(a, v):
+        return np.array([math.cos(a) * v[0] - math.sin(a) * v[1], math.sin(a) * v[0] + math.cos(a) * v[1]])
+
+    m = mb.Model()
+    for name, pos, angle in (("A", (0.0, 0.0), 0.1), ("B", (1.0, 0.2), -0.3)):
+        m.add(mb.Body(name, 1.0, 0.1, pos, angle))
+    sensor = mb.ChordAngle("c", "rad", ("A", (0.1, 0.0)), ("B", (0.9, 0.3)))
+
+    def expected(q):
+        q0 = m.initial_coordinates()
+        pts = [q[3 * k:3 * k + 2] + rot(q[3 * k + 2], rot(-q0[3 * k + 2], np.asarray(at) - q0[3 * k:3 * k + 2]))
+               for k, at in ((0, (0.1, 0.0)), (1, (0.9, 0.3)))]
+        return math.atan2(*(pts[1] - pts[0])[::-1])
+
+    move = np.array([0.01, -0.02, 0.3, 0.02, 0.01, -0.5])
+    for _ in range(2):  # compiled, then compiled again after the initial pose moved
+        m.compile()
+        for scale in (1.0, -0.5, 2.0):
+            q = m.initial_coordinates() + scale * move
+            zero = np.zeros_like(q)
+            assert sensor.value(m, q, zero, np.zeros(0)) == pytest.approx(expected(q), abs=1e-14)
+            assert sensor.value(m, q, zero, np.zeros(0)) == pytest.approx(
+                float(sensor.evaluate(m, q[None], zero[None], np.zeros((1, 0)))[0]), abs=1e-14)
+        m.bodies[1].position = (1.1, 0.1)
+        m.bodies[1].angle = 0.4

@@ -32,9 +32,9 @@ def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[n
     return pos, vel
 
 
-def _point_at(model: Model, q: np.ndarray, body: str, at) -> tuple[float, float]:
-    """Position of a body-fixed point at one pose q, in floats."""
-    s = model.local_point(body, at)
+def _point_at(model: Model, q: np.ndarray, body: str, at, local: np.ndarray | None = None) -> tuple[float, float]:
+    """Position of a body-fixed point at one pose q, in floats (``local``: its body-fixed coordinates, if known)."""
+    s = model.local_point(body, at) if local is None else local
     if body == GROUND:
         return float(s[0]), float(s[1])
     k = model.body_index(body)
@@ -151,8 +151,21 @@ class ChordAngle(Sensor):
 
     def value(self, model, q, v, lam):
         """The angle at one state, in plain floats (a sampled controller reads it every sample)."""
-        p0, p1 = _point_at(model, q, *self.start), _point_at(model, q, *self.end)
+        s0, s1 = self._locals(model)
+        p0, p1 = _point_at(model, q, *self.start, s0), _point_at(model, q, *self.end, s1)
         return math.atan2(p1[1] - p0[1], p1[0] - p0[0]) - self.offset
+
+    def _locals(self, model):
+        """The two points' body-fixed coordinates, kept while the compiled model's initial pose is the one they
+        were worked out in (the same array: a model compiled again has a new one)."""
+        ref = model._q0 if model._compiled else None
+        cached = self.__dict__.get("_local")
+        if ref is None or cached is None or cached[0] is not ref:
+            points = (model.local_point(*self.start), model.local_point(*self.end))
+            if ref is None:
+                return points
+            self._local = (ref, points)
+        return self._local[1]
 
 
 @dataclass
