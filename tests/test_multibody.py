@@ -589,10 +589,10 @@ def test_scalar_sensor_values_equal_the_vectorised_ones():
 
 
 def test_chord_deflection_read_at_every_sample_is_the_closed_form_after_the_initial_pose_moves():
-    """ChordDeflection keeps its initial-pose offset between readings (a closed loop reads it every sample): each
-    reading, at several poses and after a body's initial pose is changed, is the hand-computed displacement of the
-    node from the chord less its value in the initial pose (which sits the body-fixed points on their given
-    global points)."""
+    """ChordDeflection keeps its initial-pose offset and, on a compiled model, its points' body-fixed coordinates
+    between readings (a closed loop reads it every sample): each reading, at several poses, compiled or not and
+    after a body's initial pose is changed and the model compiled again, is the hand-computed displacement of the
+    node from the chord less its value in the initial pose (which sits the points on their given global points)."""
     def rot(a, v):
         return np.array([math.cos(a) * v[0] - math.sin(a) * v[1], math.sin(a) * v[0] + math.cos(a) * v[1]])
 
@@ -611,15 +611,16 @@ def test_chord_deflection_read_at_every_sample_is_the_closed_form_after_the_init
         return offset(q) - offset(q0)
 
     move = np.array([0.01, -0.02, 0.03, 0.02, 0.01, -0.05, -0.01, 0.04, 0.02])
-    for scale in (1.0, -0.5, 2.0):  # later readings use the offset the first kept
-        q = m.initial_coordinates() + scale * move
-        assert sensor.value(m, q, np.zeros_like(q), np.zeros(0)) == pytest.approx(expected(q), abs=1e-14)
-    m.bodies[2].position = (0.55, 0.25)  # another initial pose
-    for scale in (1.0, -0.5):
-        q = m.initial_coordinates() + scale * move
-        assert sensor.value(m, q, np.zeros_like(q), np.zeros(0)) == pytest.approx(expected(q), abs=1e-14)
-    q0 = m.initial_coordinates()
-    assert sensor.value(m, q0, np.zeros_like(q0), np.zeros(0)) == pytest.approx(0.0, abs=1e-15)
+    for compiled in (False, True, True):  # not compiled, compiled, compiled again after the initial pose moved
+        if compiled:
+            m.compile()
+        for scale in (1.0, -0.5, 2.0):  # later readings use what the first kept
+            q = m.initial_coordinates() + scale * move
+            assert sensor.value(m, q, np.zeros_like(q), np.zeros(0)) == pytest.approx(expected(q), abs=1e-14)
+        q0 = m.initial_coordinates()
+        assert sensor.value(m, q0, np.zeros_like(q0), np.zeros(0)) == pytest.approx(0.0, abs=1e-15)
+        m.bodies[2].position = (0.55 + 0.1 * compiled, 0.25)  # another initial pose
+        m.bodies[2].angle = 0.2 * compiled
 
 
 def test_chord_angle_read_at_every_sample_is_the_closed_form_after_the_model_is_compiled_again():

@@ -17,9 +17,10 @@ from fbl_cli.multibody import springs
 from fbl_cli.multibody.model import GROUND, Model, perp
 
 
-def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[np.ndarray, np.ndarray]:
-    """Position and velocity (T, 2) of a body-fixed point."""
-    s = model.local_point(body, at)
+def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at,
+           local: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity (T, 2) of a body-fixed point (``local``: its body-fixed coordinates, if known)."""
+    s = model.local_point(body, at) if local is None else local
     if body == GROUND:
         T = Q.shape[0]
         return np.tile(s, (T, 1)), np.zeros((T, 2))
@@ -40,6 +41,20 @@ def _point_at(model: Model, q: np.ndarray, body: str, at, local: np.ndarray | No
     k = model.body_index(body)
     c, sn = math.cos(q[3 * k + 2]), math.sin(q[3 * k + 2])
     return q[3 * k] + c * s[0] - sn * s[1], q[3 * k + 1] + sn * s[0] + c * s[1]
+
+
+def _kept_locals(sensor, model: Model, points) -> tuple:
+    """The body-fixed coordinates of ``points`` ((body, global point) pairs) of ``sensor``, kept on it while the
+    compiled model's initial pose is the one they were worked out in (the same array: a model compiled again has
+    a new one); worked out each time on a model not compiled. A sampled controller reads its sensors every sample."""
+    ref = model._q0 if model._compiled else None
+    kept = sensor.__dict__.get("_locals_kept")
+    if ref is None or kept is None or kept[0] is not ref:
+        found = tuple(model.local_point(body, at) for body, at in points)
+        if ref is None:
+            return found
+        sensor._locals_kept = (ref, found)
+    return sensor._locals_kept[1]
 
 
 def _angle(model: Model, X: np.ndarray, body: str) -> np.ndarray:
@@ -151,21 +166,9 @@ class ChordAngle(Sensor):
 
     def value(self, model, q, v, lam):
         """The angle at one state, in plain floats (a sampled controller reads it every sample)."""
-        s0, s1 = self._locals(model)
+        s0, s1 = _kept_locals(self, model, (self.start, self.end))
         p0, p1 = _point_at(model, q, *self.start, s0), _point_at(model, q, *self.end, s1)
         return math.atan2(p1[1] - p0[1], p1[0] - p0[0]) - self.offset
-
-    def _locals(self, model):
-        """The two points' body-fixed coordinates, kept while the compiled model's initial pose is the one they
-        were worked out in (the same array: a model compiled again has a new one)."""
-        ref = model._q0 if model._compiled else None
-        cached = self.__dict__.get("_local")
-        if ref is None or cached is None or cached[0] is not ref:
-            points = (model.local_point(*self.start), model.local_point(*self.end))
-            if ref is None:
-                return points
-            self._local = (ref, points)
-        return self._local[1]
 
 
 @dataclass
@@ -193,9 +196,10 @@ class ChordDeflection(Sensor):
         return self._initial[1]
 
     def _offset(self, model, Q, V):
-        p0, _ = _point(model, Q, V, *self.start)
-        p1, _ = _point(model, Q, V, *self.end)
-        pn, _ = _point(model, Q, V, *self.node)
+        s0, s1, sn = _kept_locals(self, model, (self.start, self.end, self.node))
+        p0, _ = _point(model, Q, V, *self.start, s0)
+        p1, _ = _point(model, Q, V, *self.end, s1)
+        pn, _ = _point(model, Q, V, *self.node, sn)
         e = p1 - p0
         e /= np.linalg.norm(e, axis=1, keepdims=True)
         return np.einsum("ij,ij->i", pn - p0, perp(e)), perp(e)
