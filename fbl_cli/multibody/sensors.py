@@ -45,15 +45,15 @@ def _point_at(model: Model, q: np.ndarray, body: str, at, local: np.ndarray | No
 
 def _kept_locals(sensor, model: Model, points) -> tuple:
     """The body-fixed coordinates of ``points`` ((body, global point) pairs) of ``sensor``, kept on it while the
-    compiled model's initial pose is the one they were worked out in (the same array: a model compiled again has
-    a new one); worked out each time on a model not compiled. A sampled controller reads its sensors every sample."""
-    ref = model._q0 if model._compiled else None
+    compiled model's initial pose (what ``Model.local_point`` reads them in) has the values they were worked out in;
+    worked out each time on a model not compiled. A sampled controller reads its sensors every sample."""
+    key = model._q0.tobytes() if model._compiled else None
     kept = sensor.__dict__.get("_locals_kept")
-    if ref is None or kept is None or kept[0] is not ref:
+    if key is None or kept is None or kept[0] != key:
         found = tuple(model.local_point(body, at) for body, at in points)
-        if ref is None:
+        if key is None:
             return found
-        sensor._locals_kept = (ref, found)
+        sensor._locals_kept = (key, found)
     return sensor._locals_kept[1]
 
 
