@@ -246,8 +246,10 @@ def run_control(study: Study, pattern: str | None = None, names: list[str] | Non
     margins : bool, optional
         Analyse every loop linearly at the poses along the move (``control.loop_analysis``; default True).
     runner : callable, optional
-        ``sweep.executors.open_runner``'s ``(tasks, on_result)``: the controllers run as tasks on its worker
-        pool (``control.tasks``), the same numbers as the serial run. Default: one after another here.
+        ``sweep.executors.open_runner``'s ``(tasks, on_result)``: the controllers, each built here once, run as
+        tasks on its worker pool (``control.tasks``, the PD-LQR ones first) while a thread here analyses each loop
+        as its run comes back (``control.loop_queue``): the same numbers as the serial run. Default: one after
+        another here, then the analysis.
 
     Returns
     -------
