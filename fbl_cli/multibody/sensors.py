@@ -17,9 +17,10 @@ from fbl_cli.multibody import springs
 from fbl_cli.multibody.model import GROUND, Model, perp
 
 
-def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[np.ndarray, np.ndarray]:
-    """Position and velocity (T, 2) of a body-fixed point."""
-    s = model.local_point(body, at)
+def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at,
+           local: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity (T, 2) of a body-fixed point (``local``: its body-fixed coordinates, if known)."""
+    s = model.local_point(body, at) if local is None else local
     if body == GROUND:
         T = Q.shape[0]
         return np.tile(s, (T, 1)), np.zeros((T, 2))
@@ -32,14 +33,28 @@ def _point(model: Model, Q: np.ndarray, V: np.ndarray, body: str, at) -> tuple[n
     return pos, vel
 
 
-def _point_at(model: Model, q: np.ndarray, body: str, at) -> tuple[float, float]:
-    """Position of a body-fixed point at one pose q, in floats."""
-    s = model.local_point(body, at)
+def _point_at(model: Model, q: np.ndarray, body: str, at, local: np.ndarray | None = None) -> tuple[float, float]:
+    """Position of a body-fixed point at one pose q, in floats (``local``: its body-fixed coordinates, if known)."""
+    s = model.local_point(body, at) if local is None else local
     if body == GROUND:
         return float(s[0]), float(s[1])
     k = model.body_index(body)
     c, sn = math.cos(q[3 * k + 2]), math.sin(q[3 * k + 2])
     return q[3 * k] + c * s[0] - sn * s[1], q[3 * k + 1] + sn * s[0] + c * s[1]
+
+
+def _kept_locals(sensor, model: Model, points) -> tuple:
+    """The body-fixed coordinates of ``points`` ((body, global point) pairs) of ``sensor``, kept on it while the
+    compiled model's initial pose (what ``Model.local_point`` reads them in) has the values they were worked out in;
+    worked out each time on a model not compiled. A sampled controller reads its sensors every sample."""
+    key = model._q0.tobytes() if model._compiled else None
+    kept = sensor.__dict__.get("_locals_kept")
+    if key is None or kept is None or kept[0] != key:
+        found = tuple(model.local_point(body, at) for body, at in points)
+        if key is None:
+            return found
+        sensor._locals_kept = (key, found)
+    return sensor._locals_kept[1]
 
 
 def _angle(model: Model, X: np.ndarray, body: str) -> np.ndarray:
@@ -151,7 +166,8 @@ class ChordAngle(Sensor):
 
     def value(self, model, q, v, lam):
         """The angle at one state, in plain floats (a sampled controller reads it every sample)."""
-        p0, p1 = _point_at(model, q, *self.start), _point_at(model, q, *self.end)
+        s0, s1 = _kept_locals(self, model, (self.start, self.end))
+        p0, p1 = _point_at(model, q, *self.start, s0), _point_at(model, q, *self.end, s1)
         return math.atan2(p1[1] - p0[1], p1[0] - p0[0]) - self.offset
 
 
@@ -168,17 +184,28 @@ class ChordDeflection(Sensor):
     node: tuple = ("", (0.0, 0.0))
     component: str = "transverse"
 
+    def _initial_offset(self, model) -> np.ndarray:
+        """The offset in the model's initial pose, worked out once per initial pose and body numbering (a closed
+        loop reads this sensor at every sample)."""
+        q0 = model.initial_coordinates()[None]
+        key = (q0.tobytes(), tuple(b if b == GROUND else model.body_index(b) for b, _ in (self.start, self.end,
+                                                                                          self.node)))
+        cached = self.__dict__.get("_initial")
+        if cached is None or cached[0] != key:
+            self._initial = (key, self._offset(model, q0, np.zeros_like(q0))[0])
+        return self._initial[1]
+
     def _offset(self, model, Q, V):
-        p0, _ = _point(model, Q, V, *self.start)
-        p1, _ = _point(model, Q, V, *self.end)
-        pn, _ = _point(model, Q, V, *self.node)
+        s0, s1, sn = _kept_locals(self, model, (self.start, self.end, self.node))
+        p0, _ = _point(model, Q, V, *self.start, s0)
+        p1, _ = _point(model, Q, V, *self.end, s1)
+        pn, _ = _point(model, Q, V, *self.node, sn)
         e = p1 - p0
         e /= np.linalg.norm(e, axis=1, keepdims=True)
         return np.einsum("ij,ij->i", pn - p0, perp(e)), perp(e)
 
     def evaluate(self, model, Q, V, L):
-        q0 = model.initial_coordinates()[None]
-        d0, _ = self._offset(model, q0, np.zeros_like(q0))
+        d0 = self._initial_offset(model)
         d, normal = self._offset(model, Q, V)
         d = d - d0
         if self.component == "transverse":
