@@ -243,6 +243,144 @@ def test_pd_lqr_on_the_undamped_arm_says_why_in_one_line():
     assert run.status == "error" and "no stable part to reduce" in run.reason and "\n" not in run.reason
 
 
+# --- PD-LQR on the four-bar: why it runs away (README, generic control) ------------------------------------
+
+FOURBAR_OUTPUTS = ("motor_angle", "coupler_angle", "coupler_mid_deflection")
+
+
+def _fourbar_lqr(study, operating_angle: float = 0.5, outputs=FOURBAR_OUTPUTS, state_weight: float = 1e-9):
+    """The four-bar's crank PD (the study's pd_crank) with an LQR and Kalman estimator on top."""
+    pd_spec = study.control.controllers[0]
+    return PDLQRController(name="lqr", **{**pd_spec.model_dump(exclude={"type", "name"}), "outputs": outputs,
+                                          "operating_angle": operating_angle, "state_weight": state_weight,
+                                          "sample_time": 5e-4})
+
+
+def _fourbar_loop(study, spec, steps, duration: float, zero_gain: bool = False):
+    """Run ``spec`` (a PD or PD-LQR) closed loop on the four-bar from its build pose; the PD-LQR's estimate
+    x_hat[k|k] at each sample is recorded. Returns (frame, estimates, controller, trajectory)."""
+    from fbl_cli.control.closed_loop import simulate_closed_loop
+    from fbl_cli.control.controllers import step_reference
+    from fbl_cli.control.generic import _controller
+    from fbl_cli.control.plant import Actuator
+    from fbl_cli.control.run import RUNAWAY, with_sample_time
+    from fbl_cli.multibody import SolverOptions
+
+    spec = with_sample_time(spec, study)
+    cfg, tables, plant = study.control, joint_tables(study), joint_plant(study)
+    limit = Actuator(study.motor, cfg.command, cfg.command_filter).limit
+    ref = step_reference(steps)
+    ctl = _controller(spec, study, tables, ref, plant, limit, {})
+    estimates = []
+    if spec.type == "pd_lqr":
+        if zero_gain:  # the LQR's gain and feedforward set to zero: what is left must be the PD
+            ctl.regulator.K[:] = 0.0
+            ctl.regulator.Nu[:] = 0.0
+        update = ctl.regulator.update
+
+        def recorded(dy, du, r=0.0):
+            out = update(dy, du, r)
+            estimates.append(ctl.regulator.state.copy())
+            return out
+        ctl.regulator.update = recorded
+    res = simulate_closed_loop(plant, ctl, Actuator(study.motor, cfg.command, cfg.command_filter),
+                               lambda t: float(ref.evaluate(float(t))[0]), duration,
+                               SolverOptions.of(study.integrator), bounds={"motor_angle": RUNAWAY})
+    assert res.success, res.message
+    return res.to_frame(plant), np.array(estimates), ctl, res.trajectory
+
+
+def _reduced_state(study, spec, trajectory):
+    """The reduced model's state of the plant's trajectory: the balanced reduction's ``left`` on the full linear
+    model's state [z, z'] at the operating point, z = N^T (q - q_op) (N the linearisation's orthonormal basis)."""
+    from fbl_cli.control.pd_lqr import reduced_plant
+
+    red = reduced_plant(study, "", spec, study.motor.reflected_inertia())[4]
+    op = joint_operating_point(study, spec.operating_angle, list(spec.outputs))
+    N, q_op = op.linear.basis, op.equilibrium.q
+    return np.array([red.left @ np.r_[N.T @ (q - q_op), N.T @ v] for q, v in zip(trajectory.q, trajectory.v)])
+
+
+def test_fourbar_pd_lqr_with_zero_lqr_gain_is_the_pd_sample_by_sample():
+    """With K = 0 the PD-LQR's PD part, gravity compensation, sensors and sample clock are the plain PD's: the
+    two loops give the same torque and motor angle at every sample, bit for bit (no offset from the operating
+    point, no sensor on the wrong channel)."""
+    study = load_study(FOURBAR)
+    steps = study.control.steps[:1]
+    pd_frame = _fourbar_loop(study, study.control.controllers[0], steps, 0.3)[0]
+    lqr_frame = _fourbar_loop(study, _fourbar_lqr(study), steps, 0.3, zero_gain=True)[0]
+    assert len(lqr_frame) == len(pd_frame) == 601
+    for col in ("applied_torque [N m]", "command [-]", "motor_angle [rad]", "coupler_mid_deflection [m]"):
+        np.testing.assert_array_equal(lqr_frame[col].to_numpy(), pd_frame[col].to_numpy(), err_msg=col)
+    assert np.all(lqr_frame["lqr [N m]"].to_numpy() == 0.0)
+
+
+def test_fourbar_linear_model_at_the_operating_point_is_the_closed_form_four_bar():
+    """The model PD-LQR designs on, released at the crank: its slow poles are +-sqrt(-V''/J) and its static
+    gains q/T = 1/V'', rocker/T = (d rocker/dq)/V'' of the closed-form rigid four-bar (V'' and d rocker/dq by
+    central differences of the closed form, J with the rotor), and the mid-span deflection's static gain is the
+    nonlinear statics' finite difference (trims at q +- h, their holding torques)."""
+    study = load_study(FOURBAR)
+    rigid = joint_plant(study.model_copy(update={"mechanism": study.mechanism.with_pattern("RRR")})).built.model
+    masses = {b.name: (b.mass, b.inertia) for b in rigid.bodies}
+    masses["crank"] = (masses["crank"][0], masses["crank"][1] - study.motor.reflected_inertia())
+    h = 1e-4
+    for q in (0.0, 0.5, 1.0):
+        op = joint_operating_point(study, q, list(FOURBAR_OUTPUTS))
+        A, B, C = op.linear.state_matrices()[:3]
+        (r_up, _, _, v_up), (r_dn, _, _, v_dn) = (_fourbar_closed_form(x, masses) for x in (q + h, q - h))
+        J = _fourbar_closed_form(q, masses)[2] + study.motor.reflected_inertia()
+        stiffness, ratio = (v_up - v_dn) / (2 * h), (r_up - r_dn) / (2 * h)
+        assert stiffness < 0  # the crank points up: gravity tips the released four-bar over
+        poles = np.linalg.eigvals(A)
+        slow = np.sort(poles[np.abs(poles) < 100].real)
+        assert slow == pytest.approx([-math.sqrt(-stiffness / J), math.sqrt(-stiffness / J)], rel=1e-4)
+        static = -(C @ np.linalg.solve(A, B))[:, 0]
+        assert static[0] == pytest.approx(1 / stiffness, rel=1e-4)
+        assert static[1] == pytest.approx(ratio / stiffness, rel=1e-4)
+        mid = []
+        for x in (q + 1e-3, q - 1e-3):
+            plant = joint_plant(study, x)
+            sensor = next(s for s in plant.built.sensors if s.name == "coupler_mid_deflection")
+            mid.append((sensor.value(plant.built.model, plant.q0, 0 * plant.q0, plant.multipliers),
+                        plant.holding_torque))
+        assert static[2] == pytest.approx((mid[0][0] - mid[1][0]) / (mid[0][1] - mid[1][1]), rel=1e-3)
+
+
+def test_fourbar_kalman_estimate_is_the_reduced_state_on_a_small_step():
+    """A 0.02 rad step about the operating point (q = 0, the build pose), the LQR gain zero: the estimator's
+    rigid-mode states (the stable rigid pole and the unstable one kept exactly) follow the reduced state of
+    the plant's own trajectory to 3 % of their size."""
+    study = load_study(FOURBAR)
+    spec = _fourbar_lqr(study, operating_angle=0.0)
+    steps = (study.control.steps[0].model_copy(update={"target": 0.02}),)
+    _, est, _, traj = _fourbar_loop(study, spec, steps, 0.15, zero_gain=True)
+    true = _reduced_state(study, spec, traj)
+    rigid = slice(2, 4)  # kept stable states: the first bending pair (1344 rad/s), then the rigid pole -5.35
+    after = slice(10, None)  # the first samples: the estimator starting from the prior
+    size = np.max(np.abs(true[after, rigid]), axis=0)
+    assert np.all(np.max(np.abs(est[after, rigid] - true[after, rigid]), axis=0) < 0.03 * size)
+
+
+def test_fourbar_kalman_estimate_misreads_the_fast_move_through_the_deflection():
+    """Why PD-LQR runs away on the four-bar (README): mid-move on the 1 rad step (crank at 11 rad/s, 23 at most) the
+    coupler's mid-span deflection carries a velocity-squared (centripetal) part that the linear model about
+    rest has not; the estimator, trusting that channel, gets the unstable rigid state's sign wrong, so the
+    LQR's (near-zero Q: mirror-image) feedback on it pushes with the motion. Measuring the angles alone, the
+    estimate is the reduced state of the trajectory to 5 %."""
+    study = load_study(FOURBAR)
+    steps = study.control.steps[:1]
+    estimates = {}
+    for outputs in (FOURBAR_OUTPUTS, FOURBAR_OUTPUTS[:2]):
+        spec = _fourbar_lqr(study, outputs=outputs)
+        frame, est, _, traj = _fourbar_loop(study, spec, steps, 0.05, zero_gain=True)
+        estimates[outputs] = est[-1, -1], _reduced_state(study, spec, traj)[-1, -1]
+    assert frame["motor_rate [rad/s]"].iloc[-1] > 10.0
+    with_deflection, angles_only = estimates[FOURBAR_OUTPUTS], estimates[FOURBAR_OUTPUTS[:2]]
+    assert angles_only[0] == pytest.approx(angles_only[1], rel=0.05)
+    assert np.sign(with_deflection[0]) == -np.sign(with_deflection[1])
+
+
 @pytest.fixture(scope="module")
 def fourbar_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("fourbar") / "control"
