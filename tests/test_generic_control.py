@@ -115,13 +115,26 @@ def _fourbar_closed_form(q: float, masses: dict, h: float = 1e-6):
     return rocker - rocker0, (rocker - coupler) - (rocker0 - coupler0), J, V
 
 
-def test_fourbar_rigid_table_matches_the_closed_form_kinematics():
-    study = load_study(FOURBAR)
-    table = joint_tables(study)
+def _fourbar_masses(study) -> dict:
+    """(mass, inertia) of each link of the study's rigid version (one body per link), the crank's without the
+    rotor's J N^2: what ``_fourbar_closed_form`` takes."""
     rigid = joint_plant(study.model_copy(update={"mechanism": study.mechanism.with_pattern("RRR")})).built.model
     masses = {b.name: (b.mass, b.inertia) for b in rigid.bodies}  # one body per rigid link
     assert set(masses) == {"crank", "coupler", "rocker"}
     masses["crank"] = (masses["crank"][0], masses["crank"][1] - study.motor.reflected_inertia())  # the rotor's
+    return masses
+
+
+def _fourbar_slopes(q: float, masses: dict, h: float = 1e-4) -> tuple[float, float]:
+    """(V''(q) [N m/rad], d rocker/dq [-]) of the closed-form four-bar, by central differences."""
+    (r_up, _, _, v_up), (r_dn, _, _, v_dn) = (_fourbar_closed_form(q + x, masses) for x in (h, -h))
+    return (v_up - v_dn) / (2 * h), (r_up - r_dn) / (2 * h)
+
+
+def test_fourbar_rigid_table_matches_the_closed_form_kinematics():
+    study = load_study(FOURBAR)
+    table = joint_tables(study)
+    masses = _fourbar_masses(study)
     for q in (-0.25, 0.0, 0.4, 0.9, 1.25):
         rocker, b_angle, J, V = _fourbar_closed_form(q, masses)
         assert table.at("O4_angle", q) == pytest.approx(rocker, abs=2e-6)
@@ -321,16 +334,12 @@ def test_fourbar_linear_model_at_the_operating_point_is_the_closed_form_four_bar
     central differences of the closed form, J with the rotor), and the mid-span deflection's static gain is the
     nonlinear statics' finite difference (trims at q +- h, their holding torques)."""
     study = load_study(FOURBAR)
-    rigid = joint_plant(study.model_copy(update={"mechanism": study.mechanism.with_pattern("RRR")})).built.model
-    masses = {b.name: (b.mass, b.inertia) for b in rigid.bodies}
-    masses["crank"] = (masses["crank"][0], masses["crank"][1] - study.motor.reflected_inertia())
-    h = 1e-4
+    masses = _fourbar_masses(study)
     for q in (0.0, 0.5, 1.0):
         op = joint_operating_point(study, q, list(FOURBAR_OUTPUTS))
         A, B, C = op.linear.state_matrices()[:3]
-        (r_up, _, _, v_up), (r_dn, _, _, v_dn) = (_fourbar_closed_form(x, masses) for x in (q + h, q - h))
         J = _fourbar_closed_form(q, masses)[2] + study.motor.reflected_inertia()
-        stiffness, ratio = (v_up - v_dn) / (2 * h), (r_up - r_dn) / (2 * h)
+        stiffness, ratio = _fourbar_slopes(q, masses)
         assert stiffness < 0  # the crank points up: gravity tips the released four-bar over
         poles = np.linalg.eigvals(A)
         slow = np.sort(poles[np.abs(poles) < 100].real)
@@ -345,6 +354,31 @@ def test_fourbar_linear_model_at_the_operating_point_is_the_closed_form_four_bar
             mid.append((sensor.value(plant.built.model, plant.q0, 0 * plant.q0, plant.multipliers),
                         plant.holding_torque))
         assert static[2] == pytest.approx((mid[0][0] - mid[1][0]) / (mid[0][1] - mid[1][1]), rel=1e-3)
+
+
+def test_fourbar_reduced_model_keeps_the_static_compliance():
+    """The balanced reduction PD-LQR designs on (10 states -> 4: the unstable rigid pole kept exactly, the stable
+    rigid pole and the first bending pair balanced): its static gain from the crank torque is the closed-form
+    four-bar's compliance 1/V'' at q = 0.5 to 2e-4 (the rocker's (d rocker/dq)/V'' too), each channel's error is
+    within the H-infinity bound 2 sum of the discarded Hankel values, and untruncated it is the full model's."""
+    from fbl_cli.control.pd_lqr import reduced_plant
+
+    study = load_study(FOURBAR)
+    masses = _fourbar_masses(study)
+    stiffness, ratio = _fourbar_slopes(0.5, masses)
+
+    def static(m):
+        A, B, C, D = (np.asarray(x) for x in (m.A, m.B, m.C, m.D))
+        return (D - C @ np.linalg.solve(A, B))[:, 0]
+
+    spec = _fourbar_lqr(study)
+    full, red = reduced_plant(study, "", spec, study.motor.reflected_inertia())[3:]
+    assert (full.nstates, red.reduced.nstates, red.unstable_order) == (10, 4, 1)
+    reduced = static(red.reduced)
+    assert reduced[:2] == pytest.approx([1 / stiffness, ratio / stiffness], rel=2e-4)
+    assert np.all(np.abs(reduced - static(full)) <= red.error_bound)
+    whole = reduced_plant(study, "", spec.model_copy(update={"order": 10}), study.motor.reflected_inertia())[4]
+    assert static(whole.reduced) == pytest.approx(static(full), rel=1e-8)
 
 
 def test_fourbar_kalman_estimate_is_the_reduced_state_on_a_small_step():
