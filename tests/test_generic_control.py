@@ -396,6 +396,48 @@ def test_fourbar_kalman_estimate_is_the_reduced_state_on_a_small_step():
     assert np.all(np.max(np.abs(est[after, rigid] - true[after, rigid]), axis=0) < 0.03 * size)
 
 
+def test_fourbar_coupler_deflection_is_the_quasi_static_beam_under_its_velocity_squared_load():
+    """The deflection PD-LQR's estimator reads, against Euler-Bernoulli: over the crank PD's 1 rad step the coupler's
+    mid-span deflection is the quasi-static pinned-pinned beam (mid-span deflection 5 L^4 / (384 EI) times the mean
+    of a load linear along it) under gravity and the rigid four-bar's transverse acceleration at its midpoint,
+    (d mid/dq) q'' + (d^2 mid/dq^2) q'^2 (closed-form kinematics); the q'^2 part, which no linearisation about rest
+    holds, reaches 14 um at the peak rate (23 rad/s) against the 6.4 um gravity sag, and leaving it out makes the
+    error 4x larger."""
+    study = load_study(FOURBAR)
+    pd_spec = study.control.controllers[0]
+    frame = _fourbar_loop(study, pd_spec, study.control.steps[:1], 0.3)[0]
+    t, q, rate = (frame[c].to_numpy(float) for c in ("time [s]", "motor_angle [rad]", "motor_rate [rad/s]"))
+    measured = frame["coupler_mid_deflection [m]"].to_numpy(float)
+    link = next(x for x in study.mechanism.links if x.name == "coupler")
+    L = float(np.linalg.norm(B0 - A0))
+    rho_a, EI = link.density * link.width * link.thickness, link.youngs_modulus * link.thickness * link.width ** 3 / 12
+    k = 5 * L ** 4 * rho_a / (384 * EI)  # [m per m/s^2 of mean transverse load per unit mass]
+
+    def midpoint(x):
+        a, b = _fourbar_pose(x)
+        return (a + b) / 2
+
+    h, gravity, inertial, centripetal = 1e-4, [], [], []
+    for x in q:
+        a, b = _fourbar_pose(x)
+        normal = np.array([a[1] - b[1], b[0] - a[0]]) / L
+        first = (midpoint(x + h) - midpoint(x - h)) / (2 * h)
+        second = (midpoint(x + h) - 2 * midpoint(x) + midpoint(x - h)) / h ** 2
+        gravity.append(k * -9.81 * normal[1])
+        inertial.append(-k * first @ normal)
+        centripetal.append(-k * second @ normal)
+    gravity, inertial, centripetal = (np.array(v) for v in (gravity, inertial, centripetal))
+    acceleration = np.gradient(rate, t)
+    beam = gravity + inertial * acceleration + centripetal * rate ** 2
+    assert measured[0] == pytest.approx(gravity[0], rel=0.05)  # the sag at rest: 4 LPM units against the beam
+    peak = int(np.argmax(np.abs(rate)))
+    assert rate[peak] == pytest.approx(23.3, abs=0.5)
+    assert centripetal[peak] * rate[peak] ** 2 > 2 * abs(gravity[peak])
+    error = np.sqrt(np.mean((measured - beam) ** 2))
+    assert error < 0.2 * np.std(measured)  # 0.69 um against 4.85 um; the rest is the 214 Hz ringing
+    assert np.sqrt(np.mean((measured - beam + centripetal * rate ** 2) ** 2)) > 4 * error
+
+
 def test_fourbar_kalman_estimate_misreads_the_fast_move_through_the_deflection():
     """Why PD-LQR runs away on the four-bar (README): mid-move on the 1 rad step (crank at 11 rad/s, 23 at most) the
     coupler's mid-span deflection carries a velocity-squared (centripetal) part that the linear model about
