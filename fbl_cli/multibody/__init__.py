@@ -20,7 +20,7 @@ _MODULES = {
     "model": ("GROUND", "Beam", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring",
               "Torque", "TranslationalSpring"),
     "sensors": ("ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "JointSlide", "PointCoordinate", "Sensor",
-                "SpringLoad", "UnknownSensorError", "sensors_named"),
+                "SpringLoad", "TrajectoryPoints", "UnknownSensorError", "evaluate_sensors", "sensors_named"),
     "options": ("SolverOptions",),
     "simulation": ("Controller", "ControllerHook", "EveryStep", "SimulationResult", "simulate"),
     "statics": ("RANK_RTOL", "AssemblyError", "ConstraintRank", "Equilibrium", "load_path_equilibrium",
@@ -32,7 +32,7 @@ _HOME = {name: module for module, names in _MODULES.items() for name in names}
 __all__ = [
     "GROUND", "Beam", "Body", "Driver", "Force", "Model", "Prismatic", "Revolute", "RotationalSpring", "Torque",
     "TranslationalSpring", "ChordAngle", "ChordDeflection", "DriverLoad", "JointAngle", "JointSlide", "PointCoordinate",
-    "Sensor", "SpringLoad", "UnknownSensorError", "sensors_named", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
+    "Sensor", "SpringLoad", "TrajectoryPoints", "UnknownSensorError", "evaluate_sensors", "sensors_named", "GeneralizedAlpha", "SimulationError", "State", "consistent_state",
     "NEUTRAL_RATE", "LinearModel", "Modes", "linearize", "modes", "stability", "Controller", "ControllerHook", "EveryStep", "SimulationResult", "SolverOptions",
     "simulate",
     "AssemblyError", "Equilibrium", "assemble", "constraint_labels", "equilibrium", "static_tangent",

@@ -16,7 +16,7 @@ import numpy as np
 from fbl_cli.multibody.integrator import GeneralizedAlpha, SimulationError, State, StepStats, consistent_state
 from fbl_cli.multibody.model import Model
 from fbl_cli.multibody.options import SolverOptions
-from fbl_cli.multibody.sensors import Sensor
+from fbl_cli.multibody.sensors import Sensor, evaluate_sensors
 from fbl_cli.multibody.statics import AssemblyError, assemble, check_redundancy
 
 Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
@@ -88,8 +88,8 @@ class SimulationResult:
         import pandas as pd
 
         cols = {"time [s]": self.t}
-        for s in sensors:
-            cols[f"{s.name} [{s.unit}]" if s.unit else s.name] = self.sensor(model, s)
+        for s, values in zip(sensors, evaluate_sensors(model, sensors, self.q, self.v, self.lam)):
+            cols[f"{s.name} [{s.unit}]" if s.unit else s.name] = values
         return pd.DataFrame(cols)
 
 
