@@ -40,7 +40,16 @@ class InverseDynamicsResult:
 
 def column_name(frame: pd.DataFrame, name: str) -> str:
     """The full header ('driving_torque [N m]') of the column whose name, without its unit, is ``name``."""
-    return next(c for c in frame.columns if c.split(" [")[0] == name)
+    return next(c for c in frame.columns.tolist() if c.split(" [")[0] == name)
+
+
+def column_block(frame: pd.DataFrame, names: list[str]) -> np.ndarray:
+    """The columns named ``names`` (without their units), side by side (T, len(names)), as floats; the headers
+    looked up once (a link's deflection sensors are many columns of a wide frame)."""
+    headers: dict[str, str] = {}
+    for c in frame.columns.tolist():
+        headers.setdefault(c.split(" [")[0], c)  # the first of a name, as ``column_name`` finds it
+    return np.column_stack([frame[headers[n]].to_numpy(float) for n in names])
 
 
 def column_values(frame: pd.DataFrame, name: str) -> np.ndarray:
@@ -182,7 +191,7 @@ def motion_metrics(frame: pd.DataFrame, deflection_sensors: dict[str, list[str]]
     windows = dwell_windows(reference)
     per_link = {}
     for link, sensor_names in deflection_sensors.items():
-        defl = np.column_stack([column_values(frame, n) for n in sensor_names])
+        defl = column_block(frame, sensor_names)
         slow = quasi_static(t, defl, quasi_static_cutoff(study.link(link), t))
         per_link[link] = {**deflection_size(t, defl, link),
                           **deflection_dwell(t, defl, slow, windows, study.residual_band, link)}
