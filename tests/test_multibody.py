@@ -293,12 +293,9 @@ def test_driver_torque_of_a_rotating_arm():
     assert torque == pytest.approx(expected, rel=1e-4)  # from the first sample on (perturbed start)
 
 
-def test_compiled_residual_equals_numpy_formulation():
-    """The integrator's compiled kernel against the vectorised numpy equations, on a random state."""
-    from fbl_cli.multibody import equations as eq, kernel
-
-    if kernel.residual is None:
-        pytest.skip("numba not installed: the numpy formulation is the one in use")
+def every_element_model() -> mb.Model:
+    """Three bodies with a revolute to ground, a revolute with two points, a prismatic, a spring-damper of each
+    kind, an input torque and two drivers (a rotation and a slide), compiled."""
     m = mb.Model(gravity=(0.3, -G))
     m.add(mb.Body("a", 1.0, 0.1, (0.0, 0.5), 0.2))
     m.add(mb.Body("b", 0.5, 0.05, (0.4, 0.6), -0.1))
@@ -312,6 +309,16 @@ def test_compiled_residual_equals_numpy_formulation():
     m.add(mb.Driver("d", "O", motion=lambda t: (0.3 * t, 0.3, 0.0)))
     m.add(mb.Driver("slide", "bc", motion=lambda t: (0.1 * t, 0.1, 0.0)))
     m.compile()
+    return m
+
+
+def test_compiled_residual_equals_numpy_formulation():
+    """The integrator's compiled kernel against the vectorised numpy equations, on a random state."""
+    from fbl_cli.multibody import equations as eq, kernel
+
+    if kernel.residual is None:
+        pytest.skip("numba not installed: the numpy formulation is the one in use")
+    m = every_element_model()
     rng = np.random.default_rng(1)
     n, k = m.n_coordinates, m.n_constraints
     q = m.initial_coordinates() + 0.01 * rng.standard_normal(n)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_multibody import every_element_model
 
 from fbl_cli import multibody as mb
 from fbl_cli.mechanism import build
@@ -71,22 +72,6 @@ def test_the_real_runs_hold_every_sensor_kind():
     assert kinds == KINDS
 
 
-def every_kind_model():
-    m = mb.Model(gravity=(0.0, -9.81))
-    m.add(mb.Body("a", 1.0, 0.1, (0.0, 0.5), 0.2))
-    m.add(mb.Body("b", 0.5, 0.05, (0.4, 0.6), -0.1))
-    m.add(mb.Body("c", 0.7, 0.02, (0.8, 0.5), 0.4))
-    m.add(mb.Revolute("O", mb.GROUND, "a", (0.0, 0.0)))
-    m.add(mb.Revolute("ab", "a", "b", (0.1, 0.9), at_j=(0.12, 0.88)))
-    m.add(mb.Prismatic("bc", "b", "c", (0.6, 0.6), (1.0, 0.2)))
-    m.add(mb.RotationalSpring("k", "a", "b", 30.0, 0.2))
-    m.add(mb.TranslationalSpring("s", "b", (0.5, 0.7), "c", (0.9, 0.4), 500.0, 3.0))
-    m.add(mb.Driver("d", "O", motion=lambda t: (0.3 * t, 0.3, 0.0)))
-    m.add(mb.Driver("slide", "bc", motion=lambda t: (0.1 * t, 0.1, 0.0)))
-    m.compile()
-    return m
-
-
 # (position sensor, its rate sensor) pairs, and the sensors without a rate
 RATE_PAIRS = [(mb.JointAngle("knee", "rad", joint="ab", offset=0.1), mb.JointAngle("knee_rate", "rad/s", joint="ab",
                                                                                    rate=True)),
@@ -117,7 +102,7 @@ def smooth_trajectory(m, t):
 
 def test_every_kind_read_together_equals_each_alone_and_per_sample():
     """Every kind (rates, ground points, each deflection component) on one model, read in one pass."""
-    m = every_kind_model()
+    m = every_element_model()
     t = np.linspace(0.0, 1.0, 401)
     Q, V = smooth_trajectory(m, t)
     L = np.random.default_rng(8).standard_normal((len(t), m.n_constraints))
@@ -130,7 +115,7 @@ def test_rates_read_together_are_the_time_derivatives_of_the_positions():
     """Each rate sensor, read with the others (velocities worked out only for them), is the central difference in
     time of its position sensor along the smooth trajectory (error O(h^2), here below 1e-7 of the rate's size);
     the spring-damper loads are their elastic part plus the damping times that difference."""
-    m = every_kind_model()
+    m = every_element_model()
     h = 1e-5
     t = np.linspace(0.0, 1.0, 101)
     Q, V = smooth_trajectory(m, t)

@@ -112,10 +112,12 @@ class TrajectoryPoints:
         return self._chords[key]
 
     def initial(self) -> TrajectoryPoints:
-        """The points of the model's initial pose (one sample, at rest), shared as these are."""
+        """The points of the model's initial pose (one sample, at rest), shared as these are (and with these the
+        body indices and body-fixed coordinates, which do not depend on the pose)."""
         if self._initial is None:
             q0 = self.model.initial_coordinates()[None]
             self._initial = TrajectoryPoints(self.model, q0, np.zeros_like(q0))
+            self._initial._index, self._initial._locals = self._index, self._locals
         return self._initial
 
 
