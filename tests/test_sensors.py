@@ -25,8 +25,12 @@ def fresh(sensors):
 
 def assert_shared_equals_alone_and_per_sample(model, sensors, Q, V, L, stride):
     """The shared evaluation equals each sensor's own, on the whole trajectory and one sample at a time (every
-    ``stride``-th), bit for bit; and after it, a one-state reading (a closed loop's) equals it too."""
+    ``stride``-th), bit for bit; and after it, a one-state reading (a closed loop's) equals it too. No two signals
+    share memory with each other or with the trajectory (the points they were read from are shared)."""
     shared = mb.evaluate_sensors(model, sensors, Q, V, L)
+    owners = [Q, V, L] + shared
+    for k, values in enumerate(shared):
+        assert not any(np.may_share_memory(values, other) for other in owners[:3] + owners[3:3 + k]), sensors[k].name
     alone = [s.evaluate(model, Q, V, L) for s in fresh(sensors)]
     samples = range(0, Q.shape[0], stride)
     one = fresh(sensors)
@@ -107,6 +111,7 @@ def test_every_kind_read_together_equals_each_alone_and_per_sample():
     Q, V = smooth_trajectory(m, t)
     L = np.random.default_rng(8).standard_normal((len(t), m.n_constraints))
     sensors = [s for pair in RATE_PAIRS for s in pair] + OTHERS
+    sensors.append(dataclasses.replace(sensors[4], name="bx_again"))  # the same point twice: two signals
     assert {type(s).__name__ for s in sensors} == KINDS
     assert_shared_equals_alone_and_per_sample(m, sensors, Q, V, L, 1)
 

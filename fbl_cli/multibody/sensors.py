@@ -259,8 +259,8 @@ class PointCoordinate(Sensor):
     rate: bool = False
 
     def read(self, points, L):
-        s = points.local(self.body, self.at)
-        return (points.velocity if self.rate else points.position)(self.body, s)[:, self.axis]
+        s = points.local(self.body, self.at)  # a copy: the points are shared, the signal is the caller's
+        return (points.velocity if self.rate else points.position)(self.body, s)[:, self.axis].copy()
 
 
 @dataclass
