@@ -233,3 +233,21 @@ def test_rigid_start_moves_each_link_as_a_rigid_body(thesis):
     k, j = index[built.links["c"].bodies[0]], 3 * [b.name for b in rigid.model.bodies].index(rigid.links["c"].bodies[0])
     assert np.allclose(q[k:k + 3], target.q[j:j + 3], atol=1e-12)
     assert rigid_start(thesis, RIGID, rigid, angle, home_equilibrium(rigid)) is None
+
+
+def test_trim_at_stays_on_the_driven_branch_of_an_unsymmetric_six_bar():
+    """thesis_curved FRF-RF at 1.78 rad: Newton from the home pose alone ends with the coupler turned 4.4 rad
+    (holding torque -0.060 against -0.10 N m either side), a branch the closure test does not tell; ``trim_at``
+    starts from the rigid six-bar's motion and keeps the coupler where the rigid six-bar's closed-form
+    kinematics put it (the links' flexibility moves it by ~1e-5 rad, not radians)."""
+    from reference_sixbar import RigidSixBar
+
+    study = load_study("studies/thesis_curved.yaml")
+    ref = RigidSixBar.of_study(study)
+    _, home = trim_at(study, "FRF-RF", 0.0)
+    for q in (1.7, 1.78, 1.85):
+        built, eqm = trim_at(study, "FRF-RF", q)
+        assert eqm.success, eqm.message
+        b = 3 * [body.name for body in built.model.bodies].index("b") + 2
+        turned = eqm.q[b] - home.q[b]
+        assert turned == pytest.approx(ref.coupler_angle(q) - ref.coupler_angle(0.0), abs=1e-3), q

@@ -136,9 +136,15 @@ def home_equilibrium(built: BuiltModel, compiled: bool = True) -> mb.Equilibrium
 
 
 def trim_at(study: Study, pattern: str | None, angle: float) -> tuple[BuiltModel, mb.Equilibrium]:
-    """Build the six-bar with a ramp to ``angle`` and trim it there."""
+    """Build the six-bar with a ramp to ``angle`` and trim it there, from the rigid six-bar's motion
+    (``rigid_start``) where it has flexible links: Newton from the home pose alone can end on another assembly
+    branch that the closure test does not tell (thesis_curved FRF-RF at 1.78 rad: the coupler turned 4.4 rad)."""
     built = build(study, pattern, reference=ramp_reference(angle))
-    return built, trim(built, angle)
+    if not built.sixbar or angle == 0.0:
+        return built, trim(built, angle)
+    home = home_equilibrium(built)
+    start = rigid_start(study, pattern, built, angle, home) if home.success else None
+    return built, trim(built, angle, home=home, start=start)
 
 
 @dataclass
