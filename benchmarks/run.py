@@ -16,6 +16,7 @@ a sweep on one job whose summary.csv differs from the first sweep's.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import platform
@@ -120,6 +121,39 @@ def sweep_rows(tab: Table, work: Path, quick: bool, cores: int) -> None:
     tab.add(f"the sweep on 1 job, against {cores}", size, f"{t1:.1f} s: {t1 / t_all:.2f}x speed-up on {cores}")
 
 
+def _script(name: str, args: list[str]) -> str:
+    """The printed output of ``benchmarks/<name>`` run in a fresh process; exit 1 naming it if it fails."""
+    out = subprocess.run([sys.executable, str(ROOT / "benchmarks" / name), *args], capture_output=True, text=True,
+                         cwd=ROOT, check=False)
+    if out.returncode:
+        raise SystemExit(f"benchmarks/{name} {' '.join(args)}: exit {out.returncode}\n{out.stdout}{out.stderr}")
+    return out.stdout
+
+
+def exudyn_row(tab: Table) -> None:
+    """Integration alone, fbl against Exudyn (a C++ engine, same model, same integrator and step) on FFF-RR at
+    N = 20, at the study's step, whose peak torque error against a 4x smaller step is what makes it the row's
+    step (<= 1 %). Skipped, and said so, when exudyn is not installed (``pip install '.[bench]'``)."""
+    what, model = "integration vs Exudyn at <= 1 % peak torque error", "FFF-RR, N = 20: 66 bodies, 198 coordinates"
+    if importlib.util.find_spec("exudyn") is None:
+        tab.add(what, model, "not measured: exudyn is not installed (`pip install '.[bench]'`)")
+        return
+    args = ["--patterns", "FFF-RR", "--units", "20"]
+    both = re.search(r"^FFF-RR\s+20\s+66\s+198\s+\S+\s+(\S+)\s+(\S+)(?:\s+\S+){8}\s+(\S+)",
+                     _script("exudyn_compare.py", args + ["--no-checks"]), re.MULTILINE)
+    alone = re.search(r"^FFF-RR\s+20\s+66\s+198(?:\s+\S+){6}\s+([\d.]+)%", _script("simulate.py", args),
+                      re.MULTILINE)
+    if not both or not alone:
+        raise SystemExit("benchmarks/exudyn_compare.py or benchmarks/simulate.py: no FFF-RR N = 20 row printed")
+    fbl, exu, diff = (float(x) for x in both.groups())
+    error = float(alone.group(1))
+    tab.expect(error <= 1.0, f"FFF-RR N = 20 peak torque error {error} % against a 4x smaller step (<= 1 % expected)")
+    tab.expect(diff <= 1e-3, f"fbl and Exudyn torques differ by {diff:.1e} of the peak (<= 1e-3 expected)")
+    tab.add(what, model, f"fbl {fbl:.3f} s, Exudyn {exu:.3f} s per simulated second: {fbl / exu:.2f} of Exudyn's "
+            f"time (peak torque error {error:.2f} % against a 4x smaller step; the engines' torques within "
+            f"{diff:.0e} of the peak)")
+
+
 def table(quick: bool, repeat: int) -> Table:
     """Every row of the speed table, each command in a fresh process in a temporary folder."""
     work = Path(tempfile.mkdtemp(prefix="fbl-bench-"))
@@ -150,8 +184,7 @@ def table(quick: bool, repeat: int) -> Table:
             tab.expect(code == 0, f"the main job: fbl {args[0]} exit {code}")
             total += t
         tab.add("the README's main job (simulate + sweep + control)", "thesis study", f"{total:.1f} s")
-    tab.add("integration vs Exudyn at <= 1 % peak torque error", "FFF-RR, N = 20",
-            "not in this table: `python benchmarks/exudyn_compare.py` (needs exudyn)")
+    exudyn_row(tab)
     shutil.rmtree(work, ignore_errors=True)
     return tab
 
