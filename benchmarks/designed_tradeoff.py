@@ -44,10 +44,12 @@ STUDY = Path(__file__).resolve().parents[1] / "studies" / "thesis.yaml"
 
 
 def _value(text: str):
-    """A command-line field value: none, true/false, or a number."""
+    """A command-line field value: none, true/false, a number, or numbers joined by commas (a pair: 0.1,0.9)."""
     low = text.lower()
     if low in ("none", "true", "false"):
         return {"none": None, "true": True, "false": False}[low]
+    if "," in text:
+        return tuple(float(x) for x in text.split(","))
     return float(text)
 
 
@@ -131,7 +133,9 @@ def main():
     variants = []
     for values in itertools.product(*(vals for _, vals in axes)):
         update = dict(zip((k for k, _ in axes), values))
-        tag = "_".join(f"{k[:4]}{v:g}" if isinstance(v, float) else f"{k[:4]}{v}" for k, v in update.items())
+        tag = "_".join(f"{k[:4]}{v:g}" if isinstance(v, float) else
+                       f"{k[:4]}{'-'.join(f'{x:g}' for x in v)}" if isinstance(v, tuple) else f"{k[:4]}{v}"
+                       for k, v in update.items())
         variants.append(base.model_copy(update={"name": tag, **update, **extra}))
     study = study.model_copy(update={"control": study.control.model_copy(update={"controllers": tuple(variants)})})
     t0 = time.perf_counter()

@@ -412,3 +412,59 @@ def test_designed_integral_fade_scales_its_linear_form(thesis, q):
     assert (faded.linear_form(q).response(z) - base) == pytest.approx(c * (plain.linear_form(q).response(z) - base),
                                                                       rel=1e-9, abs=1e-12)
     assert faded.integral_weight(q) == c and (q != 0.0 or c == 0.0)
+
+
+def _frozen(ctl: Designed, gain: float) -> Designed:
+    """``ctl`` with its loop-gain estimate frozen at ``gain`` (as at its window's end)."""
+    ctl.gain_estimate.gain, ctl.gain_estimate.frozen, ctl.gain_estimate.estimated = gain, True, True
+    return ctl
+
+
+@pytest.mark.parametrize("q", [0.0, 0.4, 1.5707963])
+def test_designed_gain_estimate_scales_its_linear_form(thesis, q):
+    """With ``gain_window`` and the estimate frozen at g the linear form is the feedback over g plus the gravity
+    compensation's slope (not scaled): (K(z) - G) / g + G at every z, G the slope on q; before it is frozen, 1."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.0, target=1.5707963),)
+    Ts = thesis.integrator.step
+
+    def built(**fields):
+        return Designed(DesignedController(name="d", sample_time=Ts, **fields), thesis, tables, steps, 9.45, 1e-4)
+
+    plain, estimating = built(), built(gain_window=(0.1, 0.9))
+    z = np.exp(1j * np.linspace(0.05, 3.0, 9))
+    K = plain.linear_form(q).response(z)
+    assert estimating.linear_form(q).response(z) == pytest.approx(K, rel=1e-12, abs=1e-15)
+    G = np.array([gravity_slope(plain.spec.gravity_compensation, thesis, tables, q), 0.0])
+    assert _frozen(estimating, 1.6).linear_form(q).response(z) == pytest.approx((K - G) / 1.6 + G, rel=1e-9,
+                                                                                 abs=1e-12)
+
+
+def test_designed_gain_estimate_window_and_command(thesis):
+    """The window is the ``gain_window`` shares of the first move; once frozen at g the command is the
+    feedforward and feedback over g plus the gravity compensation (each recorded in the internals)."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.1, target=1.5707963), Step(at=1.0, target=0.0))
+    Ts = thesis.integrator.step
+    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.2, 0.6)), thesis, tables, steps,
+                   9.45, 1e-4)
+    est = ctl.gain_estimate
+    assert (est.start, est.end) == pytest.approx((0.1 + 0.2 * ctl.move_times[0], 0.1 + 0.6 * ctl.move_times[0]))
+    _frozen(ctl, 2.0)
+    y = {"motor_angle": 0.5, "coupler_angle": 0.3}
+    command = ctl.update(0.12, y)
+    parts = ctl.internals()
+    assert parts["loop_gain_estimate [-]"] == 2.0
+    assert command == pytest.approx((parts["feedforward [N m]"] + parts["feedback [N m]"]) / 2.0
+                                    + parts["gravity_compensation [N m]"], rel=1e-12)
+
+
+@pytest.mark.parametrize("fields, message", [({"gain_window": (0.9, 0.1)}, "gain_window"),
+                                             ({"gain_window": (0.0, 1.5)}, "gain_window"),
+                                             ({"gain_range": (1.2, 2.0)}, "gain_range"),
+                                             ({"gain_range": (0.0, 2.0)}, "gain_range")])
+def test_designed_gain_fields_reject_bad_input(fields, message):
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match=message):
+        DesignedController(name="d", **fields)

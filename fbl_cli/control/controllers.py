@@ -6,6 +6,7 @@ low-pass x' = N (e - x) becomes x[k+1] = a x[k] + (1 - a) e[k] with a = exp(-N T
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -114,6 +115,15 @@ class PD:
         self._last = {"error [rad]": e, "proportional [N m]": self.spec.kp * e, "derivative [N m]": d,
                       "gravity_compensation [N m]": g}
         return self.spec.kp * e + d + g
+
+    def _estimate(self, t: float, q: float, rate: float, command: float):
+        """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate)."""
+        tb = self.tables
+        J = float(tb.at("inertia", q)) + self.rotor
+        rest = float(tb.at("gravity_torque", q)) + 0.5 * float(tb.slope("inertia", q)) * rate ** 2 \
+            + self.rotor_damping * rate
+        self.gain_estimate.advance(t, q, command, J, rest)
+        self._last["loop_gain_estimate [-]"] = self.gain_estimate.gain
 
     def internals(self) -> dict[str, float]:
         return self._last
@@ -301,7 +311,7 @@ class Designed:
 
     def __init__(self, spec: DesignedController, study: Study, tables: PoseTables, steps,
                  limit: float, motor_link_inertia: float):
-        self.spec, self.study, self.tables = spec, study, tables
+        self.spec, self.study, self.tables, self._steps = spec, study, tables, steps
         m = study.motor
         self.rotor = m.reflected_inertia()
         self.rotor_damping = m.reflected_damping()
@@ -319,6 +329,7 @@ class Designed:
         self.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
         self.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
         tau = m.torque_filter_time_constant if study.control.command_filter else 0.0
+        self.lead_time = tau  # [s] the command filter's time constant the lead cancels
         self.lead = Lead(tau, spec.lead_ratio, spec.sample_time)
         # the inertial feedforward on a fine grid (gravity is taken at the measured q), lag inverted
         grid = np.arange(0.0, steps[-1].at + max(self.move_times) + 1.0, 1e-4)
@@ -332,10 +343,45 @@ class Designed:
         self.observer = (DisturbanceObserver(spec.observer_bandwidth, tau, spec.sample_time)
                          if spec.observer_bandwidth else None)
         self._moves = tuple((s.at, s.at + d) for s, d in zip(steps, self.move_times))
+        self.gain_estimate = self._gain_estimate(spec, steps)
         self._last: dict[str, float] = {}
 
+    def _gain_estimate(self, spec: DesignedController, steps):
+        """The loop-gain estimate over the ``gain_window`` part of the first move (``control.gain_estimate``), or None."""
+        if spec.gain_window is None:
+            return None
+        from fbl_cli.control.gain_estimate import GainEstimate
+
+        at, d = steps[0].at, self.move_times[0]
+        return GainEstimate(self.lead_time, spec.sample_time, at + spec.gain_window[0] * d, at + spec.gain_window[1] * d,
+                            spec.gain_range)
+
+    def gain_scale(self) -> float:
+        """What the feedforward and the feedback are multiplied by: 1 / the frozen loop-gain estimate (1 without
+        ``gain_window``, and until its window has ended)."""
+        return 1.0 if self.gain_estimate is None else self.gain_estimate.scale
+
+    def retuned(self, spec: DesignedController) -> Designed:
+        """A copy whose feedback (gains, rate filters, lead, integral, observer) is ``spec``'s while its shaped
+        reference and feedforward stay this one's (for comparing feedback designs on one move; the move's own
+        fields of ``spec`` are not used)."""
+        out = copy.copy(self)
+        out.spec = spec
+        w, J = 2 * math.pi * spec.bandwidth, self.toggle_inertia
+        out.kp, out.kd = J * w ** 2, 2 * spec.damping_ratio * w * J
+        out.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
+        out.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
+        out.lead = Lead(self.lead_time, spec.lead_ratio, spec.sample_time)
+        out.integral = Integral(spec.integral_rate, spec.integral_limit, spec.sample_time)
+        out.observer = (DisturbanceObserver(spec.observer_bandwidth, self.lead_time, spec.sample_time)
+                        if spec.observer_bandwidth else None)
+        out.gain_estimate = out._gain_estimate(spec, self._steps)
+        out._last = {}
+        return out
+
     def reset(self):
-        for part in (self.rate, self.coupler_rate, self.lead, self.integral) + ((self.observer,) if self.observer else ()):
+        for part in (self.rate, self.coupler_rate, self.lead, self.integral) + tuple(
+                p for p in (self.observer, self.gain_estimate) if p is not None):
             part.reset()
         self._last = {}
 
@@ -360,7 +406,10 @@ class Designed:
                       "gravity_compensation [N m]": g}
         if self.spec.integral_rate > 0:
             self._last["integral [N m]"] = integral
-        command = ff + fb + g + integral
+        scale = self.gain_scale()
+        command = scale * (ff + fb + integral) + g
+        if self.gain_estimate is not None:  # fed what is really sent: the saturated command
+            self._estimate(t, q, rate, min(max(command, -self.limit), self.limit))
         if self.observer is not None:  # cancel the estimated mismatch; the observer sees what is really commanded
             J = self.model_inertia(q_s)
             d = self.observer.estimate(J)
@@ -368,6 +417,15 @@ class Designed:
             self.observer.advance(q - q_s, min(max(command, -self.limit), self.limit) - ff - g, J)
             self._last["disturbance_estimate [N m]"] = d
         return command
+
+    def _estimate(self, t: float, q: float, rate: float, command: float):
+        """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate)."""
+        tb = self.tables
+        J = float(tb.at("inertia", q)) + self.rotor
+        rest = float(tb.at("gravity_torque", q)) + 0.5 * float(tb.slope("inertia", q)) * rate ** 2 \
+            + self.rotor_damping * rate
+        self.gain_estimate.advance(t, q, command, J, rest)
+        self._last["loop_gain_estimate [-]"] = self.gain_estimate.gain
 
     def internals(self) -> dict[str, float]:
         return self._last
@@ -430,8 +488,10 @@ class Designed:
         on_pd = self.lead.state_space()
         if self.spec.integral_rate > 0:  # held pose: the integrator runs on the same PD error (within its clamp)
             on_pd = lti.added(on_pd, lti.series(self.integral.state_space(), lti.static(self.integral_weight(q))))
-        base = lti.added(lti.series(pd, on_pd),
-                         lti.series(coupler_rate, lti.static(-w * self.spec.coupler_damping)), lti.static([g, 0.0]))
+        scale = self.gain_scale()  # the frozen loop-gain estimate's inverse on the feedback (1 before it is frozen)
+        base = lti.added(lti.series(pd, lti.series(on_pd, lti.static(scale))),
+                         lti.series(coupler_rate, lti.static(-scale * w * self.spec.coupler_damping)),
+                         lti.static([g, 0.0]))
         if self.observer is None:
             return base
         block = self.observer.state_space(self.model_inertia(q))

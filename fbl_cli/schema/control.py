@@ -157,9 +157,32 @@ class DesignedController(_Controller):
         None, gt=0, description="A disturbance observer: the torque the nominal rigid model does not explain (a "
                                 "torque-constant error, a payload, an inertia error), estimated through the binomial "
                                 "low-pass w^3/(s + w)^3 of this bandwidth and subtracted from the command; None: none [Hz]")
+    gain_window: tuple[float, float] | None = Field(
+        None, description="Estimate the loop gain (the plant's acceleration per the rigid model's: torque constant x "
+                          "model/true inertia) by least squares over this part of the first move, [start, end] as "
+                          "shares of its duration, and from its end on divide the feedforward and the feedback by it "
+                          "(frozen; control.gain_estimate); None: none [-]")
+    gain_range: tuple[float, float] = Field(
+        (0.55, 2.2), description="The loop-gain estimate is clipped to [low, high] (default: what the thesis's "
+                                 "uncertainty set spans at the toggle, 0.8/1.46 to 1.2/0.54) [-]")
     observer_fade: bool = Field(
         False, description="Cancel the disturbance estimate in the share 1 - the coupler schedule's weight: none at the "
                            "toggle, nearly all away from it [-]")
+
+    @field_validator("gain_window")
+    @classmethod
+    def _gain_window(cls, value):
+        if value is not None and not (0 <= value[0] < value[1] <= 1):
+            raise ValueError(f"must be 0 <= start < end <= 1 (shares of the first move), got [{value[0]}, {value[1]}]")
+        return value
+
+    @field_validator("gain_range")
+    @classmethod
+    def _gain_range(cls, value: tuple[float, float]) -> tuple[float, float]:
+        low, high = value
+        if not (0 < low <= 1 <= high and math.isfinite(high)):
+            raise ValueError(f"must be 0 < low <= 1 <= high (finite), got [{low}, {high}]")
+        return value
 
 
 ControllerSpec = Annotated[Union[PDLQRController, PDController, DesignedController], Field(discriminator="type")]
