@@ -96,13 +96,36 @@ def reference_drive(ctl, q: float, weights: np.ndarray, n_plant: int, n_ctl: int
     return drive
 
 
+def scaled(K, gain: float, gravity_slope: float):
+    """A linear form whose feedback is divided by ``gain`` (a frozen loop-gain estimate), its gravity compensation's
+    slope on q not (as ``Designed.linear_form`` with ``gain_window``)."""
+    from fbl_cli.control.lti import Discrete
+
+    G = np.array([[gravity_slope, 0.0]])
+    return Discrete(K.A, K.B, K.C / gain, (K.D - G) / gain + G)
+
+
+def mechanism_gain(ctl, q: float):
+    """(torque constant factor, rotor factor) -> the loop gain the estimate measures: the plant's acceleration per the
+    rigid model's at q, Kt J(q)/(J(q) + (rotor factor - 1) J_rotor), J(q) the rigid mechanism's with the rotor."""
+    J = float(ctl.tables.at("inertia", q)) + ctl.rotor
+    return lambda f_k, f_r: f_k * J / (J + (f_r - 1) * ctl.rotor)
+
+
 def worst_case(ctl, plants: dict, tau: float, sample_time: float, corners, nominal: dict | None = None,
-               cap: float = CAP) -> dict:
+               cap: float = CAP, estimate=None) -> dict:
     """Over every pose and corner: the unstable ones, the smallest delay margin [s] (over the stable ones, searched
     up to ``cap``), the largest reference-step settling time of the linear loop as a ratio to ``nominal`` (pose
     label -> settling [s]; default 1 s) and the largest dominant-pole estimate 4/|Re s| [s], each with where it is;
-    ``settling_time``: pose label -> the largest settling [s] there."""
-    from fbl_cli.control.loop_analysis import closed_loop_matrix, delay_margin, loop_delays, sampled_plant
+    ``settling_time``: pose label -> the largest settling [s] there. ``estimate``: (torque constant factor, rotor
+    factor) -> a frozen loop-gain estimate the feedback is divided by (``mechanism_gain``), or None."""
+    from fbl_cli.control.controllers import gravity_slope
+    from fbl_cli.control.loop_analysis import (
+        closed_loop_matrix,
+        delay_margin,
+        loop_delays,
+        sampled_plant,
+    )
 
     out = {"unstable": [], "delay_margin": (math.inf, ""), "settling": (0.0, ""), "dominant": (0.0, ""),
            "settling_time": {}}
@@ -110,8 +133,10 @@ def worst_case(ctl, plants: dict, tau: float, sample_time: float, corners, nomin
     for (label, f_r), (A, B, C, q) in plants.items():
         if q not in forms:
             forms[q] = ctl.linear_form(q)
-        K = forms[q]
         for f_k, f_tau, delay in corners:
+            g = 1.0 if estimate is None else estimate(f_k, f_r)
+            K = forms[q] if g == 1.0 else scaled(forms[q], g, gravity_slope(ctl.spec.gravity_compensation, ctl.study,
+                                                                               ctl.tables, q))
             P = sampled_plant(A, B, C, sample_time, f_tau * tau, f_k).plant
             w = loop_delays(delay, False, sample_time)
             Phi = closed_loop_matrix(P, K, w)
@@ -128,7 +153,7 @@ def worst_case(ctl, plants: dict, tau: float, sample_time: float, corners, nomin
             if 4 / -slowest > out["dominant"][0]:
                 out["dominant"] = (4 / -slowest, where)
             samples = round(1.0 / sample_time)
-            drive = reference_drive(ctl, q, w, P.n_states, K.n_states, P.B, samples)
+            drive = reference_drive(ctl, q, w, P.n_states, K.n_states, P.B, samples) / g
             output = np.zeros(Phi.shape[0])
             output[:P.n_states] = P.C[0]
             ts = step_settling(Phi, drive, output, sample_time)
@@ -161,6 +186,9 @@ def main():
     parser.add_argument("--lead", type=float, nargs="+", default=[1.0, 3.0, 5.0], help="lead ratios [-]")
     parser.add_argument("--filter", type=float, nargs="+", default=[300.0, 600.0, 1200.0],
                         help="derivative filter coefficients [1/s]")
+    parser.add_argument("--estimate", action="store_true",
+                        help="each corner's feedback divided by the loop gain an exact estimate from the first move "
+                             "would give (the mechanism's at mid-move: mechanism_gain), as gain_window does")
     parser.add_argument("--show", type=int, default=8, help="designs printed (besides the Pareto front)")
     args = parser.parse_args()
 
@@ -178,6 +206,7 @@ def main():
     nominal_plants = {k: v for k, v in plants.items() if k[1] == 1.0}
     corners = list(itertools.product(CORNERS["torque_constant"], CORNERS["filter"], CORNERS["delay"]))
     tau, Ts = base.lead_time, base.sample_time
+    estimate = mechanism_gain(base, poses["mid-move"]) if args.estimate else None
     own = worst_case(base, nominal_plants, tau, Ts, [(1.0, 1.0, 0.0)])["settling_time"]
     budget = 0.2 - base.move_time  # [s] the thesis's settling less the shaped move
     reference = {k: max(v, budget) for k, v in own.items()}
@@ -186,8 +215,8 @@ def main():
         spec = base_spec.model_copy(update={"toggle_bandwidth": bw, "bandwidth": away, "damping_ratio": zeta,
                                             "lead_ratio": lead, "derivative_filter": n})
         rows.append(((bw, away, zeta, lead, n), worst_case(base.retuned(spec), corner_plants, tau, Ts, corners,
-                                                            reference)))
-    default = worst_case(base, corner_plants, tau, Ts, corners, reference)
+                                                            reference, estimate=estimate)))
+    default = worst_case(base, corner_plants, tau, Ts, corners, reference, estimate=estimate)
     wall = time.perf_counter() - t0
     n_cases = len(corner_plants) * len(corners)
     ok = [r for r in rows if not r[1]["unstable"] and r[1]["delay_margin"][0] >= 0.005 and r[1]["settling"][0] <= 1]

@@ -117,7 +117,8 @@ class PD:
         return self.spec.kp * e + d + g
 
     def _estimate(self, t: float, q: float, rate: float, command: float):
-        """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate)."""
+        """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate), the
+        rate the shaped reference's (noise-free, not lagging as the filtered rate estimate does)."""
         tb = self.tables
         J = float(tb.at("inertia", q)) + self.rotor
         rest = float(tb.at("gravity_torque", q)) + 0.5 * float(tb.slope("inertia", q)) * rate ** 2 \
@@ -409,7 +410,7 @@ class Designed:
         scale = self.gain_scale()
         command = scale * (ff + fb + integral) + g
         if self.gain_estimate is not None:  # fed what is really sent: the saturated command
-            self._estimate(t, q, rate, min(max(command, -self.limit), self.limit))
+            self._estimate(t, q, qd_s, min(max(command, -self.limit), self.limit))
         if self.observer is not None:  # cancel the estimated mismatch; the observer sees what is really commanded
             J = self.model_inertia(q_s)
             d = self.observer.estimate(J)
@@ -419,7 +420,8 @@ class Designed:
         return command
 
     def _estimate(self, t: float, q: float, rate: float, command: float):
-        """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate)."""
+        """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate), the
+        rate the shaped reference's (noise-free, not lagging as the filtered rate estimate does)."""
         tb = self.tables
         J = float(tb.at("inertia", q)) + self.rotor
         rest = float(tb.at("gravity_torque", q)) + 0.5 * float(tb.slope("inertia", q)) * rate ** 2 \
