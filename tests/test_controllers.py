@@ -421,9 +421,11 @@ def _frozen(ctl: Designed, gain: float) -> Designed:
 
 
 @pytest.mark.parametrize("q", [0.0, 0.4, 1.5707963])
-def test_designed_gain_estimate_scales_its_linear_form(thesis, q):
-    """With ``gain_window`` and the estimate frozen at g the linear form is the feedback over g plus the gravity
-    compensation's slope (not scaled): (K(z) - G) / g + G at every z, G the slope on q; before it is frozen, 1."""
+@pytest.mark.parametrize("options", [{}, {"gain_feedback": False}, {"gain_fade": True}])
+def test_designed_gain_estimate_scales_its_linear_form(thesis, q, options):
+    """With ``gain_window`` and the estimate frozen at g the linear form is c (K(z) - G) + G at every z, G the
+    gravity compensation's slope on q (never scaled): c = 1/g; 1 with ``gain_feedback`` False; w + (1 - w)/g with
+    ``gain_fade``, w the inertia schedule's weight (1 at the toggle: no scaling there). Before it is frozen, c = 1."""
     tables = pose_tables(thesis)
     steps = (Step(at=0.0, target=1.5707963),)
     Ts = thesis.integrator.step
@@ -431,23 +433,28 @@ def test_designed_gain_estimate_scales_its_linear_form(thesis, q):
     def built(**fields):
         return Designed(DesignedController(name="d", sample_time=Ts, **fields), thesis, tables, steps, 9.45, 1e-4)
 
-    plain, estimating = built(), built(gain_window=(0.1, 0.9))
+    plain, estimating = built(), built(gain_window=(0.1, 0.9), **options)
     z = np.exp(1j * np.linspace(0.05, 3.0, 9))
     K = plain.linear_form(q).response(z)
     assert estimating.linear_form(q).response(z) == pytest.approx(K, rel=1e-12, abs=1e-15)
     G = np.array([gravity_slope(plain.spec.gravity_compensation, thesis, tables, q), 0.0])
-    assert _frozen(estimating, 1.6).linear_form(q).response(z) == pytest.approx((K - G) / 1.6 + G, rel=1e-9,
+    w = plain.inertia_weight(q)
+    c = {(): 1 / 1.6, ("gain_feedback",): 1.0, ("gain_fade",): w + (1 - w) / 1.6}[tuple(options)]
+    assert _frozen(estimating, 1.6).linear_form(q).response(z) == pytest.approx(c * (K - G) + G, rel=1e-9,
                                                                                  abs=1e-12)
+    assert q != 0.0 or not options.get("gain_fade") or c == 1.0
 
 
-def test_designed_gain_estimate_window_and_command(thesis):
+@pytest.mark.parametrize("feedback", [True, False])
+def test_designed_gain_estimate_window_and_command(thesis, feedback):
     """The window is the ``gain_window`` shares of the first move; once frozen at g the command is the
-    feedforward and feedback over g plus the gravity compensation (each recorded in the internals)."""
+    feedforward over g, the feedback over g (``gain_feedback``; else as it is) and the gravity compensation (each
+    recorded in the internals)."""
     tables = pose_tables(thesis)
     steps = (Step(at=0.1, target=1.5707963), Step(at=1.0, target=0.0))
     Ts = thesis.integrator.step
-    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.2, 0.6)), thesis, tables, steps,
-                   9.45, 1e-4)
+    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.2, 0.6), gain_feedback=feedback),
+                   thesis, tables, steps, 9.45, 1e-4)
     est = ctl.gain_estimate
     assert (est.start, est.end) == pytest.approx((0.1 + 0.2 * ctl.move_times[0], 0.1 + 0.6 * ctl.move_times[0]))
     _frozen(ctl, 2.0)
@@ -455,7 +462,7 @@ def test_designed_gain_estimate_window_and_command(thesis):
     command = ctl.update(0.12, y)
     parts = ctl.internals()
     assert parts["loop_gain_estimate [-]"] == 2.0
-    assert command == pytest.approx((parts["feedforward [N m]"] + parts["feedback [N m]"]) / 2.0
+    assert command == pytest.approx(parts["feedforward [N m]"] / 2.0 + parts["feedback [N m]"] / (2.0 if feedback else 1.0)
                                     + parts["gravity_compensation [N m]"], rel=1e-12)
 
 

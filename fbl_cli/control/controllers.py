@@ -116,16 +116,6 @@ class PD:
                       "gravity_compensation [N m]": g}
         return self.spec.kp * e + d + g
 
-    def _estimate(self, t: float, q: float, rate: float, command: float):
-        """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate), the
-        rate the shaped reference's (noise-free, not lagging as the filtered rate estimate does)."""
-        tb = self.tables
-        J = float(tb.at("inertia", q)) + self.rotor
-        rest = float(tb.at("gravity_torque", q)) + 0.5 * float(tb.slope("inertia", q)) * rate ** 2 \
-            + self.rotor_damping * rate
-        self.gain_estimate.advance(t, q, command, J, rest)
-        self._last["loop_gain_estimate [-]"] = self.gain_estimate.gain
-
     def internals(self) -> dict[str, float]:
         return self._last
 
@@ -357,10 +347,18 @@ class Designed:
         return GainEstimate(self.lead_time, spec.sample_time, at + spec.gain_window[0] * d, at + spec.gain_window[1] * d,
                             spec.gain_range)
 
-    def gain_scale(self) -> float:
-        """What the feedforward and the feedback are multiplied by: 1 / the frozen loop-gain estimate (1 without
-        ``gain_window``, and until its window has ended)."""
-        return 1.0 if self.gain_estimate is None else self.gain_estimate.scale
+    def gain_scale(self, q_ref: float) -> float:
+        """What the feedforward is multiplied by at q_ref: 1 / the frozen loop-gain estimate (1 without
+        ``gain_window``, and until its window has ended); with ``gain_fade`` w + (1 - w) / estimate, w the inertia
+        schedule's weight (none of the estimate at the toggle)."""
+        if self.gain_estimate is None:
+            return 1.0
+        w = self.inertia_weight(q_ref) if self.spec.gain_fade else 0.0
+        return w + (1 - w) * self.gain_estimate.scale
+
+    def feedback_scale(self, q_ref: float) -> float:
+        """What the feedback is multiplied by at q_ref: ``gain_scale``, or 1 with ``gain_feedback`` False."""
+        return self.gain_scale(q_ref) if self.spec.gain_feedback else 1.0
 
     def retuned(self, spec: DesignedController) -> Designed:
         """A copy whose feedback (gains, rate filters, lead, integral, observer) is ``spec``'s while its shaped
@@ -407,8 +405,7 @@ class Designed:
                       "gravity_compensation [N m]": g}
         if self.spec.integral_rate > 0:
             self._last["integral [N m]"] = integral
-        scale = self.gain_scale()
-        command = scale * (ff + fb + integral) + g
+        command = self.gain_scale(q_s) * ff + self.feedback_scale(q_s) * (fb + integral) + g
         if self.gain_estimate is not None:  # fed what is really sent: the saturated command
             self._estimate(t, q, qd_s, min(max(command, -self.limit), self.limit))
         if self.observer is not None:  # cancel the estimated mismatch; the observer sees what is really commanded
@@ -490,7 +487,7 @@ class Designed:
         on_pd = self.lead.state_space()
         if self.spec.integral_rate > 0:  # held pose: the integrator runs on the same PD error (within its clamp)
             on_pd = lti.added(on_pd, lti.series(self.integral.state_space(), lti.static(self.integral_weight(q))))
-        scale = self.gain_scale()  # the frozen loop-gain estimate's inverse on the feedback (1 before it is frozen)
+        scale = self.feedback_scale(q)  # the frozen loop-gain estimate's inverse on the feedback (1 before it is frozen)
         base = lti.added(lti.series(pd, lti.series(on_pd, lti.static(scale))),
                          lti.series(coupler_rate, lti.static(-scale * w * self.spec.coupler_damping)),
                          lti.static([g, 0.0]))

@@ -162,6 +162,13 @@ class DesignedController(_Controller):
                           "model/true inertia) by least squares over this part of the first move, [start, end] as "
                           "shares of its duration, and from its end on divide the feedforward and the feedback by it "
                           "(frozen; control.gain_estimate); None: none [-]")
+    gain_feedback: bool = Field(
+        True, description="With gain_window: divide the feedback by the estimate too (the loop gain kept nominal); "
+                          "False: the feedforward only [-]")
+    gain_fade: bool = Field(
+        False, description="With gain_window: apply the estimate in the share 1 - the inertia schedule's weight, none "
+                           "at the toggle, where the motor sees mostly the rotor and a first-move estimate mostly the "
+                           "mechanism [-]")
     gain_range: tuple[float, float] = Field(
         (0.55, 2.2), description="The loop-gain estimate is clipped to [low, high] (default: what the thesis's "
                                  "uncertainty set spans at the toggle, 0.8/1.46 to 1.2/0.54) [-]")
