@@ -405,7 +405,8 @@ class Designed:
                       "gravity_compensation [N m]": g}
         if self.spec.integral_rate > 0:
             self._last["integral [N m]"] = integral
-        command = self.gain_scale(q_s) * ff + self.feedback_scale(q_s) * (fb + integral) + g
+        command = (ff + fb + g + integral if self.gain_estimate is None
+                   else self.gain_scale(q_s) * ff + self.feedback_scale(q_s) * (fb + integral) + g)
         if self.gain_estimate is not None:  # fed what is really sent: the saturated command
             self._estimate(t, q, qd_s, min(max(command, -self.limit), self.limit))
         if self.observer is not None:  # cancel the estimated mismatch; the observer sees what is really commanded
@@ -488,7 +489,9 @@ class Designed:
         if self.spec.integral_rate > 0:  # held pose: the integrator runs on the same PD error (within its clamp)
             on_pd = lti.added(on_pd, lti.series(self.integral.state_space(), lti.static(self.integral_weight(q))))
         scale = self.feedback_scale(q)  # the frozen loop-gain estimate's inverse on the feedback (1 before it is frozen)
-        base = lti.added(lti.series(pd, lti.series(on_pd, lti.static(scale))),
+        if scale != 1.0:
+            on_pd = lti.series(on_pd, lti.static(scale))
+        base = lti.added(lti.series(pd, on_pd),
                          lti.series(coupler_rate, lti.static(-scale * w * self.spec.coupler_damping)),
                          lti.static([g, 0.0]))
         if self.observer is None:
