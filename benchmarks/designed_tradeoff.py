@@ -124,8 +124,9 @@ def main():
     parser.add_argument("--samples", type=int, default=200, help="Monte Carlo cases with --uncertainty")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes with --uncertainty")
     parser.add_argument("--store", help="folder keeping each uncertainty case run (resumable)")
+    parser.add_argument("--study", default=str(STUDY), help="the study (default studies/thesis.yaml)")
     args = parser.parse_args()
-    study = load_study(STUDY)
+    study = load_study(args.study)
     base = next(c for c in study.control.controllers if c.type == "designed")
     extra = {k: _value(v) for k, v in args.set}
     axes = [("bandwidth", args.bandwidth), ("lead_ratio", args.lead)] + \

@@ -320,3 +320,30 @@ def test_margins_of_a_loop_with_an_integrator_are_where_its_poles_cross():
         radius = [la.spectral_radius(la.closed_loop_matrix(plant.plant, pi(G * f), np.array([1.0])))
                   for f in (0.99, 1.01)]
         assert (radius[0] < 1) != (radius[1] < 1), (g, radius)
+
+
+def test_loop_analysis_takes_a_runs_frozen_gain_estimate():
+    """A designed controller with ``gain_window`` is analysed as its run ran it: the loop queue hands the analysis
+    the built controller with the estimate its run froze (``loop_gain_estimate [-]`` in the run's metrics) as a
+    fixed gain, whose linear form is the feedback over it (c (K - G) + G); the built controller itself is left
+    as it was, and a run without the metric is analysed as built."""
+    from types import SimpleNamespace
+
+    from fbl_cli.control.controllers import Designed, gravity_slope
+    from fbl_cli.control.loop_queue import LoopQueue
+    from fbl_cli.schema import DesignedController
+
+    study = load_study("studies/thesis.yaml")
+    tables = pose_tables(study)
+    Ts = study.integrator.step
+    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.1, 0.9)), study, tables,
+                   study.control.steps, 9.45, 1e-4)
+    queue = LoopQueue(None, {"d": ctl}, None, None, background=False)
+    z = np.exp(1j * np.linspace(0.05, 3.0, 7))
+    q = 0.785
+    K = ctl.linear_form(q).response(z)
+    G = np.array([gravity_slope(ctl.spec.gravity_compensation, study, tables, q), 0.0])
+    ran = queue._controller(SimpleNamespace(name="d", metrics={"loop_gain_estimate [-]": 1.25}))
+    assert ran is not ctl and ran.gain_estimate.gain == 1.25 and ctl.gain_estimate.gain == 1.0
+    assert ran.linear_form(q).response(z) == pytest.approx((K - G) / 1.25 + G, rel=1e-9, abs=1e-12)
+    assert queue._controller(SimpleNamespace(name="d", metrics={})) is ctl

@@ -347,6 +347,16 @@ class Designed:
         return GainEstimate(self.lead_time, spec.sample_time, at + spec.gain_window[0] * d, at + spec.gain_window[1] * d,
                             spec.gain_range)
 
+    def with_gain(self, gain: float) -> Designed:
+        """A copy whose loop-gain estimate is frozen at ``gain`` (where its run froze it: the loop analysis of that
+        run's loop); this one if it has no estimate."""
+        if self.gain_estimate is None:
+            return self
+        out = copy.copy(self)
+        out.gain_estimate = copy.deepcopy(self.gain_estimate)
+        out.gain_estimate.gain, out.gain_estimate.frozen = gain, True
+        return out
+
     def gain_scale(self, q_ref: float) -> float:
         """What the feedforward is multiplied by at q_ref: 1 / the frozen loop-gain estimate (1 without
         ``gain_window``, and until its window has ended); with ``gain_fade`` w + (1 - w) / estimate, w the inertia

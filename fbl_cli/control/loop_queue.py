@@ -67,10 +67,16 @@ class LoopQueue:
                 if run is None:
                     self._analyse({}, {}, self._outputs)
                 else:
-                    self._analyse({run.name: self.built[run.name]}, self._rests([run]), self._outputs)
+                    self._analyse({run.name: self._controller(run)}, self._rests([run]), self._outputs)
             except Exception as exc:  # noqa: BLE001  done again in ``result``, where it raises
                 self.failure = f"{type(exc).__name__}: {exc}"
             self._spent += time.perf_counter() - wall
+
+    def _controller(self, run):
+        """The controller as ``run`` ran it: the built one, with the loop-gain estimate its run froze (the designed
+        controller's ``gain_window``: ``loop_gain_estimate [-]`` in its metrics) as a fixed gain."""
+        ctl, gain = self.built[run.name], (run.metrics or {}).get("loop_gain_estimate [-]")
+        return ctl if gain is None or not hasattr(ctl, "with_gain") else ctl.with_gain(gain)
 
     def _rests(self, runs) -> dict:
         from fbl_cli.control.loop_analysis import Rest
@@ -87,5 +93,5 @@ class LoopQueue:
         ran = [r for r in runs if r.status != "error" and self.built.get(r.name) is not None]
         if not ran:
             return None
-        analysis = self._analyse({r.name: self.built[r.name] for r in ran}, self._rests(ran))
+        analysis = self._analyse({r.name: self._controller(r) for r in ran}, self._rests(ran))
         return replace(analysis, wall_time=analysis.wall_time + self._spent)

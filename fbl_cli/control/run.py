@@ -404,6 +404,8 @@ def run_controller(setup: NominalSetup, spec, real: Study, plant, perturbation: 
     metrics = run_metrics(frame, study, setup.pattern, setup.tables, setup.limit)
     if hasattr(ctl, "move_time"):
         metrics["shaped_move_time [s]"] = ctl.move_time
+    if getattr(ctl, "gain_estimate", None) is not None:  # the designed controller's gain_window: as it froze it
+        metrics["loop_gain_estimate [-]"] = ctl.gain_estimate.gain
     metrics.update(design_metrics(design))
     if cfg.disturbance is not None:
         from fbl_cli.control.disturbance import disturbance_metrics
