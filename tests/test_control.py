@@ -535,13 +535,14 @@ def test_sensor_delay_at_the_toggle_loses_the_former_designed_controller(thesis)
 
 def test_the_designed_controller_holds_the_toggle_with_the_former_losing_delay(thesis):
     """The robust defaults (issue 14 item 6) keep the step targets at 2.8 ms, where the former design lost the
-    toggle, and stay ok at 4.5 ms; at 4.9 ms the toggle falls into a limit cycle (the linear analysis's delay
-    margin at the loop's rest there is 8.4 ms; the 0.05 s design without the inertia schedule held to 5.0 ms)."""
+    toggle, and stay ok at 5.3 ms; at 5.8 ms the toggle falls into a limit cycle (the linear analysis's delay
+    margin at the loop's rest there is 10.0 ms; without the loop-gain estimate, gain_window, the loop held to
+    4.5 ms and lost it at 4.9 ms; the 0.05 s design without the inertia schedule held to 5.0 ms)."""
     held = run_control(_with_plant(thesis, measurement_delay=2.8e-3), names=["designed"], margins=False).runs[0]
     assert held.status == "ok" and _meets_step_targets(held.metrics)
-    late = run_control(_with_plant(thesis, measurement_delay=4.5e-3), names=["designed"], margins=False).runs[0]
+    late = run_control(_with_plant(thesis, measurement_delay=5.3e-3), names=["designed"], margins=False).runs[0]
     assert late.status == "ok", late.reason
-    lost = run_control(_with_plant(thesis, measurement_delay=4.9e-3), names=["designed"], margins=False).runs[0]
+    lost = run_control(_with_plant(thesis, measurement_delay=5.8e-3), names=["designed"], margins=False).runs[0]
     assert lost.status == "degraded" and "limit cycle" in lost.reason, lost.reason
 
 

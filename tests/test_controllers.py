@@ -421,7 +421,8 @@ def _frozen(ctl: Designed, gain: float) -> Designed:
 
 
 @pytest.mark.parametrize("q", [0.0, 0.4, 1.5707963])
-@pytest.mark.parametrize("options", [{}, {"gain_feedback": False}, {"gain_fade": True}])
+@pytest.mark.parametrize("options", [{"gain_fade": False}, {"gain_feedback": False, "gain_fade": False},
+                                     {"gain_fade": True}])
 def test_designed_gain_estimate_scales_its_linear_form(thesis, q, options):
     """With ``gain_window`` and the estimate frozen at g the linear form is c (K(z) - G) + G at every z, G the
     gravity compensation's slope on q (never scaled): c = 1/g; 1 with ``gain_feedback`` False; w + (1 - w)/g with
@@ -433,13 +434,13 @@ def test_designed_gain_estimate_scales_its_linear_form(thesis, q, options):
     def built(**fields):
         return Designed(DesignedController(name="d", sample_time=Ts, **fields), thesis, tables, steps, 9.45, 1e-4)
 
-    plain, estimating = built(), built(gain_window=(0.1, 0.9), **options)
+    plain, estimating = built(gain_window=None), built(gain_window=(0.1, 0.9), **options)
     z = np.exp(1j * np.linspace(0.05, 3.0, 9))
     K = plain.linear_form(q).response(z)
     assert estimating.linear_form(q).response(z) == pytest.approx(K, rel=1e-12, abs=1e-15)
     G = np.array([gravity_slope(plain.spec.gravity_compensation, thesis, tables, q), 0.0])
     w = plain.inertia_weight(q)
-    c = {(): 1 / 1.6, ("gain_feedback",): 1.0, ("gain_fade",): w + (1 - w) / 1.6}[tuple(options)]
+    c = (1.0 if not options.get("gain_feedback", True) else w + (1 - w) / 1.6 if options["gain_fade"] else 1 / 1.6)
     assert _frozen(estimating, 1.6).linear_form(q).response(z) == pytest.approx(c * (K - G) + G, rel=1e-9,
                                                                                  abs=1e-12)
     assert q != 0.0 or not options.get("gain_fade") or c == 1.0
@@ -453,7 +454,8 @@ def test_designed_gain_estimate_window_and_command(thesis, feedback):
     tables = pose_tables(thesis)
     steps = (Step(at=0.1, target=1.5707963), Step(at=1.0, target=0.0))
     Ts = thesis.integrator.step
-    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.2, 0.6), gain_feedback=feedback),
+    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.2, 0.6), gain_feedback=feedback,
+                                      gain_fade=False),
                    thesis, tables, steps, 9.45, 1e-4)
     est = ctl.gain_estimate
     assert (est.start, est.end) == pytest.approx((0.1 + 0.2 * ctl.move_times[0], 0.1 + 0.6 * ctl.move_times[0]))

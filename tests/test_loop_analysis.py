@@ -224,12 +224,13 @@ def test_the_loop_analysis_of_a_perturbed_plant_has_the_plants_rotor_and_filter(
     fields = {"motor.rotor_inertia": "x0.5", "motor.torque_filter_time_constant": "x1.5"}
     perturbed = study.model_copy(update={"control": study.control.model_copy(update={
         "plant": PlantPerturbation(fields=fields), "uncertainty": None})})
-    reported = next(m for m in run_control(perturbed, names=["designed"]).loop_analysis.margins
-                    if m.pose == "target 1")
+    result = run_control(perturbed, names=["designed"])
+    reported = next(m for m in result.loop_analysis.margins if m.pose == "target 1")
     real = plant_study(perturbed)
     assert real.motor.rotor_inertia == pytest.approx(0.5 * study.motor.rotor_inertia)
     pose = [("target 1", 1.5707963)]
-    direct = la.analyse_loops(real, study.pattern, {"designed": ctls["designed"]}, real.motor.reflected_inertia(),
+    ran = ctls["designed"].with_gain(result.runs[0].metrics["loop_gain_estimate [-]"])  # as its run froze it
+    direct = la.analyse_loops(real, study.pattern, {"designed": ran}, real.motor.reflected_inertia(),
                               poses=pose).margins[0]
     nominal = la.analyse_loops(study, study.pattern, {"designed": ctls["designed"]},
                                study.motor.reflected_inertia(), poses=pose).margins[0]
@@ -336,7 +337,7 @@ def test_loop_analysis_takes_a_runs_frozen_gain_estimate():
     study = load_study("studies/thesis.yaml")
     tables = pose_tables(study)
     Ts = study.integrator.step
-    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.1, 0.9)), study, tables,
+    ctl = Designed(DesignedController(name="d", sample_time=Ts, gain_window=(0.1, 0.9), gain_fade=False), study, tables,
                    study.control.steps, 9.45, 1e-4)
     queue = LoopQueue(None, {"d": ctl}, None, None, background=False)
     z = np.exp(1j * np.linspace(0.05, 3.0, 7))

@@ -103,7 +103,9 @@ class DesignedController(_Controller):
     (10 Hz, damping 0.6, a 0.04 s target rise, coupler_span 0.3 rad, inertia_schedule; issue 14 item 6) give a
     delay margin of 8.0 ms or more at every pose the loop analysis finds stable (10.0 ms at the rest by the
     toggle; 20 Hz, 0.07 s and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms;
-    benchmarks/designed_tradeoff.py)."""
+    benchmarks/designed_tradeoff.py). By default it also estimates the loop gain over the first move and scales its
+    feedforward and feedback by it away from the toggle (gain_window, gain_fade): no runaway over the thesis's
+    uncertainty set (8 corners and 1 of 200 Monte Carlo cases without it)."""
 
     type: Literal["designed"] = Field("designed", description="Controller kind [-]")
     move_time: Optional[float] = Field(
@@ -158,7 +160,7 @@ class DesignedController(_Controller):
                                 "torque-constant error, a payload, an inertia error), estimated through the binomial "
                                 "low-pass w^3/(s + w)^3 of this bandwidth and subtracted from the command; None: none [Hz]")
     gain_window: tuple[float, float] | None = Field(
-        None, description="Estimate the loop gain (the plant's acceleration per the rigid model's: torque constant x "
+        (0.1, 0.9), description="Estimate the loop gain (the plant's acceleration per the rigid model's: torque constant x "
                           "model/true inertia) by least squares over this part of the first move, [start, end] as "
                           "shares of its duration, and from its end on divide the feedforward and the feedback by it "
                           "(frozen; control.gain_estimate); None: none [-]")
@@ -166,7 +168,7 @@ class DesignedController(_Controller):
         True, description="With gain_window: divide the feedback by the estimate too (the loop gain kept nominal); "
                           "False: the feedforward only [-]")
     gain_fade: bool = Field(
-        False, description="With gain_window: apply the estimate in the share 1 - the inertia schedule's weight, none "
+        True, description="With gain_window: apply the estimate in the share 1 - the inertia schedule's weight, none "
                            "at the toggle, where the motor sees mostly the rotor and a first-move estimate mostly the "
                            "mechanism [-]")
     gain_range: tuple[float, float] = Field(
