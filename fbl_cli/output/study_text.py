@@ -22,7 +22,8 @@ def controller_lines(study: Study) -> list[str]:
                 continue
             description = info.description or ""
             unit = description.rsplit("[", 1)[-1].rstrip("]") if description.endswith("]") else "-"
-            shown = f"{value:g}" if isinstance(value, float) else "+".join(value) if isinstance(value, tuple) else value
+            shown = (f"{value:g}" if isinstance(value, float) else value if not isinstance(value, tuple)
+                     else "+".join(f"{v:g}" if isinstance(v, float) else str(v) for v in value))  # e.g. a (low, high)
             parts.append(f"{field} {shown}" + ("" if unit == "-" else f" {unit}"))
             if field not in spec.model_fields_set:
                 defaults.append(field)
