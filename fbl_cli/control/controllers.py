@@ -339,13 +339,10 @@ class Designed:
 
     def _gain_estimate(self, spec: DesignedController, steps):
         """The loop-gain estimate over the ``gain_window`` part of the first move (``control.gain_estimate``), or None."""
-        if spec.gain_window is None:
-            return None
-        from fbl_cli.control.gain_estimate import GainEstimate
+        from fbl_cli.control.gain_estimate import over_first_move
 
-        at, d = steps[0].at, self.move_times[0]
-        return GainEstimate(self.lead_time, spec.sample_time, at + spec.gain_window[0] * d, at + spec.gain_window[1] * d,
-                            spec.gain_range)
+        return over_first_move(spec.gain_window, spec.gain_range, self.lead_time, spec.sample_time, steps[0].at,
+                               self.move_times[0])
 
     def with_gain(self, gain: float) -> Designed:
         """A copy whose loop-gain estimate is frozen at ``gain`` (where its run froze it: the loop analysis of that
@@ -430,11 +427,9 @@ class Designed:
     def _estimate(self, t: float, q: float, rate: float, command: float):
         """Advance the loop-gain estimate with the rigid model's J(q) + J_rotor and its other torques at (q, rate), the
         rate the shaped reference's (noise-free, not lagging as the filtered rate estimate does)."""
-        tb = self.tables
-        J = float(tb.at("inertia", q)) + self.rotor
-        rest = float(tb.at("gravity_torque", q)) + 0.5 * float(tb.slope("inertia", q)) * rate ** 2 \
-            + self.rotor_damping * rate
-        self.gain_estimate.advance(t, q, command, J, rest)
+        from fbl_cli.control.gain_estimate import rigid_terms
+
+        self.gain_estimate.advance(t, q, command, *rigid_terms(self.tables, self.rotor, self.rotor_damping, q, rate))
         self._last["loop_gain_estimate [-]"] = self.gain_estimate.gain
 
     def internals(self) -> dict[str, float]:

@@ -96,3 +96,21 @@ class GainEstimate:
         """The least-squares standard deviation of the gain [-] for white measurement noise ``noise`` [rad] on q
         (the normal matrix so far): noise sqrt([(Phi^T Phi)^-1]_11)."""
         return noise * math.sqrt(float(np.linalg.inv(self.normal)[0, 0]))
+
+
+def over_first_move(window: tuple[float, float] | None, bounds: tuple[float, float], filter_time: float,
+                    sample_time: float, at: float, move_time: float) -> GainEstimate | None:
+    """The estimate over the shares ``window`` (start, end) of a move starting at ``at`` [s] of ``move_time`` [s],
+    or None without a window."""
+    if window is None:
+        return None
+    return GainEstimate(filter_time, sample_time, at + window[0] * move_time, at + window[1] * move_time, bounds)
+
+
+def rigid_terms(tables, rotor: float, rotor_damping: float, q: float, rate: float) -> tuple[float, float]:
+    """The rigid model's inertia J(q) + J_rotor [kg m^2] and its other torques G(q) + J'(q)/2 rate^2 + b rate [N m]
+    at (q, rate) (``control.rigid`` tables: the feedforward's model)."""
+    J = float(tables.at("inertia", q)) + rotor
+    rest = float(tables.at("gravity_torque", q)) + 0.5 * float(tables.slope("inertia", q)) * rate ** 2 \
+        + rotor_damping * rate
+    return J, rest
