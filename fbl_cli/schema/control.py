@@ -101,7 +101,7 @@ class DesignedController(_Controller):
     there (scheduled to fade away from it), and a lead network that cancels the command filter's lag in the
     feedback path; with ``inertia_schedule`` the motor loop's gains follow the inertia the motor sees. The defaults
     (10 Hz, damping 0.6, a 0.04 s target rise, coupler_span 0.3 rad, inertia_schedule; issue 14 item 6) give a
-    delay margin of 8.0 ms or more at every pose the loop analysis finds stable (10.0 ms at the rest by the
+    delay margin of 7.9 ms or more at every pose the loop analysis finds stable (10.0 ms at the rest by the
     toggle; 20 Hz, 0.07 s and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms;
     benchmarks/designed_tradeoff.py). By default it also estimates the loop gain over the first move and scales its
     feedforward and feedback by it away from the toggle (gain_window, gain_fade): no runaway over the thesis's
