@@ -101,9 +101,11 @@ class DesignedController(_Controller):
     there (scheduled to fade away from it), and a lead network that cancels the command filter's lag in the
     feedback path; with ``inertia_schedule`` the motor loop's gains follow the inertia the motor sees. The defaults
     (10 Hz, damping 0.6, a 0.04 s target rise, coupler_span 0.3 rad, inertia_schedule; issue 14 item 6) give a
-    delay margin of 8.0 ms or more at every pose the loop analysis finds stable (10.0 ms at the rest by the
+    delay margin of 7.9 ms or more at every pose the loop analysis finds stable (10.0 ms at the rest by the
     toggle; 20 Hz, 0.07 s and no schedule gave 2.4 ms, the nonlinear loop at the toggle lost at 2.2 ms;
-    benchmarks/designed_tradeoff.py)."""
+    benchmarks/designed_tradeoff.py). By default it also estimates the loop gain over the first move and scales its
+    feedforward and feedback by it away from the toggle (gain_window, gain_fade): no runaway over the thesis's
+    uncertainty set (8 corners and 1 of 200 Monte Carlo cases without it)."""
 
     type: Literal["designed"] = Field("designed", description="Controller kind [-]")
     move_time: Optional[float] = Field(
@@ -157,9 +159,39 @@ class DesignedController(_Controller):
         None, gt=0, description="A disturbance observer: the torque the nominal rigid model does not explain (a "
                                 "torque-constant error, a payload, an inertia error), estimated through the binomial "
                                 "low-pass w^3/(s + w)^3 of this bandwidth and subtracted from the command; None: none [Hz]")
+    gain_window: tuple[float, float] | None = Field(
+        (0.1, 0.9), description="Estimate the loop gain (the plant's acceleration per the rigid model's: torque constant x "
+                          "model/true inertia) by least squares over this part of the first move, [start, end] as "
+                          "shares of its duration, and from its end on divide the feedforward and the feedback by it "
+                          "(frozen; control.gain_estimate); None: none [-]")
+    gain_feedback: bool = Field(
+        True, description="With gain_window: divide the feedback by the estimate too (the loop gain kept nominal); "
+                          "False: the feedforward only [-]")
+    gain_fade: bool = Field(
+        True, description="With gain_window: apply the estimate in the share 1 - the inertia schedule's weight, none "
+                           "at the toggle, where the motor sees mostly the rotor and a first-move estimate mostly the "
+                           "mechanism [-]")
+    gain_range: tuple[float, float] = Field(
+        (0.55, 2.2), description="The loop-gain estimate is clipped to [low, high] (default: what the thesis's "
+                                 "uncertainty set spans at the toggle, 0.8/1.46 to 1.2/0.54) [-]")
     observer_fade: bool = Field(
         False, description="Cancel the disturbance estimate in the share 1 - the coupler schedule's weight: none at the "
                            "toggle, nearly all away from it [-]")
+
+    @field_validator("gain_window")
+    @classmethod
+    def _gain_window(cls, value):
+        if value is not None and not (0 <= value[0] < value[1] <= 1):
+            raise ValueError(f"must be 0 <= start < end <= 1 (shares of the first move), got [{value[0]}, {value[1]}]")
+        return value
+
+    @field_validator("gain_range")
+    @classmethod
+    def _gain_range(cls, value: tuple[float, float]) -> tuple[float, float]:
+        low, high = value
+        if not (0 < low <= 1 <= high and math.isfinite(high)):
+            raise ValueError(f"must be 0 < low <= 1 <= high (finite), got [{low}, {high}]")
+        return value
 
 
 ControllerSpec = Annotated[Union[PDLQRController, PDController, DesignedController], Field(discriminator="type")]
