@@ -15,7 +15,7 @@ unstable for every loop: see ``control.loop_analysis``); "min DM pose" names whe
     python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --vary inertia_schedule false true \\
         --uncertainty both --samples 200 --jobs 2 --store /tmp/tradeoff
     python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --vary integral_rate 8 \
-        --vary toggle_move_time none 0.12 --uncertainty both --samples 40 --jobs 2   # README's trade-off rows
+        --vary toggle_move_time none 0.12 --uncertainty both --samples 40 --jobs 2   # docs/designed_robustness.md's trade-off rows
     python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --vary observer_bandwidth 10 20 \
         --uncertainty both --samples 40 --jobs 2         # the disturbance-observer rows (--set observer_fade true)
     python benchmarks/designed_tradeoff.py --bandwidth 10 --lead 5 --set integral_rate 4 --set toggle_move_time 0.1 \
