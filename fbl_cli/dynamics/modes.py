@@ -41,7 +41,8 @@ def run_modes(study: Study, pattern: str | None = None, angle: float = 0.0, coun
     ``home``: the home equilibrium of the same study and pattern (``ModalResult.home`` of an earlier
     call), which the trim then starts from instead of solving it again. A six-bar's trim away from home
     starts from the rigid six-bar's motion there (``rigid_start``). ``compiled``: the residual through the compiled
-    kernel (``trim``; False for a command that never integrates, which then does not start numba).
+    kernel and scipy's solvers (``trim``; False: numpy alone, for a command that never integrates, which then
+    imports neither numba nor scipy).
     """
     built = build(study, pattern, reference=ramp_reference(angle))
     model = built.model
@@ -56,6 +57,6 @@ def run_modes(study: Study, pattern: str | None = None, angle: float = 0.0, coun
         return ModalResult(False, f"trim at q = {angle:.4g} rad: {eqm.message}", built.pattern, angle,
                            float("nan"), None, built, eqm.q, home)
     lin = mb.linearize(model, eqm, compiled=compiled)
-    md = mb.modes(lin, count)
+    md = mb.modes(lin, count, compiled=compiled)
     hold = float(eqm.driver_loads(model)[0]) if model.drivers else 0.0
     return ModalResult(True, eqm.message, built.pattern, angle, hold, md, built, eqm.q, home)

@@ -46,8 +46,9 @@ def trim(built: BuiltModel, angle: float, settle: tuple[float, ...] = (0.3, 0.7,
     home pose (t = 0) when it is known already (``home_equilibrium`` of the same mechanism: the ramp's
     target does not change the model at t = 0), so that it is not solved again. ``start``: a six-bar pose
     near the equilibrium at ``angle`` (``rigid_start``), from which Newton is tried before the home pose.
-    ``compiled``: Newton's residual through the compiled kernel (``mb.equilibrium``; the same equilibrium to
-    round-off, False where numba's start-up would cost more than the few hundred calls save).
+    ``compiled``: Newton's residual through the compiled kernel and its solves through scipy (``mb.equilibrium``;
+    the same equilibrium to round-off; False, numpy alone, where starting numba and importing scipy would cost more
+    than the few hundred calls save).
     """
     model = built.model
     home = home_equilibrium(built, compiled) if home is None else home
@@ -186,8 +187,8 @@ def geometry_problem(study: Study, pattern: str | None, reference: Reference | N
     study's, loaded with its table if it has one).
     """
     built = build(study, pattern, reference=ramp_reference(0.0) if study.links is not None else reference)
-    try:
-        q = mb.assemble(built.model)
+    try:  # in numpy alone (a pose only checked, then dropped): no scipy to import for a command that never integrates
+        q = mb.assemble(built.model, compiled=False)
         mb.check_redundancy(built.model, q)
     except mb.AssemblyError as exc:
         return str(exc)

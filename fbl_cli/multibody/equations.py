@@ -17,13 +17,16 @@ calls whatever the number of bodies.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import scipy.sparse as sp
 
 from fbl_cli.multibody import springs
 from fbl_cli.multibody.beam import ElementState, corotational_elements
 from fbl_cli.multibody.model import Model
 
+if TYPE_CHECKING:  # scipy.sparse (~0.1 s to import) for ``JacobianAssembler.matrix`` only
+    import scipy.sparse as sp
 
 class Kinematics:
     """Angles' cos/sin, the rotated arms R s and positions r + R s of every table point at q."""
@@ -139,6 +142,7 @@ class JacobianAssembler:
         self.keep = cols < model.n_coordinates  # drop ground columns
         self.rows, self.cols = rows[self.keep], cols[self.keep]
         self.shape = (model.n_constraints, model.n_coordinates)
+        self._unique = None  # does each (row, column) of the pattern occur once? (``dense``)
 
     def values(self, model: Model, q: np.ndarray, kin: Kinematics | None = None) -> np.ndarray:
         return jacobian_values(model, q, kin)[self.keep]
@@ -152,7 +156,20 @@ class JacobianAssembler:
         return np.bincount(self.rows, data * v[self.cols], minlength=self.shape[0])
 
     def matrix(self, data: np.ndarray) -> sp.csr_matrix:
+        import scipy.sparse as sp
+
         return sp.csr_matrix((data, (self.rows, self.cols)), shape=self.shape)
+
+    def dense(self, data: np.ndarray) -> np.ndarray:
+        """Phi_q as a dense array: ``matrix(data).toarray()`` bit for bit, without scipy where each (row, column)
+        occurs once in the pattern (a joint between two distinct bodies); through scipy, which sums repeats, if not."""
+        if self._unique is None:
+            self._unique = len(np.unique(self.rows * max(1, self.shape[1]) + self.cols)) == len(self.rows)
+        if not self._unique:
+            return self.matrix(data).toarray()
+        G = np.zeros(self.shape)
+        G[self.rows, self.cols] += data  # added to zeros, as scipy's toarray does: a -0.0 entry reads 0.0
+        return G
 
 
 def velocity_rhs(model: Model, drive: np.ndarray) -> np.ndarray:

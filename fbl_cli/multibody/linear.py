@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as la
 
+from fbl_cli.multibody import dense
 from fbl_cli.multibody import equations as eq
 from fbl_cli.multibody.model import Model
 from fbl_cli.multibody.sensors import DriverLoad, Sensor
@@ -139,13 +139,25 @@ class Modes:
 
 def _null_space(model: Model, q: np.ndarray, keep_drivers: bool) -> np.ndarray:
     G = _constraint_jacobian(model, q, keep_drivers)
-    return la.null_space(G, rcond=1e-10) if G.size else np.eye(model.n_coordinates)
+    return _basis(G, model.n_coordinates, True)
+
+
+def _basis(G: np.ndarray, n: int, compiled: bool) -> np.ndarray:
+    """N: an orthonormal basis of G's null space (the identity (n, n) without constraints); through scipy, or
+    numpy (``dense``) where not ``compiled``."""
+    if not G.size:
+        return np.eye(n)
+    if not compiled:
+        return dense.null_space(G, rcond=1e-10)
+    import scipy.linalg as la
+
+    return la.null_space(G, rcond=1e-10)
 
 
 def _constraint_jacobian(model: Model, q: np.ndarray, keep_drivers: bool) -> np.ndarray:
     """Phi_q at q, dense, without the driver rows when they are released."""
     jac = eq.JacobianAssembler(model)
-    G = jac.matrix(jac.values(model, q)).toarray() if model.n_constraints else np.zeros((0, model.n_coordinates))
+    G = jac.dense(jac.values(model, q)) if model.n_constraints else np.zeros((0, model.n_coordinates))
     if not keep_drivers and model.driver_rows:
         G = G[: model.n_constraints - len(model.driver_rows)]
     return G
@@ -170,7 +182,8 @@ def _multiplier_maps(G, M, N, K, C, B):
 def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = None,
               hold_drivers: bool = True, step: float = 1e-7, compiled: bool = True) -> LinearModel:
     """Linear model about ``eqm``. Inputs are the model's input torques.
-    ``compiled``: the residual's compiled kernel where there is one (``equations.residual_function``).
+    ``compiled``: the residual's compiled kernel where there is one (``equations.residual_function``) and scipy's
+    null space; False: numpy alone (no numba or scipy to import; the same model to round-off).
 
     With ``hold_drivers=False`` the drivers are released and their holding loads
     stay applied as constant forces, so the equilibrium is preserved (a ``DriverLoad``
@@ -186,7 +199,7 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
     q0, lam = eqm.q, eqm.lam.copy()
     n = model.n_coordinates
     G = _constraint_jacobian(model, q0, hold_drivers)
-    N = la.null_space(G, rcond=1e-10) if G.size else np.eye(n)
+    N = _basis(G, n, compiled)
     K = static_tangent(model, q0, lam, eqm.t, step=step, compiled=compiled)
     F = load_residual_function(model, eqm.t, compiled)
     v0 = np.zeros(n)
@@ -198,7 +211,8 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
     # B = dQ/du = -dF/du (F is linear in u)
     B = np.column_stack([base - F(q0, v0, lam, np.eye(nu)[k]) for k in range(nu)]) if nu else np.zeros((n, 0))
     Y_q, Y_v, Y_l = _output_derivatives(model, outputs, q0, lam, step)
-    M = model.mass_matrix().toarray()  # the bodies' masses and the beams' mass coupling
+    # the bodies' masses and the beams' mass coupling (without one, numpy's diagonal needs no scipy: the same numbers)
+    M = model.mass_matrix().toarray() if compiled or model.mass_coupling is not None else np.diag(model.mass_diagonal)
     Cq, Cv, D = Y_q @ N, Y_v @ N, np.zeros((len(outputs), nu))
     if np.any(Y_l):  # outputs that read the multipliers: through dlam(z, z', u)
         rows = G.shape[0]
@@ -236,22 +250,30 @@ def _real_shape(v: np.ndarray) -> np.ndarray:
     return r / (np.max(np.abs(r)) or 1.0)
 
 
-def modes(lin: LinearModel, count: int | None = None, neutral_rate: float = NEUTRAL_RATE) -> Modes:
+def modes(lin: LinearModel, count: int | None = None, neutral_rate: float = NEUTRAL_RATE,
+          compiled: bool = True) -> Modes:
     """Modes of the linear model from its state matrix's eigenvalues, lowest natural frequency first.
 
     The eigenproblem is solved in the undamped problem's mass-normalised modal coordinates
     (an exact change of basis: there M = I), which keeps small poles next to stiff ones
     accurate: the released six-bar's +6.249 1/s pole, beside 3e7 1/s ones, agrees with a
-    nonlinear run to 2e-6 this way and is off by 7e-6 from the raw state matrix.
+    nonlinear run to 2e-6 this way and is off by 7e-6 from the raw state matrix. ``compiled``: scipy's
+    eigensolvers; False: numpy's (``dense``: no scipy to import; the same modes to round-off).
     """
     nd = lin.mass.shape[0]
     if nd == 0:  # nothing can move: no modes, nothing grows
         e = np.zeros(0)
         return Modes(e.astype(complex), e.astype(object), e, e, e, e, np.zeros((lin.basis.shape[0], 0)),
                      e.astype(complex), True, e.astype(complex), e, neutral_rate)
-    w2, Z = la.eigh(lin.stiffness, lin.mass)
+    if compiled:
+        import scipy.linalg as la
+
+        eigh, eig = la.eigh, la.eig
+    else:
+        eigh, eig = dense.generalized_eigh, np.linalg.eig
+    w2, Z = eigh(lin.stiffness, lin.mass)
     A = np.block([[np.zeros((nd, nd)), np.eye(nd)], [-Z.T @ lin.stiffness @ Z, -Z.T @ lin.damping @ Z]])
-    poles, V = la.eig(A)
+    poles, V = eig(A)
     small = np.abs(poles) <= neutral_rate
     # one mode per conjugate pair (its Im > 0 member), one per real or neutral pole
     keep = np.nonzero(small | (poles.imag > 0) | (poles.imag == 0))[0]

@@ -15,10 +15,12 @@ vectorised numpy operations, whatever the number of bodies.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:  # scipy.sparse (~0.1 s to import) where a model has a mass coupling or its mass matrix is asked for
+    import scipy.sparse as sp
 
 GROUND = "ground"
 
@@ -392,6 +394,8 @@ class Model:
         cols = np.concatenate([np.tile(d, 6) for d, _ in blocks])
         vals = np.concatenate([b.ravel() for _, b in blocks])
         keep = (rows < n) & (cols < n)  # a node on ground holds nothing
+        import scipy.sparse as sp
+
         self.mass_coupling = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
         try:
             np.linalg.cholesky(self.mass_matrix().toarray())
@@ -400,6 +404,8 @@ class Model:
 
     def mass_matrix(self) -> sp.csr_matrix:
         """The constant mass matrix M (n, n): the bodies' masses and inertias, and the beams' mass coupling."""
+        import scipy.sparse as sp
+
         M = sp.diags(self.mass_diagonal, format="csr")
         return M if self.mass_coupling is None else (M + self.mass_coupling).tocsr()
 

@@ -6,10 +6,8 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as la
-import scipy.sparse as sp
-from scipy.sparse.linalg import splu
 
+from fbl_cli.multibody import dense
 from fbl_cli.multibody import equations as eq
 from fbl_cli.multibody.model import Model
 
@@ -88,7 +86,7 @@ class ConstraintRank:
 def scaled_jacobian(model: Model, q: np.ndarray) -> np.ndarray:
     """Dense constraint Jacobian made dimensionless: rotation columns / the largest lever arm, angle rows * it."""
     jac = eq.JacobianAssembler(model)
-    G = jac.matrix(jac.values(model, q)).toarray()
+    G = jac.dense(jac.values(model, q))
     lever = float(np.max(np.linalg.norm(model.pt_local, axis=1), initial=0.0)) or 1.0
     G[:, 2::3] /= lever
     nr, npr = len(model.revolutes), len(model.prismatics)
@@ -104,7 +102,7 @@ def constraint_rank(model: Model, q: np.ndarray, rtol: float = RANK_RTOL) -> Con
     n, m = model.n_coordinates, model.n_constraints
     if m == 0:
         return ConstraintRank(n, 0, 0, 1.0, (), rtol)
-    U, sv, _ = la.svd(scaled_jacobian(model, np.asarray(q, float)), full_matrices=True)
+    U, sv, _ = np.linalg.svd(scaled_jacobian(model, np.asarray(q, float)), full_matrices=True)
     top = sv[0] if len(sv) and sv[0] > 0 else 1.0
     rank = int(np.sum(sv > rtol * top))
     smallest = float(sv[min(m, n) - 1] / top) if min(m, n) else 1.0
@@ -130,11 +128,13 @@ def check_redundancy(model: Model, q: np.ndarray, rtol: float = RANK_RTOL) -> Co
 
 
 def assemble(model: Model, q: np.ndarray | None = None, t: float = 0.0, tol: float = 1e-12,
-             max_iterations: int = 50) -> np.ndarray:
+             max_iterations: int = 50, compiled: bool = True) -> np.ndarray:
     """Close the constraints from an approximate pose (Gauss-Newton, minimum-norm steps, line search).
 
     Redundant rows do not stop it (the minimum-norm step copes, and initial conditions hold more
     joints than the loops allow on purpose); ``check_redundancy`` at the assembled pose refuses them.
+    ``compiled``: the steps through scipy's sparse LU; False: dense in numpy (``dense``: no scipy to import, the
+    same pose to round-off).
     """
     model.require_compiled()
     q = model.initial_coordinates() if q is None else np.array(q, float)
@@ -147,10 +147,7 @@ def assemble(model: Model, q: np.ndarray | None = None, t: float = 0.0, tol: flo
     for _ in range(max_iterations):
         if np.max(np.abs(phi)) < tol:
             return q
-        G = jac.matrix(jac.values(model, q))
-        # minimum-norm Newton step dq = -G^T (G G^T + eps I)^-1 phi (eps keeps toggles solvable)
-        S = (G @ G.T + 1e-12 * sp.identity(G.shape[0])).tocsc()
-        dq = -(G.T @ splu(S).solve(phi))
+        dq = _minimum_norm_step(jac, jac.values(model, q), phi, compiled)
         step = 1.0
         while step > 1e-6:
             trial = q + step * dq
@@ -167,6 +164,20 @@ def assemble(model: Model, q: np.ndarray | None = None, t: float = 0.0, tol: flo
     worst = int(np.argmax(np.abs(phi)))
     raise AssemblyError(f"the mechanism cannot be assembled: {constraint_labels(model)[worst]} "
                         f"is off by {abs(phi[worst]):.3g} (m or rad) after {max_iterations} iterations")
+
+
+def _minimum_norm_step(jac, data: np.ndarray, phi: np.ndarray, compiled: bool) -> np.ndarray:
+    """dq = -G^T (G G^T + eps I)^-1 phi with G = Phi_q from ``data`` (eps keeps toggles solvable): sparse through
+    scipy, or dense in numpy (not ``compiled``)."""
+    if not compiled:
+        G = jac.dense(data)
+        return -(G.T @ np.linalg.solve(G @ G.T + 1e-12 * np.eye(G.shape[0]), phi))
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    G = jac.matrix(data)
+    S = (G @ G.T + 1e-12 * sp.identity(G.shape[0])).tocsc()
+    return -(G.T @ splu(S).solve(phi))
 
 
 def load_residual_function(model: Model, t: float, compiled: bool = True):
@@ -258,7 +269,7 @@ def _least_squares_multipliers(model: Model, q, t, u, jac) -> np.ndarray:
     """Multipliers that best balance the applied forces at q: Phi_q^T lam ~ Q (a good Newton start)."""
     if model.n_constraints == 0:
         return np.zeros(0)
-    G = jac.matrix(jac.values(model, q)).toarray()
+    G = jac.dense(jac.values(model, q))
     Q = eq.applied_forces(model, q, np.zeros_like(q), t, u)
     return np.linalg.lstsq(G.T, Q, rcond=None)[0]
 
@@ -317,15 +328,39 @@ class Equilibrium:
         return -self.lam[model.n_constraints - nd:] if nd else np.zeros(0)
 
 
-def _lowest_reduced_stiffness(K: np.ndarray, G: np.ndarray, M: np.ndarray) -> float:
-    """Lowest eigenvalue of K (symmetric part) over M on the constraint tangent space (inf if it is empty).
+def _lowest_reduced_stiffness(K: np.ndarray, G: np.ndarray, M: np.ndarray, compiled: bool = True) -> float:
+    """Lowest eigenvalue of K (symmetric part) over M on the constraint tangent space (inf if it is empty);
+    through scipy, or numpy (``dense``) where not ``compiled``.
 
     Raises np.linalg.LinAlgError or ValueError when the reduced mass matrix cannot be factorised.
     """
+    if not compiled:
+        N = dense.null_space(G, rcond=1e-10) if G.shape[0] else np.eye(K.shape[0])
+        if not N.shape[1]:
+            return np.inf
+        return float(dense.generalized_eigh(N.T @ (0.5 * (K + K.T)) @ N, N.T @ M @ N)[0][0])
+    import scipy.linalg as la
+
     N = la.null_space(G, rcond=1e-10) if G.shape[0] else np.eye(K.shape[0])
     if not N.shape[1]:
         return np.inf
     return float(la.eigh(N.T @ (0.5 * (K + K.T)) @ N, N.T @ M @ N, eigvals_only=True)[0])
+
+
+def _lu_solver(A: np.ndarray, compiled: bool):
+    """b -> A^-1 b by one LU of A (scipy's ``lu_factor``), or None where a pivot is exactly zero or the factors are
+    not finite; not ``compiled``: numpy's (``dense.lu_solver``)."""
+    if not compiled:
+        return dense.lu_solver(A)
+    import scipy.linalg as la
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", la.LinAlgWarning)
+        try:
+            lu = la.lu_factor(A)
+        except (la.LinAlgWarning, ValueError):
+            return None
+    return (lambda b: la.lu_solve(lu, b)) if np.all(np.isfinite(lu[0])) else None
 
 
 def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np.ndarray | None = None,
@@ -353,10 +388,11 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     counts). The pose test matters near a toggle: in the thesis six-bar with a 1e-6 m longer and
     a.mass 0.062 kg the crank sits 1.8 mrad from the toggle, and there its unbalanced force is
     still below 1e-6 of the r1 spring's 5 N preload. ``compiled``: the residual through the compiled kernel
-    where there is one (``equations.residual_function``; the same equilibrium to round-off).
+    where there is one (``equations.residual_function``) and the solves through scipy; False: numpy alone (the
+    numpy residual, ``dense``'s solves; no numba or scipy to import): the same equilibrium to round-off.
     """
     u = np.zeros(len(model.inputs)) if u is None else np.asarray(u, float)
-    q = assemble(model, q, t)
+    q = assemble(model, q, t, compiled=compiled)
     jac = eq.JacobianAssembler(model)
     drive = eq.driver_values(model, t)
     n, m = model.n_coordinates, model.n_constraints
@@ -394,20 +430,14 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
 
     def project(q):
         try:
-            return assemble(model, q, t)
+            return assemble(model, q, t, compiled=compiled)
         except AssemblyError:
             return None
 
     Z = np.zeros((m, m))
 
-    def factor(K, G, shift):
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", la.LinAlgWarning)
-            try:
-                lu = la.lu_factor(np.block([[K + shift * M, G.T], [G, Z]]))
-            except (la.LinAlgWarning, ValueError):
-                return None
-        return lu if np.all(np.isfinite(lu[0])) else None
+    def factor(K, G, shift):  # the solver of [K + shift M, G^T; G, 0] x = b, or None where it is singular
+        return _lu_solver(np.block([[K + shift * M, G.T], [G, Z]]), compiled)
 
     def trust(dx):  # at most 0.2 rad of body rotation per iteration
         return min(1.0, 0.2 / max(np.max(np.abs(dx[2:n:3]), initial=0.0), 1e-300))
@@ -430,11 +460,11 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
     mu, descending, lowest, fallen = 0.0, False, -np.inf, 0.0
     for it in range(max_iterations + 1):
         K = static_tangent(model, q, lam, t, u, compiled=compiled)
-        G = jac.matrix(jac.values(model, q)).toarray()
-        lu = factor(K, G, 0.0)
-        newton = la.lu_solve(lu, -r) if lu is not None else None
+        G = jac.dense(jac.values(model, q))
+        solve = factor(K, G, 0.0)
+        newton = solve(-r) if solve is not None else None
         if newton is not None and not np.all(np.isfinite(newton)):
-            lu = newton = None
+            solve = newton = None
         if converged(q, lam, r, newton):
             if newton is not None:  # the last correction is within tolerance: take it where it still converges
                 tq, tl = q + newton[:n], lam + newton[n:]
@@ -447,7 +477,7 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
             break
         if descending:
             try:
-                lowest = _lowest_reduced_stiffness(K, G, M)
+                lowest = _lowest_reduced_stiffness(K, G, M, compiled)
             except (np.linalg.LinAlgError, ValueError) as exc:  # mass matrix not positive definite in float64
                 return failed(f"the reduced mass matrix cannot be factorised ({' '.join(str(exc).split()[:12])})", it)
         # Newton: always at first; while descending only where the reduced tangent is positive definite
@@ -460,7 +490,7 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
                 tr = residual(tq, tl)
                 size = np.linalg.norm(weight * newton[:n])
                 if size > 1e-14 * lever:
-                    simplified = np.linalg.norm(weight * la.lu_solve(lu, -tr)[:n])
+                    simplified = np.linalg.norm(weight * solve(-tr)[:n])
                     ok = bool(np.isfinite(simplified) and simplified < (1 - step / 4) * size)
                     # ... or the step took out 99 % of the force with the constraints closed: along a soft
                     # mode (a beam's stiff EA beside a toggle's near-zero stiffness) the simplified
@@ -481,16 +511,16 @@ def equilibrium(model: Model, q: np.ndarray | None = None, t: float = 0.0, u: np
             q = q if back is None else back
             r = residual(q, lam)
             try:
-                lowest = _lowest_reduced_stiffness(K, G, M)
+                lowest = _lowest_reduced_stiffness(K, G, M, compiled)
             except (np.linalg.LinAlgError, ValueError) as exc:
                 return failed(f"the reduced mass matrix cannot be factorised ({' '.join(str(exc).split()[:12])})", it)
         # pseudo-transient continuation: the step goes down the potential as damped motion would
         mu = max(mu, -2.0 * lowest if lowest < 0 else 0.0)
-        lu = factor(K, G, mu)
-        if lu is None:
+        solve = factor(K, G, mu)
+        if solve is None:
             mu = 10 * mu + 1e-9
             continue
-        dx = la.lu_solve(lu, -r)
+        dx = solve(-r)
         dx *= trust(dx)
         if np.max(np.abs(weight * dx[:n]), initial=0.0) < 1e-15 * lever:
             worst = int(np.argmax(np.abs(r[:n])))
