@@ -1146,10 +1146,10 @@ VALIDATE_NEVER = ("fbl_cli.multibody.integrator", "fbl_cli.multibody.simulation"
                   "scipy.stats", "pandas", "matplotlib", "control")
 
 
-def test_validate_solves_in_numpy_and_imports_scipy_only_for_a_mass_coupling():
-    """`fbl validate`'s trims and modes solve in numpy (``multibody.dense``): an all-rigid six-bar and LPM links
-    import no scipy at all (~0.2 s of the 0.5 s goal), and scipy.sparse comes in only with the finite elements'
-    consistent mass coupling of the discretisation table (``Model.mass_coupling``)."""
+def test_validate_solves_in_numpy_and_imports_no_scipy():
+    """`fbl validate`'s trims and modes solve in numpy (``multibody.dense``) and the finite elements' mass coupling
+    of its discretisation table is multiplied in numpy (``Model.coupling_times``): no scipy module at all
+    (~0.2 s of the 0.5 s goal), for an all-rigid six-bar and for flexible links with the LPM and FE table."""
     code = ("import sys\nfrom fbl_cli.cli import main\ntry:\n    main(['validate', 'studies/thesis.yaml', '-p', %r])\n"
             "except SystemExit as exc:\n    assert not exc.code, exc.code\n"
             "print(sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.')))")
@@ -1158,7 +1158,7 @@ def test_validate_solves_in_numpy_and_imports_scipy_only_for_a_mass_coupling():
     assert rigid.stdout.strip().splitlines()[-1] == "[]"
     flexible = subprocess.run([sys.executable, "-c", code % "FFR-RR"], capture_output=True, text=True, check=True)
     assert "  fe (a 10, b 10) at target" in flexible.stdout
-    assert "'scipy.linalg'" not in flexible.stdout.strip().splitlines()[-1]
+    assert flexible.stdout.strip().splitlines()[-1] == "[]"
 
 
 def test_the_maximum_help_shows_is_the_one_enforced():

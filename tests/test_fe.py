@@ -427,3 +427,42 @@ def test_free_fe_cantilever_keeps_its_energy_and_its_strain_energy_is_the_work_o
     assert res.success, res.message
     energy = mechanical_energy(m, res.q, res.v)
     assert energy[0] > 0 and np.max(np.abs(energy / energy[0] - 1)) < 1e-6
+
+
+def test_the_mass_coupling_in_numpy_is_scipys_bit_for_bit():
+    """``Model.coupling_times`` and ``dense_mass_matrix`` (numpy: a trim without scipy) against scipy's CSR
+    product and dense mass matrix, bit for bit: the thesis six-bar with finite-element links on every pattern that
+    has a flexible link, on gravity's vector and on random vectors spanning 16 decades; a coupling with an entry
+    given three times (the order of scipy's sum is its sort's) goes through scipy and still gives its product."""
+    from fbl_cli.dynamics.trim import ramp_reference
+    from fbl_cli.mechanism import build
+    from fbl_cli.mechanism.fe import with_link_model
+    from fbl_cli.schema import ALL_PATTERNS
+    from fbl_cli.schema.load import load_study
+
+    study = with_link_model(load_study("studies/thesis.yaml"), "fe")
+    rng = np.random.default_rng(0)
+    checked = 0
+    for pattern in ALL_PATTERNS:
+        m = build(study, pattern, reference=ramp_reference(1.0)).model
+        assert m.has_mass_coupling == ("F" in pattern)
+        if not m.has_mass_coupling:
+            assert m.mass_coupling is None
+            continue
+        vectors = [np.tile([*m.gravity, 0.0], m.n_bodies)] + [
+            rng.standard_normal(m.n_coordinates) * 10.0 ** rng.integers(-8, 8, m.n_coordinates) for _ in range(5)]
+        for x in vectors:
+            assert m.coupling_times(x).tobytes() == (m.mass_coupling @ x).tobytes()
+        assert m.dense_mass_matrix().tobytes() == m.mass_matrix().toarray().tobytes()
+        checked += 1
+    assert checked == 31
+    three = mb.Model(gravity=(0.0, 0.0))  # three elements on the same two nodes: each coupling entry given 3 times
+    three.add(mb.Body("n0", 1.0, 1.0, (0.0, 0.0)))
+    three.add(mb.Body("n1", 1.0, 1.0, (1.0, 0.0)))
+    coupling = np.kron(np.array([[-1.0, 1.0], [1.0, -1.0]]), np.eye(3)) / 10
+    for name in ("e0", "e1", "e2"):
+        three.add(mb.Beam(name, "n0", "n1", 1e6, 1e3, 0.0, coupling))
+    three.compile()
+    x = rng.standard_normal(6)
+    assert np.array_equal(three.coupling_times(x), three.mass_coupling @ x)
+    assert np.allclose(three.dense_mass_matrix(), np.eye(6) + 3 * coupling, rtol=0, atol=1e-15)

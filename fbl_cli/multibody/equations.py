@@ -329,8 +329,8 @@ def dynamic_residual(model: Model, jac: JacobianAssembler, q, v, qdd, lam, t, u,
     res = model.mass_diagonal * qdd - model.constant_force + np.bincount(idx, vals, minlength=n + 3)[:n]
     if len(model.be_i):
         res += beam_internal_force(model, k, v)
-        if model.mass_coupling is not None:  # the consistent part of the beams' mass
-            res += model.mass_coupling @ qdd
+        if model.has_mass_coupling:  # the consistent part of the beams' mass
+            res += model.coupling_times(qdd)
     return res, constraints(model, q, drive, k)
 
 

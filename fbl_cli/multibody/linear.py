@@ -211,8 +211,7 @@ def linearize(model: Model, eqm: Equilibrium, outputs: list[Sensor] | None = Non
     # B = dQ/du = -dF/du (F is linear in u)
     B = np.column_stack([base - F(q0, v0, lam, np.eye(nu)[k]) for k in range(nu)]) if nu else np.zeros((n, 0))
     Y_q, Y_v, Y_l = _output_derivatives(model, outputs, q0, lam, step)
-    # the bodies' masses and the beams' mass coupling (without one, numpy's diagonal needs no scipy: the same numbers)
-    M = model.mass_matrix().toarray() if compiled or model.mass_coupling is not None else np.diag(model.mass_diagonal)
+    M = model.mass_matrix().toarray() if compiled else model.dense_mass_matrix()  # masses and the beams' coupling
     Cq, Cv, D = Y_q @ N, Y_v @ N, np.zeros((len(outputs), nu))
     if np.any(Y_l):  # outputs that read the multipliers: through dlam(z, z', u)
         rows = G.shape[0]

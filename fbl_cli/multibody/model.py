@@ -28,6 +28,23 @@ Motion = Callable[[float], tuple[float, float, float]]
 """Prescribed coordinate f(t) -> (value, first derivative, second derivative)."""
 
 
+def _csr_entries(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, n: int):
+    """(rows, columns, values) in the order of scipy's CSR matrix of these entries (by row, then column), an
+    entry given twice summed as scipy sums it (a + b); None where one is given more than twice (scipy's sum
+    then depends on the order its sort leaves them in)."""
+    order = np.lexsort((cols, rows))
+    r, c, v = rows[order], cols[order], values[order]
+    key = r * n + c
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    counts = np.diff(np.r_[starts, len(key)])
+    if np.any(counts > 2):
+        return None
+    summed = v[starts]
+    two = counts == 2
+    summed[two] = v[starts[two]] + v[starts[two] + 1]
+    return r[starts], c[starts], summed
+
+
 def rot(theta: np.ndarray) -> np.ndarray:
     """Rotation matrices R(theta), shape (..., 2, 2)."""
     c, s = np.cos(theta), np.sin(theta)
@@ -174,6 +191,9 @@ class Model:
         self.drivers: list[Driver] = []
         self.beams: list[Beam] = []
         self._compiled = False
+        self._coupling_entries = None  # the mass coupling's (rows, columns, values) as the beams give them
+        self._coupling_csr = None  # those in scipy's CSR order, repeats summed (``coupling_times``)
+        self._coupling_matrix = None  # ``mass_coupling``, made on first use
 
     # ---- building -------------------------------------------------------
     def add(self, element):
@@ -339,8 +359,8 @@ class Model:
         self.constant_force = np.zeros(self.n_coordinates)
         self.constant_force[0::3] = self.mass_diagonal[0::3] * self.gravity[0]
         self.constant_force[1::3] = self.mass_diagonal[1::3] * self.gravity[1]
-        if self.mass_coupling is not None:  # the weight of the coupled masses: M g (zero for a consistent mass)
-            self.constant_force += self.mass_coupling @ np.tile([*self.gravity, 0.0], nb)
+        if self.has_mass_coupling:  # the weight of the coupled masses: M g (zero for a consistent mass)
+            self.constant_force += self.coupling_times(np.tile([*self.gravity, 0.0], nb))
         for tq in self.torques:
             if tq.value is not None and not callable(tq.value) and tq.body != GROUND:
                 self.constant_force[3 * idx(tq.body) + 2] += tq.direction * tq.value
@@ -379,12 +399,12 @@ class Model:
                                        3 * self.be_j[:, None] + np.arange(3)], 1).reshape(-1, 6)
 
     def _compile_mass(self):
-        """The beams' constant mass coupling (``Beam.added_mass``) as a sparse matrix, None without any; the
-        whole mass matrix must stay positive definite."""
+        """The beams' constant mass coupling (``Beam.added_mass``), none without any; the whole mass matrix must stay
+        positive definite."""
         n = self.n_coordinates
         blocks = [(dofs, np.asarray(e.added_mass, float)) for e, dofs in zip(self.beams, self.be_dofs)
                   if e.added_mass is not None]
-        self.mass_coupling = None
+        self._coupling_entries = self._coupling_csr = self._coupling_matrix = None
         if not blocks:
             return
         for e, (_, block) in zip([e for e in self.beams if e.added_mass is not None], blocks):
@@ -394,13 +414,49 @@ class Model:
         cols = np.concatenate([np.tile(d, 6) for d, _ in blocks])
         vals = np.concatenate([b.ravel() for _, b in blocks])
         keep = (rows < n) & (cols < n)  # a node on ground holds nothing
-        import scipy.sparse as sp
-
-        self.mass_coupling = sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
+        self._coupling_entries = (rows[keep], cols[keep], vals[keep])
+        self._coupling_csr = _csr_entries(*self._coupling_entries, n)
         try:
-            np.linalg.cholesky(self.mass_matrix().toarray())
+            np.linalg.cholesky(self.dense_mass_matrix())
         except np.linalg.LinAlgError:
             raise ValueError("the beam elements' added masses leave the mass matrix not positive definite") from None
+
+    @property
+    def has_mass_coupling(self) -> bool:
+        """Whether beam elements couple the masses of their nodes (``mass_coupling``)."""
+        return self._coupling_entries is not None
+
+    @property
+    def mass_coupling(self) -> sp.csr_matrix | None:
+        """The beams' constant mass coupling (``Beam.added_mass``) as a scipy CSR matrix (n, n), None without any;
+        made on first use (scipy.sparse takes ~0.1 s to import, which a trim in numpy alone does without:
+        ``coupling_times``, ``dense_mass_matrix``)."""
+        if self._coupling_entries is None:
+            return None
+        if self._coupling_matrix is None:
+            import scipy.sparse as sp
+
+            n = self.n_coordinates
+            self._coupling_matrix = sp.csr_matrix((self._coupling_entries[2], self._coupling_entries[:2]), shape=(n, n))
+        return self._coupling_matrix
+
+    def coupling_times(self, x: np.ndarray) -> np.ndarray:
+        """M_c x for a vector x (n,): ``mass_coupling @ x`` bit for bit (scipy's CSR product: each row's products
+        summed from zero in column order), in numpy; through scipy where an entry repeats more than twice."""
+        if self._coupling_csr is None:
+            return self.mass_coupling @ x
+        rows, cols, values = self._coupling_csr
+        return np.bincount(rows, values * x[cols], minlength=self.n_coordinates)
+
+    def dense_mass_matrix(self) -> np.ndarray:
+        """M (n, n) as a dense array: ``mass_matrix().toarray()`` without scipy where ``coupling_times`` does."""
+        if self._coupling_entries is not None and self._coupling_csr is None:
+            return self.mass_matrix().toarray()
+        M = np.diag(self.mass_diagonal)
+        if self._coupling_csr is not None:
+            rows, cols, values = self._coupling_csr
+            M[rows, cols] += values
+        return M
 
     def mass_matrix(self) -> sp.csr_matrix:
         """The constant mass matrix M (n, n): the bodies' masses and inertias, and the beams' mass coupling."""
