@@ -294,3 +294,33 @@ def test_numeric_csv_text_is_the_text_pandas_writes():
     for other in (frame.assign(gap=np.where(np.arange(501) % 7, 1.0, np.nan)), frame.assign(kind="x"),
                   frame.assign(flag=True), pd.DataFrame()):
         assert numeric_csv_text(other) is None
+
+
+def test_numeric_csv_text_compiled_is_the_text_pandas_writes(monkeypatch):
+    """An all-float time series in a process with numba loaded (a command that integrates) goes through the
+    compiled formatter (``csv_format.numbers_csv``): byte for byte pandas' to_csv, extremes, negative zero,
+    values at 10-digit ties and headers that need quoting included; with numba not loaded the rows are formatted
+    by Python: the same text."""
+    import sys
+
+    import numba  # noqa: F401 - loaded, as after an integration
+    import numpy as np
+    import pandas as pd
+
+    from fbl_cli.output import csv_format
+    from fbl_cli.output.files import CSV_FLOAT, numeric_csv_text
+
+    rng = np.random.default_rng(4)
+    frame = pd.DataFrame({"time [s]": np.linspace(0.0, 2.0, 701), "tiny [m]": 1e-300 * rng.standard_normal(701),
+                          "huge [N]": 1e300 * rng.standard_normal(701), 'a "quoted", name': -0.0,
+                          "ties [-]": np.arange(701) * 0.5 + 1.00000000005,
+                          "Δ unicode [rad]": rng.standard_normal(701) * 10.0 ** rng.integers(-20, 20, 701)})
+    calls = []
+    pandas_text = frame.to_csv(index=False, float_format=CSV_FLOAT)
+    original = csv_format.numbers_csv
+    monkeypatch.setattr(csv_format, "numbers_csv", lambda v: calls.append(v.shape) or original(v))
+    assert numeric_csv_text(frame) == pandas_text
+    assert calls == [(701, 6)]
+    monkeypatch.delitem(sys.modules, "numba")
+    assert numeric_csv_text(frame) == pandas_text
+    assert calls == [(701, 6)]  # not called again: Python formatted the rows

@@ -10,6 +10,7 @@ import fcntl
 import json
 import os
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
@@ -270,7 +271,9 @@ def write_csv(frame: pd.DataFrame, path: Path) -> Path:
 
 def numeric_csv_text(frame: pd.DataFrame) -> str | None:
     """The CSV text ``frame.to_csv(index=False, float_format=CSV_FLOAT)`` writes, formatted row by row (~3x
-    faster), for a frame of finite float64 and int64 columns only (a time series); None for any other."""
+    faster), for a frame of finite float64 and int64 columns only (a time series); None for any other. All float64
+    in a process that has numba loaded (a command that integrates): by ``csv_format.numbers_csv`` (~5x faster
+    again, its first call ~40 ms: thesis FFR-RR 2,859 x 47 values 110 -> 40 ms, the same bytes)."""
     import csv
     import io
 
@@ -291,6 +294,10 @@ def numeric_csv_text(frame: pd.DataFrame) -> str | None:
         return None
     head = io.StringIO()
     csv.writer(head, lineterminator=os.linesep).writerow([str(c) for c in frame.columns])
+    if "numba" in sys.modules and os.linesep == "\n" and all(f == CSV_FLOAT for f in formats):
+        from fbl_cli.output.csv_format import numbers_csv
+
+        return head.getvalue() + numbers_csv(floats).decode("ascii")
     row = ",".join(formats)
     columns = [frame[c].tolist() for c in frame.columns]
     return head.getvalue() + "".join(row % r + os.linesep for r in zip(*columns))
