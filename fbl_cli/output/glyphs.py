@@ -9,6 +9,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 from matplotlib import font_manager, ft2font
+from matplotlib.axis import Axis
 from matplotlib.text import Text
 
 MISSING = "?"
@@ -27,12 +28,24 @@ def drawable(text: str, properties: font_manager.FontProperties | None = None) -
     return "".join(c if c.isspace() or ord(c) in chars else MISSING for c in text)
 
 
+def _texts(artist):
+    """The Text artists in ``artist`` and its children but the tick labels: an axis's numbers, which matplotlib
+    formats itself (digits, its minus sign), are not searched (asking an axis for them makes its ticks)."""
+    if isinstance(artist, Text):
+        yield artist
+    if isinstance(artist, Axis):
+        yield artist.label
+        return
+    for child in artist.get_children():
+        yield from _texts(child)
+
+
 def make_drawable(fig) -> None:
     """Replace, in every text of ``fig`` (titles, labels, legends), the characters its font cannot draw.
 
     Mathtext (``$...$``) is left as it is: its own fonts draw it.
     """
-    for artist in fig.findobj(Text):
+    for artist in _texts(fig):
         text = artist.get_text()
         if not text or text.isascii() or "$" in text:
             continue
