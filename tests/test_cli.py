@@ -1143,7 +1143,7 @@ def test_simulate_draws_its_figures_without_loading_matplotlib_here(small, tmp_p
 
 VALIDATE_NEVER = ("fbl_cli.multibody.integrator", "fbl_cli.multibody.simulation", "fbl_cli.multibody.kernel", "numba",
                   "scipy.linalg", "scipy.sparse.linalg", "scipy.signal", "scipy.interpolate", "scipy.optimize",
-                  "scipy.stats", "pandas", "matplotlib", "control")
+                  "scipy.stats", "pandas", "matplotlib", "control", "numpy.ma", "numpy.random")
 
 
 def test_validate_solves_in_numpy_and_imports_no_scipy():

@@ -58,7 +58,8 @@ def node_stations(s_lo: float, s_hi: float, elements: int, stations=()) -> np.nd
     (at least one), spread evenly over it.
     """
     tol = 1e-9 * (s_hi - s_lo)
-    cuts = np.unique(np.concatenate([[s_lo, s_hi], [s for s in stations if s_lo + tol < s < s_hi - tol]]))
+    cuts = np.sort(np.concatenate([[s_lo, s_hi], [s for s in stations if s_lo + tol < s < s_hi - tol]]))
+    cuts = cuts[np.r_[True, cuts[1:] != cuts[:-1]]]  # np.unique's values, without importing numpy.ma (~9 ms)
     spans = np.diff(cuts)
     share = np.maximum(1, np.floor(elements * spans / (s_hi - s_lo)).astype(int))
     while share.sum() < elements:  # the largest remainders take what is left

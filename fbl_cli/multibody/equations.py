@@ -163,8 +163,9 @@ class JacobianAssembler:
     def dense(self, data: np.ndarray) -> np.ndarray:
         """Phi_q as a dense array: ``matrix(data).toarray()`` bit for bit, without scipy where each (row, column)
         occurs once in the pattern (a joint between two distinct bodies); through scipy, which sums repeats, if not."""
-        if self._unique is None:
-            self._unique = len(np.unique(self.rows * max(1, self.shape[1]) + self.cols)) == len(self.rows)
+        if self._unique is None:  # (sorted keys, not np.unique: that imports numpy.ma, ~9 ms)
+            keys = np.sort(self.rows * max(1, self.shape[1]) + self.cols)
+            self._unique = not np.any(keys[1:] == keys[:-1])
         if not self._unique:
             return self.matrix(data).toarray()
         G = np.zeros(self.shape)

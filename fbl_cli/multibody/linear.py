@@ -226,7 +226,7 @@ def _output_derivatives(model, outputs, q0, lam, step):
     n, m = model.n_coordinates, len(lam)
     v0 = np.zeros(n)
     Y_q, Y_v, Y_l = np.zeros((len(outputs), n)), np.zeros((len(outputs), n)), np.zeros((len(outputs), m))
-    probe = np.random.default_rng(0).standard_normal(m)
+    probe = np.random.default_rng(0).standard_normal(m) if outputs else None  # (numpy.random: ~8 ms to import)
     for i, s in enumerate(outputs):
         for k in range(n):
             dq = np.zeros(n)
