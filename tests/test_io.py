@@ -324,3 +324,30 @@ def test_numeric_csv_text_compiled_is_the_text_pandas_writes(monkeypatch):
     monkeypatch.delitem(sys.modules, "numba")
     assert numeric_csv_text(frame) == pandas_text
     assert calls == [(701, 6)]  # not called again: Python formatted the rows
+
+
+def test_libyaml_parses_every_study_as_the_python_parser_does(tmp_path):
+    """Studies are parsed by libyaml where PyYAML has it (~5x faster), built by the same Python constructor: every
+    study file of the repository gives the same data, types included, as PyYAML's Python parser; a document libyaml
+    refuses (a duplicate key, a bracket left open) is reported in the Python parser's words, line included."""
+    import re
+    from pathlib import Path
+
+    from fbl_cli.schema import load
+
+    if load._FastStudyLoader is None:
+        pytest.skip("PyYAML without libyaml: the Python parser alone")
+    files = sorted(Path("studies").glob("*.yaml"))
+    assert len(files) >= 10
+    for path in files:
+        text = path.read_text()
+        fast, python = (yaml.load(text, Loader=loader) for loader in (load._FastStudyLoader, load._StudyLoader))
+        assert fast == python and repr(fast) == repr(python), path
+    for bad, said in (("name: a\nname: b\n", "duplicate key 'name' (first given at line 1)"),
+                      ("name: [a, b\npattern: FFR-RR\n", "line 1: the flow sequence that starts here is not closed")):
+        with pytest.raises(yaml.YAMLError):
+            yaml.load(bad, Loader=load._FastStudyLoader)
+        study = tmp_path / "bad.yaml"
+        study.write_text(bad)
+        with pytest.raises(load.StudyError, match=re.escape(said)):
+            load.load_study(study)

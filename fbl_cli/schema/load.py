@@ -56,7 +56,7 @@ def _expanded_size(root: yaml.Node) -> int:
     return sizes[id(root)]
 
 
-class _StudyLoader(yaml.SafeLoader):
+class _StudyConstruction:
     """The safe loader (no tags that build Python objects), refusing a key given twice in one mapping.
 
     PyYAML keeps the last of two equal keys silently; a study with ``pattern:`` twice would run
@@ -92,6 +92,16 @@ class _StudyLoader(yaml.SafeLoader):
                         key_node.start_mark)
                 seen[key] = key_node.start_mark.line
         return super().construct_mapping(node, deep)
+
+
+class _StudyLoader(_StudyConstruction, yaml.SafeLoader):
+    """``_StudyConstruction`` on PyYAML's Python parser: the one whose errors ``yaml_error_message`` words."""
+
+
+_FastStudyLoader = (type("_FastStudyLoader", (_StudyConstruction, yaml.CSafeLoader), {})
+                    if getattr(yaml, "__with_libyaml__", False) else None)
+"""``_StudyConstruction`` on libyaml's parser (~10x faster to parse; the same nodes, built by the same Python
+constructor): a document it refuses is parsed again by ``_StudyLoader``, whose error is the one reported."""
 
 
 _UNCLOSED = ("flow sequence", "flow mapping", "quoted scalar")  # errors found far from the opening bracket
@@ -130,6 +140,11 @@ def _read_yaml(path: Path) -> object:
     if len(data) > MAX_STUDY_BYTES:
         raise StudyError(f"{path}: the file is larger than {MAX_STUDY_BYTES / 1e6:g} MB; a study file is a few kB "
                          "(motion tables go in a CSV file, reference.table)")
+    if _FastStudyLoader is not None:
+        try:
+            return yaml.load(text, Loader=_FastStudyLoader)  # a CSafeLoader subclass
+        except (yaml.YAMLError, RecursionError):
+            pass  # said as the Python parser says it, below
     try:
         return yaml.load(text, Loader=_StudyLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.MarkedYAMLError as exc:
