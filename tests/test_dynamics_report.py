@@ -475,3 +475,36 @@ def test_motor_sizing_summary_gives_both_readings():
     assert "torque limit 9.45 N m at the output (motor-shaft reading, the study's); 0.45 N m (output reading)" in text
     assert "motor-shaft reading (the study's): feasible" in text
     assert re.search(r"output reading: infeasible: peak torque 0\.6 N m > limit 0\.45 N m", text)
+
+
+def test_the_time_series_is_handed_out_before_its_metrics_and_is_the_results(study, all_flexible):
+    """``series_ready`` (what `fbl simulate` starts its figures from) is called once, with the run's time series
+    before the metrics are computed (none in it yet); that frame is the final result's, equal to a run without the
+    hook, and the figures drawn from it are the figures of the final result, byte for byte."""
+    import fbl_cli.dynamics.inverse as inverse
+
+    seen, order = [], []
+    original = inverse.inverse_metrics
+
+    def metrics(*args):
+        order.append("metrics")
+        return original(*args)
+
+    def ready(series):
+        order.append("series")
+        seen.append(series)
+
+    inverse.inverse_metrics = metrics
+    try:
+        result = run_inverse_dynamics(study, "FFF-FF", series_ready=ready)
+    finally:
+        inverse.inverse_metrics = original
+    assert order == ["series", "metrics"] and len(seen) == 1
+    series = seen[0]
+    assert series.success and series.metrics == {} and series.history is None and series.pattern == "FFF-FF"
+    assert series.frame is result.frame
+    pd.testing.assert_frame_equal(result.frame, all_flexible.frame, check_exact=True)
+    assert json.dumps(result.metrics, sort_keys=True) == json.dumps(all_flexible.metrics, sort_keys=True)  # nan too
+    sensors = build(study, "FFF-FF").deflection_sensors
+    early, late = (report.plot_deflections(r, sensors, "small") for r in (series, result))
+    assert early.axes[0].lines[0].get_ydata().tobytes() == late.axes[0].lines[0].get_ydata().tobytes()

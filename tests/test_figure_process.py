@@ -89,3 +89,30 @@ def test_a_killed_process_leaves_the_figures_to_this_one(tmp_path):
     painter._process.join()
     paths = painter.draw([Figure(__name__, "line_figure", ([1, 2], "t"), tmp_path / "t")])
     assert paths == [[tmp_path / "t.png"]] and (tmp_path / "t.png").is_file()
+
+
+def test_figures_sent_early_are_drawn_while_this_one_goes_on(tmp_path):
+    """``send`` starts the drawing, ``collect`` runs ``meanwhile`` and returns the files: the process has drawn the
+    figure before it is collected (it starts at ``send``, not at ``collect``), the same PNG as drawn here; without
+    a process (killed) ``send`` keeps the figures and ``collect`` draws them here, after ``meanwhile``."""
+    import time
+
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir(), there.mkdir()
+    Figure(__name__, "line_figure", ([0, 1, 4], "early"), here / "early").draw()
+    painter = FigureProcess(("matplotlib.pyplot",))
+    painter.send([Figure(__name__, "line_figure", ([0, 1, 4], "early"), there / "early")])
+    deadline = time.monotonic() + 60
+    while not (there / "early.png").is_file() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert (there / "early.png").is_file()  # drawn before collect was called
+    ran = []
+    assert painter.collect(lambda: ran.append(1)) == [[there / "early.png"]] and ran == [1]
+    assert (there / "early.png").read_bytes() == (here / "early.png").read_bytes()
+    gone = FigureProcess(())
+    gone._process.kill()
+    gone._process.join()
+    gone.send([Figure(__name__, "line_figure", ([1, 2], "late"), tmp_path / "late")])
+    order = []
+    assert gone.collect(lambda: order.append((tmp_path / "late.png").is_file())) == [[tmp_path / "late.png"]]
+    assert order == [False] and (tmp_path / "late.png").is_file()

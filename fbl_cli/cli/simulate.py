@@ -38,15 +38,13 @@ def simulate(study, pattern, out, quiet, svg):
     loads to the reference's end time; writes timeseries.csv (every joint's coordinate and
     rate, body positions and rotations, mechanical energy), metrics.json and a motion plot.
     """
-    from dataclasses import replace
-
     from fbl_cli.dynamics.forward import run_forward_dynamics
     from fbl_cli.dynamics.inverse import run_inverse_dynamics
     from fbl_cli.dynamics.motor_sizing import size_motor_run
     from fbl_cli.mechanism import build
     from fbl_cli.output import dynamics_report as report
     from fbl_cli.output import files
-    from fbl_cli.output.figure_process import Figure, FigureProcess
+    from fbl_cli.output.figure_process import FigureProcess
     from fbl_cli.output.files import publish, stage_folder
     from fbl_cli.output.provenance import provenance
     from fbl_cli.schema.load import study_hash
@@ -73,12 +71,25 @@ def simulate(study, pattern, out, quiet, svg):
         if bar is not None:
             bar.update(int(1000 * t / ref.end_time) - bar.pos)
 
+    folder = None if forward else stage_folder(out)  # results land in `out` all together, or not at all
+    kinds = "png/svg" if svg else "png"
+    figures = []  # their files' names
+
+    def start_figures(series):  # the time series is there: its figures are drawn meanwhile, from it alone
+        drawings = _series_figures(series, built, st, folder, svg, report.__name__)
+        figures.extend(f"{d.stem.name}.{kinds}" for d in drawings)
+        painter.send(drawings)
+
     if bar is not None:
         bar.__enter__()
     if forward:
         result = run_forward_dynamics(st, reference=ref, progress=progress)
     else:
-        result = run_inverse_dynamics(st, pattern, reference=ref, progress=progress)
+        try:
+            result = run_inverse_dynamics(st, pattern, reference=ref, progress=progress, series_ready=start_figures)
+        except BaseException:
+            painter.close()  # the figures' process ends before the staged folder it may be drawing into goes
+            raise
     if bar is not None:
         bar.__exit__(None, None, None)
     if not result.success:
@@ -89,8 +100,7 @@ def simulate(study, pattern, out, quiet, svg):
     if forward:
         for line in result.adjusted:
             click.echo(f"warning: adjusted to close the loops: {line}", err=True)
-    folder = stage_folder(out)  # results land in `out` all together, or not at all
-    kinds = "png/svg" if svg else "png"
+    folder = folder or stage_folder(out)
     origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
     sizing = size_motor_run(result.frame, st.motor, ref) if st.links is not None else None
     if forward:
@@ -105,32 +115,38 @@ def simulate(study, pattern, out, quiet, svg):
         click.echo(report.forward_summary(result))
         click.echo(f"wrote {out}/" + ", ".join(written + [f"motion.{kinds}"]))
         return
-    drawings, figures = [], []  # drawn by ``painter`` while the CSV, coordinates and metrics are written
-    shown = replace(result, history=None)  # what the figures read, sent to the figure process
-    if built.driver is not None:
-        limit = st.motor.output_torque_limit() if st.links is not None else None
-        kind = "torque" if "driving_torque [N m]" in result.frame.columns else "force"
-        drawings.append(Figure(report.__name__, "plot_torque", (shown, limit, st.name), folder / kind, svg))
-        figures.append(f"{kind}.{kinds}")
-    if st.links is not None or built.deflection_sensors:  # every six-bar run, all-rigid included, so outputs line up
-        drawings.append(Figure(report.__name__, "plot_deflections", (shown, built.deflection_sensors, st.name),
-                               folder / "deflection", svg))
-        figures.append(f"deflection.{kinds}")
 
-    def tables():
+    def tables():  # written while ``painter`` draws the figures ``start_figures`` sent
         files.write_csv(result.to_frame(), folder / "timeseries.csv")
         files.write_npz(result.history.to_arrays(), folder / "coordinates.npz")  # for `fbl animate`
         files.write_json({"pattern": result.pattern, "metrics": result.metrics, "solver": result.stats,
                           **({"motor_sizing": sizing.metrics()} if sizing is not None else {}), **origin},
                          folder / "metrics.json")
 
-    painter.draw(drawings, tables)
+    painter.collect(tables)
     written = ["timeseries.csv", "coordinates.npz", "metrics.json"] + figures
     publish(folder)
     click.echo(report.inverse_summary(result))
     if sizing is not None:
         click.echo(report.motor_sizing_summary(sizing))
     click.echo(f"wrote {out}/" + ", ".join(written))
+
+
+def _series_figures(series, built, st, folder: Path, svg: bool, report: str) -> list:
+    """The figures of an inverse-dynamics run, from its time series ``series`` (a result without metrics): the
+    driving torque (force) with the motor limit, and for every six-bar run (all-rigid included, so that outputs
+    line up) or a mechanism with deflection sensors, the deflections."""
+    from fbl_cli.output.figure_process import Figure
+
+    drawings = []
+    if built.driver is not None:
+        limit = st.motor.output_torque_limit() if st.links is not None else None
+        kind = "torque" if "driving_torque [N m]" in series.frame.columns else "force"
+        drawings.append(Figure(report, "plot_torque", (series, limit, st.name), folder / kind, svg))
+    if st.links is not None or built.deflection_sensors:
+        drawings.append(Figure(report, "plot_deflections", (series, built.deflection_sensors, st.name),
+                               folder / "deflection", svg))
+    return drawings
 
 
 def _write_statics(st, ref, out: Path, svg: bool, started: float) -> None:

@@ -211,12 +211,15 @@ def _frequencies_at(model: mb.Model, q: np.ndarray, t: float) -> mb.Modes | None
 
 def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Reference | None = None,
                          progress: Callable[[float], None] | None = None,
-                         mode_count: int = 0) -> InverseDynamicsResult:
+                         mode_count: int = 0,
+                         series_ready: Callable[[InverseDynamicsResult], None] | None = None) -> InverseDynamicsResult:
     """Start from static equilibrium at the reference's start, then follow the reference to its end.
 
     With ``mode_count`` > 0 the result's ``frequencies`` holds the modes (drivers held) at the
     home pose (the start) and at the target pose (the end of the first move's hold, polished to
-    static equilibrium there; None if it could not be).
+    static equilibrium there; None if it could not be). ``series_ready``: called once the run has
+    succeeded with its time series alone (a result without metrics, history or modes, its frame the
+    final result's), before those are computed: e.g. to start drawing it meanwhile.
     """
     ref = reference or Reference.from_schema(study.reference)
     clock = time.perf_counter()
@@ -251,6 +254,8 @@ def run_inverse_dynamics(study: Study, pattern: str | None = None, reference: Re
     lap("integration")
     frame = res.to_frame(model, built.sensors)
     frame.insert(1, reference_column(built), ref.evaluate(res.t)[0])
+    if res.success and series_ready is not None:
+        series_ready(InverseDynamicsResult(True, res.message, pattern, frame))
     warning = coarse_step(ref, res.stats.largest_step)
     stats = {"bodies": model.n_bodies, "coordinates": model.n_coordinates, "constraints": model.n_constraints,
              "steps": res.stats.steps, "newton_iterations": res.stats.iterations,

@@ -76,7 +76,7 @@ class FigureProcess:
     """
 
     def __init__(self, modules: tuple[str, ...]):
-        self._connection, self._process = None, None
+        self._connection, self._process, self._here = None, None, None
         if "fork" in mp.get_all_start_methods():
             context = mp.get_context("fork")
             here, there = context.Pipe()
@@ -89,16 +89,28 @@ class FigureProcess:
     def draw(self, figures: Sequence[Figure], meanwhile: Callable[[], None] | None = None) -> list[list[Path]]:
         """Each figure's files, in the order given, drawn in the process while ``meanwhile`` runs here (a failure
         of either is raised once the drawing is over: nothing is left writing; a figure's own exception as it is,
-        e.g. an OSError of a full disk)."""
+        e.g. an OSError of a full disk). ``send`` then ``collect``."""
+        self.send(figures)
+        return self.collect(meanwhile)
+
+    def send(self, figures: Sequence[Figure]) -> None:
+        """Start drawing ``figures`` (once): in the process, or, where there is none (no fork, or it is gone), here
+        at ``collect``."""
+        if self._connection is not None:
+            try:
+                self._connection.send(list(figures))
+                return
+            except (BrokenPipeError, EOFError):  # the process is gone (killed): draw here instead
+                self.close()
+        self._here = list(figures)
+
+    def collect(self, meanwhile: Callable[[], None] | None = None) -> list[list[Path]]:
+        """The files of the figures ``send`` started, in their order, once drawn, ``meanwhile`` run here first."""
         if self._connection is None:
             if meanwhile is not None:
                 meanwhile()
+            figures, self._here = self._here or [], None
             return _draw_all(figures)
-        try:
-            self._connection.send(list(figures))
-        except (BrokenPipeError, EOFError):  # the process is gone (killed): draw here instead
-            self.close()
-            return self.draw(figures, meanwhile)
         try:
             if meanwhile is not None:
                 meanwhile()
