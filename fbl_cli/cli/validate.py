@@ -47,10 +47,11 @@ def validate(study, pattern, max_configurations):
             check_control(generic_pattern(st, pattern))
         except ControlError as exc:
             _refuse(f"{study}: {exc}")
-    built = build(st, pattern, reference=ref)
-    m = built.model
-    # validate never integrates: its trims' few hundred residuals in numpy cost less than starting numba
+    # validate never integrates: its trims and modes in numpy alone cost less than starting numba and importing scipy
     res = run_modes(st, pattern, ref.start, count=None, compiled=False) if st.links is not None else None
+    # the model the modes were taken of (the same bodies and joints: only its motor's ramp differs), else built here
+    built = res.built if res is not None and res.built is not None else build(st, pattern, reference=ref)
+    m = built.model
     click.echo(f"study {st.name!r} ({study}): valid")
     if st.links is not None:
         click.echo(f"pattern {built.pattern}")
