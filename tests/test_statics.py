@@ -126,3 +126,23 @@ def test_equilibrium_and_modes_without_the_compiled_kernel_are_the_same(pattern)
     args = (fast.q, zeros, zeros, np.ones(model.n_constraints), 1.0, np.zeros(0), drive)
     numpy_path = eq.dynamic_residual(model, eq.JacobianAssembler(model), *args)[0]
     assert np.array_equal(eq.residual_function(model, compiled=False)(*args)[0], numpy_path)
+
+
+def test_the_difference_groups_are_made_once_per_compiled_model():
+    """``static_tangent`` takes its groups from the model's plan, made once (the residual's pattern does not
+    depend on the pose): the same tangent, bit for bit, as grouped differences with the groups made afresh at
+    that pose; a model compiled again gets a new plan."""
+    study = load_study("studies/thesis.yaml")
+    model = build(study, "FFR-RR", reference=ramp_reference(1.0)).model
+    first, lam, _ = perturbed_state(model)
+    second = first + 1e-3
+    tangents = [statics.static_tangent(model, q, lam) for q in (first, second)]
+    plan = statics._PLANS[model]
+    assert statics._model_plan(model, second) is plan[1]
+    F = statics.force_residual_function(model, 0.0, np.zeros(len(model.inputs)))
+    for q, K in zip((first, second), tangents):
+        fresh = statics.grouped_differences(lambda x: F(x, lam), q, 1e-7, statics.coupled_bodies(model, q))
+        assert K.tobytes() == fresh.tobytes()
+    model.compile()
+    statics.static_tangent(model, first, lam)
+    assert statics._PLANS[model] is not plan

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -243,10 +244,32 @@ def grouped_differences(fun, x: np.ndarray, step: float, coupled: np.ndarray) ->
     """d fun / dx by central differences, the columns of a group (``difference_groups``) from one pair of
     calls: the same numbers as one pair per column (a row not read by a perturbed coordinate is
     computed from the same inputs, so it cancels exactly), in 6 to 12 pairs instead of len(x)."""
+    return _differences(fun, x, step, *_plan(coupled))
+
+
+def _plan(coupled: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The groups of ``coupled`` (``difference_groups``) and the rows each body's coordinates can change."""
+    rows_of = [np.flatnonzero(np.repeat(coupled[:, b], 3)) for b in range(coupled.shape[0])]
+    return difference_groups(coupled), rows_of
+
+
+_PLANS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # model -> (its force_index, its ``_plan``)
+
+
+def _model_plan(model: Model, q: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``_plan`` of ``coupled_bodies(model, q)``, made once per compiled model (the pattern does not depend on q;
+    a model compiled again, whose ``force_index`` is a new array, gets a new one)."""
+    kept = _PLANS.get(model)
+    if kept is None or kept[0] is not model.force_index:
+        kept = (model.force_index, _plan(coupled_bodies(model, q)))
+        _PLANS[model] = kept
+    return kept[1]
+
+
+def _differences(fun, x: np.ndarray, step: float, groups, rows_of) -> np.ndarray:
     n = len(x)
     D = np.zeros((n, n))
-    rows_of = [np.flatnonzero(np.repeat(coupled[:, b], 3)) for b in range(n // 3)]
-    for group in difference_groups(coupled):
+    for group in groups:
         dx = np.zeros(n)
         dx[group] = step
         diff = (fun(x + dx) - fun(x - dx)) / (2 * step)
@@ -262,7 +285,7 @@ def static_tangent(model: Model, q: np.ndarray, lam: np.ndarray, t: float = 0.0,
     the columns of uncoupled bodies together (``grouped_differences``); ``compiled`` as ``load_residual_function``."""
     u = np.zeros(len(model.inputs)) if u is None else u
     F = force_residual_function(model, t, u, compiled)
-    return grouped_differences(lambda x: F(x, lam), q, step, coupled_bodies(model, q))
+    return _differences(lambda x: F(x, lam), q, step, *_model_plan(model, q))
 
 
 def _least_squares_multipliers(model: Model, q, t, u, jac) -> np.ndarray:
