@@ -1,5 +1,6 @@
-"""The residual's derivatives by grouped central differences (multibody.statics) against one pair of
-calls per column, the plain central difference they stand for, and the tangent against a hand derivation."""
+"""The residual's derivatives by grouped central differences (multibody.differences, used by multibody.statics)
+against one pair of calls per column, the plain central difference they stand for, and the tangent against a hand
+derivation."""
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from fbl_cli import multibody as mb
 from fbl_cli.dynamics.trim import ramp_reference
 from fbl_cli.mechanism import build
 from fbl_cli.mechanism.fe import with_link_model
-from fbl_cli.multibody import statics
+from fbl_cli.multibody import differences, statics
 from fbl_cli.schema.load import load_study
 
 
@@ -40,12 +41,12 @@ def test_grouped_differences_are_the_column_differences(link_model, pattern):
     q, lam, v = perturbed_state(model)
     F = statics.load_residual_function(model, 0.5)
     u = np.zeros(len(model.inputs))
-    coupled = statics.coupled_bodies(model, q)
+    coupled = differences.coupled_bodies(model, q)
     K = statics.static_tangent(model, q, lam, 0.5)
     assert np.array_equal(K, column_by_column(lambda x: F(x, v * 0, lam, u), q, 1e-7))
-    C = statics.grouped_differences(lambda x: F(q, x, lam, u), v, 1e-7, coupled)
+    C = differences.grouped_differences(lambda x: F(q, x, lam, u), v, 1e-7, coupled)
     assert np.array_equal(C, column_by_column(lambda x: F(q, x, lam, u), v, 1e-7))
-    groups = statics.difference_groups(coupled)
+    groups = differences.difference_groups(coupled)
     assert sorted(np.concatenate(groups).tolist()) == list(range(model.n_coordinates))  # each column once
     assert len(groups) < model.n_coordinates / 5 if model.n_coordinates > 100 else True
 
@@ -62,9 +63,9 @@ def test_groups_never_share_a_row():
             m.add(mb.RotationalSpring(f"s{k}", names[k - 1], name, 10.0, 0.1))
     m.compile()
     q, lam, _ = perturbed_state(m)
-    coupled = statics.coupled_bodies(m, q)
+    coupled = differences.coupled_bodies(m, q)
     assert np.array_equal(coupled, np.abs(np.subtract.outer(range(5), range(5))) <= 1)
-    groups = statics.difference_groups(coupled)
+    groups = differences.difference_groups(coupled)
     assert len(groups) == 9
     share = (coupled.astype(int) @ coupled.astype(int)) > 0  # two bodies whose coordinates one row reads
     for g in groups:
@@ -78,10 +79,10 @@ def test_the_colouring_with_fewer_groups_is_taken():
     not 15), none sharing a row; the differences stay bit for bit (``test_grouped_differences_...``)."""
     model = build(with_link_model(load_study("studies/thesis.yaml"), "fe"), "FFR-RR",
                   reference=ramp_reference(1.0)).model
-    coupled = statics.coupled_bodies(model, mb.assemble(model))
+    coupled = differences.coupled_bodies(model, mb.assemble(model))
     near = (coupled.astype(int) @ coupled.astype(int)) > 0
-    assert statics._greedy_colours(near, np.arange(model.n_bodies)).max() + 1 == 5
-    groups = statics.difference_groups(coupled)
+    assert differences._greedy_colours(near, np.arange(model.n_bodies)).max() + 1 == 5
+    groups = differences.difference_groups(coupled)
     assert len(groups) == 12
     for g in groups:
         bodies = g // 3
@@ -137,12 +138,12 @@ def test_the_difference_groups_are_made_once_per_compiled_model():
     first, lam, _ = perturbed_state(model)
     second = first + 1e-3
     tangents = [statics.static_tangent(model, q, lam) for q in (first, second)]
-    plan = statics._PLANS[model]
-    assert statics._model_plan(model, second) is plan[1]
+    plan = differences._PLANS[model]
+    assert differences._model_plan(model, second) is plan[1]
     F = statics.force_residual_function(model, 0.0, np.zeros(len(model.inputs)))
     for q, K in zip((first, second), tangents):
-        fresh = statics.grouped_differences(lambda x: F(x, lam), q, 1e-7, statics.coupled_bodies(model, q))
+        fresh = differences.grouped_differences(lambda x: F(x, lam), q, 1e-7, differences.coupled_bodies(model, q))
         assert K.tobytes() == fresh.tobytes()
     model.compile()
     statics.static_tangent(model, first, lam)
-    assert statics._PLANS[model] is not plan
+    assert differences._PLANS[model] is not plan

@@ -18,8 +18,8 @@ from fbl_cli.multibody import dense
 from fbl_cli.multibody import equations as eq
 from fbl_cli.multibody.model import Model
 from fbl_cli.multibody.sensors import DriverLoad, Sensor
-from fbl_cli.multibody.statics import (Equilibrium, coupled_bodies, grouped_differences, load_residual_function,
-                                      static_tangent)
+from fbl_cli.multibody.differences import coupled_bodies, grouped_differences
+from fbl_cli.multibody.statics import Equilibrium, load_residual_function, static_tangent
 
 NEUTRAL_RATE = 1e-3
 """[1/s] A pole with |lambda| below this is neutral (a free coordinate): a time constant over
