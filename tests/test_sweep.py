@@ -690,7 +690,8 @@ def test_a_resumed_sweep_loads_none_of_the_model_modules(tiny_path, tmp_path):
     doc = json.loads(result.read_text())
     result.write_text(json.dumps({**doc, "status": "failed", "message": "injected"}))
     again = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    # the model is built again here (numba is loaded by whichever process integrates: not asserted on)
+    # the model is built again here (numba is loaded by whichever process integrates, and the geometry check needs
+    # no scipy: neither asserted on)
     heavy = next(line for line in again.stdout.splitlines() if line.startswith("HEAVY"))
-    assert heavy.startswith("HEAVY 0 fbl_cli.mechanism,fbl_cli.multibody,"), again.stdout + again.stderr
+    assert heavy.startswith("HEAVY 0 fbl_cli.mechanism,fbl_cli.multibody"), again.stdout + again.stderr
     assert (out / "summary.csv").read_bytes() == before
