@@ -160,6 +160,11 @@ def table(quick: bool, repeat: int) -> Table:
     shutil.copytree(ROOT / "studies", work / "studies")
     cores = os.cpu_count() or 1
     tab = Table()
+    # byte-compiled, as `pip install .` leaves a package: an editable install under PYTHONDONTWRITEBYTECODE would
+    # otherwise compile fbl's own modules from source in every command (60-70 ms of validate's time)
+    package = subprocess.run([sys.executable, "-c", "import fbl_cli; print(fbl_cli.__path__[0])"], cwd=work,
+                             capture_output=True, text=True, check=True).stdout.strip()  # the one the commands run
+    subprocess.run([sys.executable, "-m", "compileall", "-q", package], check=True, stdout=subprocess.DEVNULL)
     t, code = timed(FBL + ["--version"], work, repeat)
     tab.expect(code == 0, f"fbl --version: exit {code}")
     tab.add("`fbl --version`", "-", f"{t:.2f} s")
@@ -194,7 +199,8 @@ def markdown(rows: list[tuple[str, str, str]], quick: bool, load: tuple[float, f
     head = (f"Measured {time.strftime('%Y-%m-%d')} by `python benchmarks/run.py{' --quick' if quick else ''}` on "
             f"{os.cpu_count()} cores ({platform.machine()}, Python {platform.python_version()}), load average "
             f"{load[0]:.1f} before and {load[1]:.1f} after (shared with other work when above 0.5); one run each "
-            "(best of several for the short ones), whole commands in fresh processes.\n\n")
+            "(best of several for the short ones), whole commands in fresh processes, fbl byte-compiled as "
+            "`pip install .` leaves it.\n\n")
     lines = ["| what | model | time |", "|---|---|---|"] + [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return head + "\n".join(lines) + "\n"
 
