@@ -641,6 +641,31 @@ def test_the_forkserver_preload_loads_every_compiled_function_the_integration_ca
         assert getattr(kernel, name).signatures, name
 
 
+def collector_state(task):
+    """A worker reporting, as its failed result's message, its collector's state: enabled, objects frozen."""
+    import gc
+
+    return failed_result(task, f"{gc.isenabled()} {gc.get_freeze_count()}")
+
+
+def test_pool_workers_collect_garbage_and_inherit_the_preloaded_heap_frozen(tiny):
+    """The forkserver pauses the collector while it preloads and freezes what it loaded: its workers run with
+    the collector on (their own objects collected) and the inherited objects frozen (never walked again);
+    the preload leaves the collector of a process that imports it as it found it."""
+    import gc
+
+    tasks = define_sweep(tiny, ["RRR-RR", "FFR-RR"]).tasks
+    seen = []
+    run_local(tasks, 2, seen.append, worker=collector_state)
+    states = [r.message.split() for r in seen]
+    assert len(states) == 2 and all(on == "True" and int(frozen) > 10_000 for on, frozen in states), states
+    probe = ("import gc; gc.disable(); import fbl_cli.sweep.preload; off = gc.isenabled(); gc.enable(); "
+             "import importlib, fbl_cli.sweep.preload as p; p.load_for_workers(); print(off, gc.isenabled())")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=False)
+    assert out.stdout.split() == ["False", "True"], out.stdout + out.stderr
+    assert gc.isenabled()
+
+
 def test_configurations_are_handed_out_longest_first_and_come_back_in_sweep_order(tiny):
     """The runner gets the largest models first (no long configuration left alone at the end); the bodies
     counted per pattern are those of the model built, for the six-bar and a generic study."""

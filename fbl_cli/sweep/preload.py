@@ -5,17 +5,26 @@ machine code, the metrics' compiled low-pass (``dynamics.lowpass``) and the comp
 numba loads each compiled function from its cache on the function's first call, in each process
 (~0.3 s on an idle core for the integrator's); driven once here, on a two-body model with every kind of
 element the kernel has, the functions are loaded in the forkserver and every worker inherits them.
+
+The garbage collector is paused while this loads and the loaded heap is frozen after (``gc.freeze``): the
+import of pandas, scipy, numba and pydantic otherwise runs some 400 collections here (0.1-0.2 s of the
+server's start, which every worker waits for), and each worker's first full collection would walk the
+~155,000 inherited objects again (0.06-0.12 s each); frozen, they are never walked and their pages stay
+shared with the server. The collector runs as before for everything a worker makes.
 Imported for that effect by ``sweep.executors``' forkserver (``PRELOAD``); nothing else imports it.
 """
 
 from __future__ import annotations
 
+import gc
+import importlib
+
 import numpy as np
 
-import fbl_cli.dynamics.inverse  # noqa: F401  (what sweep.worker imports when it runs a configuration)
-import fbl_cli.dynamics.trim  # noqa: F401
-import fbl_cli.sweep.worker  # noqa: F401
 from fbl_cli import multibody as mb
+
+WORKER_MODULES = ("fbl_cli.dynamics.inverse", "fbl_cli.dynamics.trim", "fbl_cli.sweep.worker")
+"""What ``sweep.worker`` imports when it runs a configuration."""
 
 
 def warm_kernel() -> bool:
@@ -54,6 +63,21 @@ def warm_lowpass() -> bool:
     return bool(np.allclose(y, 1.0, rtol=0.0, atol=1e-9))
 
 
-warm_kernel()
-warm_csv()
-warm_lowpass()
+def load_for_workers() -> None:
+    """Import the worker's modules and warm the compiled functions with the collector paused (restored as it
+    was, whatever happens), then freeze the heap so far: what the workers inherit is never collected."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for name in WORKER_MODULES:
+            importlib.import_module(name)
+        warm_kernel()
+        warm_csv()
+        warm_lowpass()
+    finally:
+        if enabled:
+            gc.enable()
+    gc.freeze()
+
+
+load_for_workers()
