@@ -280,6 +280,28 @@ def test_pareto_labels_never_overlap_and_units_follow_the_data(which, request):
     assert f"thesis {THESIS_CHOICE}" in labels and "recommended" in labels
 
 
+@pytest.mark.parametrize("which", ["large", "single"])
+def test_pareto_is_written_as_laid_out_drawn_once_with_everything_on_its_canvas(which, request, tmp_path):
+    """The layout is done once before the labels are placed; the file is that canvas (no tight box measured,
+    which drew the figure a second time), and every panel, label, legend entry and title lies on it."""
+    from fbl_cli.output.files import FIGURE_DPI, save_figure
+
+    folder, table, ranking = request.getfixturevalue(which)
+    fig = sp.plot_pareto(table, sp.roles(table, ranking), 9.45)
+    renderer = fig.canvas.get_renderer()
+    canvas = fig.bbox
+    boxes = [ax.get_tightbbox(renderer) for ax in fig.axes] + [fig.legends[0].get_window_extent(renderer),
+                                                               fig._suptitle.get_window_extent(renderer)]
+    boxes += _extents(fig, [t for ax in fig.axes for t in _annotations(ax)])
+    assert all(canvas.x0 <= b.x0 and b.x1 <= canvas.x1 and canvas.y0 <= b.y0 and b.y1 <= canvas.y1 for b in boxes)
+    draws = []
+    fig.canvas.mpl_connect("draw_event", lambda event: draws.append(event))
+    png = save_figure(fig, tmp_path / "pareto")[0]
+    assert len(draws) == 1
+    height, width = plt.imread(png).shape[:2]
+    assert (width, height) == (round(fig.get_figwidth() * FIGURE_DPI), round(fig.get_figheight() * FIGURE_DPI))
+
+
 def test_pareto_ring_of_the_recommended_never_hides_the_thesis_star(single):
     folder, table, ranking = single  # one configuration: the thesis's, recommended
     fig = sp.plot_pareto(table, sp.roles(table, ranking), 9.45)

@@ -18,7 +18,19 @@ _DRAWINGS: list[Drawing] = []  # inherited by the forked children, never pickled
 
 
 def _draw(k: int) -> list[Path]:
+    gc.disable()  # a child that draws and ends: its figures' reference cycles go with it, never walked (~4 % of a draw)
     return _DRAWINGS[k]()
+
+
+def _draw_here(drawings: Sequence[Drawing]) -> list[list[Path]]:
+    """The drawings one after the other in this process, the collector paused meanwhile (restored as it was)."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        return [draw() for draw in drawings]
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def draw_in_processes(drawings: Sequence[Drawing], processes: int,
@@ -31,7 +43,7 @@ def draw_in_processes(drawings: Sequence[Drawing], processes: int,
     if processes < 2 or "fork" not in mp.get_all_start_methods():
         if meanwhile is not None:
             meanwhile()
-        return [draw() for draw in drawings]
+        return _draw_here(drawings)
     from concurrent.futures import ProcessPoolExecutor
 
     _DRAWINGS[:] = drawings

@@ -11,7 +11,7 @@ import pandas as pd
 from matplotlib.transforms import Bbox
 
 from fbl_cli.output.dynamics_report import si_unit
-from fbl_cli.output.files import lay_out
+from fbl_cli.output.files import keep_layout, lay_out
 from fbl_cli.output.sweep_heatmap import ANNOTATED_ROWS, table_links
 from fbl_cli.output.sweep_labels import COLOURS, _scale, axis_columns, group_label
 from fbl_cli.schema import LINK_NAMES
@@ -197,4 +197,5 @@ def plot_pareto(table: pd.DataFrame, marked: dict[str, list[str]] | None = None,
     rows = [row for _, row in ok.iterrows()]
     for ax, y in drawn:
         _label_panel(ax, x, y, rows, axis_columns(table), m)
+    keep_layout(fig)  # written as laid out (the labels stay inside their axes): drawn once, no tight box measured
     return fig
