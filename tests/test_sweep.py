@@ -697,13 +697,15 @@ def test_configurations_are_handed_out_longest_first_and_come_back_in_sweep_orde
 
 def test_a_resumed_sweep_loads_none_of_the_model_modules(tiny_path, tmp_path):
     """Every configuration stored ok: the resumed `fbl sweep` neither builds a model (geometry check) nor imports
-    the model's modules (multibody, numba, scipy), and writes the same summary; a failed one stored: it does."""
+    the model's modules (multibody, numba, scipy) nor starts the workers' server, and writes the same summary; a
+    failed one stored: it does."""
     out = tmp_path / "run"
     first = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)
     assert first.exit_code == 0, first.output
     probe = ("import sys; from fbl_cli.cli.main import main; sys.argv = ['fbl'] + sys.argv[1:]\n"
              "try:\n    main()\nexcept SystemExit as exc:\n    code = exc.code\n"
-             "heavy = sorted(m for m in ('fbl_cli.multibody', 'fbl_cli.mechanism', 'numba', 'scipy', 'matplotlib') "
+             "heavy = sorted(m for m in ('fbl_cli.multibody', 'fbl_cli.mechanism', 'numba', 'scipy', 'matplotlib', "
+             "'multiprocessing.forkserver') "
              "if m in sys.modules)\nprint('HEAVY', code, ','.join(heavy))")
     cmd = [sys.executable, "-c", probe, "sweep", str(tiny_path), "--patterns", "RRR-RR,FFR-RR", "--jobs", "1",
            "--out", str(out)]

@@ -413,3 +413,20 @@ def test_figures_drawn_in_parallel_are_the_files_drawn_one_after_the_other(singl
     assert [p.name for p in one] == [p.name for p in two] == [f"{n}.png" for n in sp.FIGURES]
     for a, b in zip(one, two):
         assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_the_warm_up_drawing_changes_no_figure_and_no_setting(large, tmp_path):
+    """``warm_up`` (drawn while the workers compute, so that the figures' processes inherit filled caches) leaves
+    matplotlib's settings as they were, and the figures drawn after it are the files drawn before."""
+    folder, table, ranking = large
+    series = sr.read_torques(folder, table)
+    (tmp_path / "before").mkdir()
+    (tmp_path / "after").mkdir()
+    before = sp.write_plots(tmp_path / "before", table, ranking, Motor(), series, jobs=1)
+    settings = dict(matplotlib.rcParams)
+    figures = plt.get_fignums()
+    sp.warm_up()
+    assert dict(matplotlib.rcParams) == settings and plt.get_fignums() == figures  # nothing left open in pyplot
+    after = sp.write_plots(tmp_path / "after", table, ranking, Motor(), series, jobs=1)
+    for a, b in zip(before, after, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name

@@ -58,12 +58,15 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     configuration failed, 130 if interrupted.
     """
     # light first (the definition, whether anything is to compute); the model's modules once the forkserver loads
-    from fbl_cli.output.sweep_layout import all_stored
-    from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
+    from fbl_cli.output.sweep_layout import all_stored, nothing_stored
     from fbl_cli.sweep.forkserver import start_workers_early
-    from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
 
     _sweep_options(executor, scheduler, jobs)
+    if not resume or nothing_stored(Path(out) if out else None):
+        start_workers_early(executor)  # surely something to compute: the workers' loading starts before the study's
+    from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
+    from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
+
     st = _study(study)
     cores = os.cpu_count() or 1
     if jobs is not None and jobs > cores and scheduler is None:

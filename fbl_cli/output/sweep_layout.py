@@ -18,3 +18,12 @@ def config_dir(out: Path, key: str) -> Path:
 def all_stored(out: Path, keys: Iterable[str]) -> bool:
     """Whether every configuration of ``keys`` has a result.json under ``out`` (finished, ok or failed)."""
     return all((config_dir(out, key) / RESULT_FILE).is_file() for key in keys)
+
+
+def nothing_stored(out: Path | None, results: Path = Path("results")) -> bool:
+    """Whether no configuration can be stored where a sweep into ``out`` would look, known before the study is
+    read: ``out`` has no configs/, or (``out`` None: a default folder ``results/<study>/sweep-<hash>``) no
+    sweep folder under ``results`` has one. False when one may be there (then the study decides)."""
+    if out is not None:
+        return not (out / "configs").exists()
+    return not any(results.glob("*/sweep-*/configs"))

@@ -332,9 +332,9 @@ _WARMING: list = []  # the thread of ``load_figure_modules_early``, joined befor
 
 
 def load_figure_modules_early() -> None:
-    """Import the figure modules (matplotlib) and look the plot font up in a background thread while the workers
-    compute, so that ``write_sweep`` draws at once; it joins the thread first (the figures are drawn in
-    processes forked from this one, which must not fork mid-import). Call it once the workers run (the
+    """Import the figure modules (matplotlib) and draw a small figure (``sweep_plots.warm_up``) in a background
+    thread while the workers compute, so that ``write_sweep`` draws at once; it joins the thread first (the
+    figures are drawn in processes forked from this one, which must not fork mid-import). Call it once the workers run (the
     import holds the interpreter: begun earlier, it delays handing the configurations out); again, it does
     nothing."""
     import sys
@@ -344,11 +344,9 @@ def load_figure_modules_early() -> None:
         return
 
     def load() -> None:
-        from matplotlib import font_manager
+        from fbl_cli.output.sweep_plots import warm_up
 
-        import fbl_cli.output.sweep_plots  # noqa: F401
-
-        font_manager.findfont(font_manager.FontProperties())  # the font looked up (its file opens per thread)
+        warm_up()  # a small figure drawn: fonts, mathtext and the first drawing's caches filled for the children
 
     thread = threading.Thread(target=load, name="fbl-figure-modules", daemon=True)
     thread.start()
