@@ -641,6 +641,26 @@ def test_the_forkserver_preload_loads_every_compiled_function_the_integration_ca
         assert getattr(kernel, name).signatures, name
 
 
+def test_a_configuration_stores_its_coordinates_undeflated_and_exact(tiny, tmp_path):
+    """coordinates.npz of a sweep configuration holds the run's arrays bit for bit, stored in the archive (not
+    deflated: most of a worker's writing time for ~0.64 of the size), and np.load reads it as before."""
+    import zipfile
+
+    from fbl_cli.output.sweep_layout import HISTORY_FILE, config_dir
+    from fbl_cli.output.sweep_store import write_series_files
+
+    result = run_configuration(define_sweep(tiny, ["FFR-RR"]).tasks[0])
+    arrays = result.history.to_arrays()
+    write_series_files(tmp_path, result)
+    path = config_dir(tmp_path, result.key) / HISTORY_FILE
+    with zipfile.ZipFile(path) as archive:
+        assert {i.compress_type for i in archive.infolist()} == {zipfile.ZIP_STORED}
+    with np.load(path) as back:
+        assert sorted(back.files) == sorted(arrays)
+        for name, value in arrays.items():
+            assert back[name].dtype == np.asarray(value).dtype and np.array_equal(back[name], value), name
+
+
 def collector_state(task):
     """A worker reporting, as its failed result's message, its collector's state: enabled, objects frozen."""
     import gc

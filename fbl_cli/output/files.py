@@ -301,12 +301,14 @@ def write_json(data: dict, path: Path) -> Path:
     return path
 
 
-def write_npz(arrays: dict[str, np.ndarray], path: Path) -> Path:
-    """Arrays as a compressed .npz (e.g. a run's ``MotionHistory.to_arrays()``), atomically."""
+def write_npz(arrays: dict[str, np.ndarray], path: Path, compressed: bool = True) -> Path:
+    """Arrays as a .npz (e.g. a run's ``MotionHistory.to_arrays()``), atomically; deflated with ``compressed``,
+    else stored (the same arrays: a run's float32 coordinates deflate to ~0.64 of their size at ~25 ms a file,
+    where storing them takes ~1.5 ms)."""
     with atomic_path(path) as tmp:
         import numpy as np
 
-        np.savez_compressed(tmp, **arrays)
+        (np.savez_compressed if compressed else np.savez)(tmp, **arrays)
     return path
 
 

@@ -64,7 +64,9 @@ def write_series_files(out: Path, result: ConfigurationResult) -> None:
     if result.success:
         write_series(result.to_frame(), folder / SERIES_FILE)
         if result.history is not None:
-            write_npz(result.history.to_arrays(), folder / HISTORY_FILE)
+            # stored, not deflated: 25 of the worker's 37 ms of writing, for a file 1.55x the size (~10 % of the
+            # folder, its CSV the rest); the same arrays
+            write_npz(result.history.to_arrays(), folder / HISTORY_FILE, compressed=False)
         result.frame, result.history, result.series_stored = pd.DataFrame(), None, True
     result.phases["writing"] = time.perf_counter() - start
 
