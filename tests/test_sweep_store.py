@@ -80,3 +80,24 @@ def test_a_format_asked_for_is_drawn_and_one_no_longer_asked_for_removed(swept):
     stamps = _stamps(out)
     sr.write_sweep(out, result, "h", "local", 1)  # PNG only: the SVGs of the last run go, as write_plots leaves it
     assert not list(out.glob("*.svg")) and _stamps(out) != stamps
+
+
+def test_a_store_that_keeps_torques_reads_each_as_the_file_gives_it(tmp_path):
+    """``SweepFolder(keep_torques=True)`` reads each successful configuration's torque series from its file as it
+    is stored (while the workers run); the figure then gets exactly the series read from the files at the end."""
+    study = load_study("studies/thesis.yaml")
+    result = _result(study)
+    failed = result.results[2]
+    result.results[2] = ConfigurationResult(failed.key, failed.order, failed.pattern, failed.values, failed.hash,
+                                            False, "injected")
+    store = sr.SweepFolder(tmp_path, keep_torques=True)
+    for r in result.results:
+        store.save(r)
+    table, _ = sr.summary_table(result.results, RankingWeights())
+    later = sr.read_torques(tmp_path, table)
+    assert sorted(store.torques) == sorted(later) == sorted(r.key for r in result.results[:2])
+    for key, (t, tau) in sr.read_torques(tmp_path, table, store.torques).items():
+        assert np.array_equal(t, later[key][0]) and np.array_equal(tau, later[key][1])
+    plain = sr.SweepFolder(tmp_path / "plain")
+    plain.save(_result(study).results[0])
+    assert not plain.torques  # not asked for: nothing read back

@@ -127,7 +127,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         worker = sr.SeriesWriter(out) if executor == "local" else run_configuration
         with open_runner(executor, jobs, scheduler, worker) as runner:
             sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
-            result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
+            store = sr.SweepFolder(out, keep_torques=True)  # the torque figure's series read as they come
+            result = run_sweep(definition, store, runner, resume, progress)
     except SweepError as exc:
         click.echo(f"\nerror: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -140,7 +141,12 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     if tty:
         click.echo("", err=True)
     table, ranking, written = sr.write_sweep(out, result, study_hash(definition.study), executor, jobs,
-                                             command_line(), svg)
+                                             command_line(), svg, store.torques)
+    import atexit
+    import gc
+
+    atexit.unregister(gc.freeze)  # once, however many sweeps this process runs
+    atexit.register(gc.freeze)  # at the interpreter's exit, the heap is not walked by its last collection (~0.1 s)
     for res in result.failed:
         click.echo(f"failed: {res.key}: {res.message}", err=True)
     rigid_builds = st.links is not None and st.links.have_rigid_builds()  # a generic link has no `rigid:` build

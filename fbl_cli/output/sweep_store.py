@@ -134,23 +134,33 @@ def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
     return frame["time [s]"].to_numpy(), frame["driving_torque [N m]"].to_numpy()
 
 
-def read_torques(out: Path, table: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """config -> (time, driving torque) of every successful configuration stored under ``out``."""
+def read_torques(out: Path, table: pd.DataFrame,
+                 read: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """config -> (time, driving torque) of every successful configuration stored under ``out``; those in ``read``
+    (``SweepFolder.torques``: read from the same files as they were stored) are not read again."""
     ok = table[table["status"] == "ok"]
-    return {k: s for k in ok["config"] if (s := read_torque(out, k)) is not None}
+    read = read or {}
+    return {k: s for k in ok["config"] if (s := read.get(k) or read_torque(out, k)) is not None}
 
 
 class SweepFolder:
-    """A run folder as a sweep store (a ``fbl_cli.sweep.run.SweepStore``): configs/<key>/ per configuration."""
+    """A run folder as a sweep store (a ``fbl_cli.sweep.run.SweepStore``): configs/<key>/ per configuration.
 
-    def __init__(self, out: Path) -> None:
+    With ``keep_torques`` each successful configuration's torque series is read back from its file as it is
+    stored (``torques``, for the torque figure: read while the workers compute, not after the last one)."""
+
+    def __init__(self, out: Path, keep_torques: bool = False) -> None:
         self.out = Path(out)
+        self.keep_torques = keep_torques
+        self.torques: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def load(self, task: SweepTask) -> ConfigurationResult | None:
         return read_result(self.out, task)
 
     def save(self, result: ConfigurationResult) -> None:
         write_result(self.out, result)
+        if self.keep_torques and result.success and (series := read_torque(self.out, result.key)) is not None:
+            self.torques[result.key] = series
 
 
 # ---------------------------------------------------------------- a folder reused by another definition
@@ -356,8 +366,10 @@ def load_figure_modules_early() -> None:
 
 
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
-                svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
+                svg: bool = False, torques: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+                ) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, the plots and manifest.json of a finished sweep; the table, ranking and files written.
+    ``torques``: the series already read (``SweepFolder.torques``); the others are read from their files.
 
     The figures are drawn again only when what they show changed (``figure_inputs_hash`` against the
     manifest's; a resumed sweep keeps its figures); the manifest is written after them, so that it names
@@ -375,7 +387,7 @@ def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, 
     if figures is None:
         from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
 
-        figures = write_plots(out, table, ranking, motor, read_torques(out, table), svg, jobs)
+        figures = write_plots(out, table, ranking, motor, read_torques(out, table, torques), svg, jobs)
     written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command, inputs))
     return table, ranking, written + figures
 
