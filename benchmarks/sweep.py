@@ -3,6 +3,7 @@
     python benchmarks/sweep.py [--jobs N] [--out DIR]
     python benchmarks/sweep.py --plots DIR    # only the four sweep figures, redrawn from a stored sweep's DIR
     python benchmarks/sweep.py --study benchmarks/fourbar_slider_flexible.yaml   # another study (a generic one: 16 patterns)
+    python benchmarks/sweep_timeline.py       # where the wall time goes: the command, each worker, each figure
 
 Prints wall time, CPU time (this process and its worker processes) and the peak memory
 of the whole process tree (proportional set size: pages shared by forked workers counted once), then the recommendation. Target: <= 15 s wall on a
