@@ -415,8 +415,8 @@ def test_figures_drawn_in_parallel_are_the_files_drawn_one_after_the_other(singl
         assert a.read_bytes() == b.read_bytes(), a.name
 
 
-def test_the_warm_up_drawing_changes_no_figure_and_no_setting(large, tmp_path):
-    """``warm_up`` (drawn while the workers compute, so that the figures' processes inherit filled caches) leaves
+def test_the_warm_up_changes_no_figure_and_no_setting(large, tmp_path):
+    """``warm_up`` (run while the workers compute, so that the figures' processes inherit what it loads) leaves
     matplotlib's settings as they were, and the figures drawn after it are the files drawn before."""
     folder, table, ranking = large
     series = sr.read_torques(folder, table)

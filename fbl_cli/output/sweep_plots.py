@@ -242,37 +242,18 @@ def plot_ranking(table: pd.DataFrame, ranking: Ranking, marked: dict[str, list[s
 
 
 def warm_up() -> None:
-    """Draw, into memory, a small figure with what the sweep figures are made of (text at their sizes, lines, a
-    band, bars, an image with a log colour bar, log axes with their mathtext tick labels, a legend, an
-    annotation with a leader, the constrained layout) at ``FIGURE_DPI``: the fonts, the mathtext parser and the
-    other caches a first drawing fills are then filled in this process, and inherited by the processes forked
-    to draw (each would otherwise fill them again: ~0.25 s of each figure drawn first in a process)."""
-    import io
-
-    from matplotlib.colors import LogNorm
-    from matplotlib.figure import Figure
+    """Fill, in this process, what every process that draws a sweep figure fills first and the processes forked
+    to draw would each fill again: the plot font looked up and loaded, and the mathtext parser (its grammar is
+    built on first use: the log axes' and log colour bars' tick labels are mathtext) with its fonts. Measured on
+    the first figure drawn in a fresh child: pareto 1.29M -> 1.08M calls, heatmap 2.47M -> 2.26M."""
+    from matplotlib import font_manager
+    from matplotlib.mathtext import MathTextParser
 
     from fbl_cli.output.files import FIGURE_DPI
 
-    fig = Figure(figsize=(4.0, 3.0), layout="constrained")
-    ax, bars = fig.subplots(1, 2)
-    ax.plot([1.0, 2.0, 3.0], [1.0, 10.0, 100.0], lw=0.5, ls="--", label="line")
-    ax.fill_between([1.0, 2.0, 3.0], 1.0, 5.0, alpha=0.3, lw=0)
-    ax.scatter([1.5], [20.0], s=30, marker="*")
-    ax.set_yscale("log")
-    ax.annotate("label", (2.0, 10.0), xytext=(20, 10), textcoords="offset points", fontsize=6.5,
-                arrowprops={"arrowstyle": "-", "lw": 0.5})
-    ax.set_title("title", fontsize=9)
-    ax.set_xlabel("x [s]")
-    ax.grid(alpha=0.3)
-    image = bars.imshow(np.array([[1e-9, 1e-8], [1e-7, np.nan]]), norm=LogNorm(1e-9, 1e-7), aspect="auto")
-    bars.barh(0, 1.0, height=0.75)
-    for size in (6, 7, 7.5, 8, 10):
-        bars.text(0.0, 0.0, "0.0389 R n/a", fontsize=size)
-    fig.colorbar(image, ax=bars, location="bottom", label="[nm], log colour scale")
-    fig.legend(loc="outside lower center", fontsize=8, frameon=False)
-    fig.suptitle("suptitle", fontsize=10)
-    fig.savefig(io.BytesIO(), format="png", dpi=FIGURE_DPI)
+    font = font_manager.FontProperties()
+    font_manager.get_font(font_manager.findfont(font))
+    MathTextParser("agg").parse(r"$\mathdefault{10^{-2}}$", dpi=FIGURE_DPI, prop=font)
 
 
 LONGEST_FIRST = ("deflection_heatmap", "pareto", "ranking", "torque")  # drawn in parallel: the longest started first

@@ -344,9 +344,10 @@ _WARMING: list = []  # the thread of ``load_figure_modules_early``, joined befor
 
 
 def load_figure_modules_early() -> None:
-    """Import the figure modules (matplotlib) and draw a small figure (``sweep_plots.warm_up``) in a background
-    thread while the workers compute, so that ``write_sweep`` draws at once; it joins the thread first (the
-    figures are drawn in processes forked from this one, which must not fork mid-import). Call it once the workers run (the
+    """Import the figure modules (matplotlib) and load the plot font and the mathtext parser
+    (``sweep_plots.warm_up``) in a background thread while the workers compute, so that ``write_sweep`` draws at
+    once; it joins the thread first (the figures are drawn in processes forked from this one, which must not
+    fork mid-import). Call it once the workers run (the
     import holds the interpreter: begun earlier, it delays handing the configurations out); again, it does
     nothing."""
     import sys
@@ -358,7 +359,7 @@ def load_figure_modules_early() -> None:
     def load() -> None:
         from fbl_cli.output.sweep_plots import warm_up
 
-        warm_up()  # a small figure drawn: fonts, mathtext and the first drawing's caches filled for the children
+        warm_up()  # the font and the mathtext parser loaded once here, for every figure process forked later
 
     thread = threading.Thread(target=load, name="fbl-figure-modules", daemon=True)
     thread.start()
