@@ -641,6 +641,51 @@ def test_the_forkserver_preload_loads_every_compiled_function_the_integration_ca
         assert getattr(kernel, name).signatures, name
 
 
+def test_a_configuration_stores_its_coordinates_undeflated_and_exact(tiny, tmp_path):
+    """coordinates.npz of a sweep configuration holds the run's arrays bit for bit, stored in the archive (not
+    deflated: most of a worker's writing time for ~0.64 of the size), and np.load reads it as before."""
+    import zipfile
+
+    from fbl_cli.output.sweep_layout import HISTORY_FILE, config_dir
+    from fbl_cli.output.sweep_store import write_series_files
+
+    result = run_configuration(define_sweep(tiny, ["FFR-RR"]).tasks[0])
+    arrays = result.history.to_arrays()
+    write_series_files(tmp_path, result)
+    path = config_dir(tmp_path, result.key) / HISTORY_FILE
+    with zipfile.ZipFile(path) as archive:
+        assert {i.compress_type for i in archive.infolist()} == {zipfile.ZIP_STORED}
+    with np.load(path) as back:
+        assert sorted(back.files) == sorted(arrays)
+        for name, value in arrays.items():
+            assert back[name].dtype == np.asarray(value).dtype and np.array_equal(back[name], value), name
+
+
+def collector_state(task):
+    """A worker reporting, as its failed result's message, its collector's state: enabled, objects frozen."""
+    import gc
+
+    return failed_result(task, f"{gc.isenabled()} {gc.get_freeze_count()}")
+
+
+def test_pool_workers_collect_garbage_and_inherit_the_preloaded_heap_frozen(tiny):
+    """The forkserver pauses the collector while it preloads and freezes what it loaded: its workers run with
+    the collector on (their own objects collected) and the inherited objects frozen (never walked again);
+    the preload leaves the collector of a process that imports it as it found it."""
+    import gc
+
+    tasks = define_sweep(tiny, ["RRR-RR", "FFR-RR"]).tasks
+    seen = []
+    run_local(tasks, 2, seen.append, worker=collector_state)
+    states = [r.message.split() for r in seen]
+    assert len(states) == 2 and all(on == "True" and int(frozen) > 10_000 for on, frozen in states), states
+    probe = ("import gc; gc.disable(); import fbl_cli.sweep.preload; off = gc.isenabled(); gc.enable(); "
+             "import importlib, fbl_cli.sweep.preload as p; p.load_for_workers(); print(off, gc.isenabled())")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=False)
+    assert out.stdout.split() == ["False", "True"], out.stdout + out.stderr
+    assert gc.isenabled()
+
+
 def test_configurations_are_handed_out_longest_first_and_come_back_in_sweep_order(tiny):
     """The runner gets the largest models first (no long configuration left alone at the end); the bodies
     counted per pattern are those of the model built, for the six-bar and a generic study."""
@@ -672,13 +717,15 @@ def test_configurations_are_handed_out_longest_first_and_come_back_in_sweep_orde
 
 def test_a_resumed_sweep_loads_none_of_the_model_modules(tiny_path, tmp_path):
     """Every configuration stored ok: the resumed `fbl sweep` neither builds a model (geometry check) nor imports
-    the model's modules (multibody, numba, scipy), and writes the same summary; a failed one stored: it does."""
+    the model's modules (multibody, numba, scipy) nor starts the workers' server, and writes the same summary; a
+    failed one stored: it does."""
     out = tmp_path / "run"
     first = _run_cli(tiny_path, "--patterns", "RRR-RR,FFR-RR", "--jobs", "1", "--out", out)
     assert first.exit_code == 0, first.output
     probe = ("import sys; from fbl_cli.cli.main import main; sys.argv = ['fbl'] + sys.argv[1:]\n"
              "try:\n    main()\nexcept SystemExit as exc:\n    code = exc.code\n"
-             "heavy = sorted(m for m in ('fbl_cli.multibody', 'fbl_cli.mechanism', 'numba', 'scipy', 'matplotlib') "
+             "heavy = sorted(m for m in ('fbl_cli.multibody', 'fbl_cli.mechanism', 'numba', 'scipy', 'matplotlib', "
+             "'multiprocessing.forkserver') "
              "if m in sys.modules)\nprint('HEAVY', code, ','.join(heavy))")
     cmd = [sys.executable, "-c", probe, "sweep", str(tiny_path), "--patterns", "RRR-RR,FFR-RR", "--jobs", "1",
            "--out", str(out)]

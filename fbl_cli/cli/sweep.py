@@ -58,12 +58,15 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     configuration failed, 130 if interrupted.
     """
     # light first (the definition, whether anything is to compute); the model's modules once the forkserver loads
-    from fbl_cli.output.sweep_layout import all_stored
-    from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
+    from fbl_cli.output.sweep_layout import all_stored, nothing_stored
     from fbl_cli.sweep.forkserver import start_workers_early
-    from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
 
     _sweep_options(executor, scheduler, jobs)
+    if not resume or nothing_stored(Path(out) if out else None):
+        start_workers_early(executor)  # surely something to compute: the workers' loading starts before the study's
+    from fbl_cli.schema.load import StudyError, load_motion_table, study_hash
+    from fbl_cli.sweep.grid import SweepError, apply_settings, define_sweep, parse_axis, parse_setting
+
     st = _study(study)
     cores = os.cpu_count() or 1
     if jobs is not None and jobs > cores and scheduler is None:
@@ -124,7 +127,8 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
         worker = sr.SeriesWriter(out) if executor == "local" else run_configuration
         with open_runner(executor, jobs, scheduler, worker) as runner:
             sr.mark_definition(out, definition)  # which definition configs/ holds, should the sweep be cut short
-            result = run_sweep(definition, sr.SweepFolder(out), runner, resume, progress)
+            store = sr.SweepFolder(out, keep_torques=True)  # the torque figure's series read as they come
+            result = run_sweep(definition, store, runner, resume, progress)
     except SweepError as exc:
         click.echo(f"\nerror: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
@@ -137,7 +141,12 @@ def sweep(study, patterns, settings, grids, combine, jobs, executor, scheduler, 
     if tty:
         click.echo("", err=True)
     table, ranking, written = sr.write_sweep(out, result, study_hash(definition.study), executor, jobs,
-                                             command_line(), svg)
+                                             command_line(), svg, store.torques)
+    import atexit
+    import gc
+
+    atexit.unregister(gc.freeze)  # once, however many sweeps this process runs
+    atexit.register(gc.freeze)  # at the interpreter's exit, the heap is not walked by its last collection (~0.1 s)
     for res in result.failed:
         click.echo(f"failed: {res.key}: {res.message}", err=True)
     rigid_builds = st.links is not None and st.links.have_rigid_builds()  # a generic link has no `rigid:` build

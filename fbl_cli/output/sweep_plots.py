@@ -241,6 +241,21 @@ def plot_ranking(table: pd.DataFrame, ranking: Ranking, marked: dict[str, list[s
     return fig
 
 
+def warm_up() -> None:
+    """Fill, in this process, what every process that draws a sweep figure fills first and the processes forked
+    to draw would each fill again: the plot font looked up and loaded, and the mathtext parser (its grammar is
+    built on first use: the log axes' and log colour bars' tick labels are mathtext) with its fonts. Measured on
+    the first figure drawn in a fresh child: pareto 1.29M -> 1.08M calls, heatmap 2.47M -> 2.26M."""
+    from matplotlib import font_manager
+    from matplotlib.mathtext import MathTextParser
+
+    from fbl_cli.output.files import FIGURE_DPI
+
+    font = font_manager.FontProperties()
+    font_manager.get_font(font_manager.findfont(font))
+    MathTextParser("agg").parse(r"$\mathdefault{10^{-2}}$", dpi=FIGURE_DPI, prop=font)
+
+
 LONGEST_FIRST = ("deflection_heatmap", "pareto", "ranking", "torque")  # drawn in parallel: the longest started first
 
 

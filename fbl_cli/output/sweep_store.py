@@ -64,7 +64,9 @@ def write_series_files(out: Path, result: ConfigurationResult) -> None:
     if result.success:
         write_series(result.to_frame(), folder / SERIES_FILE)
         if result.history is not None:
-            write_npz(result.history.to_arrays(), folder / HISTORY_FILE)
+            # stored, not deflated: 25 of the worker's 37 ms of writing, for a file 1.55x the size (~10 % of the
+            # folder, its CSV the rest); the same arrays
+            write_npz(result.history.to_arrays(), folder / HISTORY_FILE, compressed=False)
         result.frame, result.history, result.series_stored = pd.DataFrame(), None, True
     result.phases["writing"] = time.perf_counter() - start
 
@@ -132,23 +134,33 @@ def read_torque(out: Path, key: str) -> tuple[np.ndarray, np.ndarray] | None:
     return frame["time [s]"].to_numpy(), frame["driving_torque [N m]"].to_numpy()
 
 
-def read_torques(out: Path, table: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """config -> (time, driving torque) of every successful configuration stored under ``out``."""
+def read_torques(out: Path, table: pd.DataFrame,
+                 read: dict[str, tuple[np.ndarray, np.ndarray]] | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """config -> (time, driving torque) of every successful configuration stored under ``out``; those in ``read``
+    (``SweepFolder.torques``: read from the same files as they were stored) are not read again."""
     ok = table[table["status"] == "ok"]
-    return {k: s for k in ok["config"] if (s := read_torque(out, k)) is not None}
+    read = read or {}
+    return {k: s for k in ok["config"] if (s := read.get(k) or read_torque(out, k)) is not None}
 
 
 class SweepFolder:
-    """A run folder as a sweep store (a ``fbl_cli.sweep.run.SweepStore``): configs/<key>/ per configuration."""
+    """A run folder as a sweep store (a ``fbl_cli.sweep.run.SweepStore``): configs/<key>/ per configuration.
 
-    def __init__(self, out: Path) -> None:
+    With ``keep_torques`` each successful configuration's torque series is read back from its file as it is
+    stored (``torques``, for the torque figure: read while the workers compute, not after the last one)."""
+
+    def __init__(self, out: Path, keep_torques: bool = False) -> None:
         self.out = Path(out)
+        self.keep_torques = keep_torques
+        self.torques: dict[str, tuple[np.ndarray, np.ndarray]] = {}
 
     def load(self, task: SweepTask) -> ConfigurationResult | None:
         return read_result(self.out, task)
 
     def save(self, result: ConfigurationResult) -> None:
         write_result(self.out, result)
+        if self.keep_torques and result.success and (series := read_torque(self.out, result.key)) is not None:
+            self.torques[result.key] = series
 
 
 # ---------------------------------------------------------------- a folder reused by another definition
@@ -332,9 +344,10 @@ _WARMING: list = []  # the thread of ``load_figure_modules_early``, joined befor
 
 
 def load_figure_modules_early() -> None:
-    """Import the figure modules (matplotlib) and look the plot font up in a background thread while the workers
-    compute, so that ``write_sweep`` draws at once; it joins the thread first (the figures are drawn in
-    processes forked from this one, which must not fork mid-import). Call it once the workers run (the
+    """Import the figure modules (matplotlib) and load the plot font and the mathtext parser
+    (``sweep_plots.warm_up``) in a background thread while the workers compute, so that ``write_sweep`` draws at
+    once; it joins the thread first (the figures are drawn in processes forked from this one, which must not
+    fork mid-import). Call it once the workers run (the
     import holds the interpreter: begun earlier, it delays handing the configurations out); again, it does
     nothing."""
     import sys
@@ -344,11 +357,9 @@ def load_figure_modules_early() -> None:
         return
 
     def load() -> None:
-        from matplotlib import font_manager
+        from fbl_cli.output.sweep_plots import warm_up
 
-        import fbl_cli.output.sweep_plots  # noqa: F401
-
-        font_manager.findfont(font_manager.FontProperties())  # the font looked up (its file opens per thread)
+        warm_up()  # the font and the mathtext parser loaded once here, for every figure process forked later
 
     thread = threading.Thread(target=load, name="fbl-figure-modules", daemon=True)
     thread.start()
@@ -356,8 +367,10 @@ def load_figure_modules_early() -> None:
 
 
 def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, jobs: int, command: str = "",
-                svg: bool = False) -> tuple[pd.DataFrame, Ranking, list[Path]]:
+                svg: bool = False, torques: dict[str, tuple[np.ndarray, np.ndarray]] | None = None
+                ) -> tuple[pd.DataFrame, Ranking, list[Path]]:
     """summary.csv, the plots and manifest.json of a finished sweep; the table, ranking and files written.
+    ``torques``: the series already read (``SweepFolder.torques``); the others are read from their files.
 
     The figures are drawn again only when what they show changed (``figure_inputs_hash`` against the
     manifest's; a resumed sweep keeps its figures); the manifest is written after them, so that it names
@@ -375,7 +388,7 @@ def write_sweep(out: Path, result: SweepResult, study_hash: str, executor: str, 
     if figures is None:
         from fbl_cli.output.sweep_plots import write_plots  # matplotlib only where figures are drawn: not in a worker
 
-        figures = write_plots(out, table, ranking, motor, read_torques(out, table), svg, jobs)
+        figures = write_plots(out, table, ranking, motor, read_torques(out, table, torques), svg, jobs)
     written.append(write_manifest(out / "manifest.json", result, study_hash, executor, jobs, best, command, inputs))
     return table, ranking, written + figures
 
