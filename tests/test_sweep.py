@@ -414,7 +414,7 @@ def _gone_within(procs, signalled: float, seconds: float) -> float:
     left = _alive(procs)
     for p in left:
         p.kill()
-    assert not left, f"alive {seconds} s after the sweep was stopped: {[(p.pid, p.cmdline()[-1][:60]) for p in left]}"
+    assert not left, f"alive {seconds} s after the sweep was stopped: {[(p.pid, p.cmdline()[-1:]) for p in left]}"
     return time.time() - signalled
 
 
@@ -430,6 +430,28 @@ def test_kill_9_of_the_sweep_ends_its_workers_and_helpers(tiny_path, tmp_path):
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     _gone_within(procs, signalled, 5.0)
+
+
+def test_kill_9_while_the_figures_are_drawn_ends_every_process(tiny_path, tmp_path):
+    """kill -9 of the sweep while its figure processes (forked from it) draw: they end within seconds, and so the
+    forkserver and the resource tracker, whose pipes they hold copies of (before: all four stayed for good)."""
+    psutil = pytest.importorskip("psutil")
+    proc, err = _sweep_process(tiny_path, tmp_path / "run", 0.1)
+    me, seen, figures, deadline = psutil.Process(proc.pid), {}, [], time.time() + 60
+    while not figures and time.time() < deadline and proc.poll() is None:
+        try:
+            children = me.children(recursive=True)
+            seen.update({c.pid: c for c in children})
+            figures = [c for c in children if c.ppid() == proc.pid and c.cmdline() == me.cmdline()]  # forks of it
+        except psutil.Error:
+            pass
+        time.sleep(0.01)
+    if not figures:
+        pytest.skip("the sweep ended before its figure processes could be seen")
+    signalled = time.time()
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    _gone_within(list(seen.values()), signalled, 5.0)
 
 
 def test_ctrl_c_stops_the_sweep_and_says_what_is_kept(tiny_path, tmp_path):

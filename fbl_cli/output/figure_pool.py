@@ -49,7 +49,12 @@ def draw_in_processes(drawings: Sequence[Drawing], processes: int,
     _DRAWINGS[:] = drawings
     gc.freeze()  # the children's collector leaves the inherited objects alone: their pages stay shared, uncopied
     try:
-        with ProcessPoolExecutor(processes, mp_context=mp.get_context("fork")) as pool:
+        from fbl_cli.lifetime import end_with
+
+        # each child ends with this process (kill -9 included): a child waiting for work would otherwise outlive it,
+        # holding copies of this process's pipes (a sweep's forkserver and resource tracker with it)
+        with ProcessPoolExecutor(processes, mp_context=mp.get_context("fork"), initializer=end_with,
+                                 initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(_draw, k) for k in range(len(drawings))]
             if meanwhile is not None:
                 meanwhile()

@@ -12,9 +12,12 @@ from __future__ import annotations
 import atexit
 import importlib
 import multiprocessing as mp
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+from fbl_cli.lifetime import end_with
 
 
 @dataclass(frozen=True)
@@ -44,8 +47,9 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {' '.join(str(exc).split())}"
 
 
-def _serve(connection, modules: tuple[str, ...]) -> None:
+def _serve(connection, modules: tuple[str, ...], parent: int) -> None:
     """The forked process: load ``modules``, then draw the figures sent (one batch) and send back their paths."""
+    end_with(parent)  # a sibling forked later holds this pipe's other end too: its end of file is not enough
     failed = None
     try:
         for name in modules:
@@ -80,7 +84,7 @@ class FigureProcess:
         if "fork" in mp.get_all_start_methods():
             context = mp.get_context("fork")
             here, there = context.Pipe()
-            self._process = context.Process(target=_serve, args=(there, modules))
+            self._process = context.Process(target=_serve, args=(there, modules, os.getpid()))
             self._process.start()
             there.close()
             self._connection = here

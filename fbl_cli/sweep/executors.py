@@ -14,7 +14,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import select
 import signal
 import threading
 import time
@@ -23,6 +22,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterator, Sequence
 
+from fbl_cli.lifetime import end_with
 from fbl_cli.sweep.forkserver import PRELOAD, start_workers_early  # noqa: F401  (this module's names too)
 from fbl_cli.sweep.forkserver import context as _context, sigint_ignored as _sigint_ignored
 from fbl_cli.sweep.grid import SweepError, SweepTask
@@ -34,34 +34,7 @@ Failed = Callable[[SweepTask, str], ConfigurationResult]  # a task -> its failed
 OnResult = Callable[[ConfigurationResult], None]
 Runner = Callable[[Sequence[SweepTask], OnResult], None]
 DIED = "worker process died abruptly (killed, crashed or out of memory), twice"
-PARENT_POLL = 0.2  # s: how often a worker checks its parent where the OS cannot tell it
 DASK_POLL = 0.2  # s: how often a Dask sweep looks for Ctrl-C while no result comes
-def _parent_alive(parent: int) -> bool:
-    try:
-        os.kill(parent, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # a process of another user took the number: ours is gone
-        return False
-    return True
-
-
-def _exit_with_parent(parent: int) -> None:
-    """Block until process ``parent`` has ended, then end this process at once (it holds nothing to save)."""
-    try:
-        fd = os.pidfd_open(parent)  # Linux: readable when the process ends, no polling
-    except ProcessLookupError:
-        os._exit(1)
-    except (AttributeError, OSError):
-        fd = None
-    if fd is not None:
-        select.select([fd], [], [])
-    else:
-        while _parent_alive(parent):
-            time.sleep(PARENT_POLL)
-    os._exit(1)
-
-
 def _worker_init(parent: int) -> None:
     """Pool worker start: leave Ctrl-C to the sweep (it stops the workers) and end when the sweep's process ends.
 
@@ -70,7 +43,7 @@ def _worker_init(parent: int) -> None:
     holds their pipes.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    threading.Thread(target=_exit_with_parent, args=(parent,), name="fbl-parent-watch", daemon=True).start()
+    end_with(parent)
 
 
 def _kill_workers(pool: ProcessPoolExecutor) -> None:
