@@ -860,3 +860,32 @@ def test_fbl_control_uncertainty_on_the_rigid_arm_corners_are_the_sampled_loops(
         J = 470.0 + row[mass] * L ** 2
         assert row["step1_overshoot [%]"] == pytest.approx(_sampled_pd_overshoot(J, False, duration=12.0), abs=0.1)
     assert cases["step1_overshoot [%]"].max() > cases["step1_overshoot [%]"].min() + 1.0  # the heavier tip
+
+
+def test_generic_designed_run_records_its_gain_estimate_and_its_loop_is_analysed_with_it(monkeypatch):
+    """The designed controller's loop-gain estimate (gain_window, on by default) on a generic study: the run
+    says where it froze it (loop_gain_estimate [-]: about the torque-constant factor 0.7 the plant has) and the
+    loop analysis closes the loop the run ran, the controller with that gain frozen, not the one built afresh
+    with the estimate at 1 (as the six-bar's loop queue does)."""
+    from fbl_cli.control import loop_analysis
+
+    study = load_study(FOURBAR)
+    designed = [c for c in study.control.controllers if c.type == "designed"]
+    plant = study.control.plant.model_copy(update={"torque_constant_factor": 0.7})
+    study = _with_control(study, controllers=tuple(designed), steps=study.control.steps[:1], duration=0.6,
+                          plant=plant)
+    seen = {}
+    original = loop_analysis.analyse_loops
+
+    def spy(study_, pattern, built, *args, **kwargs):
+        seen.update(built)
+        return original(study_, pattern, built, *args, **kwargs)
+
+    monkeypatch.setattr(loop_analysis, "analyse_loops", spy)
+    result = run_generic_control(study, margins=True)
+    run = result.runs[0]
+    gain = run.metrics["loop_gain_estimate [-]"]
+    assert gain == pytest.approx(0.7, rel=0.1)
+    ctl = seen[run.name]
+    assert ctl.gain_estimate.frozen and ctl.gain_estimate.gain == gain
+    assert result.loop_analysis is not None

@@ -107,6 +107,20 @@ def over_first_move(window: tuple[float, float] | None, bounds: tuple[float, flo
     return GainEstimate(filter_time, sample_time, at + window[0] * move_time, at + window[1] * move_time, bounds)
 
 
+def estimate_metrics(controller) -> dict[str, float]:
+    """``loop_gain_estimate [-]``: the gain a controller with a loop-gain estimate (the designed controller's
+    ``gain_window``) froze in its run (1 where its window did not determine one); empty for any other."""
+    estimate = getattr(controller, "gain_estimate", None)
+    return {} if estimate is None else {"loop_gain_estimate [-]": estimate.gain}
+
+
+def as_ran(controller, metrics: dict):
+    """``controller`` as its run ran it: with the loop-gain estimate its run froze (``estimate_metrics``) as a fixed
+    gain (``Designed.with_gain``); the controller itself where it has none."""
+    gain = (metrics or {}).get("loop_gain_estimate [-]")
+    return controller if gain is None or not hasattr(controller, "with_gain") else controller.with_gain(gain)
+
+
 def rigid_terms(tables, rotor: float, rotor_damping: float, q: float, rate: float) -> tuple[float, float]:
     """The rigid model's inertia J(q) + J_rotor [kg m^2] and its other torques G(q) + J'(q)/2 rate^2 + b rate [N m]
     at (q, rate) (``control.rigid`` tables: the feedforward's model)."""

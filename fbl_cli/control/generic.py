@@ -248,11 +248,13 @@ def generic_loop_analysis(study: Study, specs, runs, tables, plant, limit: float
     steps (``joint_operating_point``, its rotor included), each bounded run's end on ``real_plant`` its "return"
     pose; None when no controller could be designed."""
     from fbl_cli.control.controllers import step_reference
+    from fbl_cli.control.gain_estimate import as_ran
     from fbl_cli.control.loop_analysis import Rest, analyse_loops
     from fbl_cli.control.run import with_sample_time
 
     ran, ref = {r.name: r for r in runs}, step_reference(study.control.steps)
-    built = {spec.name: _controller(with_sample_time(spec, study), study, tables, ref, plant, limit, {})
+    built = {spec.name: as_ran(_controller(with_sample_time(spec, study), study, tables, ref, plant, limit, {}),
+                               ran[spec.name].metrics)  # a loop-gain estimate as its run froze it
              for spec in specs if ran[spec.name].status != "error"}
     if not built:
         return None
@@ -307,6 +309,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     """
     from fbl_cli.control.controllers import step_reference
     from fbl_cli.control.closed_loop import simulate_closed_loop
+    from fbl_cli.control.gain_estimate import estimate_metrics
     from fbl_cli.control.perturb import LoopImperfections, PlantError, plant_record, plant_study
     from fbl_cli.control.plant import Actuator
     from fbl_cli.control.run import (RUNAWAY, ControlError, ControllerRun, ControlResult, design_metrics,
@@ -357,6 +360,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         metrics = generic_metrics(frame, study, tables, limit)
         if hasattr(ctl, "move_time"):
             metrics["shaped_move_time [s]"] = ctl.move_time
+        metrics.update(estimate_metrics(ctl))  # the designed controller's gain_window: as it froze it
         design = getattr(ctl, "design", {})
         metrics.update(design_metrics(design))
         if cfg.disturbance is not None:

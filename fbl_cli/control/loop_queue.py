@@ -75,8 +75,9 @@ class LoopQueue:
     def _controller(self, run):
         """The controller as ``run`` ran it: the built one, with the loop-gain estimate its run froze (the designed
         controller's ``gain_window``: ``loop_gain_estimate [-]`` in its metrics) as a fixed gain."""
-        ctl, gain = self.built[run.name], (run.metrics or {}).get("loop_gain_estimate [-]")
-        return ctl if gain is None or not hasattr(ctl, "with_gain") else ctl.with_gain(gain)
+        from fbl_cli.control.gain_estimate import as_ran
+
+        return as_ran(self.built[run.name], run.metrics)
 
     def _rests(self, runs) -> dict:
         from fbl_cli.control.loop_analysis import Rest

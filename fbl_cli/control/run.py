@@ -24,6 +24,7 @@ from fbl_cli.control.closed_loop import simulate_closed_loop
 from fbl_cli.dynamics.inverse import quasi_static_cutoff
 from fbl_cli.dynamics.metrics import deflection_size, load_metrics, quasi_static
 from fbl_cli.control.controllers import PD, Designed, step_reference
+from fbl_cli.control.gain_estimate import estimate_metrics
 from fbl_cli.control.perturb import LoopImperfections, PlantError, plant_record, plant_study
 from fbl_cli.schema.control import PlantPerturbation
 from fbl_cli.control.status import judge
@@ -404,8 +405,7 @@ def run_controller(setup: NominalSetup, spec, real: Study, plant, perturbation: 
     metrics = run_metrics(frame, study, setup.pattern, setup.tables, setup.limit)
     if hasattr(ctl, "move_time"):
         metrics["shaped_move_time [s]"] = ctl.move_time
-    if getattr(ctl, "gain_estimate", None) is not None:  # the designed controller's gain_window: as it froze it
-        metrics["loop_gain_estimate [-]"] = ctl.gain_estimate.gain
+    metrics.update(estimate_metrics(ctl))  # the designed controller's gain_window: as it froze it
     metrics.update(design_metrics(design))
     if cfg.disturbance is not None:
         from fbl_cli.control.disturbance import disturbance_metrics
