@@ -351,3 +351,19 @@ def test_libyaml_parses_every_study_as_the_python_parser_does(tmp_path):
         study.write_text(bad)
         with pytest.raises(load.StudyError, match=re.escape(said)):
             load.load_study(study)
+
+
+@pytest.mark.parametrize("text", ["name: a\npattern:\tFFR-RR\n", "name: a # c\npattern: FFR-RR\t# the pattern\n",
+                                  "name: a\nlinks: {a:\t{length: 0.1}}\n"])
+def test_a_tab_libyaml_takes_as_a_separator_is_refused_as_without_libyaml(tmp_path, text):
+    """libyaml takes a tab after ``key:`` or before a comment as a separator, PyYAML's Python parser refuses it
+    ("found character '\\t' that cannot start any token"): a study must be refused alike with or without libyaml
+    installed (the Python parser's verdict and words, its line), not valid on one machine and not on another."""
+    from fbl_cli.schema import load
+
+    study = tmp_path / "tab.yaml"
+    study.write_text(text)
+    with pytest.raises(yaml.YAMLError):
+        yaml.load(text, Loader=load._StudyLoader)
+    with pytest.raises(load.StudyError, match=r"tab\.yaml: line \d: .*found character '\\t' that cannot start any token"):
+        load.load_study(study)

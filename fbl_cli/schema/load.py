@@ -140,7 +140,7 @@ def _read_yaml(path: Path) -> object:
     if len(data) > MAX_STUDY_BYTES:
         raise StudyError(f"{path}: the file is larger than {MAX_STUDY_BYTES / 1e6:g} MB; a study file is a few kB "
                          "(motion tables go in a CSV file, reference.table)")
-    if _FastStudyLoader is not None:
+    if _FastStudyLoader is not None and "\t" not in text:  # a tab libyaml takes as a separator the other refuses
         try:
             return yaml.load(text, Loader=_FastStudyLoader)  # a CSafeLoader subclass
         except (yaml.YAMLError, RecursionError):
