@@ -108,3 +108,28 @@ def test_bounded_under_saturation_and_noise():
     still = np.full(120, C)
     est = estimate(np.full(120, 0.3), still, 10 * TS, 90 * TS)
     assert est.frozen and not est.estimated and est.gain == 1.0
+
+
+def test_a_gain_the_window_did_not_determine_is_reported_as_not_computed():
+    """The run's ``loop_gain_estimate [-]`` is the estimate where the window's data determined one and nan (not
+    computed) where they did not: no excitation (a command that never moves the model: all-zero regressors), or
+    a run that stopped before the window's end (never frozen); the controller ran at gain 1 there, so its loop is
+    analysed as built, and an estimated gain as frozen."""
+    from types import SimpleNamespace
+
+    from fbl_cli.control.gain_estimate import as_ran, estimate_metrics
+
+    n = 400
+    u = commands(n)
+    idle = estimate(np.full(n, 0.3), np.full(n, C), 0.05, 0.2)  # the static torque only: nothing moves
+    assert idle.frozen and not idle.estimated and idle.gain == 1.0
+    short = estimate(plant_response(1.3, u[:100]), u[:100], 0.01, 0.2)  # stopped at 0.07 s, before the end
+    assert not short.frozen and short.gain == 1.0
+    done = estimate(plant_response(1.3, u), u, 0.01, 0.2)
+    assert done.estimated and done.gain == pytest.approx(1.3, rel=1e-6)
+    for est, said in ((idle, None), (short, None), (done, done.gain)):
+        ctl = SimpleNamespace(gain_estimate=est, with_gain=lambda g: ("frozen at", g))
+        value = estimate_metrics(ctl)["loop_gain_estimate [-]"]
+        assert (math.isnan(value) and as_ran(ctl, {"loop_gain_estimate [-]": value}) is ctl) if said is None \
+            else (value == said and as_ran(ctl, {"loop_gain_estimate [-]": value}) == ("frozen at", said))
+    assert estimate_metrics(SimpleNamespace()) == {}

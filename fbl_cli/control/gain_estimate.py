@@ -109,16 +109,21 @@ def over_first_move(window: tuple[float, float] | None, bounds: tuple[float, flo
 
 def estimate_metrics(controller) -> dict[str, float]:
     """``loop_gain_estimate [-]``: the gain a controller with a loop-gain estimate (the designed controller's
-    ``gain_window``) froze in its run (1 where its window did not determine one); empty for any other."""
+    ``gain_window``) froze in its run, nan (not computed) where its window did not determine one (no excitation,
+    or the run stopped before the window's end: it ran at 1); empty for any other."""
     estimate = getattr(controller, "gain_estimate", None)
-    return {} if estimate is None else {"loop_gain_estimate [-]": estimate.gain}
+    if estimate is None:
+        return {}
+    return {"loop_gain_estimate [-]": estimate.gain if estimate.estimated else math.nan}
 
 
 def as_ran(controller, metrics: dict):
     """``controller`` as its run ran it: with the loop-gain estimate its run froze (``estimate_metrics``) as a fixed
-    gain (``Designed.with_gain``); the controller itself where it has none."""
+    gain (``Designed.with_gain``); the controller itself where it has none or none was computed (it ran at 1)."""
     gain = (metrics or {}).get("loop_gain_estimate [-]")
-    return controller if gain is None or not hasattr(controller, "with_gain") else controller.with_gain(gain)
+    if gain is None or not math.isfinite(gain) or not hasattr(controller, "with_gain"):
+        return controller
+    return controller.with_gain(gain)
 
 
 def rigid_terms(tables, rotor: float, rotor_damping: float, q: float, rate: float) -> tuple[float, float]:
