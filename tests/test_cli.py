@@ -1213,3 +1213,31 @@ def test_an_angle_beyond_a_turn_is_flagged_as_degrees(tmp_path):
                         "angles are in radians (90 degrees would be 1.571 rad)"]
     data["reference"]["segments"][0]["target"] = 1.5
     assert "warning" not in _stderr(invoke("validate", write_study(tmp_path / "ok", data)))
+
+
+def test_simulate_failing_after_its_figures_were_sent_ends_their_process_before_discarding(tmp_path, monkeypatch):
+    """`fbl simulate` sends its figures to the figure process as soon as the integration succeeded; a failure
+    after that (here the study hash) must end that process (its drawing done) before the staged folder it
+    draws into is removed, as a failure of the integration does: exit 1, nothing written, no process left
+    drawing into a folder being removed."""
+    from fbl_cli.output import figure_process
+    from fbl_cli.schema import load
+
+    painters = []
+    original = figure_process.FigureProcess.__init__
+
+    def recorded(self, modules):
+        original(self, modules)
+        painters.append(self)
+
+    def broken(study):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(figure_process.FigureProcess, "__init__", recorded)
+    monkeypatch.setattr(load, "study_hash", broken)
+    out = tmp_path / "out"
+    result = _runner().invoke(main, ["simulate", str(ROOT / "studies" / "fourbar.yaml"), "-q", "-o", str(out)])
+    assert result.exit_code == 1, result.output
+    assert "boom" in result.output + (result.stderr if hasattr(result, "stderr") else "")
+    assert len(painters) == 1 and painters[0]._process is None and painters[0]._connection is None
+    assert not out.exists() or not any(out.iterdir())

@@ -101,8 +101,13 @@ def simulate(study, pattern, out, quiet, svg):
         for line in result.adjusted:
             click.echo(f"warning: adjusted to close the loops: {line}", err=True)
     folder = folder or stage_folder(out)
-    origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
-    sizing = size_motor_run(result.frame, st.motor, ref) if st.links is not None else None
+    try:
+        origin = {"study_hash": study_hash(st), **provenance(command_line(), started, time.time())}
+        sizing = size_motor_run(result.frame, st.motor, ref) if st.links is not None else None
+    except BaseException:
+        if painter is not None:
+            painter.close()  # as above: the figures sent are drawn before the staged folder goes
+        raise
     if forward:
         files.write_csv(result.to_frame(), folder / "timeseries.csv")
         files.write_npz(result.history.to_arrays(), folder / "coordinates.npz")  # for `fbl animate`
