@@ -477,3 +477,26 @@ def test_designed_gain_fields_reject_bad_input(fields, message):
 
     with pytest.raises(ValidationError, match=message):
         DesignedController(name="d", **fields)
+
+
+def test_designed_gain_estimate_is_fed_the_command_sent_with_the_observer(thesis):
+    """With ``observer_bandwidth`` the command sent is the one less the disturbance estimate: the loop-gain estimate
+    must be fed that (saturated at the limit), the torque the plant really receives, at every sample of its
+    window, not the command before the observer's correction."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.0, target=1.5707963),)
+    Ts = thesis.integrator.step
+    ctl = Designed(DesignedController(name="d", sample_time=Ts, observer_bandwidth=15.0, gain_window=(0.0, 0.9)),
+                   thesis, tables, steps, 9.45, 1e-4)
+    fed = []
+    advance = ctl.gain_estimate.advance
+    ctl.gain_estimate.advance = lambda t, q, command, *rest: fed.append(command) or advance(t, q, command, *rest)
+    ctl.reset()
+    sent, corrections = [], []
+    for k in range(60):  # a measured angle lagging the reference: the observer sees a mismatch
+        t = k * Ts
+        q_s = ctl.reference.evaluate(t)[0]
+        sent.append(min(max(ctl.update(t, {"motor_angle": 0.8 * q_s, "coupler_angle": 0.0}), -9.45), 9.45))
+        corrections.append(ctl.internals()["disturbance_estimate [N m]"])
+    assert max(abs(c) for c in corrections) > 1e-3  # the observer did correct the command
+    assert fed == pytest.approx(sent, rel=1e-12, abs=1e-12)

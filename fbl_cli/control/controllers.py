@@ -414,14 +414,14 @@ class Designed:
             self._last["integral [N m]"] = integral
         command = (ff + fb + g + integral if self.gain_estimate is None
                    else self.gain_scale(q_s) * ff + self.feedback_scale(q_s) * (fb + integral) + g)
-        if self.gain_estimate is not None:  # fed what is really sent: the saturated command
-            self._estimate(t, q, qd_s, min(max(command, -self.limit), self.limit))
         if self.observer is not None:  # cancel the estimated mismatch; the observer sees what is really commanded
             J = self.model_inertia(q_s)
             d = self.observer.estimate(J)
             command -= self.observer_weight(q_s) * d
             self.observer.advance(q - q_s, min(max(command, -self.limit), self.limit) - ff - g, J)
             self._last["disturbance_estimate [N m]"] = d
+        if self.gain_estimate is not None:  # fed what is really sent: the saturated command, the observer's included
+            self._estimate(t, q, qd_s, min(max(command, -self.limit), self.limit))
         return command
 
     def _estimate(self, t: float, q: float, rate: float, command: float):
