@@ -500,3 +500,38 @@ def test_designed_gain_estimate_is_fed_the_command_sent_with_the_observer(thesis
         corrections.append(ctl.internals()["disturbance_estimate [N m]"])
     assert max(abs(c) for c in corrections) > 1e-3  # the observer did correct the command
     assert fed == pytest.approx(sent, rel=1e-12, abs=1e-12)
+
+
+def test_designed_integral_stops_where_the_scaled_command_saturates(thesis):
+    """With the loop-gain estimate frozen at g the command sent is ff/g + (fb + integral)/g + G: the integral's
+    conditional integration must hold it where that command saturates (pushed further by its error), as without
+    the estimate where ff + fb + integral + G does; not judge saturation on the unscaled command."""
+    tables = pose_tables(thesis)
+    Ts = thesis.integrator.step
+    steps = (Step(at=0.0, target=1.5707963),)
+    spec = DesignedController(name="d", sample_time=Ts, move_time=0.1, integral_rate=8.0, gain_window=(0.1, 0.9),
+                              gain_fade=False)
+    g, offset = 0.55, 0.07
+    hold = next(k for k in range(10 ** 6) if k * Ts >= 0.1)  # the first sample after the move
+
+    def run(limit):  # the measured angle the shaped reference less an offset: a steady PD error in the hold
+        ctl = Designed(spec, thesis, tables, steps, limit, 1e-4)
+        ctl.reset()
+        _frozen(ctl, g)
+        rows = []
+        for k in range(hold + 30):
+            q = ctl.reference.evaluate(k * Ts)[0] - offset
+            command = ctl.update(k * Ts, {"motor_angle": q, "coupler_angle": float(tables.at("coupler_angle", q))})
+            rows.append((command, dict(ctl.internals())))
+        return rows[hold:]
+
+    free = run(100.0)  # far from saturating: the integral grows in the hold
+    command, parts = free[0]
+    assert parts["integral [N m]"] == 0.0 and free[-1][1]["integral [N m]"] > 0
+    assert command == pytest.approx((parts["feedforward [N m]"] + parts["feedback [N m]"]) / g
+                                    + parts["gravity_compensation [N m]"], rel=1e-12)
+    unscaled = parts["feedforward [N m]"] + parts["feedback [N m]"] + parts["gravity_compensation [N m]"]
+    assert 0 < unscaled < command  # the error pushes the command up; scaled by 1/g it is larger
+    held = run(0.5 * (unscaled + command))  # the command sent saturates, the unscaled one would not
+    assert all(c >= 0.5 * (unscaled + command) for c, _ in held)
+    assert [p["integral [N m]"] for _, p in held] == [0.0] * len(held)

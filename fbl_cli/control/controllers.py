@@ -407,7 +407,9 @@ class Designed:
         band = self.spec.integral_band  # outside it the integrator holds its value (conditional integration)
         grows = band is None or abs(q_s - q) < band
         e_i = self.integral_weight(q_s) * pd if grows else 0.0
-        integral = self.integral.output(e_i, ff + fb + g, self.limit) if held else self.integral.reset()
+        s = self.feedback_scale(q_s)  # saturation judged on the command sent, s_ff ff + s (fb + integral) + g: / s
+        pre = ff + fb + g if self.gain_estimate is None else (self.gain_scale(q_s) * ff + s * fb + g) / s
+        integral = self.integral.output(e_i, pre, self.limit / s) if held else self.integral.reset()
         self._last = {"shaped_reference [rad]": q_s, "feedforward [N m]": ff, "feedback [N m]": fb,
                       "gravity_compensation [N m]": g}
         if self.spec.integral_rate > 0:
