@@ -638,3 +638,15 @@ def test_grid_axes_over_the_name_or_the_sweep_block_refused(tmp_path, path):
     data["sweep"] = {"grid": {path: [1, 2]}}
     with pytest.raises(StudyError, match=re.escape(f"sweep.grid: '{path}' is not a grid axis")):
         load_study(_write(tmp_path, data))
+
+
+@pytest.mark.parametrize("steps, number", [([{"at": 0.0, "target": 0.0}, {"at": 0.5, "target": 1.57}], 1),
+                                           ([{"at": 0.0, "target": 1.0}, {"at": 0.5, "target": 1.0}], 2)])
+def test_a_step_to_the_angle_it_starts_from_is_refused(tmp_path, steps, number):
+    """A step whose target is the angle it starts from (home q = 0 for the first, the previous target after it)
+    has no rise or settling to measure, and gives the designed controller's loop-gain estimate no first move:
+    `fbl control` failed on it with exit 1 ("step_metrics: the step has zero size"); it is bad input, named."""
+    data = _thesis_data()
+    data.setdefault("control", {})["steps"] = steps
+    with pytest.raises(StudyError, match=rf"control: .*step {number}'s target .* is the angle it starts from"):
+        load_study(_write(tmp_path, data))

@@ -353,6 +353,10 @@ class Control(_Model):
         times = [s.at for s in self.steps]
         if times != sorted(times) or any(t >= self.duration for t in times):
             raise ValueError("steps must be in time order and before the end of the run (duration)")
+        for k, (start, s) in enumerate(zip((0.0, *(s.target for s in self.steps)), self.steps)):
+            if s.target == start:  # step_metrics: nothing to rise or settle; the gain estimate: no first move
+                raise ValueError(f"step {k + 1}'s target {s.target:g} rad is the angle it starts from (home 0, or "
+                                 "the step before): a step of zero size leaves nothing to track")
         if self.plant.measurement_delay >= self.duration:
             raise ValueError(f"plant.measurement_delay {self.plant.measurement_delay:g} s is not shorter than "
                              f"the run (duration {self.duration:g} s)")
