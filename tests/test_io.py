@@ -367,3 +367,19 @@ def test_a_tab_libyaml_takes_as_a_separator_is_refused_as_without_libyaml(tmp_pa
         yaml.load(text, Loader=load._StudyLoader)
     with pytest.raises(load.StudyError, match=r"tab\.yaml: line \d: .*found character '\\t' that cannot start any token"):
         load.load_study(study)
+
+
+@pytest.mark.parametrize("text, said", [("name: 2001-13-45\n", "month must be in 1..12"),
+                                        ("name: a\npattern: !!float abc\n", "could not convert string to float")])
+def test_a_value_the_yaml_constructor_cannot_build_is_bad_input_naming_the_file(tmp_path, text, said):
+    """A scalar YAML resolves to a timestamp that is no date, or an explicit tag its text does not fit: the
+    constructor raises ValueError (with libyaml or without), which escaped as an unexpected failure (exit 1);
+    it is the study's fault: StudyError naming the file, the line and the reason."""
+    import re
+
+    from fbl_cli.schema import load
+
+    study = tmp_path / "value.yaml"
+    study.write_text(text)
+    with pytest.raises(load.StudyError, match=rf"value\.yaml: line \d: .*{re.escape(said)}"):
+        load.load_study(study)

@@ -75,6 +75,15 @@ class _StudyConstruction:
                                  "aliases are an alias bomb)")
         return self.construct_document(node)
 
+    def construct_object(self, node, deep=False):
+        """A value its tag cannot build from its text (a timestamp that is no date, ``!!float abc``) is a YAML
+        error at its line, not a ValueError."""
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, OverflowError) as exc:
+            value = f" (the value {node.value!r})" if isinstance(node, yaml.ScalarNode) else ""
+            raise yaml.constructor.ConstructorError(None, None, f"{exc}{value}", node.start_mark) from None
+
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
             seen: dict[object, int] = {}
