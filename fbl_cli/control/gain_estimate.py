@@ -107,6 +107,25 @@ def over_first_move(window: tuple[float, float] | None, bounds: tuple[float, flo
     return GainEstimate(filter_time, sample_time, at + window[0] * move_time, at + window[1] * move_time, bounds)
 
 
+def estimate_metrics(controller) -> dict[str, float]:
+    """``loop_gain_estimate [-]``: the gain a controller with a loop-gain estimate (the designed controller's
+    ``gain_window``) froze in its run, nan (not computed) where its window did not determine one (no excitation,
+    or the run stopped before the window's end: it ran at 1); empty for any other."""
+    estimate = getattr(controller, "gain_estimate", None)
+    if estimate is None:
+        return {}
+    return {"loop_gain_estimate [-]": estimate.gain if estimate.estimated else math.nan}
+
+
+def as_ran(controller, metrics: dict):
+    """``controller`` as its run ran it: with the loop-gain estimate its run froze (``estimate_metrics``) as a fixed
+    gain (``Designed.with_gain``); the controller itself where it has none or none was computed (it ran at 1)."""
+    gain = (metrics or {}).get("loop_gain_estimate [-]")
+    if gain is None or not math.isfinite(gain) or not hasattr(controller, "with_gain"):
+        return controller
+    return controller.with_gain(gain)
+
+
 def rigid_terms(tables, rotor: float, rotor_damping: float, q: float, rate: float) -> tuple[float, float]:
     """The rigid model's inertia J(q) + J_rotor [kg m^2] and its other torques G(q) + J'(q)/2 rate^2 + b rate [N m]
     at (q, rate) (``control.rigid`` tables: the feedforward's model)."""

@@ -75,6 +75,15 @@ class _StudyConstruction:
                                  "aliases are an alias bomb)")
         return self.construct_document(node)
 
+    def construct_object(self, node, deep=False):
+        """A value its tag cannot build from its text (a timestamp that is no date, ``!!float abc``) is a YAML
+        error at its line, not a ValueError."""
+        try:
+            return super().construct_object(node, deep)
+        except (ValueError, OverflowError) as exc:
+            value = f" (the value {node.value!r})" if isinstance(node, yaml.ScalarNode) else ""
+            raise yaml.constructor.ConstructorError(None, None, f"{exc}{value}", node.start_mark) from None
+
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
             seen: dict[object, int] = {}
@@ -140,7 +149,7 @@ def _read_yaml(path: Path) -> object:
     if len(data) > MAX_STUDY_BYTES:
         raise StudyError(f"{path}: the file is larger than {MAX_STUDY_BYTES / 1e6:g} MB; a study file is a few kB "
                          "(motion tables go in a CSV file, reference.table)")
-    if _FastStudyLoader is not None:
+    if _FastStudyLoader is not None and "\t" not in text:  # a tab libyaml takes as a separator the other refuses
         try:
             return yaml.load(text, Loader=_FastStudyLoader)  # a CSafeLoader subclass
         except (yaml.YAMLError, RecursionError):
