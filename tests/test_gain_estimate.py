@@ -133,3 +133,37 @@ def test_a_gain_the_window_did_not_determine_is_reported_as_not_computed():
         assert (math.isnan(value) and as_ran(ctl, {"loop_gain_estimate [-]": value}) is ctl) if said is None \
             else (value == said and as_ran(ctl, {"loop_gain_estimate [-]": value}) == ("frozen at", said))
     assert estimate_metrics(SimpleNamespace()) == {}
+
+
+def test_a_clipped_or_missing_estimate_is_said_in_the_run_message():
+    """An estimate outside ``gain_range`` is clipped, and the run's message says so with the least-squares value;
+    one the window did not determine is said not computed; one within the range adds nothing."""
+    from types import SimpleNamespace
+
+    from fbl_cli.control.gain_estimate import estimate_warnings
+
+    u = commands(120, limit=2.0)
+    high = estimate(plant_response(4.0, u), u, 10 * TS, 90 * TS)
+    (said,) = estimate_warnings(SimpleNamespace(gain_estimate=high))
+    assert f"loop-gain estimate {high.raw:.3g} outside gain_range [0.55, 2.2], clipped to 2.2" in said
+    assert high.raw == pytest.approx(4.0, rel=1e-6)
+    idle = estimate(np.full(120, 0.3), np.full(120, C), 10 * TS, 90 * TS)
+    assert estimate_warnings(SimpleNamespace(gain_estimate=idle)) == [
+        "loop-gain estimate not computed: the controller ran at gain 1"]
+    inside = estimate(plant_response(1.4, u), u, 10 * TS, 90 * TS)
+    assert estimate_warnings(SimpleNamespace(gain_estimate=inside)) == []
+    assert estimate_warnings(SimpleNamespace()) == []
+
+
+def test_a_small_first_move_on_the_thesis_says_its_estimate_is_clipped():
+    """On the nominal thesis plant (its true loop gain 1) a 0.2 rad first move is dominated by torques the rigid
+    model lacks: the estimate falls below the range (0.50, review of the gain estimate) and the run says so."""
+    from fbl_cli.control.run import run_control
+    from fbl_cli.schema.load import load_study
+
+    study = load_study("studies/thesis.yaml")
+    steps = (study.control.steps[0].model_copy(update={"target": 0.2}),) + tuple(study.control.steps[1:])
+    study = study.model_copy(update={"control": study.control.model_copy(update={"steps": steps})})
+    run = run_control(study, names=["designed"], margins=False).runs[0]
+    assert run.metrics["loop_gain_estimate [-]"] == 0.55
+    assert "outside gain_range [0.55, 2.2], clipped to 0.55" in run.message

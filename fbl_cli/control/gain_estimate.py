@@ -117,6 +117,23 @@ def estimate_metrics(controller) -> dict[str, float]:
     return {"loop_gain_estimate [-]": estimate.gain if estimate.estimated else math.nan}
 
 
+def estimate_warnings(controller) -> list[str]:
+    """What a run's message says of its loop-gain estimate when it is not what it claims to be: clipped to
+    ``gain_range`` (the first move's response is not the rigid model's times one gain: a small first move, where
+    torques the rigid model lacks dominate, or a plant beyond the range), or not computed (it ran at 1)."""
+    estimate = getattr(controller, "gain_estimate", None)
+    if estimate is None or not estimate.frozen:
+        return []
+    if not estimate.estimated:
+        fit = "" if math.isnan(estimate.raw) else f" (least squares gave {estimate.raw:.3g})"
+        return [f"loop-gain estimate not computed{fit}: the controller ran at gain 1"]
+    if estimate.gain != estimate.raw:
+        return [f"loop-gain estimate {estimate.raw:.3g} outside gain_range [{estimate.bounds[0]:g}, "
+                f"{estimate.bounds[1]:g}], clipped to {estimate.gain:g}: the first move does not fit the rigid model "
+                "times one gain (a small first move, or a plant beyond the range)"]
+    return []
+
+
 def as_ran(controller, metrics: dict):
     """``controller`` as its run ran it: with the loop-gain estimate its run froze (``estimate_metrics``) as a fixed
     gain (``Designed.with_gain``); the controller itself where it has none or none was computed (it ran at 1)."""

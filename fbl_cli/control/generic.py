@@ -309,7 +309,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
     """
     from fbl_cli.control.controllers import step_reference
     from fbl_cli.control.closed_loop import simulate_closed_loop
-    from fbl_cli.control.gain_estimate import estimate_metrics
+    from fbl_cli.control.gain_estimate import estimate_metrics, estimate_warnings
     from fbl_cli.control.perturb import LoopImperfections, PlantError, plant_record, plant_study
     from fbl_cli.control.plant import Actuator
     from fbl_cli.control.run import (RUNAWAY, ControlError, ControllerRun, ControlResult, design_metrics,
@@ -373,7 +373,7 @@ def run_generic_control(study: Study, names: list[str] | None = None,
         if not metrics["right_branch [-]"]:
             reason = reason.replace("the coupler ends", f"joint {cfg.branch_joint} ends")
         rest = (res.trajectory.q[-1].copy(), float(res.trajectory.u[-1, 0])) if res.success else None
-        message = "; ".join([res.message] + list(design.get("warnings", [])))
+        message = "; ".join([res.message] + list(design.get("warnings", [])) + estimate_warnings(ctl))
         runs.append(ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                                   time.perf_counter() - wall, status, "" if status == "ok" else reason, rest))
     analysis = generic_loop_analysis(study, specs, runs, tables, plant, limit, real, real_plant) if margins else None

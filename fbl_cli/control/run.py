@@ -24,7 +24,7 @@ from fbl_cli.control.closed_loop import simulate_closed_loop
 from fbl_cli.dynamics.inverse import quasi_static_cutoff
 from fbl_cli.dynamics.metrics import deflection_size, load_metrics, quasi_static
 from fbl_cli.control.controllers import PD, Designed, step_reference
-from fbl_cli.control.gain_estimate import estimate_metrics
+from fbl_cli.control.gain_estimate import estimate_metrics, estimate_warnings
 from fbl_cli.control.perturb import LoopImperfections, PlantError, plant_record, plant_study
 from fbl_cli.schema.control import PlantPerturbation
 from fbl_cli.control.status import judge
@@ -413,7 +413,8 @@ def run_controller(setup: NominalSetup, spec, real: Study, plant, perturbation: 
         metrics.update(disturbance_metrics(frame["time [s]"].to_numpy(float), frame["motor_angle [rad]"].to_numpy(float),
                                            study))
     status, reason = judge(res.success, res.message, frame, metrics, cfg.steps, cfg.duration, setup.limit)
-    message = "; ".join([res.message] + list(design.get("warnings", [])))  # e.g. a channel not represented
+    message = "; ".join([res.message] + list(design.get("warnings", []))  # e.g. a channel not represented
+                        + estimate_warnings(ctl))
     rest = (res.trajectory.q[-1].copy(), float(res.trajectory.u[-1, 0])) if res.success else None
     return ControllerRun(spec.name, spec.type, res.success, message, frame, metrics, design,
                          time.perf_counter() - wall, status, "" if status == "ok" else reason, rest)

@@ -172,8 +172,11 @@ class DesignedController(_Controller):
                            "at the toggle, where the motor sees mostly the rotor and a first-move estimate mostly the "
                            "mechanism [-]")
     gain_range: tuple[float, float] = Field(
-        (0.55, 2.2), description="The loop-gain estimate is clipped to [low, high] (default: what the thesis's "
-                                 "uncertainty set spans at the toggle, 0.8/1.46 to 1.2/0.54) [-]")
+        (0.55, 2.2), description="The loop-gain estimate is clipped to [low, high], and the run's message says so "
+                                 "(default: what the thesis's uncertainty set spans at the toggle, 0.8/1.46 to "
+                                 "1.2/0.54). A first move well under the thesis's 1.57 rad fits badly (torques the "
+                                 "rigid model lacks dominate it: on the nominal plant 0.88 at 0.5 rad, 0.50 at 0.2 "
+                                 "rad); set gain_window to None there [-]")
     observer_fade: bool = Field(
         False, description="Cancel the disturbance estimate in the share 1 - the coupler schedule's weight: none at the "
                            "toggle, nearly all away from it [-]")
