@@ -314,14 +314,9 @@ class Designed:
         self.reference = shaped_reference(steps, self.move_times)
         self.sample_time = spec.sample_time
         self.measures = ("motor_angle", "coupler_angle")
-        w, J = 2 * math.pi * spec.bandwidth, self.rotor + motor_link_inertia
-        self.toggle_inertia = J
-        self.kp, self.kd = J * w ** 2, 2 * spec.damping_ratio * w * J
-        self.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
-        self.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
+        self.toggle_inertia = self.rotor + motor_link_inertia
         tau = m.torque_filter_time_constant if study.control.command_filter else 0.0
         self.lead_time = tau  # [s] the command filter's time constant the lead cancels
-        self.lead = Lead(tau, spec.lead_ratio, spec.sample_time)
         # the inertial feedforward on a fine grid (gravity is taken at the measured q), lag inverted
         grid = np.arange(0.0, steps[-1].at + max(self.move_times) + 1.0, 1e-4)
         inertial = feedforward_torque(tables, self.rotor, self.rotor_damping, self.reference, grid) \
@@ -330,19 +325,25 @@ class Designed:
         q_s, qd_s, _ = self.reference.evaluate(grid)  # the coupler's reference theta2(q_s) and its rate
         self._coupler, self._coupler_rate = tables.at("coupler_angle", q_s), tables.slope("coupler_angle", q_s) * qd_s
         self.limit = limit
-        self.integral = Integral(spec.integral_rate, spec.integral_limit, spec.sample_time)
-        self.observer = (DisturbanceObserver(spec.observer_bandwidth, tau, spec.sample_time)
-                         if spec.observer_bandwidth else None)
         self._moves = tuple((s.at, s.at + d) for s, d in zip(steps, self.move_times))
-        self.gain_estimate = self._gain_estimate(spec, steps)
+        self._feedback_from(spec)
         self._last: dict[str, float] = {}
 
-    def _gain_estimate(self, spec: DesignedController, steps):
-        """The loop-gain estimate over the ``gain_window`` part of the first move (``control.gain_estimate``), or None."""
+    def _feedback_from(self, spec: DesignedController) -> None:
+        """The feedback parts ``spec`` sets (gains, rate filters, lead, integral, observer, loop-gain estimate over
+        the ``gain_window`` part of the first move), on this one's toggle inertia, filter lag and moves."""
         from fbl_cli.control.gain_estimate import over_first_move
 
-        return over_first_move(spec.gain_window, spec.gain_range, self.lead_time, spec.sample_time, steps[0].at,
-                               self.move_times[0])
+        w, J = 2 * math.pi * spec.bandwidth, self.toggle_inertia
+        self.kp, self.kd = J * w ** 2, 2 * spec.damping_ratio * w * J
+        self.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
+        self.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
+        self.lead = Lead(self.lead_time, spec.lead_ratio, spec.sample_time)
+        self.integral = Integral(spec.integral_rate, spec.integral_limit, spec.sample_time)
+        self.observer = (DisturbanceObserver(spec.observer_bandwidth, self.lead_time, spec.sample_time)
+                         if spec.observer_bandwidth else None)
+        self.gain_estimate = over_first_move(spec.gain_window, spec.gain_range, self.lead_time, spec.sample_time,
+                                             self._steps[0].at, self.move_times[0])
 
     def with_gain(self, gain: float) -> Designed:
         """A copy whose loop-gain estimate is frozen at ``gain`` (where its run froze it: the loop analysis of that
@@ -373,15 +374,7 @@ class Designed:
         fields of ``spec`` are not used)."""
         out = copy.copy(self)
         out.spec = spec
-        w, J = 2 * math.pi * spec.bandwidth, self.toggle_inertia
-        out.kp, out.kd = J * w ** 2, 2 * spec.damping_ratio * w * J
-        out.rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
-        out.coupler_rate = FilteredDerivative(1.0, spec.derivative_filter, spec.sample_time)
-        out.lead = Lead(self.lead_time, spec.lead_ratio, spec.sample_time)
-        out.integral = Integral(spec.integral_rate, spec.integral_limit, spec.sample_time)
-        out.observer = (DisturbanceObserver(spec.observer_bandwidth, self.lead_time, spec.sample_time)
-                        if spec.observer_bandwidth else None)
-        out.gain_estimate = out._gain_estimate(spec, self._steps)
+        out._feedback_from(spec)
         out._last = {}
         return out
 
