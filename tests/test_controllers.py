@@ -535,3 +535,27 @@ def test_designed_integral_stops_where_the_scaled_command_saturates(thesis):
     held = run(0.5 * (unscaled + command))  # the command sent saturates, the unscaled one would not
     assert all(c >= 0.5 * (unscaled + command) for c, _ in held)
     assert [p["integral [N m]"] for _, p in held] == [0.0] * len(held)
+
+
+def test_designed_retuned_feedback_is_a_fresh_controllers(thesis):
+    """``retuned`` (benchmarks/designed_feasibility.py's designs on one move) keeps the move and changes only the
+    feedback: its linear form at a held pose and its command equal those of a controller built from the new
+    settings (fields that leave the move as it is: bandwidth, damping, lead, filter), and it leaves the original
+    untouched."""
+    tables = pose_tables(thesis)
+    steps = (Step(at=0.0, target=1.5707963),)
+    Ts = thesis.integrator.step
+    base = Designed(DesignedController(name="d", sample_time=Ts), thesis, tables, steps, 9.45, 1e-4)
+    before = base.linear_form(0.6).response(np.exp(1j * np.linspace(0.02, 3.0, 11)))
+    fields = dict(bandwidth=7.0, damping_ratio=0.8, lead_ratio=3.0, derivative_filter=900.0)
+    spec = DesignedController(name="d", sample_time=Ts, **fields)
+    fresh, tuned = Designed(spec, thesis, tables, steps, 9.45, 1e-4), base.retuned(spec)
+    assert tuned.move_time == base.move_time == fresh.move_time
+    z = np.exp(1j * np.linspace(0.02, 3.0, 11))
+    for q in (0.002, 0.6, 1.5):
+        assert tuned.linear_form(q).response(z) == pytest.approx(fresh.linear_form(q).response(z), rel=1e-12)
+    for k in range(60):  # the same commands along the start of the move
+        t = k * Ts
+        y = {"motor_angle": 0.01 * k * Ts, "coupler_angle": 0.0}
+        assert tuned.update(t, y) == fresh.update(t, y)
+    assert base.linear_form(0.6).response(z) == pytest.approx(before, rel=0, abs=0)
