@@ -23,6 +23,7 @@ from matplotlib.transforms import Bbox  # noqa: E402
 
 from fbl_cli.output import sweep_plots as sp  # noqa: E402
 from fbl_cli.output import sweep_store as sr  # noqa: E402
+from fbl_cli.output.files import FIGURE_DPI  # noqa: E402
 from fbl_cli.sweep.ranking import THESIS_CHOICE  # noqa: E402
 from fbl_cli.sweep.worker import ConfigurationResult, metric_columns  # noqa: E402
 from fbl_cli.schema import LINK_NAMES, Motor, RankingWeights  # noqa: E402
@@ -245,6 +246,24 @@ def test_heatmap_cells_show_values_in_the_colour_bar_unit(tmp_path):
     assert texts[(2, 0)] == "R" and set(texts[(j, 1)] for j in range(5)) == {"R"}
     legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert "n/a: not computed" not in legend  # said only when a cell is n/a
+
+
+def test_heatmap_laid_out_by_hand_keeps_every_label_on_its_canvas(tmp_path):
+    """The heatmap's fixed layout (``sweep_heatmap._panels``) leaves room for its widest row label (a grid axis
+    in the label), written at the project's dpi: every row label, title, colour-bar label and the legend lie on the
+    canvas, the row labels left of the first panel (with 0.12 in of margin the first letter was cropped)."""
+    table, ranking = make_sweep(tmp_path, ["FFR-RR", "RRR-RR", "FRF-RF"], [0.0, 1.0, 2.0])
+    fig = sp.plot_deflection_heatmap(table, sp.roles(table, ranking))
+    fig.set_dpi(FIGURE_DPI)  # as save_figure writes it
+    panels = [ax for ax in fig.axes if ax.get_images()]
+    rows = panels[0].get_yticklabels()
+    texts = list(rows) + [ax.title for ax in panels] + [ax.xaxis.label for ax in fig.axes if not ax.get_images()]
+    canvas = fig.bbox
+    boxes = _extents(fig, texts) + [_legend_box(fig)]
+    assert all(canvas.x0 <= b.x0 and b.x1 <= canvas.x1 and canvas.y0 <= b.y0 and b.y1 <= canvas.y1 for b in boxes)
+    left = panels[0].get_window_extent().x0
+    assert max(b.x1 for b in _extents(fig, rows)) < left and _no_overlaps(_extents(fig, rows))
+    assert len(rows) == 9 and any("=" in t.get_text() for t in rows)  # the grid value in the label
 
 
 # ---------------------------------------------------------------- Pareto

@@ -89,7 +89,7 @@ def _panels(row_labels: list[str], count: int):
         probe.set_text(label)
         widest = max(widest, probe.get_window_extent(renderer).width / fig.dpi)
     probe.remove()
-    left = widest + 0.12
+    left = widest + 0.25  # the tick (3.5 pt), its pad (3.5 pt) and room for hinting at the written dpi
     bottom = _LEGEND + _BAR_TEXT + _BAR + _BELOW_PANELS
     panel_w = (width - left - _RIGHT - (count - 1) * _GAP) / count
     panel_h = max(0.2, height - _TOP - bottom)
